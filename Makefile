@@ -1,0 +1,78 @@
+# maglev: developer and CI entry points. GNU make; nothing to source or export.
+#
+#   make venv    build .venv (quick no-op when up to date)
+#   make test    run the test suite
+#
+# .venv is rebuilt when requirements.txt, constraints.txt or any package's
+# setup.py / setup.cfg / package.xml is newer than .venv/.stamp.
+
+.DEFAULT_GOAL := help
+SHELL := /bin/bash
+
+PYTHON ?= python3
+VENV   := .venv
+VPY    := $(VENV)/bin/python
+STAMP  := $(VENV)/.stamp
+
+# Install order matters: later packages depend on earlier ones.
+PKGS := maglev_description maglev_sim maglev_control maglev_driver maglev_bringup
+PKG_FILES := $(foreach p,$(PKGS),src/$(p)/setup.py src/$(p)/setup.cfg src/$(p)/package.xml)
+
+# Build tools for the --no-build-isolation editable installs. The venv's own
+# setuptools (65.5 from ensurepip) has no bdist_wheel, so PEP 660 editable
+# builds fail with "invalid command 'bdist_wheel'"; setuptools >= 70.1 has it
+# built in. pip >= 25.3 never falls back to 'setup.py develop', whose
+# [develop] script_dir would put console scripts in .venv/lib/<pkg>/.
+BOOTSTRAP := pip==26.3 setuptools==80.9.0
+PIP_OPTS  := --progress-bar off
+
+.PHONY: help venv test demo bench clean constraints
+
+help:
+	@echo 'maglev targets:'
+	@echo '  make venv         create/update .venv (requirements + constraints, editable packages)'
+	@echo '  make test         run the test suite (.venv/bin/python -m pytest)'
+	@echo '  make demo         run .venv/bin/maglev reproduce'
+	@echo '  make bench        run the benchmarks (python -m maglev_bringup.bench)'
+	@echo '  make clean        remove .venv and caches'
+	@echo '  make constraints  regenerate constraints.txt from a fresh venv of requirements.txt'
+	@echo 'Extra pytest arguments: make test PYTEST_ARGS="-k name"'
+
+$(VPY):
+	$(PYTHON) -m venv $(VENV)
+
+$(STAMP): requirements.txt constraints.txt $(PKG_FILES) | $(VPY)
+	$(VPY) -m pip install $(PIP_OPTS) $(BOOTSTRAP)
+	$(VPY) -m pip install $(PIP_OPTS) -r requirements.txt -c constraints.txt
+	$(VPY) -m pip install $(PIP_OPTS) --no-deps --no-build-isolation \
+	    $(foreach p,$(PKGS),-e src/$(p))
+	@test -x $(VENV)/bin/maglev || { echo 'error: $(VENV)/bin/maglev was not installed' >&2; exit 1; }
+	touch $@
+
+venv: $(STAMP)
+
+test: venv
+	$(VPY) -m pytest $(PYTEST_ARGS)
+
+demo: venv
+	$(VENV)/bin/maglev reproduce
+
+bench: venv
+	$(VPY) -m maglev_bringup.bench
+
+# Rebuilds the transitive pins: a throwaway venv with requirements.txt only,
+# then its `pip freeze` minus the maglev packages.
+constraints:
+	rm -rf .venv-constraints
+	$(PYTHON) -m venv .venv-constraints
+	.venv-constraints/bin/python -m pip install $(PIP_OPTS) $(BOOTSTRAP)
+	.venv-constraints/bin/python -m pip install $(PIP_OPTS) -r requirements.txt
+	.venv-constraints/bin/python -m pip freeze \
+	    | grep -E '^[A-Za-z0-9][A-Za-z0-9._-]*==[^ ]+$$' \
+	    | grep -viE '^maglev[_-]' > constraints.txt.new
+	mv constraints.txt.new constraints.txt
+	rm -rf .venv-constraints
+
+clean:
+	rm -rf $(VENV) .venv-constraints .pytest_cache
+	find . -path ./.git -prune -o \( -name __pycache__ -o -name '*.egg-info' \) -type d -prune -exec rm -rf {} +

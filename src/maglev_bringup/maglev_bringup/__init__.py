@@ -1,0 +1,1 @@
+"""Launch, configuration and command-line entry points for the maglev stack."""

@@ -1,0 +1,1 @@
+"""Controllers for the maglev rig."""

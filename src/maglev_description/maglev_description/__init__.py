@@ -1,0 +1,1 @@
+"""Physical parameters and model description of the maglev rig."""

@@ -1,0 +1,1 @@
+"""Hardware driver nodes for the maglev rig."""

@@ -1,0 +1,66 @@
+"""``maglev reproduce``: the figures of Table 3, Eq. 53-58 and Fig. 13 within the issue's bands."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from maglev_bringup import reproduce
+
+DESIGN_DEFAULT = {  # DESIGN.md section 3
+    "x": (0.0992, -532.727, 0.5636), "y": (0.1488, -532.727, 0.5636),
+    "z": (1.2562, 1045.455, 3.2045), "roll": (0.5199, 407.898, 43.870),
+    "pitch": (0.5199, 407.898, 43.870), "yaw": (0.0360, -412.997, 10.490)}
+PRINTED = {  # Eq. 53-58 as printed
+    "x": (0.0, -532.727, 0.564), "y": (-0.050, -532.727, 0.564), "z": (1.256, 1045.455, 3.205),
+    "roll": (0.490, 407.898, 43.870), "pitch": (0.490, 407.898, 43.870),
+    "yaw": (0.0399, -457.672, 11.625)}
+
+
+@pytest.fixture(scope="module")
+def doc():
+    return reproduce.collect()
+
+
+def test_actuator_constants_within_table3_bands(doc):
+    a = doc["actuator"]
+    assert a["K_iat"] == pytest.approx(0.705, rel=0.05)
+    assert a["K_iac"] == pytest.approx(0.124, rel=0.08)
+    assert a["K_at"] == pytest.approx(57.5, rel=0.10)
+    assert a["K_rl"] == pytest.approx(29.3, rel=0.10)
+    assert a["trim_current_a"] == pytest.approx(0.77, abs=0.01)
+
+
+@pytest.mark.parametrize("preset,table", [("default", DESIGN_DEFAULT), ("paper", PRINTED)])
+def test_linear_model_within_half_a_percent(doc, preset, table):
+    for axis, values in table.items():
+        got = doc["linear_model"][preset][axis]
+        for key, want in zip(("a1", "a0", "b0"), values):
+            assert got[key] == pytest.approx(want, rel=0.005, abs=1e-12), (preset, axis, key)
+
+
+def test_free_oscillation_of_the_nonlinear_plant_matches_fig13_bands(doc):
+    fo = doc["free_oscillation"]
+    assert 4.9 <= fo["z"]["freq_hz"] <= 5.4
+    assert 0.012 <= fo["z"]["damping_ratio"] <= 0.03
+    for axis in ("roll", "pitch"):
+        assert 3.0 <= fo[axis]["freq_hz"] <= 3.4
+        assert 0.008 <= fo[axis]["damping_ratio"] <= 0.02
+
+
+def test_reproduce_json_command_prints_the_interface_schema():
+    out = subprocess.run([sys.executable, "-m", "maglev_bringup.cli", "reproduce", "--json"],
+                         capture_output=True, text=True, check=True, timeout=120).stdout
+    doc = json.loads(out)
+    assert set(doc["actuator"]) == {"K_iat", "K_at", "K_rl", "K_iac", "trim_current_a"}
+    assert set(doc["linear_model"]) == {"default", "paper"}
+    for preset in doc["linear_model"].values():
+        assert set(preset) == set(DESIGN_DEFAULT)
+    assert set(doc["free_oscillation"]) == {"z", "roll", "pitch"}
+
+
+def test_reproduce_table_shows_the_papers_values_beside_ours():
+    out = subprocess.run([sys.executable, "-m", "maglev_bringup.cli", "reproduce"],
+                         capture_output=True, text=True, check=True, timeout=120).stdout
+    assert "0.705" in out and "5.20 Hz" in out and "-457.6720" in out
