@@ -1,0 +1,100 @@
+"""Eq. 59-71 allocation and its saturation policy."""
+
+import numpy as np
+import pytest
+
+from maglev_control.allocation import Allocator
+from maglev_description.machine import COIL_NAMES, DEFAULT, distribution_matrix, effort_matrix
+from maglev_sim.plant import Plant
+
+
+def test_effort_matrix_times_distribution_is_identity():
+    np.testing.assert_allclose(effort_matrix() @ distribution_matrix(), np.eye(6), atol=1e-15)
+
+
+def test_identity_holds_with_either_reading_of_the_y_row():
+    """Eq. 60 leaves the E/F terms out of the y row; D cancels them, so A D = I either way."""
+    a = effort_matrix()
+    a[1, COIL_NAMES.index("E")] = a[1, COIL_NAMES.index("F")] = 0.0
+    np.testing.assert_allclose(a @ distribution_matrix(), np.eye(6), atol=1e-15)
+    np.testing.assert_allclose(np.linalg.pinv(a), distribution_matrix(), atol=1e-12)
+
+
+def test_group_equalities_of_eq65_to_67():
+    d = distribution_matrix()
+    i = d @ np.array([0.4, -0.8, 1.2, 0.1, -0.2, 0.3])
+    n = {c: i[k] for k, c in enumerate(COIL_NAMES)}
+    assert n["B"] == n["B'"] == n["D"] == n["D'"] == pytest.approx(0.1)  # Eq. 65
+    assert n["A"] == n["A'"] == n["C"] == n["C'"] == pytest.approx(-0.2)  # Eq. 66
+    assert n["E"] == n["F"] == pytest.approx(0.15)  # Eq. 67
+    assert n["G"] == pytest.approx((1.2 + 0.1 + 0.2) / 4)  # Eq. 68-71, erratum 7
+    assert n["H"] == pytest.approx((1.2 - 0.1 + 0.2) / 4)
+    assert n["I"] == pytest.approx((1.2 - 0.1 - 0.2) / 4)
+    assert n["J"] == pytest.approx((1.2 + 0.1 - 0.2) / 4)
+
+
+def test_printed_eq68_71_leave_one_tilt_uncontrolled():
+    """Erratum 7: read literally (i_theta, the yaw effort, in place of the second tilt effort),
+    the levitating currents do not depend on u_pitch at all."""
+    printed = np.zeros((4, 6))
+    for row, (sr, sy) in enumerate([(1, -1), (-1, -1), (-1, 1), (1, 1)]):
+        printed[row, 2], printed[row, 3], printed[row, 5] = 0.25, 0.25 * sr, 0.25 * sy
+    assert np.all(printed[:, 4] == 0)
+    assert np.linalg.matrix_rank(effort_matrix()[2:5, 10:] @ printed[:, 2:5]) < 3
+
+
+def test_physical_wrench_per_effort_is_diagonal():
+    """(force/torque of the 14 coils) . D = diag(0.124, 0.124, 0.705, 0.0201, 0.0201, 0.00484)
+    with Table 3's constants; the field model gives the same structure with its own numbers."""
+    p = Plant()
+    p.reset(np.zeros(6))
+    w = p.force_per_amp().T @ distribution_matrix()
+    diag = np.diag(w)
+    np.testing.assert_allclose(w - np.diag(diag), 0.0, atol=1e-12)
+    np.testing.assert_allclose(diag, [0.129, 0.129, 0.7022, 0.0200, 0.0200, 0.00503], rtol=0.01)
+
+
+def test_unsaturated_allocation_is_d_times_u():
+    alloc = Allocator(2.0).allocate([0.5, -0.3, 3.07, 0.1, -0.05, 0.2])
+    np.testing.assert_allclose(alloc.currents_a,
+                               distribution_matrix() @ [0.5, -0.3, 3.07, 0.1, -0.05, 0.2])
+    assert not alloc.saturated and alloc.tilt_scale == 1.0
+
+
+def test_lateral_saturation_limits_only_that_axis():
+    alloc = Allocator(2.0).allocate([20.0, 0.3, 3.07, 0.0, 0.0, -9.0])
+    assert alloc.limited_axes() == ("x", "yaw")
+    np.testing.assert_allclose(alloc.efforts_a, [8.0, 0.3, 3.07, 0.0, 0.0, -4.0])
+    assert np.abs(alloc.currents_a).max() == pytest.approx(2.0)
+
+
+def test_levitation_first_then_tilt_scaled_keeping_its_direction():
+    alloc = Allocator(2.0).allocate([0, 0, 6.0, 3.0, 1.5, 0])
+    assert alloc.efforts_a[2] == 6.0  # z keeps its effort
+    assert alloc.efforts_a[3] / alloc.efforts_a[4] == pytest.approx(2.0)
+    assert 0 < alloc.tilt_scale < 1
+    assert np.abs(alloc.currents_a).max() == pytest.approx(2.0)
+    assert alloc.limited_axes() == ("roll", "pitch")
+
+
+def test_no_current_beyond_the_limit_for_any_effort():
+    rng = np.random.default_rng(1)
+    alloc = Allocator(2.0)
+    for _ in range(500):
+        u = rng.normal(0, 10, 6)
+        assert np.abs(alloc.allocate(u).currents_a).max() <= 2.0 + 1e-12
+
+
+@pytest.mark.parametrize("bad", [[np.nan] * 6, [0.0] * 5, [np.inf, 0, 0, 0, 0, 0]])
+def test_allocation_refuses_bad_efforts(bad):
+    with pytest.raises(ValueError, match="efforts_a"):
+        Allocator().allocate(bad)
+
+
+def test_allocator_refuses_bad_limit():
+    with pytest.raises(ValueError, match="current_limit_a"):
+        Allocator(-1.0)
+
+
+def test_design_numbers_use_the_default_machine():
+    assert DEFAULT.current_limit_a == 2.0
