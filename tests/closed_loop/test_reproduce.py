@@ -58,6 +58,10 @@ def test_reproduce_json_command_prints_the_interface_schema():
     for preset in doc["linear_model"].values():
         assert set(preset) == set(DESIGN_DEFAULT)
     assert set(doc["free_oscillation"]) == {"z", "roll", "pitch"}
+    assert set(doc["step_response"]) == set(DESIGN_DEFAULT)
+    for m in doc["step_response"].values():
+        assert {"step", "rise_ms", "settling_ms", "overshoot_pct", "precision",
+                "precision_true"} <= set(m)
 
 
 def test_reproduce_table_shows_the_papers_values_beside_ours():
