@@ -125,3 +125,18 @@ def test_controller_config_validates():
         ControllerConfig(rate_hz=0.0)
     with pytest.raises(ValueError, match="gains"):
         ControllerConfig(gains=DEFAULT_GAINS[:5])
+
+
+def test_a_cycle_without_sample_holds_then_releases(ctrl):
+    v = rest_voltages()
+    ctrl.update(v)
+    ctrl.levitate()
+    held = ctrl.update(v).currents_a
+    out = ctrl.update(None)
+    np.testing.assert_array_equal(out.currents_a, held)
+    assert not out.estimate.ok and out.estimate.reason == "no Hall sample"
+    ctrl.abort("stale sensor stream")
+    for _ in range(150):
+        out = ctrl.update(None)
+    assert out.mode == Mode.IDLE and out.fault == "stale sensor stream"
+    assert np.all(out.currents_a == 0)

@@ -269,11 +269,14 @@ class Controller:
 
     # --- the cycle ------------------------------------------------------------------------
     def update(self, voltages_v, dt_s: Optional[float] = None) -> ControlOutput:
-        """One control cycle from the Hall voltages [V]; ``dt_s`` defaults to the period."""
+        """One control cycle from the Hall voltages [V]; ``dt_s`` defaults to the period.
+        ``voltages_v=None`` is a cycle without a sample (a stale sensor stream): it counts as an
+        unusable estimate, so the last efforts are held, and a release keeps fading."""
         dt = self.config.period_s if dt_s is None else dt_s
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt_s = {dt_s!r} is invalid: allowed (0, inf)")
-        est = self.estimator.estimate(voltages_v)
+        est = (self._no_sample() if voltages_v is None
+               else self.estimator.estimate(voltages_v))
         self._last_estimate = est
         alloc = None
         mode = self._mode
@@ -304,6 +307,11 @@ class Controller:
         alloc = self.allocator.allocate(self._efforts)
         return ControlOutput(alloc.currents_a, alloc.efforts_a, self._reference.copy(), est,
                              self._mode, alloc, self.fault)
+
+    def _no_sample(self) -> PoseEstimate:
+        n = len(self.estimator.sensor_names)
+        return PoseEstimate(np.full(6, np.nan), np.full(n, np.nan), np.zeros(n, bool), False,
+                            "no Hall sample")
 
     def _advance_reference(self, dt: float) -> None:
         if self._mode not in (Mode.LEVITATING, Mode.LANDING):

@@ -1,0 +1,181 @@
+"""The ROS contract of INTERFACE.md in one place: names, QoS, message packing and checking,
+diagnostics and loop statistics. Used by the three nodes and the ``maglev`` command.
+
+Topic and service names are relative, so ``--ros-args -r __ns:=/other`` moves the whole stack;
+the default namespace is ``/maglev``. Arrays travel as std_msgs/Float64MultiArray with
+``layout.dim[0].label`` naming the element kind ("hall", "coil", "axis"), as ros2_control's
+forward_command_controller does; the element names are read-only node parameters.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Dict, Iterable, Optional, Sequence
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+NAMESPACE = "/maglev"
+FRAME_ID = "maglev_base"
+
+HALL_VOLTAGES = "hall_voltages"
+COIL_COMMAND = "coil_currents/command"
+COIL_CURRENTS = "coil_currents"
+POSE = "pose"
+POSE_TRUTH = "pose/truth"
+REFERENCE = "reference"
+SETPOINT = "setpoint"
+AXIS_EFFORTS = "axis_efforts"
+DIAGNOSTICS = "/diagnostics"
+
+#: Reliable, volatile, keep-last 10: every cycle's message is delivered in order (REP 2003's
+#: reliable default; a lost sample would cost a control cycle).
+QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                 reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+def array_msg(values, label: str) -> Float64MultiArray:
+    """Float64MultiArray of ``values`` with one labelled dimension."""
+    msg = Float64MultiArray()
+    data = [float(v) for v in values]
+    msg.layout.dim = [MultiArrayDimension(label=label, size=len(data), stride=len(data))]
+    msg.data = data
+    return msg
+
+
+def read_array(msg: Float64MultiArray, n: int, what: str,
+               max_abs: Optional[float] = None) -> np.ndarray:
+    """The n values of ``msg`` as floats; ValueError (saying why) for a wrong length, a non-finite
+    value or one beyond ``max_abs``."""
+    data = msg.data
+    if len(data) != n:
+        raise ValueError(f"{what}: {len(data)} values, expected {n}")
+    a = np.array(data, dtype=float)
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{what}: non-finite value at index {int(np.argmin(np.isfinite(a)))}")
+    if max_abs is not None and np.abs(a).max() > max_abs:
+        k = int(np.argmax(np.abs(a)))
+        raise ValueError(f"{what}: value {a[k]:g} at index {k} beyond +-{max_abs:g}")
+    return a
+
+
+def quaternion_from_rpy(roll: float, pitch: float, yaw: float):
+    """(x, y, z, w) of Z-Y-X Euler angles (yaw, then pitch, then roll)."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
+
+
+def rpy_from_quaternion(x: float, y: float, z: float, w: float):
+    """Z-Y-X Euler angles (roll, pitch, yaw) of a unit quaternion."""
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
+def pose_msg(pose6, stamp, frame_id: str = FRAME_ID) -> PoseStamped:
+    """PoseStamped of [x, y, z, roll, pitch, yaw] relative to nominal."""
+    msg = PoseStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    p = msg.pose.position
+    p.x, p.y, p.z = float(pose6[0]), float(pose6[1]), float(pose6[2])
+    o = msg.pose.orientation
+    o.x, o.y, o.z, o.w = quaternion_from_rpy(float(pose6[3]), float(pose6[4]), float(pose6[5]))
+    return msg
+
+
+def read_pose(msg: PoseStamped) -> np.ndarray:
+    """[x, y, z, roll, pitch, yaw] of a PoseStamped; ValueError for non-finite values or an
+    orientation that is not a unit quaternion (|q| off 1 by more than 1e-3)."""
+    p, o = msg.pose.position, msg.pose.orientation
+    vals = (p.x, p.y, p.z, o.x, o.y, o.z, o.w)
+    if not all(math.isfinite(v) for v in vals):
+        raise ValueError("pose: non-finite value")
+    norm = math.sqrt(o.x * o.x + o.y * o.y + o.z * o.z + o.w * o.w)
+    if abs(norm - 1.0) > 1e-3:
+        raise ValueError(f"pose: orientation is not a unit quaternion (|q| = {norm:g})")
+    return np.array((p.x, p.y, p.z) + rpy_from_quaternion(o.x / norm, o.y / norm, o.z / norm,
+                                                           o.w / norm))
+
+
+class LoopStats:
+    """Period and compute-time statistics of a periodic callback, reset at every report."""
+
+    def __init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        self._last: Optional[float] = None
+        self.count = 0
+        self._p_sum = self._p_sq = 0.0
+        self.period_max = 0.0
+        self._c_sum = 0.0
+        self.compute_max = 0.0
+
+    def tick(self, now_s: float, compute_s: float) -> None:
+        if self._last is not None:
+            p = now_s - self._last
+            self._p_sum += p
+            self._p_sq += p * p
+            self.period_max = max(self.period_max, p)
+        self._last = now_s
+        self.count += 1
+        self._c_sum += compute_s
+        self.compute_max = max(self.compute_max, compute_s)
+
+    def values(self) -> Dict[str, str]:
+        n = max(self.count - 1, 1)
+        mean = self._p_sum / n
+        std = math.sqrt(max(self._p_sq / n - mean * mean, 0.0))
+        return {"cycles": str(self.count),
+                "rate_hz": f"{(1.0 / mean) if mean > 0 else 0.0:.1f}",
+                "period_mean_ms": f"{mean * 1e3:.3f}", "period_std_ms": f"{std * 1e3:.3f}",
+                "period_max_ms": f"{self.period_max * 1e3:.3f}",
+                "compute_mean_us": f"{self._c_sum / max(self.count, 1) * 1e6:.1f}",
+                "compute_max_us": f"{self.compute_max * 1e6:.1f}"}
+
+
+class Throttle:
+    """True at most once per ``period_s`` of wall time (for throttled warnings)."""
+
+    def __init__(self, period_s: float = 1.0) -> None:
+        self.period_s = period_s
+        self._next = 0.0
+
+    def __call__(self) -> bool:
+        now = time.monotonic()
+        if now >= self._next:
+            self._next = now + self.period_s
+            return True
+        return False
+
+
+def status(name: str, hardware_id: str, level: int, message: str,
+           values: Dict[str, object]) -> DiagnosticStatus:
+    st = DiagnosticStatus()
+    st.name, st.hardware_id, st.message = name, hardware_id, message
+    st.level = bytes([level]) if isinstance(st.level, bytes) else level
+    st.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
+    return st
+
+
+def diagnostic_array(stamp, statuses: Iterable[DiagnosticStatus]) -> DiagnosticArray:
+    msg = DiagnosticArray()
+    msg.header.stamp = stamp
+    msg.status = list(statuses)
+    return msg
+
+
+OK, WARN, ERROR, STALE = 0, 1, 2, 3
+
+
+def labels(names: Sequence[str]) -> list:
+    return [str(n) for n in names]
