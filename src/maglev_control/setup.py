@@ -20,6 +20,8 @@ setup(
     license='Apache-2.0',
     python_requires='>=3.10',
     entry_points={
-        'console_scripts': [],
+        'console_scripts': [
+            'controller = maglev_control.controller_node:main',
+        ],
     },
 )

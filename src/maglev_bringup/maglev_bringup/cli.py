@@ -1,27 +1,112 @@
-"""Command-line entry point of the maglev stack (``maglev``)."""
+"""The ``maglev`` command: everyday ROS verbs for the stack without a ROS install (the wheels
+ship no ros2cli, rosbag2 or launch). Each verb is thin and calls a module of maglev_bringup."""
+
+from __future__ import annotations
 
 import argparse
+import os
+import signal
 import sys
+import time
+
+
+class CliError(Exception):
+    """An error shown to the user as one line, with exit code 1."""
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    # Imported lazily so that `maglev --help` stays fast.
-    from maglev_bringup import reproduce
+    from maglev_bringup import reproduce  # lazily: keeps `maglev --help` fast
 
     return reproduce.main(json_output=args.json)
 
 
+def _cmd_run(args: argparse.Namespace) -> int:
+    from maglev_bringup import graph
+
+    try:
+        cmd = graph.node_command(args.package, args.executable)
+    except LookupError as err:
+        raise CliError(str(err)) from None
+    env = graph.ros_environment()
+    os.execve(cmd[0], cmd + args.rest, env)  # replaces this process, as `ros2 run` does
+    return 0  # not reached
+
+
+def _cmd_up(args: argparse.Namespace) -> int:
+    import json
+
+    from maglev_bringup import graph
+
+    domain = graph.fresh_domain_id()
+    graph.apply_ros_environment(domain)
+    stack = graph.Stack(domain_id=domain, lockstep=args.lockstep, namespace=args.namespace,
+                        log_dir=args.log_dir)
+    ns = args.namespace or "/maglev"
+    stack.start()
+    state = graph.state_file()
+    stopping = []
+    signal.signal(signal.SIGTERM, lambda *_: stopping.append(True))
+    import rclpy
+    rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    client = None
+    try:
+        client = graph.Client(namespace=ns)
+        print(f"maglev up: plant, controller, driver in {ns} "
+              f"({'lockstep' if args.lockstep else 'real time'}), ROS_DOMAIN_ID={domain}, "
+              "localhost only", flush=True)
+        client.activate_driver()
+        state.parent.mkdir(parents=True, exist_ok=True)
+        state.write_text(json.dumps({"pid": os.getpid(), "domain_id": domain, "namespace": ns}))
+        print(f"driver active. In another shell: maglev service call {ns}/controller/levitate "
+              "std_srvs/srv/Trigger '{}'   (Ctrl-C stops the stack)", flush=True)
+        while not stopping:
+            dead = [n for n, ok in stack.alive().items() if not ok]
+            if dead:
+                raise CliError(f"node(s) {', '.join(dead)} exited; stopping the stack")
+            time.sleep(0.2)
+    except KeyboardInterrupt:
+        pass
+    except (TimeoutError, RuntimeError) as err:
+        raise CliError(str(err)) from None
+    finally:
+        if client is not None:
+            client.close()
+        rclpy.try_shutdown()
+        codes = stack.stop()
+        try:
+            if graph.running_stack() and graph.running_stack()["pid"] == os.getpid():
+                state.unlink()
+        except OSError:
+            pass
+        print("maglev up: stopped (" + ", ".join(f"{n} {c}" for n, c in codes.items()) + ")",
+              flush=True)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog='maglev', description='maglev control stack tools.')
-    sub = parser.add_subparsers(dest='command', metavar='COMMAND')
+    parser = argparse.ArgumentParser(prog="maglev", description="maglev control stack tools.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
-    rep = sub.add_parser(
-        'reproduce', help='run the reference experiments and report results')
-    rep.add_argument('--json', action='store_true',
-                     help='print results as JSON instead of text')
+    rep = sub.add_parser("reproduce", help="the paper's numbers recomputed (Table 3, Eq. 53-58, "
+                                           "Fig. 13, Fig. 15)")
+    rep.add_argument("--json", action="store_true", help="print JSON instead of a table")
     rep.set_defaults(func=_cmd_reproduce)
+
+    run = sub.add_parser("run", help="start one node, like `ros2 run PKG EXE [--ros-args ...]`")
+    run.add_argument("package")
+    run.add_argument("executable")
+    run.add_argument("rest", nargs=argparse.REMAINDER, help="--ros-args ... passed through")
+    run.set_defaults(func=_cmd_run)
+
+    up = sub.add_parser("up", help="start plant, controller and driver, activate the driver; "
+                                   "Ctrl-C stops them")
+    up.add_argument("--lockstep", action="store_true",
+                    help="the plant owns /clock and steps once per control cycle")
+    up.add_argument("--namespace", default=None, help="namespace of the stack (default /maglev)")
+    up.add_argument("--log-dir", default=None, type=lambda s: __import__("pathlib").Path(s),
+                    help="write each node's output to DIR/<node>.log")
+    up.set_defaults(func=_cmd_up)
     return parser
 
 
@@ -30,10 +115,13 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
+    except CliError as err:
+        print(f"maglev {args.command}: {err}", file=sys.stderr)
+        return 1
     except BrokenPipeError:  # `maglev ... | head`
         sys.stderr.close()
         return 0
 
 
-if __name__ == '__main__':
+if __name__ == "__main__":
     sys.exit(main())

@@ -179,3 +179,27 @@ OK, WARN, ERROR, STALE = 0, 1, 2, 3
 
 def labels(names: Sequence[str]) -> list:
     return [str(n) for n in names]
+
+
+def run_node(factory, args=None) -> None:
+    """The Jazzy node skeleton: init, build the node, spin a SingleThreadedExecutor, and shut
+    down quietly on Ctrl-C / SIGTERM (a callback racing the shutdown is not an error)."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = factory()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception:
+        if rclpy.ok():
+            raise  # a real error; after shutdown began it is only the race
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()

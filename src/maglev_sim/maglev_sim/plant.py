@@ -86,8 +86,6 @@ class Plant:
         self._weight = self._mass * G0 if config.gravity else 0.0
         self._voltage_drive = config.drive == "voltage"
         self.hall = HallArray(machine.sensors, machine.hall, seed=config.seed, noise=config.noise)
-        self._sens_body = np.array([s.magnet_body_m for s in machine.sensors])
-        self._sens_dir = np.array([s.direction for s in machine.sensors])
         self.trim_current_a = magnetics.hover_trim_current_a(machine, config.field_model)
         self._cmd: Tuple[float, ...] = (0.0,) * len(coils)
         self._currents: Tuple[float, ...] = (0.0,) * len(coils)
@@ -257,14 +255,11 @@ class Plant:
     def sensor_gaps_m(self) -> np.ndarray:
         """Gap of each Hall sensor to its position magnet [m]: g = d0 - s . (P - P0) (section 5)."""
         rot = np.array(rotation_tuple(self.state.quaternion)).reshape(3, 3)
-        disp = self._sens_body @ rot.T + np.array(self.state.position_m) - self._sens_body
-        return self.machine.hall.nominal_gap_m - np.einsum("ij,ij->i", disp, self._sens_dir)
+        return sensor_gaps_m(self.machine, self.state.position_m, rot)
 
     def hall_voltages(self) -> np.ndarray:
-        """Amplified Hall outputs [V] at the present pose, with the configured seeded noise.
-        A gap closed to below 0.1 mm (only possible far beyond the operating range, in the
-        corners of the stops) reads as that gap: the output is on its rail there anyway."""
-        return self.hall.measure(np.maximum(self.sensor_gaps_m(), 1e-4))
+        """Amplified Hall outputs [V] at the present pose, with the configured seeded noise."""
+        return hall_voltages(self.hall, self.sensor_gaps_m())
 
     def energy_j(self) -> float:
         """Total mechanical energy for constant currents [J]: kinetic + gravity - sum i Lambda +
@@ -284,6 +279,21 @@ class Plant:
                 e += 0.5 * stp.rot_stiffness_nm_per_rad * max(2 * abs(c) - stp.rotation_rad,
                                                               0.0) ** 2
         return e
+
+
+def sensor_gaps_m(machine: Machine, position_m, rotation: np.ndarray) -> np.ndarray:
+    """Gap of each Hall sensor [m] for the body at ``position_m`` with ``rotation`` (3x3, body to
+    base): g = d0 - s . (p + R b - b), b the sensor magnet on the body (DESIGN.md section 5)."""
+    body = np.array([s.magnet_body_m for s in machine.sensors])
+    direction = np.array([s.direction for s in machine.sensors])
+    disp = body @ rotation.T + np.asarray(position_m, dtype=float) - body
+    return machine.hall.nominal_gap_m - np.einsum("ij,ij->i", disp, direction)
+
+
+def hall_voltages(hall: HallArray, gaps_m: np.ndarray) -> np.ndarray:
+    """Hall outputs [V] of the gaps. A gap closed to below 0.1 mm (only possible far beyond the
+    operating range, in the corners of the stops) reads as 0.1 mm: the output is on its rail."""
+    return hall.measure(np.maximum(gaps_m, 1e-4))
 
 
 def _fast_vector(name: str, value, n: int) -> Tuple[float, ...]:

@@ -1,0 +1,261 @@
+"""Starting nodes and talking to them: the plumbing behind ``maglev run``, ``maglev up``, the demo
+and the integration tests.
+
+Isolation: a stack started here runs in its own ROS_DOMAIN_ID (the user's, if set) with
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, so parallel runs on one machine never see each other.
+``maglev up`` records its domain and namespace in a small state file, so that the other verbs
+(`maglev step`, `topic echo`, ...) started in another shell find the running stack.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from importlib import metadata
+from typing import Dict, List, Optional, Sequence
+
+NODES = (("maglev_sim", "plant"), ("maglev_control", "controller"), ("maglev_driver", "driver"))
+
+
+# --- environment -----------------------------------------------------------------------------
+
+def state_file() -> pathlib.Path:
+    base = os.environ.get("XDG_RUNTIME_DIR") or os.path.join(
+        os.environ.get("TMPDIR", "/tmp"), f"maglev-{os.getuid()}")
+    return pathlib.Path(base) / "maglev-up.json"
+
+
+def running_stack() -> Optional[dict]:
+    """The domain and namespace of a live ``maglev up`` (None if there is none)."""
+    try:
+        info = json.loads(state_file().read_text())
+        os.kill(int(info["pid"]), 0)
+        return info
+    except (OSError, ValueError, KeyError):
+        return None
+
+
+def ros_environment(domain_id: Optional[int] = None) -> Dict[str, str]:
+    """os.environ with the isolation settings: the given domain, else the user's, else the one
+    of a running ``maglev up``, else a per-user default (1 + uid % 100)."""
+    env = dict(os.environ)
+    if domain_id is not None:
+        env["ROS_DOMAIN_ID"] = str(domain_id)
+    elif "ROS_DOMAIN_ID" not in env:
+        info = running_stack()
+        env["ROS_DOMAIN_ID"] = str(info["domain_id"] if info else 1 + os.getuid() % 100)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    return env
+
+
+def apply_ros_environment(domain_id: Optional[int] = None) -> Dict[str, str]:
+    """Set the isolation variables in this process (before rclpy.init)."""
+    env = ros_environment(domain_id)
+    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        os.environ[key] = env[key]
+    return env
+
+
+def fresh_domain_id() -> int:
+    """A domain for a new stack: the user's if set, else derived from this process."""
+    if "ROS_DOMAIN_ID" in os.environ:
+        return int(os.environ["ROS_DOMAIN_ID"])
+    return 1 + (os.getpid() % 100)
+
+
+def config_path() -> pathlib.Path:
+    """maglev_bringup/config/maglev.yaml: the installed share directory on a ROS install, else
+    the copy beside the package source (editable installs)."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        p = pathlib.Path(get_package_share_directory("maglev_bringup")) / "config" / "maglev.yaml"
+        if p.is_file():
+            return p
+    except Exception:  # no ament index in a plain venv
+        pass
+    for p in (pathlib.Path(sys.prefix) / "share" / "maglev_bringup" / "config" / "maglev.yaml",
+              pathlib.Path(__file__).resolve().parent.parent / "config" / "maglev.yaml"):
+        if p.is_file():
+            return p
+    raise FileNotFoundError("maglev_bringup/config/maglev.yaml not found")
+
+
+# --- executables -----------------------------------------------------------------------------
+
+def entry_point(package: str, executable: str) -> metadata.EntryPoint:
+    """The console script ``executable`` of distribution ``package`` (as ``ros2 run`` finds it)."""
+    try:
+        dist = metadata.distribution(package)
+    except metadata.PackageNotFoundError:
+        raise LookupError(f"package {package!r} is not installed") from None
+    found = [ep for ep in dist.entry_points if ep.group == "console_scripts"]
+    for ep in found:
+        if ep.name == executable:
+            return ep
+    names = ", ".join(sorted(ep.name for ep in found)) or "none"
+    raise LookupError(f"no executable {executable!r} in package {package!r} (it has: {names})")
+
+
+def node_command(package: str, executable: str, ros_args: Sequence[str] = ()) -> List[str]:
+    ep = entry_point(package, executable)
+    code = f"import sys; from {ep.module} import {ep.attr}; sys.exit({ep.attr}())"
+    return [sys.executable, "-c", code, *(["--ros-args", *ros_args] if ros_args else [])]
+
+
+# --- a stack of node processes ---------------------------------------------------------------
+
+@dataclass
+class Stack:
+    """The three nodes as processes. ``start()``, then ``activate_driver()`` (from a client
+    node), ``stop()`` sends SIGINT and waits (SIGKILL after a timeout)."""
+
+    domain_id: int = field(default_factory=fresh_domain_id)
+    lockstep: bool = False
+    namespace: Optional[str] = None
+    params: Dict[str, Dict[str, object]] = field(default_factory=dict)
+    log_dir: Optional[pathlib.Path] = None
+    processes: Dict[str, subprocess.Popen] = field(default_factory=dict)
+
+    def args_for(self, name: str) -> List[str]:
+        args = ["--params-file", str(config_path())]
+        if self.namespace:
+            args += ["-r", f"__ns:={self.namespace}"]
+        if self.lockstep:
+            args += ["-p", "mode:=lockstep"] if name == "plant" else ["-p", "use_sim_time:=true"]
+        for key, value in self.params.get(name, {}).items():
+            args += ["-p", f"{key}:={_param_text(value)}"]
+        return args
+
+    def start(self, which: Sequence[str] = ("plant", "controller", "driver")) -> None:
+        env = ros_environment(self.domain_id)
+        for package, name in NODES:
+            if name not in which:
+                continue
+            out = subprocess.DEVNULL
+            if self.log_dir is not None:
+                self.log_dir.mkdir(parents=True, exist_ok=True)
+                out = open(self.log_dir / f"{name}.log", "w")
+            self.processes[name] = subprocess.Popen(
+                node_command(package, name, self.args_for(name)), env=env, stdout=out,
+                stderr=subprocess.STDOUT, start_new_session=True)
+
+    def alive(self) -> Dict[str, bool]:
+        return {n: p.poll() is None for n, p in self.processes.items()}
+
+    def kill(self, name: str, sig: int = signal.SIGKILL) -> None:
+        self.processes[name].send_signal(sig)
+        self.processes[name].wait(timeout=10)
+
+    def stop(self, timeout_s: float = 10.0) -> Dict[str, int]:
+        for p in self.processes.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + timeout_s
+        codes = {}
+        for name, p in self.processes.items():
+            try:
+                codes[name] = p.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                codes[name] = p.wait()
+        return codes
+
+
+def _param_text(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return str(value)
+
+
+# --- a client node for service calls ---------------------------------------------------------
+
+class Client:
+    """A small rclpy node in this process for lifecycle, parameter and Trigger calls.
+    rclpy must be initialised (``apply_ros_environment`` first)."""
+
+    def __init__(self, name: str = "maglev_cli", namespace: str = "/maglev"):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.rclpy = rclpy
+        self.namespace = namespace.rstrip("/") or "/"
+        self.node = rclpy.create_node(name + f"_{os.getpid()}")
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+
+    def name(self, relative: str) -> str:
+        return f"{self.namespace}/{relative}" if self.namespace != "/" else f"/{relative}"
+
+    def call(self, srv_type, service: str, request, timeout_s: float = 10.0):
+        cli = self.node.create_client(srv_type, self.name(service))
+        try:
+            if not cli.wait_for_service(timeout_sec=timeout_s):
+                raise TimeoutError(f"service {self.name(service)} is not available")
+            future = cli.call_async(request)
+            self.executor.spin_until_future_complete(future, timeout_sec=timeout_s)
+            if not future.done():
+                raise TimeoutError(f"service {self.name(service)} did not answer in {timeout_s} s")
+            return future.result()
+        finally:
+            self.node.destroy_client(cli)
+
+    def lifecycle(self, node: str, transition: str, timeout_s: float = 10.0) -> bool:
+        from lifecycle_msgs.msg import Transition
+        from lifecycle_msgs.srv import ChangeState
+        ids = {"configure": Transition.TRANSITION_CONFIGURE,
+               "activate": Transition.TRANSITION_ACTIVATE,
+               "deactivate": Transition.TRANSITION_DEACTIVATE,
+               "cleanup": Transition.TRANSITION_CLEANUP}
+        req = ChangeState.Request()
+        req.transition.id = ids[transition]
+        return bool(self.call(ChangeState, f"{node}/change_state", req, timeout_s).success)
+
+    def lifecycle_state(self, node: str, timeout_s: float = 10.0) -> str:
+        from lifecycle_msgs.srv import GetState
+        return self.call(GetState, f"{node}/get_state", GetState.Request(),
+                         timeout_s).current_state.label
+
+    def activate_driver(self, timeout_s: float = 20.0) -> None:
+        state = self.lifecycle_state("driver", timeout_s)
+        if state == "unconfigured" and not self.lifecycle("driver", "configure", timeout_s):
+            raise RuntimeError("the driver refused to configure (see its log)")
+        if self.lifecycle_state("driver", timeout_s) == "inactive" and not self.lifecycle(
+                "driver", "activate", timeout_s):
+            raise RuntimeError("the driver refused to activate (see its log)")
+
+    def trigger(self, service: str, timeout_s: float = 10.0):
+        from std_srvs.srv import Trigger
+        return self.call(Trigger, service, Trigger.Request(), timeout_s)
+
+    def set_parameters(self, node: str, values: Dict[str, object], atomic: bool = False,
+                       timeout_s: float = 10.0):
+        """(successful, reason) per parameter, or one pair for an atomic set."""
+        from rcl_interfaces.srv import SetParameters, SetParametersAtomically
+        from rclpy.parameter import Parameter
+        params = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
+        if atomic:
+            req = SetParametersAtomically.Request(parameters=params)
+            r = self.call(SetParametersAtomically, f"{node}/set_parameters_atomically", req,
+                          timeout_s).result
+            return [(r.successful, r.reason)]
+        req = SetParameters.Request(parameters=params)
+        return [(r.successful, r.reason) for r in
+                self.call(SetParameters, f"{node}/set_parameters", req, timeout_s).results]
+
+    def get_parameters(self, node: str, names: Sequence[str], timeout_s: float = 10.0):
+        from rcl_interfaces.srv import GetParameters
+        from rclpy.parameter import parameter_value_to_python
+        res = self.call(GetParameters, f"{node}/get_parameters",
+                        GetParameters.Request(names=list(names)), timeout_s)
+        return {n: parameter_value_to_python(v) for n, v in zip(names, res.values)}
+
+    def close(self) -> None:
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()

@@ -1,0 +1,732 @@
+"""The ``controller`` node: a thin rclpy wrapper around ``maglev_control.controller.Controller``.
+
+Node ``controller`` in namespace ``/maglev`` (``--ros-args -r __ns:=/other`` moves it; every
+name below is relative or private). No control math here: every callback hands its data to the
+core and publishes what the core returns.
+
+Topics (QoS ``ros_interface.QOS``; see INTERFACE.md)
+  sub ``hall_voltages`` (Float64MultiArray, one value per sensor of ``sensor_names``): one sample
+      = one control cycle, ``Controller.update(volts, 1 / rate_hz)``, then publish
+      ``coil_currents/command`` (14 currents [A], label "coil"), ``pose`` (the estimate; not
+      published for a cycle whose estimate is not ok), ``reference`` and ``axis_efforts`` (label
+      "axis"). A message of the wrong length (or non-numeric) is dropped and counted (throttled
+      warning); NaN, inf and rail values are data, passed to the core, whose estimator flags them.
+      Lockstep determinism: a cycle runs only while ``coil_currents/command`` has a matched
+      subscription; without one the sample is dropped silently (counted in the diagnostics).
+  sub ``setpoint`` (PoseStamped, frame ``maglev_base`` or empty): all six axes are stepped
+      together (``Controller.set_setpoint``, atomic); a non-finite value, a non-unit quaternion,
+      a foreign frame or a value beyond +-1 mm / +-1 deg is refused, counted, warned (throttled).
+      A streamed set-point does not rewrite the ``setpoint.*`` parameters (they keep the last
+      value set through parameters); ``reference`` shows what the loops track.
+  sub ``driver/transition_event`` (lifecycle_msgs/TransitionEvent): updates the cached driver
+      state at once.
+  pub ``/diagnostics`` at 1 Hz (steady clock, so also while simulated time is paused): loop
+      rate and compute time, mode, fault, driver state, dropped/refused samples, invalid
+      estimates, saturated cycles and the last limited axes. ERROR while a fault is set (until
+      the next levitate) or a callback failed; WARN for refusals, invalid estimates, saturation,
+      dropped samples or an inactive driver while not idle, or a slow loop; else OK.
+
+Services
+  ``~/levitate`` (std_srvs/Trigger): refused unless the driver is active (the message says how
+      to activate it), unless a Hall sample arrived within ``stale_timeout_s``, and whenever the
+      core refuses (``ControllerStateError``'s message).
+  ``~/land`` (std_srvs/Trigger): controlled descent onto the stops, then the coils fade to zero.
+  ``~/set_parameters``, ``~/set_parameters_atomically`` (rclpy's parameter services).
+
+Driver state: ``driver/get_state`` is called asynchronously every 0.25 s (steady clock; a
+request unanswered for 1 s is dropped and the state becomes "unknown"); transition events update
+it immediately. When the driver is known to leave ``active`` (a definite non-active state, or its
+node is gone) while the body is levitating, holding or landing, the controller aborts.
+
+Stale sensor stream: a 200 Hz timer on the node clock (simulated time with ``use_sim_time``),
+running from ``levitate`` until the core is idle again, aborts (``Controller.abort``) when no
+Hall sample ran a cycle for ``stale_timeout_s`` while levitating, holding or landing, and then a
+timer at ``rate_hz`` publishes ``Controller.update(None)`` commands until the core is idle: the
+release fade reaches the driver and keeps it fed.
+
+Executor cost: rclpy rebuilds its wait set from every entity at each wake-up (1 kHz here), so
+the node keeps few: no QoS event handlers on its publishers and subscriptions (~20 us each per
+wake-up), one steady housekeeping timer (driver poll at 4 Hz, diagnostics at 1 Hz), the stale
+timer only while levitated, the fade timer only while fading.
+
+Parameters (``PARAMETER_DEFAULTS``; the YAML file's ``controller`` section)
+  ``setpoint.{x,y,z}`` [m] in [-1e-3, 1e-3], ``setpoint.{roll,pitch,yaw}`` [rad] in +-1 deg:
+      run time; a change is a step; several through ``set_parameters_atomically`` step together.
+  ``gains.<axis>.{kp,ki,kd,tau}``: run time, bumpless (``Controller.set_gains``), ranges of
+      ``GAIN_RANGES``.
+  ``stale_timeout_s`` [s]: run time, at least two control periods.
+  ``levitate_duration_s``, ``land_duration_s`` [s]: run time, except while that kind of sequence
+      is running (the reference would jump).
+  ``rate_hz`` [Hz], ``trim_current_a`` [A], ``current_limit_a`` [A]: start-up only (they size the
+      loops, the feed-forward and the allocator); a run-time change is refused with a reason.
+  Read only (``READ_ONLY_PARAMETERS``, not in the YAML file, overrides ignored): ``axis_names``,
+  ``coil_names``, ``sensor_names`` -- the element order of the arrays.
+
+Every set request is validated as a whole before anything changes: the floating-point ranges
+by rclpy (reason "Parameter ... out of range Min: .., Max: .., value: .."), then set-points as
+one dict by ``Controller.check_setpoint`` and gains by ``AxisGains`` (their messages name the
+value and the allowed range); any error refuses the whole request and changes nothing.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import sys
+import time
+import traceback
+from typing import Dict, List, Optional
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from builtin_interfaces.msg import Time
+from lifecycle_msgs.msg import State, TransitionEvent
+from lifecycle_msgs.srv import GetState
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from maglev_control.controller import (DEFAULT_GAINS, GAIN_RANGES, AxisGains, Controller,
+                                       ControllerConfig, ControllerStateError, Mode)
+from maglev_description import ros_interface as ri
+from maglev_description.machine import AXIS_NAMES, COIL_NAMES, DEFAULT
+
+NODE_NAME = "controller"
+GAIN_FIELDS = ("kp", "ki", "kd", "tau")
+#: Driver services/topics, relative: they follow the namespace.
+DRIVER_GET_STATE = "driver/get_state"
+DRIVER_TRANSITION_EVENT = "driver/transition_event"
+DRIVER_POLL_PERIOD_S = 0.25
+DRIVER_ANSWER_TIMEOUT_S = 1.0
+STALE_CHECK_PERIOD_S = 0.005
+DIAGNOSTICS_EVERY = 4  # housekeeping ticks (of DRIVER_POLL_PERIOD_S): /diagnostics at 1 Hz
+DEFAULT_STALE_TIMEOUT_S = 0.05
+
+_CFG = ControllerConfig()
+
+#: Flat parameter name -> default, in the order of the YAML file. Built from ControllerConfig()
+#: and DEFAULT_GAINS; the node declares exactly these (plus READ_ONLY_PARAMETERS).
+PARAMETER_DEFAULTS: Dict[str, object] = {
+    "rate_hz": float(_CFG.rate_hz),
+    "trim_current_a": float(_CFG.trim_current_a),
+    "current_limit_a": float(_CFG.current_limit_a),
+    "stale_timeout_s": DEFAULT_STALE_TIMEOUT_S,
+    "levitate_duration_s": float(_CFG.levitate_duration_s),
+    "land_duration_s": float(_CFG.land_duration_s),
+    **{f"setpoint.{a}": 0.0 for a in AXIS_NAMES},
+    **{f"gains.{a}.{f}": float(getattr(g, f)) for a, g in zip(AXIS_NAMES, DEFAULT_GAINS)
+       for f in GAIN_FIELDS},
+}
+
+#: Read-only element names of the arrays (describe the machine the core is built for; declared
+#: with ignore_override, so a parameter file cannot make them lie).
+READ_ONLY_PARAMETERS: Dict[str, List[str]] = {
+    "axis_names": list(AXIS_NAMES),
+    "coil_names": list(COIL_NAMES),
+    "sensor_names": list(DEFAULT.sensor_names),
+}
+
+#: Start-up-only parameters (a run-time change is refused).
+FIXED_PARAMETERS = ("rate_hz", "trim_current_a", "current_limit_a")
+
+_UNITS = {"kp": ("A/m", "A/rad"), "ki": ("A/(m s)", "A/(rad s)"), "kd": ("A s/m", "A s/rad"),
+          "tau": ("s", "s")}
+_DESCRIPTIONS = {
+    "rate_hz": ("control rate [Hz]; each Hall sample is one cycle of dt = 1/rate_hz", "start-up "
+                "only: set in the parameter file or with --ros-args -p, then restart"),
+    "trim_current_a": ("hover current of each levitating coil [A] (gravity feed-forward "
+                       "u_z = 4 i0)", "start-up only"),
+    "current_limit_a": ("per-coil current limit of the allocation [A]", "start-up only"),
+    "stale_timeout_s": ("abort (release the coils) when no Hall sample for this long [s] while "
+                        "levitated", "> 2 control periods; run time"),
+    "levitate_duration_s": ("duration of the lift-off reference [s]", "> 0; run time, not "
+                            "while levitating"),
+    "land_duration_s": ("duration of the landing reference [s]", "> 0; run time, not while "
+                        "landing"),
+}
+
+_LIFECYCLE_LABELS = {
+    State.PRIMARY_STATE_UNKNOWN: "unknown", State.PRIMARY_STATE_UNCONFIGURED: "unconfigured",
+    State.PRIMARY_STATE_INACTIVE: "inactive", State.PRIMARY_STATE_ACTIVE: "active",
+    State.PRIMARY_STATE_FINALIZED: "finalized", State.TRANSITION_STATE_CONFIGURING: "configuring",
+    State.TRANSITION_STATE_CLEANINGUP: "cleaningup",
+    State.TRANSITION_STATE_SHUTTINGDOWN: "shuttingdown",
+    State.TRANSITION_STATE_ACTIVATING: "activating",
+    State.TRANSITION_STATE_DEACTIVATING: "deactivating",
+    State.TRANSITION_STATE_ERRORPROCESSING: "errorprocessing",
+}
+_ACTIVE = "active"
+_FLYING = (Mode.LEVITATING, Mode.HOLDING, Mode.LANDING)
+
+
+def _state_label(state: State) -> str:
+    return _LIFECYCLE_LABELS.get(state.id) or state.label or f"state {state.id}"
+
+
+def _fill_pose(msg: PoseStamped, q: list) -> None:
+    """Write [x, y, z, roll, pitch, yaw] into a PoseStamped in place (as ri.pose_msg does)."""
+    p = msg.pose.position
+    p.x, p.y, p.z = q[0], q[1], q[2]
+    o = msg.pose.orientation
+    o.x, o.y, o.z, o.w = ri.quaternion_from_rpy(q[3], q[4], q[5])
+
+
+def _stamp(msg: PoseStamped, sec: int, nsec: int) -> None:
+    st = msg.header.stamp
+    st.sec, st.nanosec = sec, nsec
+
+
+def _descriptor(name: str) -> ParameterDescriptor:
+    """Descriptor (description, units, range) of a PARAMETER_DEFAULTS entry."""
+    d = ParameterDescriptor()
+    if name.startswith("setpoint."):
+        axis = name.split(".", 1)[1]
+        k = AXIS_NAMES.index(axis)
+        lim, unit = ((_CFG.setpoint_limit_m, "m") if k < 3 else (_CFG.setpoint_limit_rad, "rad"))
+        d.description = (f"set-point of {axis} relative to the nominal pose [{unit}]; a change "
+                         "is a step (several via set_parameters_atomically step together)")
+        d.additional_constraints = f"[{-lim:g}, {lim:g}] {unit}"
+        d.floating_point_range = [FloatingPointRange(from_value=-lim, to_value=lim, step=0.0)]
+    elif name.startswith("gains."):
+        _, axis, field = name.split(".")
+        lo, hi = GAIN_RANGES[field]
+        unit = _UNITS[field][0 if AXIS_NAMES.index(axis) < 3 else 1]
+        what = {"kp": "proportional gain", "ki": "integral gain", "kd": "derivative gain",
+                "tau": "derivative filter time constant"}[field]
+        d.description = f"{what} of the {axis} loop (I-PD) [{unit}]; retuned bumplessly"
+        d.additional_constraints = f"[{lo:g}, {hi:g}] {unit}"
+        d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi),
+                                                     step=0.0)]
+    else:
+        d.description, d.additional_constraints = _DESCRIPTIONS[name]
+    return d
+
+
+class ControllerNode(Node):
+    """See the module docstring. ``node_kwargs`` go to ``rclpy.node.Node`` (context,
+    parameter_overrides, cli_args, namespace ...)."""
+
+    def __init__(self, **node_kwargs) -> None:
+        node_kwargs.setdefault("namespace", ri.NAMESPACE)
+        super().__init__(NODE_NAME, **node_kwargs)
+        self._declare_parameters()
+        p = {name: self.get_parameter(name).value for name in PARAMETER_DEFAULTS}
+        gains = tuple(AxisGains(**{f: p[f"gains.{a}.{f}"] for f in GAIN_FIELDS})
+                      for a in AXIS_NAMES)
+        config = ControllerConfig(rate_hz=p["rate_hz"], gains=gains,
+                                  trim_current_a=p["trim_current_a"],
+                                  current_limit_a=p["current_limit_a"],
+                                  levitate_duration_s=p["levitate_duration_s"],
+                                  land_duration_s=p["land_duration_s"])
+        self.controller = Controller(config)
+        self.controller.set_setpoint({a: p[f"setpoint.{a}"] for a in AXIS_NAMES})
+        self._dt = config.period_s
+        self._stale_timeout_s = self._check_stale_timeout(p["stale_timeout_s"])
+        self._n_sensors = len(self.controller.estimator.sensor_names)
+        self._sensor_names = tuple(self.controller.estimator.sensor_names)
+
+        # counters (totals; the diagnostics report them and their change per report)
+        self.counts: Dict[str, int] = {
+            "cycles": 0, "samples_dropped_no_subscriber": 0, "rejected.hall_voltages": 0,
+            "rejected.setpoint": 0, "invalid_estimates": 0, "saturated_cycles": 0,
+            "stale_aborts": 0, "driver_aborts": 0, "callback_errors": 0}
+        self._reported = dict(self.counts)
+        self._last_invalid_reason = ""
+        self._last_limited: tuple = ()
+        self._last_fault_logged = ""
+        self._last_mode = self.controller.mode
+        self._last_sample_ns: Optional[int] = None
+        self._throttles: Dict[str, ri.Throttle] = {}
+        self._stats = ri.LoopStats()
+
+        # Publishers. No QoS event handlers (rclpy's default incompatible-QoS/-type loggers): each is a
+        # waitable the executor rebuilds into its wait set at every wake-up, ~20 us apiece at
+        # 1 kHz; a mismatched peer shows in the diagnostics (no cycles, dropped samples).
+        pub = functools.partial(self.create_publisher, qos_profile=ri.QOS,
+                                event_callbacks=PublisherEventCallbacks(
+                                    use_default_callbacks=False))
+        self._cmd_pub = pub(Float64MultiArray, ri.COIL_COMMAND)
+        self._pose_pub = pub(PoseStamped, ri.POSE)
+        self._ref_pub = pub(PoseStamped, ri.REFERENCE)
+        self._eff_pub = pub(Float64MultiArray, ri.AXIS_EFFORTS)
+        self._diag_pub = pub(DiagnosticArray, ri.DIAGNOSTICS)
+        # Every outgoing message is built once and refilled per cycle (publish serialises at
+        # once, so reuse is safe): a PoseStamped constructed per cycle costs ~16 us in Python.
+        self._cmd_msg = ri.array_msg(np.zeros(len(COIL_NAMES)), "coil")
+        self._eff_msg = ri.array_msg(np.zeros(len(AXIS_NAMES)), "axis")
+        self._pose_out = ri.pose_msg(np.zeros(6), Time())
+        self._ref_out = ri.pose_msg(np.zeros(6), Time())
+        self._ref_last: list = [0.0] * 6
+
+        sub = functools.partial(self.create_subscription, qos_profile=ri.QOS,
+                                event_callbacks=SubscriptionEventCallbacks(
+                                    use_default_callbacks=False))
+        sub(Float64MultiArray, ri.HALL_VOLTAGES, self._on_hall)
+        sub(PoseStamped, ri.SETPOINT, self._on_setpoint)
+        sub(TransitionEvent, DRIVER_TRANSITION_EVENT, self._on_transition_event)
+        self.create_service(Trigger, "~/levitate", self._on_levitate)
+        self.create_service(Trigger, "~/land", self._on_land)
+
+        # driver state cache
+        self.driver_state = "unknown"
+        self._state_client = self.create_client(GetState, DRIVER_GET_STATE)
+        self._state_future = None
+        self._state_sent = 0.0
+        self._state_epoch = 0
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        # one steady housekeeping timer: driver poll every tick, diagnostics every 4th
+        self._ticks = 0
+        self.create_timer(DRIVER_POLL_PERIOD_S, self._housekeeping, clock=steady)
+        # stale stream watch (runs only while not idle) and the release fade without samples
+        # (created only while needed), both on the node clock
+        self._stale_timer = self.create_timer(STALE_CHECK_PERIOD_S, self._check_stale,
+                                              autostart=False)
+        self._fade_timer = None
+
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.get_logger().info(
+            f"controller at {config.rate_hz:g} Hz, {self._n_sensors} Hall sensors "
+            f"{self._sensor_names}; driver at {self._driver_fqn()}")
+
+    # --- parameters -----------------------------------------------------------------------
+    def _declare_parameters(self) -> None:
+        for name, default in PARAMETER_DEFAULTS.items():
+            self.declare_parameter(name, default, _descriptor(name))
+        for name, value in READ_ONLY_PARAMETERS.items():
+            d = ParameterDescriptor(description=f"element order of the {name[:-6]} arrays "
+                                    "(read only)", read_only=True)
+            self.declare_parameter(name, value, d, ignore_override=True)
+
+    def _check_stale_timeout(self, v) -> float:
+        lo = 2.0 * self._dt
+        if not (isinstance(v, float) and math.isfinite(v) and v >= lo):
+            raise ValueError(f"stale_timeout_s = {v!r} is invalid: allowed [{lo:g}, inf) s "
+                             "(at least two control periods)")
+        return v
+
+    def _on_set_parameters(self, params: List[Parameter]) -> SetParametersResult:
+        try:
+            plan = self._plan_parameters(params)
+        except ValueError as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        except Exception as exc:  # never let a bug kill the parameter service
+            self._callback_failed("set_parameters", exc)
+            return SetParametersResult(successful=False, reason=f"internal error: {exc!r}")
+        setpoint, gains, config_changes, stale = plan
+        c = self.controller
+        if setpoint:
+            c.set_setpoint(setpoint)
+        for axis, g in gains.items():
+            c.set_gains(axis, g)
+        if config_changes:
+            c.config = dataclasses.replace(c.config, **config_changes)
+        if stale is not None:
+            self._stale_timeout_s = stale
+        names = ", ".join(p.name for p in params)
+        self.get_logger().info(f"parameters set: {names}")
+        return SetParametersResult(successful=True)
+
+    def _plan_parameters(self, params: List[Parameter]):
+        """Validate the whole request; ValueError (value and range) on the first bad one."""
+        c = self.controller
+        setpoint: Dict[str, float] = {}
+        gain_changes: Dict[str, Dict[str, float]] = {}
+        config_changes: Dict[str, float] = {}
+        stale = None
+        for prm in params:
+            name, v = prm.name, prm.value
+            if name.startswith("setpoint."):
+                setpoint[name.split(".", 1)[1]] = v
+            elif name.startswith("gains."):
+                _, axis, field = name.split(".")
+                gain_changes.setdefault(axis, {})[field] = v
+            elif name in FIXED_PARAMETERS:
+                now = getattr(c.config, name)
+                if v != now:
+                    raise ValueError(
+                        f"{name} = {v!r} refused: {name} is fixed at start-up (now {now:g}); "
+                        f"set it in the parameter file or with --ros-args -p {name}:=VALUE "
+                        "and restart the controller")
+            elif name == "stale_timeout_s":
+                stale = self._check_stale_timeout(v)
+            elif name in ("levitate_duration_s", "land_duration_s"):
+                busy = Mode.LEVITATING if name == "levitate_duration_s" else Mode.LANDING
+                if c.mode == busy:
+                    raise ValueError(f"{name} = {v!r} refused while {busy.value}: "
+                                     "wait until the sequence has finished")
+                config_changes[name] = v
+            # other names (use_sim_time, read-only ones handled by rclpy) are not ours
+        if setpoint:
+            c.check_setpoint(setpoint)
+        gains: Dict[str, AxisGains] = {}
+        for axis, changes in gain_changes.items():
+            try:
+                gains[axis] = dataclasses.replace(c.gains(axis), **changes)
+            except ValueError as err:
+                raise ValueError(f"gains.{axis}.{err}") from None
+        if config_changes:
+            dataclasses.replace(c.config, **config_changes)  # validates (ValueError)
+        return setpoint, gains, config_changes, stale
+
+    # --- the control cycle ----------------------------------------------------------------
+    def _on_hall(self, msg: Float64MultiArray) -> None:
+        try:
+            t0 = time.perf_counter()
+            data = msg.data
+            if len(data) != self._n_sensors:
+                self._reject("hall_voltages", f"{len(data)} values, expected {self._n_sensors} "
+                             f"(one per sensor {self._sensor_names})")
+                return
+            try:
+                volts = np.frombuffer(data, dtype=np.float64)
+            except (TypeError, ValueError):
+                try:
+                    volts = np.array(data, dtype=np.float64)
+                except (TypeError, ValueError):
+                    self._reject("hall_voltages", "non-numeric values")
+                    return
+            if self._cmd_pub.get_subscription_count() == 0:
+                self.counts["samples_dropped_no_subscriber"] += 1
+                return
+            self._cycle(volts, t0)
+        except Exception as exc:
+            self._callback_failed("hall_voltages", exc)
+
+    def _cycle(self, volts, t0: float) -> None:
+        out = self.controller.update(volts, self._dt)
+        cmd = self._cmd_msg
+        cmd.data = out.currents_a.tolist()
+        self._cmd_pub.publish(cmd)
+        now_ns = self.get_clock().now().nanoseconds
+        sec, nsec = divmod(now_ns, 1_000_000_000)
+        est = out.estimate
+        if est.ok:
+            msg = self._pose_out
+            _fill_pose(msg, est.pose.tolist())
+            _stamp(msg, sec, nsec)
+            self._pose_pub.publish(msg)
+        elif volts is not None:
+            self.counts["invalid_estimates"] += 1
+            self._last_invalid_reason = est.reason
+        msg = self._ref_out
+        ref = out.reference.tolist()
+        if ref != self._ref_last:
+            _fill_pose(msg, ref)
+            self._ref_last = ref
+        _stamp(msg, sec, nsec)
+        self._ref_pub.publish(msg)
+        eff = self._eff_msg
+        eff.data = out.efforts_a.tolist()
+        self._eff_pub.publish(eff)
+        alloc = out.allocation
+        if alloc is not None and alloc.saturated:
+            self.counts["saturated_cycles"] += 1
+            self._last_limited = alloc.limited_axes()
+        if volts is not None:
+            self._last_sample_ns = now_ns
+        self.counts["cycles"] += 1
+        if out.mode is not self._last_mode:
+            self._mode_changed(out)
+        self._stats.tick(t0, time.perf_counter() - t0)
+
+    def _mode_changed(self, out) -> None:
+        log = self.get_logger()
+        if out.fault and out.fault != self._last_fault_logged:
+            log.error(f"controller fault: {out.fault}; releasing the coils")
+            self._last_fault_logged = out.fault
+        log.info(f"mode: {self._last_mode.value} -> {out.mode.value}")
+        self._last_mode = out.mode
+
+    # --- set-point topic ------------------------------------------------------------------
+    def _on_setpoint(self, msg: PoseStamped) -> None:
+        try:
+            frame = msg.header.frame_id
+            if frame not in ("", ri.FRAME_ID):
+                self._reject("setpoint", f"frame_id {frame!r}: allowed {ri.FRAME_ID!r} (or empty)")
+                return
+            try:
+                pose = ri.read_pose(msg)
+                self.controller.set_setpoint(dict(zip(AXIS_NAMES, pose.tolist())))
+            except ValueError as err:
+                self._reject("setpoint", str(err))
+        except Exception as exc:
+            self._callback_failed("setpoint", exc)
+
+    # --- services -------------------------------------------------------------------------
+    def _driver_fqn(self) -> str:
+        ns = self.get_namespace().rstrip("/")
+        return f"{ns}/driver"
+
+    def _on_levitate(self, request, response):
+        try:
+            if self.driver_state != _ACTIVE:
+                response.success = False
+                response.message = (f"driver is {self.driver_state}: activate it first, e.g. "
+                                    f"`maglev up` or change_state on {self._driver_fqn()}")
+                return response
+            age = self._sample_age_s()
+            if age is None or age > self._stale_timeout_s:
+                response.success = False
+                response.message = (
+                    "no Hall sample " + ("received yet" if age is None else
+                                         f"for {age * 1e3:.0f} ms")
+                    + f" on {self.resolve_topic_name(ri.HALL_VOLTAGES)}: start the plant or "
+                    "the sensor stream (and the driver, which must subscribe to "
+                    f"{self.resolve_topic_name(ri.COIL_COMMAND)}) first")
+                return response
+            before = self.controller.mode
+            self.controller.levitate()
+            self._stale_timer.reset()
+            response.success = True
+            response.message = (f"already {before.value}" if before in (Mode.LEVITATING,
+                                                                          Mode.HOLDING)
+                                else f"levitating: lift-off to the set-point over "
+                                     f"{self.controller.config.levitate_duration_s:g} s")
+            if before is Mode.IDLE:
+                self.get_logger().info(response.message)
+        except ControllerStateError as err:
+            response.success = False
+            response.message = str(err)
+        except Exception as exc:
+            self._callback_failed("levitate", exc)
+            response.success = False
+            response.message = f"internal error: {exc!r}"
+        return response
+
+    def _on_land(self, request, response):
+        try:
+            before = self.controller.mode
+            self.controller.land()
+            response.success = True
+            if before is Mode.IDLE:
+                response.message = "already idle: on the stops, coils off"
+            elif before in (Mode.LANDING, Mode.RELEASING):
+                response.message = f"already {before.value}"
+            else:
+                response.message = (f"landing over {self.controller.config.land_duration_s:g} s"
+                                    ", then the coils fade to zero")
+                self.get_logger().info(response.message)
+        except Exception as exc:
+            self._callback_failed("land", exc)
+            response.success = False
+            response.message = f"internal error: {exc!r}"
+        return response
+
+    # --- driver state ---------------------------------------------------------------------
+    def _housekeeping(self) -> None:
+        self._poll_driver()
+        self._ticks += 1
+        if self._ticks % DIAGNOSTICS_EVERY == 0:
+            self._publish_diagnostics()
+
+    def _poll_driver(self) -> None:
+        try:
+            fut = self._state_future
+            if fut is not None:
+                if not fut.done():
+                    if time.monotonic() - self._state_sent < DRIVER_ANSWER_TIMEOUT_S:
+                        return
+                    self._state_client.remove_pending_request(fut)
+                    fut.cancel()
+                    self._set_driver_state(f"unknown (no answer from "
+                                           f"{self._driver_fqn()}/get_state)", definite=False)
+                self._state_future = None
+            if not self._state_client.service_is_ready():
+                self._set_driver_state(f"not running (no {self._driver_fqn()}/get_state "
+                                       "service)", definite=True)
+                return
+            epoch = self._state_epoch
+            fut = self._state_client.call_async(GetState.Request())
+            self._state_future, self._state_sent = fut, time.monotonic()
+            fut.add_done_callback(lambda f, e=epoch: self._on_driver_state(f, e))
+        except Exception as exc:
+            self._callback_failed("driver_poll", exc)
+
+    def _on_driver_state(self, fut, epoch: int) -> None:
+        try:
+            if fut.cancelled() or epoch != self._state_epoch:
+                return  # a transition event arrived since the request was sent: it is newer
+            res = fut.result()
+            if res is not None:
+                self._set_driver_state(_state_label(res.current_state), definite=True)
+        except Exception as exc:
+            self._callback_failed("driver_state", exc)
+
+    def _on_transition_event(self, msg: TransitionEvent) -> None:
+        try:
+            self._state_epoch += 1
+            self._set_driver_state(_state_label(msg.goal_state), definite=True)
+        except Exception as exc:
+            self._callback_failed("transition_event", exc)
+
+    def _set_driver_state(self, label: str, definite: bool) -> None:
+        if label != self.driver_state:
+            self.get_logger().info(f"driver state: {self.driver_state} -> {label}")
+        self.driver_state = label
+        if definite and label != _ACTIVE and self.controller.mode in _FLYING:
+            reason = f"driver is {label}"
+            self.controller.abort(reason)
+            self.counts["driver_aborts"] += 1
+            self._last_fault_logged = reason
+            self.get_logger().error(f"{reason} while {self._last_mode.value}: releasing the coils")
+
+    # --- stale sensor stream --------------------------------------------------------------
+    def _sample_age_s(self) -> Optional[float]:
+        if self._last_sample_ns is None:
+            return None
+        return (self.get_clock().now().nanoseconds - self._last_sample_ns) * 1e-9
+
+    def _check_stale(self) -> None:
+        try:
+            mode = self.controller.mode
+            if mode is Mode.IDLE:
+                self._stale_timer.cancel()  # restarted by levitate
+                return
+            if self._fade_timer is not None:
+                return
+            age = self._sample_age_s()
+            if age is not None and age <= self._stale_timeout_s:
+                return
+            if mode is not Mode.RELEASING:
+                what = "no Hall sample received" if age is None else \
+                    f"no Hall sample for {age * 1e3:.0f} ms"
+                reason = f"stale sensor stream: {what}"
+                self.controller.abort(reason)
+                self.counts["stale_aborts"] += 1
+                self._last_fault_logged = reason
+                self.get_logger().error(f"{reason} (stale_timeout_s = "
+                                        f"{self._stale_timeout_s:g}): releasing the coils")
+            self._fade_timer = self.create_timer(self._dt, self._fade_cycle)
+        except Exception as exc:
+            self._callback_failed("stale_check", exc)
+
+    def _fade_cycle(self) -> None:
+        """While the stream is stale: one cycle without a sample per period, until idle."""
+        try:
+            if self.controller.mode is Mode.IDLE:
+                self._stop_fade()
+                return
+            age = self._sample_age_s()
+            if age is not None and age < self._dt:
+                return  # samples are back: their cycles continue the release
+            self._cycle(None, time.perf_counter())
+            if self.controller.mode is Mode.IDLE:
+                self._stop_fade()
+        except Exception as exc:
+            self._callback_failed("release_fade", exc)
+
+    def _stop_fade(self) -> None:
+        if self._fade_timer is not None:
+            self.destroy_timer(self._fade_timer)
+            self._fade_timer = None
+
+    # --- diagnostics and error handling ---------------------------------------------------
+    def _reject(self, topic: str, why: str) -> None:
+        self.counts[f"rejected.{topic}"] += 1
+        if self._throttle(topic):
+            self.get_logger().warning(
+                f"{self.resolve_topic_name(topic)}: message refused: {why} "
+                f"({self.counts[f'rejected.{topic}']} refused so far)")
+
+    def _throttle(self, key: str) -> bool:
+        t = self._throttles.get(key)
+        if t is None:
+            t = self._throttles[key] = ri.Throttle(1.0)
+        return t()
+
+    def _callback_failed(self, where: str, exc: BaseException) -> None:
+        if not self.context.ok():
+            return  # shutting down (Ctrl-C, SIGTERM): a callback racing it is not an error
+        self.counts["callback_errors"] += 1
+        if self._throttle("error." + where):
+            self.get_logger().error(f"{where} callback failed: {exc!r}\n"
+                                    f"{traceback.format_exc()}")
+
+    def _publish_diagnostics(self) -> None:
+        try:
+            self._diag_pub.publish(ri.diagnostic_array(self.get_clock().now().to_msg(),
+                                                       [self.diagnostic_status()]))
+        except Exception as exc:
+            self._callback_failed("diagnostics", exc)
+
+    def diagnostic_status(self):
+        """The node's DiagnosticStatus now; resets the per-report loop statistics."""
+        c = self.controller
+        delta = {k: v - self._reported.get(k, 0) for k, v in self.counts.items()}
+        self._reported = dict(self.counts)
+        mode = c.mode
+        level, problems = ri.OK, []
+        if c.fault:
+            level = ri.ERROR
+            problems.append(f"fault: {c.fault}")
+        if delta["callback_errors"]:
+            level = ri.ERROR
+            problems.append(f"{delta['callback_errors']} callback errors")
+        warn = []
+        if mode is not Mode.IDLE and self.driver_state != _ACTIVE:
+            warn.append(f"driver is {self.driver_state}")
+        if mode is not Mode.IDLE and delta["samples_dropped_no_subscriber"]:
+            warn.append("samples dropped: no subscriber on the command topic")
+        for key, what in (("rejected.hall_voltages", "hall_voltages messages refused"),
+                          ("rejected.setpoint", "setpoint messages refused"),
+                          ("invalid_estimates", "invalid pose estimates"),
+                          ("saturated_cycles", "saturated cycles")):
+            if delta[key]:
+                warn.append(f"{delta[key]} {what}")
+        if mode is not Mode.IDLE and delta["cycles"] == 0:
+            warn.append("no control cycles")
+        loop = self._stats.values()
+        if float(loop["compute_mean_us"]) * 1e-6 > 0.5 * self._dt:
+            warn.append("mean compute time above half the period")
+        if warn and level == ri.OK:
+            level = ri.WARN
+        problems += warn
+        message = "; ".join(problems) if problems else f"{mode.value}, ok"
+        values: Dict[str, object] = {"mode": mode.value, "fault": c.fault,
+                                     "driver_state": self.driver_state}
+        values.update(loop)
+        values.update(self.counts)
+        values.update({"last_invalid_reason": self._last_invalid_reason,
+                       "last_limited_axes": " ".join(self._last_limited),
+                       "setpoint": " ".join(f"{v:.6g}" for v in c.setpoint.tolist()),
+                       "stale_timeout_s": f"{self._stale_timeout_s:g}"})
+        self._stats.reset()
+        return ri.status(f"{self.get_fully_qualified_name()}: control loop", "maglev", level,
+                         message, values)
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)
+    node = None
+    rc = 0
+    try:
+        node = ControllerNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, ParameterException) as err:  # a bad start-up parameter: which and why
+        print(f"controller: invalid parameter: {err}", file=sys.stderr)
+        rc = 1
+    except Exception:
+        if rclpy.ok():
+            raise  # a real error; after shutdown began (Ctrl-C during start-up) only the race
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return rc
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,661 @@
+"""The ``driver`` node: a managed (lifecycle) node over the bank of 14 current amplifiers.
+
+    ros2 run maglev_driver driver [--ros-args -r __ns:=/other -p current_limit_a:=1.5 ...]
+    maglev run maglev_driver driver
+
+Node ``driver`` in namespace ``/maglev`` by default; every name it uses is relative, so
+``-r __ns:=/other`` moves it. The lifecycle services ``driver/change_state``, ``driver/get_state``
+(and ``driver/transition_event``) come with ``rclpy.lifecycle.LifecycleNode``.
+
+Topics (INTERFACE.md): subscribes ``coil_currents/command`` (14 commanded currents [A], label
+``"coil"``), publishes ``coil_currents`` (the 14 currents the amplifiers deliver [A], label
+``"coil"``) and ``/diagnostics``.
+
+Lifecycle (only an active driver energises coils)::
+
+    unconfigured --configure--> inactive --activate--> active
+                 <--cleanup---           <-deactivate-
+
+- ``configure``: reads the parameters, builds the :class:`AmplifierConfig` and the
+  :class:`WatchdogConfig`, creates the bank of backend ``backend`` from the amplifier registry
+  (:func:`maglev_driver.amplifier.create`) and opens it (outputs off), starts the ``rate_hz``
+  timer. Any error (invalid parameter, unknown backend, a bank that does not open) answers
+  FAILURE, logs the reason and leaves the node unconfigured.
+- ``activate``: clears a latched amplifier fault if the bank allows it, enables the outputs and
+  re-arms the watchdog (idle until the first good command).
+- ``deactivate``: outputs to 0 A at once. ``cleanup`` / ``shutdown``: close the bank.
+
+Unconfigured or inactive, the node answers every command message with zeros; active, it follows
+the valid commands. The delivered-current publisher is a regular (not a lifecycle) publisher, so
+the zeros are published in every state: a plant in lockstep mode steps once per delivered-current
+message.
+
+One cycle (the command callback; per command message, good or bad, exactly one ``coil_currents``
+message):
+
+1. ``read_array(msg, 14, max_abs=command_reject_a)``: a message of the wrong length, with a NaN
+   or inf, or with any ``|value| > command_reject_a`` is garbage: dropped, counted in the
+   diagnostics, warned about (throttled); it never replaces the last good command. Commands between
+   ``current_limit_a`` and ``command_reject_a`` are clamped by the bank.
+2. Active: a good command feeds the watchdog; the last good command goes through
+   ``watchdog.apply`` (pass-through, zeros before the first feed, the ramp to zero after a trip),
+   ``bank.write``, ``bank.advance(dt)`` (dt since the last advance on the node clock, clamped to
+   [0, 0.1] s), ``bank.read``. Inactive: zeros (the bank still advances, so the coils cool).
+3. Belt and braces: a non-finite value becomes 0, then everything is clipped to
+   ``+-current_limit_a``; published.
+
+The ``rate_hz`` timer exists from ``configure`` to ``cleanup`` (unconfigured, only command
+messages are answered). It does nothing while command messages arrive (one came within the last 1.5
+periods: in lockstep an extra message would step the plant an extra time). When they stop it
+checks the watchdog, advances the bank with the watchdog's output and publishes, so the ramp to
+zero after a trip (no good command for ``command_timeout_s``) is visible on the topic. A trip is
+logged once as an error, reported as ERROR in the diagnostics with its reason and latched: once
+the ramp is over the bank is disabled, and the outputs stay at exactly zero, even if the commands
+return, until the node is deactivated and activated again. A latched amplifier fault (seen in the
+1 Hz health check; the bank has already switched its outputs off) trips the watchdog the same way,
+and ``activate`` then needs the bank to accept ``clear_fault()`` (coils cooled).
+
+All times come from the node clock (``/clock`` when ``use_sim_time`` is set); a clock that jumps
+back is re-based so the times the watchdog sees stay monotonic. ``/diagnostics`` is published
+once per second of wall (steady) time, so it keeps coming when simulated time stalls, and at
+every lifecycle transition and watchdog trip.
+
+Parameters (:data:`PARAMETER_DEFAULTS`) are read at ``configure``. Changing one while the driver
+is active is refused with a reason; otherwise the new value is validated at once and takes effect
+at the next ``configure`` (from inactive: ``cleanup``, then ``configure``). ``coil_names`` is read
+only (the topic order, INTERFACE.md).
+
+Cost of one command message, active (dev container, wall clock): ~120 us, of which rclpy's
+publish ~25 us, the simulated bank ~22-30 us, ``read_array`` ~12 us, the watchdog ~9 us and
+reading the clock ~6 us; diagnostics ~100 us once a second.
+
+Amplifier backends: ``backend`` names an entry of the amplifier registry. A hardware backend
+registers itself with :func:`maglev_driver.amplifier.register` on import; a backend that is not
+registered yet is looked up in the entry-point group :data:`BACKEND_ENTRY_POINT_GROUP` (name =
+backend, object = a factory ``factory(AmplifierConfig) -> AmplifierBank``, or a module that
+registers itself), so a hardware package plugs in without touching this node.
+"""
+
+from __future__ import annotations
+
+import array
+import math
+import time
+from typing import Dict, List, Optional
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from std_msgs.msg import Float64MultiArray
+
+from maglev_description.machine import COIL_NAMES
+from maglev_description.ros_interface import (COIL_COMMAND, COIL_CURRENTS, DIAGNOSTICS, ERROR,
+                                              NAMESPACE, OK, QOS, WARN, LoopStats, Throttle,
+                                              array_msg, diagnostic_array, read_array, status)
+from maglev_driver.amplifier import (AmplifierBank, AmplifierConfig, backends, create,
+                                     register)
+from maglev_driver.watchdog import CommandWatchdog, WatchdogConfig
+
+NODE_NAME = "driver"
+
+_AMP = AmplifierConfig()
+_WD = WatchdogConfig()
+
+#: Every parameter of the node (flat name -> default); the node declares exactly these (plus
+#: rclpy's own ``use_sim_time`` and ``start_type_description_service``).
+PARAMETER_DEFAULTS: Dict[str, object] = {
+    "backend": "simulated",
+    "current_limit_a": float(_AMP.current_limit_a),
+    "bandwidth_hz": float(_AMP.bandwidth_hz),
+    "slew_rate_a_per_s": float(_AMP.slew_rate_a_per_s),
+    "supply_voltage_v": float(_AMP.supply_voltage_v),
+    "command_timeout_s": float(_WD.timeout_s),
+    "ramp_down_s": float(_WD.ramp_down_s),
+    "rate_hz": 1000.0,
+    "command_reject_a": 10.0,
+    "coil_names": list(COIL_NAMES),
+}
+
+#: One line per parameter (the descriptor's description; also for the YAML file's comments).
+PARAMETER_DESCRIPTIONS: Dict[str, str] = {
+    "backend": "amplifier backend, a name in the amplifier registry ('simulated' built in)",
+    "current_limit_a": "symmetric output limit of every amplifier [A]; commands beyond it are "
+                       "clamped",
+    "bandwidth_hz": "current-loop bandwidth of the amplifiers [Hz]",
+    "slew_rate_a_per_s": "maximum |di/dt| of the amplifiers [A/s]",
+    "supply_voltage_v": "amplifier supply: |R i| may not exceed it [V]",
+    "command_timeout_s": "watchdog: no valid command for this long trips it [s]",
+    "ramp_down_s": "watchdog: after a trip the currents ramp linearly to 0 within this [s]",
+    "rate_hz": "rate of the node's own timer, which publishes when the commands stop [Hz]",
+    "command_reject_a": "a command with any |value| above this is garbage and dropped [A]",
+    "coil_names": "element order of coil_currents and coil_currents/command (read only)",
+}
+
+READ_ONLY = frozenset({"coil_names"})
+
+#: Entry-point group searched for a backend that is not registered yet (module docstring).
+BACKEND_ENTRY_POINT_GROUP = "maglev_driver.backends"
+
+#: The timer stays silent while a command message came within this many timer periods.
+SILENCE_PERIODS = 1.5
+#: Upper bound of the time step given to ``bank.advance`` [s].
+MAX_DT_S = 0.1
+DIAGNOSTICS_PERIOD_S = 1.0
+
+_N = len(COIL_NAMES)
+_FLOAT_PARAMETERS = ("current_limit_a", "bandwidth_hz", "slew_rate_a_per_s", "supply_voltage_v",
+                     "command_timeout_s", "ramp_down_s", "rate_hz", "command_reject_a")
+
+
+class Settings:
+    """The parameters, checked and turned into the objects the node uses."""
+
+    def __init__(self, values: Dict[str, object]) -> None:
+        for name in _FLOAT_PARAMETERS:
+            v = values[name]
+            ok = (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                  and (v >= 0 if name == "ramp_down_s" else v > 0))
+            if not ok:
+                allowed = ">= 0" if name == "ramp_down_s" else "> 0"
+                raise ValueError(f"{name} = {v!r} is invalid: must be a finite number {allowed}")
+        backend = values["backend"]
+        if not isinstance(backend, str) or not backend.strip():
+            raise ValueError(f"backend = {backend!r} is invalid: must be the name of a registered "
+                             f"amplifier backend (known: {', '.join(backends())})")
+        names = tuple(values["coil_names"])
+        if names != COIL_NAMES:
+            raise ValueError(f"coil_names = {list(names)!r} is invalid: it is read only and must "
+                             f"be the topic order {list(COIL_NAMES)!r}")
+        limit = float(values["current_limit_a"])
+        reject = float(values["command_reject_a"])
+        if reject < limit:
+            raise ValueError(f"command_reject_a = {reject!r} is invalid: must be >= "
+                             f"current_limit_a = {limit!r} (commands between the two are clamped, "
+                             "beyond command_reject_a dropped)")
+        self.backend = backend
+        self.amplifier = AmplifierConfig(
+            coil_names=COIL_NAMES, current_limit_a=limit,
+            bandwidth_hz=float(values["bandwidth_hz"]),
+            slew_rate_a_per_s=float(values["slew_rate_a_per_s"]),
+            supply_voltage_v=float(values["supply_voltage_v"]))
+        self.watchdog = WatchdogConfig(timeout_s=float(values["command_timeout_s"]),
+                                       ramp_down_s=float(values["ramp_down_s"]))
+        self.rate_hz = float(values["rate_hz"])
+        self.command_reject_a = reject
+        self.current_limit_a = limit
+
+
+def _load_backend(name: str) -> None:
+    """Make backend ``name`` known from the entry points, if it is not registered yet."""
+    if name in backends():
+        return
+    from importlib.metadata import entry_points
+    for ep in entry_points(group=BACKEND_ENTRY_POINT_GROUP):
+        if ep.name == name:
+            obj = ep.load()  # a module registers itself on import
+            if name not in backends() and callable(obj):
+                register(name, obj)
+            return
+
+
+class DriverNode(LifecycleNode):
+    """The lifecycle driver node (module docstring). ``kwargs`` go to ``LifecycleNode``
+    (``context``, ``cli_args``, ``parameter_overrides``, ...)."""
+
+    def __init__(self, node_name: str = NODE_NAME, *, namespace: str = NAMESPACE,
+                 **kwargs) -> None:
+        super().__init__(node_name, namespace=namespace, **kwargs)
+        for name, default in PARAMETER_DEFAULTS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(
+                description=PARAMETER_DESCRIPTIONS[name], read_only=name in READ_ONLY))
+        # Registered after declaring: declare_parameter runs the callbacks too.
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self._lifecycle = "unconfigured"
+        self._active = False
+        self._settings: Optional[Settings] = None
+        self._bank: Optional[AmplifierBank] = None
+        self._watchdog: Optional[CommandWatchdog] = None
+        self._timer = None
+        self._limit = float(self.get_parameter("current_limit_a").value)
+        self._reject_a = float(self.get_parameter("command_reject_a").value)
+        self._silence_s = SILENCE_PERIODS / float(self.get_parameter("rate_hz").value)
+        self._command = np.zeros(_N)  # the last good command
+        self._zeros = array.array("d", bytes(8 * _N))
+
+        # Time: node clock, re-based on backward jumps so it stays monotonic.
+        self._ros_clock = self.get_clock()
+        self._t_last = -math.inf
+        self._t_offset = 0.0
+        self._t_advance: Optional[float] = None
+        self._t_msg: Optional[float] = None  # last command message (good or bad)
+
+        # Counters and health, for the diagnostics.
+        self.commands_received = 0
+        self.commands_rejected = 0
+        self.published_count = 0
+        self.timer_ticks = 0
+        self.timer_publishes = 0
+        self._rejected_since_report = 0
+        self._last_reject = ""
+        self._nonfinite_outputs = 0
+        self._delivered_max = 0.0
+        self._delivered_peak = 0.0
+        self._trip_reported = False
+        self._latched_off = False  # tripped and ramped down: bank disabled until re-activation
+        self._last_error = ""
+        self._stats = LoopStats()
+        self._warn_throttle = Throttle(1.0)
+        self._error_throttle = Throttle(1.0)
+
+        self._msg = array_msg(np.zeros(_N), "coil")
+        self._pub = self.create_publisher(Float64MultiArray, COIL_CURRENTS, QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, QOS)
+        self.create_subscription(Float64MultiArray, COIL_COMMAND, self._on_command, QOS)
+        self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics,
+                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(
+            f"unconfigured (outputs 0 A); backends: {', '.join(backends())}; configure and "
+            f"activate through {self.get_fully_qualified_name()}/change_state")
+
+    # --- read-only views (diagnostics, tests) ----------------------------------------------
+
+    @property
+    def lifecycle_state(self) -> str:
+        return self._lifecycle
+
+    @property
+    def bank(self) -> Optional[AmplifierBank]:
+        return self._bank
+
+    @property
+    def watchdog(self) -> Optional[CommandWatchdog]:
+        return self._watchdog
+
+    @property
+    def last_error(self) -> str:
+        """The reason of the last failed transition or internal error ('' if none)."""
+        return self._last_error
+
+    # --- time --------------------------------------------------------------------------------
+
+    def _now(self) -> float:
+        t = self._ros_clock.now().nanoseconds * 1e-9 + self._t_offset
+        if t < self._t_last:  # the clock jumped back (sim restart): continue from where we were
+            self._t_offset += self._t_last - t
+            t = self._t_last
+        self._t_last = t
+        return t
+
+    # --- the cycle ---------------------------------------------------------------------------
+
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        c0 = time.perf_counter()
+        t = self._now()
+        self._t_msg = t
+        self.commands_received += 1
+        try:
+            try:
+                cmd = read_array(msg, _N, COIL_COMMAND, max_abs=self._reject_a)
+            except ValueError as e:
+                cmd = None
+                self._reject(str(e))
+            if self._active:
+                if cmd is not None:
+                    self._command = cmd
+                    self._watchdog.feed(t)
+                out = self._drive(t)
+            else:
+                self._idle(t)
+                out = None
+            self._publish(out)
+        except Exception as e:  # never let one message take the node down
+            self._internal_error(t, e)
+        self._stats.tick(t, time.perf_counter() - c0)
+
+    def _on_timer(self) -> None:
+        t = self._now()
+        self.timer_ticks += 1
+        if self._t_msg is not None and t - self._t_msg < self._silence_s:
+            return  # commands are flowing: each one is answered by the command callback
+        try:
+            out = self._drive(t) if self._active else self._idle(t)
+            self._publish(out)
+            self.timer_publishes += 1
+        except Exception as e:
+            self._internal_error(t, e)
+
+    def _advance(self, t: float) -> None:
+        dt = 0.0 if self._t_advance is None else min(max(t - self._t_advance, 0.0), MAX_DT_S)
+        self._t_advance = t
+        self._bank.advance(dt)
+
+    def _drive(self, t: float) -> np.ndarray:
+        """Active: the last good command through the watchdog and the bank; the delivered
+        currents."""
+        wd = self._watchdog
+        out = wd.apply(self._command, t)
+        bank = self._bank
+        if wd.tripped:
+            if not self._trip_reported:
+                self._report_trip()
+            if not self._latched_off and t >= wd.trip_time_s + wd.config.ramp_down_s - 1e-9:
+                # The ramp is over: switch the outputs off, so they are exactly 0 A (not the
+                # current loop's exponential tail) until deactivate + activate.
+                bank.disable()
+                self._latched_off = True
+                self.get_logger().warning("watchdog ramp finished: amplifier outputs disabled "
+                                          "until the driver is deactivated and activated again")
+        bank.write(out)
+        self._advance(t)
+        return bank.read()
+
+    def _idle(self, t: float) -> None:
+        """Inactive: outputs off; the (open) bank still advances, so the coils cool."""
+        if self._bank is not None:
+            self._advance(t)
+        return None
+
+    def _publish(self, out: Optional[np.ndarray]) -> None:
+        msg = self._msg
+        if out is None:
+            msg.data = self._zeros
+            self._delivered_max = 0.0
+        else:
+            # Belt and braces, on the 14 Python floats (cheaper than numpy calls at this size):
+            # a non-finite value becomes 0, then everything is clipped to +-current_limit_a.
+            lst = out.tolist()
+            if not all(map(math.isfinite, lst)):
+                self._nonfinite_outputs += 1
+                lst = [v if math.isfinite(v) else 0.0 for v in lst]
+            hi = self._limit
+            lo = -hi
+            lst = [hi if v > hi else (lo if v < lo else v) for v in lst]
+            m = max(max(lst), -min(lst))
+            self._delivered_max = m
+            if m > self._delivered_peak:
+                self._delivered_peak = m
+            msg.data = array.array("d", lst)
+        self._pub.publish(msg)
+        self.published_count += 1
+
+    def _reject(self, why: str) -> None:
+        self.commands_rejected += 1
+        self._rejected_since_report += 1
+        self._last_reject = why
+        if self._warn_throttle():
+            self.get_logger().warning(
+                f"command dropped ({why}); the last good command stays active "
+                f"[{self.commands_rejected} dropped so far]")
+
+    def _report_trip(self) -> None:
+        self._trip_reported = True
+        self.get_logger().error(
+            f"watchdog tripped: {self._watchdog.reason}; currents ramp to 0 A within "
+            f"{self._watchdog.config.ramp_down_s} s and stay off until the driver is deactivated "
+            "and activated again")
+        self._publish_diagnostics()
+
+    def _internal_error(self, t: float, e: Exception) -> None:
+        """Unexpected error in a cycle: trip (latched), outputs off, zeros out."""
+        if not self.context.ok():  # shutting down (Ctrl-C): a callback raced it, not an error
+            return
+        self._last_error = f"{type(e).__name__}: {e}"
+        if self._error_throttle():
+            self.get_logger().error(f"cycle failed ({self._last_error}); outputs off")
+        try:
+            if self._active and self._watchdog is not None:
+                self._watchdog.trip(t, f"internal error: {self._last_error}")
+                if not self._trip_reported:
+                    self._report_trip()
+            if self._bank is not None and self._active:
+                self._bank.disable()
+        except Exception:
+            pass
+        try:
+            self._publish(None)
+        except Exception:
+            pass
+
+    # --- parameters --------------------------------------------------------------------------
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        mine = [p for p in params if p.name in PARAMETER_DEFAULTS]
+        if not mine:
+            return SetParametersResult(successful=True)
+        names = ", ".join(p.name for p in mine)
+        if self._lifecycle == "active":
+            return SetParametersResult(successful=False, reason=(
+                f"{names}: the driver reads its parameters at configure and is active now; "
+                "deactivate and clean it up, set the parameter, then configure and activate "
+                "again"))
+        values = {n: self.get_parameter(n).value for n in PARAMETER_DEFAULTS}
+        values.update({p.name: p.value for p in mine})
+        try:
+            Settings(values)
+        except ValueError as e:
+            return SetParametersResult(successful=False, reason=str(e))
+        when = ("at the next configure (cleanup, then configure)"
+                if self._lifecycle == "inactive" else "at configure")
+        self.get_logger().info(f"{names} accepted; takes effect {when}")
+        return SetParametersResult(successful=True)
+
+    # --- lifecycle ---------------------------------------------------------------------------
+
+    def _fail(self, what: str, e: Exception) -> TransitionCallbackReturn:
+        self._last_error = f"{what} failed: {e}"
+        self.get_logger().error(self._last_error)
+        self._publish_diagnostics()
+        return TransitionCallbackReturn.FAILURE
+
+    def _close(self) -> None:
+        self._active = False
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+            self._timer = None
+        if self._bank is not None:
+            try:
+                self._bank.close()
+            except Exception as e:  # close() never raises by contract; a broken backend may
+                self.get_logger().error(f"closing the amplifier bank failed: {e}")
+        self._bank = None
+        self._watchdog = None
+        self._t_advance = None
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        bank = None
+        try:
+            values = {n: self.get_parameter(n).value for n in PARAMETER_DEFAULTS}
+            settings = Settings(values)
+            _load_backend(settings.backend)
+            bank = create(settings.backend, settings.amplifier)
+            bank.open()
+            watchdog = CommandWatchdog(settings.watchdog)
+        except Exception as e:
+            if bank is not None:
+                try:
+                    bank.close()
+                except Exception:
+                    pass
+            self._lifecycle = "unconfigured"
+            return self._fail("configure", e)
+        self._settings = settings
+        self._bank = bank
+        self._watchdog = watchdog
+        self._limit = settings.current_limit_a
+        self._reject_a = settings.command_reject_a
+        self._silence_s = SILENCE_PERIODS / settings.rate_hz
+        self._command = np.zeros(_N)
+        self._t_advance = None
+        self._timer = self.create_timer(1.0 / settings.rate_hz, self._on_timer)
+        self._last_error = ""
+        self._lifecycle = "inactive"
+        a = settings.amplifier
+        self.get_logger().info(
+            f"configured: backend {settings.backend!r}, limit {a.current_limit_a} A, bandwidth "
+            f"{a.bandwidth_hz} Hz, slew {a.slew_rate_a_per_s} A/s, command timeout "
+            f"{settings.watchdog.timeout_s} s, timer {settings.rate_hz} Hz; outputs off")
+        self._publish_diagnostics()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        try:
+            if self._bank.health().fault:
+                self._bank.clear_fault()  # refused (raises) while the cause persists
+            self._bank.enable()
+            t = self._now()
+            self._watchdog.rearm(t)
+        except Exception as e:
+            self._bank.disable()
+            return self._fail("activate", e)
+        self._command = np.zeros(_N)
+        self._trip_reported = False
+        self._latched_off = False
+        self._active = True
+        self._lifecycle = "active"
+        self._last_error = ""
+        self.get_logger().info("active: the amplifiers follow coil_currents/command")
+        self._publish_diagnostics()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._active = False
+        self._bank.disable()
+        self._lifecycle = "inactive"
+        self.get_logger().info("inactive: outputs off (0 A)")
+        self._publish_diagnostics()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._close()
+        self._lifecycle = "unconfigured"
+        self.get_logger().info("unconfigured: amplifier bank closed")
+        self._publish_diagnostics()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._close()
+        self._lifecycle = "finalized"
+        self.get_logger().info("finalized: amplifier bank closed")
+        self._publish_diagnostics()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._close()
+        self._lifecycle = "unconfigured"
+        self._last_error = self._last_error or "error during a transition"
+        self.get_logger().error(f"error processing: amplifier bank closed ({self._last_error})")
+        self._publish_diagnostics()
+        return TransitionCallbackReturn.SUCCESS
+
+    def destroy_node(self):
+        self._close()  # outputs off whatever happens
+        return super().destroy_node()
+
+    # --- diagnostics -------------------------------------------------------------------------
+
+    def _publish_diagnostics(self) -> None:
+        try:
+            self._diag_pub.publish(diagnostic_array(self._ros_clock.now().to_msg(),
+                                                    [self.diagnostic_status()]))
+        except Exception as e:  # e.g. while the context shuts down
+            if self._error_throttle():
+                self.get_logger().warning(f"diagnostics not published: {e}")
+        self._stats.reset()
+        self._rejected_since_report = 0
+        self._delivered_peak = self._delivered_max
+
+    def diagnostic_status(self):
+        """The driver's DiagnosticStatus now (does not reset the per-report statistics). Also the
+        1 Hz health check: a latched amplifier fault trips the watchdog (latched)."""
+        values: Dict[str, object] = {"lifecycle_state": self._lifecycle}
+        level, message = OK, {"unconfigured": "unconfigured: outputs off (0 A)",
+                              "inactive": "inactive: outputs off (0 A)",
+                              "active": "active: following coil_currents/command",
+                              "finalized": "finalized: bank closed"}.get(self._lifecycle,
+                                                                          self._lifecycle)
+        s = self._settings
+        values["backend"] = s.backend if s is not None else self.get_parameter("backend").value
+        bank, wd = self._bank, self._watchdog
+        if bank is not None:
+            h = bank.health()
+            temps = h.temperatures_c
+            hot = max(range(len(temps)), key=temps.__getitem__) if temps else 0
+            limited = [n for n, lim in zip(bank.coil_names, h.limited) if lim]
+            values.update({
+                "amplifier_state": h.state, "amplifier_enabled": h.enabled,
+                "amplifier_fault": h.fault,
+                "max_temperature_c": f"{temps[hot]:.1f}" if temps else "",
+                "hottest_coil": bank.coil_names[hot] if temps else "",
+                "limited_channels": " ".join(limited)})
+            if h.fault and self._active and wd is not None and not wd.tripped:
+                wd.trip(self._now(), f"amplifier fault: {h.fault}")
+            if h.fault:
+                level, message = ERROR, f"amplifier fault: {h.fault}"
+            elif limited and level < WARN:
+                level, message = WARN, f"{message}; current limit reached on {' '.join(limited)}"
+        else:
+            values.update({"amplifier_state": "closed", "amplifier_enabled": False,
+                           "amplifier_fault": "", "max_temperature_c": "", "hottest_coil": "",
+                           "limited_channels": ""})
+        values["watchdog_state"] = wd.state if wd is not None else ""
+        values["watchdog_reason"] = wd.reason if wd is not None else ""
+        if wd is not None and wd.tripped:
+            if not self._trip_reported:
+                self._trip_reported = True
+                self.get_logger().error(f"watchdog tripped: {wd.reason}; outputs off until "
+                                        "deactivate + activate")
+            level = ERROR
+            message = (f"watchdog tripped: {wd.reason}; outputs latched at 0 A until the driver "
+                       "is deactivated and activated again")
+        if self._rejected_since_report and level < WARN:
+            level = WARN
+            message = f"{message}; {self._rejected_since_report} command(s) dropped"
+        if self._last_error and level < WARN:
+            level, message = WARN, f"{message}; last error: {self._last_error}"
+        t = self._t_last
+        since = (t - self._t_msg) if self._t_msg is not None else math.inf
+        values.update({
+            "commands_received": self.commands_received,
+            "rejected_commands": self.commands_rejected,
+            "rejected_since_last_report": self._rejected_since_report,
+            "last_rejected": self._last_reject,
+            "time_since_command_s": f"{since:.4f}",
+            "published": self.published_count,
+            "timer_publishes": self.timer_publishes,
+            "nonfinite_outputs_zeroed": self._nonfinite_outputs,
+            "delivered_max_a": f"{self._delivered_max:.4f}",
+            "delivered_peak_a": f"{self._delivered_peak:.4f}",
+            "current_limit_a": self._limit,
+            "last_error": self._last_error,
+        })
+        values.update({f"command_{k}": v for k, v in self._stats.values().items()})
+        return status(self.get_fully_qualified_name(), str(values["backend"]), level, message,
+                      values)
+
+
+def main(args: Optional[List[str]] = None) -> None:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = DriverNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception:
+        if rclpy.ok():
+            raise  # a real error; after the shutdown began (Ctrl-C, SIGTERM) only a race
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,103 @@
+"""The linearised plant (Eq. 47-58) with the nonlinear plant's interface, for the plant node's
+``model: linear | paper`` and for comparisons.
+
+Each axis: q'' + a1 q' + a0 q = b0 u - g_q, u = A i the axis efforts of Eq. 59-64 and g_q the
+weight on z only (so the hover needs u_z = g / b0, i.e. 0.765 A per levitating coil with Table
+3's constants). Exact zero-order-hold discretisation per step. Stops: the coordinates are clamped
+inelastically at +-1.5 mm and +-1.5 deg. Hall outputs as the nonlinear plant's.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Dict
+
+import numpy as np
+
+from maglev_description.hall import HallArray
+from maglev_description.machine import AXIS_NAMES, DEFAULT, G0, Machine, effort_matrix
+from maglev_sim import linear_model
+from maglev_sim.plant import _fast_vector, _vector, hall_voltages, sensor_gaps_m
+from maglev_sim.rigid_body import rotation_from_rpy
+
+
+class LinearPlant:
+    """Six decoupled second-order axes; ``preset`` "default" (Table 3) or "paper" (Eq. 53-58)."""
+
+    def __init__(self, machine: Machine = DEFAULT, preset: str = "default", noise: bool = True,
+                 seed: int = 0, stops: bool = True):
+        self.machine = machine
+        self.models: Dict[str, linear_model.AxisModel] = linear_model.preset(preset)
+        self.preset = preset
+        self.stops = stops
+        self.hall = HallArray(machine.sensors, machine.hall, seed=seed, noise=noise)
+        self._a = effort_matrix()
+        self._bias = np.zeros(6)
+        self._bias[2] = G0
+        self._b0 = np.array([self.models[a].b0 for a in AXIS_NAMES])
+        self.trim_current_a = G0 / self.models["z"].b0 / 4.0
+        self._disc: Dict[float, tuple] = {}
+        self._q = np.zeros(6)
+        self._v = np.zeros(6)
+        self._currents = np.zeros(len(machine.coils))
+        self.time_s = 0.0
+        self.reset()
+
+    @property
+    def n_coils(self) -> int:
+        return len(self.machine.coils)
+
+    def trim_currents(self) -> np.ndarray:
+        return np.array([self.trim_current_a if c.group == "levitating" else 0.0
+                         for c in self.machine.coils])
+
+    def resting_pose(self) -> np.ndarray:
+        return np.array((0.0, 0.0, -self.machine.stops.translation_m, 0.0, 0.0, 0.0))
+
+    def reset(self, pose=None, velocity=None) -> None:
+        self._q = self.resting_pose() if pose is None else _vector("pose", pose, 6)
+        self._v = np.zeros(6) if velocity is None else _vector("velocity", velocity, 6)
+        self.time_s = 0.0
+        self._currents = np.zeros(self.n_coils)
+
+    def _discretised(self, dt: float):
+        if dt not in self._disc:
+            ad, bd = zip(*(self.models[a].discretize(dt) for a in AXIS_NAMES))
+            self._disc[dt] = (np.array(ad), np.array([b[:, 0] for b in bd]))
+        return self._disc[dt]
+
+    def step(self, currents_a, dt_s: float) -> None:
+        """Advance by dt_s [s] with the 14 currents [A] held."""
+        i = np.array(_fast_vector("currents_a", currents_a, self.n_coils))
+        if not (isinstance(dt_s, (int, float)) and math.isfinite(dt_s) and dt_s > 0):
+            raise ValueError(f"dt_s = {dt_s!r} is invalid: must be a finite number > 0")
+        ad, bd = self._discretised(float(dt_s))
+        u = self._a @ i - self._bias / self._b0  # Bd already carries b0
+        q = ad[:, 0, 0] * self._q + ad[:, 0, 1] * self._v + bd[:, 0] * u
+        v = ad[:, 1, 0] * self._q + ad[:, 1, 1] * self._v + bd[:, 1] * u
+        if self.stops:
+            st = self.machine.stops
+            lim = np.array([st.translation_m] * 3 + [st.rotation_rad] * 3)
+            out = np.abs(q) > lim
+            if np.any(out):
+                q = np.clip(q, -lim, lim)
+                v = np.where(out & (np.sign(v) == np.sign(q)), 0.0, v)
+        self._q, self._v = q, v
+        self._currents = i
+        self.time_s += dt_s
+
+    def pose(self) -> np.ndarray:
+        return self._q.copy()
+
+    def velocity(self) -> np.ndarray:
+        return self._v.copy()
+
+    @property
+    def coil_currents_a(self) -> np.ndarray:
+        return self._currents.copy()
+
+    def sensor_gaps_m(self) -> np.ndarray:
+        return sensor_gaps_m(self.machine, self._q[:3], rotation_from_rpy(*self._q[3:]))
+
+    def hall_voltages(self) -> np.ndarray:
+        return hall_voltages(self.hall, self.sensor_gaps_m())

@@ -1,0 +1,227 @@
+"""The ``plant`` node: integrates the simulated machine and publishes what its sensors see.
+
+Publishes ``hall_voltages`` (Float64MultiArray, label "hall", order = parameter
+``sensor_names``) and ``pose/truth``; takes ``coil_currents`` (the 14 delivered currents).
+
+Modes (parameter ``mode``):
+- ``realtime``: a wall-clock timer at ``rate_hz``; each tick publishes the sample of the present
+  state, then advances one period with the latest delivered currents held (the command computed
+  from a sample acts from the next tick: one sample of computation delay, as the offline loop).
+- ``lockstep``: the plant owns ``/clock``. It publishes a sample, waits for the delivered-current
+  message that answers it, advances one period (with the currents of the previous answer, the
+  same one-sample delay), publishes the clock and the next sample. Nothing depends on wall time,
+  so two runs with one seed produce identical data; run the other nodes with use_sim_time.
+  A sample that gets no answer within ``lockstep_stall_s`` of wall time is published again.
+
+The body starts resting on its stops. Parameters are read at start-up.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64MultiArray
+from geometry_msgs.msg import PoseStamped
+from diagnostic_msgs.msg import DiagnosticArray
+
+from maglev_description import ros_interface as ri
+from maglev_description.machine import DEFAULT, COIL_NAMES
+from maglev_sim.linear_plant import LinearPlant
+from maglev_sim.plant import DivergenceError, Plant, PlantConfig
+
+MODES = ("realtime", "lockstep")
+MODELS = ("nonlinear", "linear", "paper")
+
+#: Parameter defaults (maglev_bringup/config/maglev.yaml mirrors them; a test compares).
+PARAMETER_DEFAULTS = {
+    "mode": "realtime",
+    "rate_hz": 1000.0,
+    "model": "nonlinear",
+    "field_model": "coaxial",
+    "drive": "voltage",
+    "noise.enabled": True,
+    "noise.seed": 0,
+    "current_reject_a": 10.0,
+    "lockstep_stall_s": 0.5,
+    "sensor_names": list(DEFAULT.sensor_names),
+    "coil_names": list(COIL_NAMES),
+}
+READ_ONLY = ("sensor_names", "coil_names")
+DESCRIPTIONS = {
+    "mode": "realtime (wall-clock timer) | lockstep (publishes /clock, one step per delivered "
+            "current message)",
+    "rate_hz": "integration and publishing rate [Hz]; the step is 1/rate_hz",
+    "model": "nonlinear (6-DOF, field model) | linear (Eq. 47-52, Table 3) | paper (Eq. 53-58)",
+    "field_model": "coaxial (accurate) | layered (the paper's layered dipole); nonlinear only",
+    "drive": "voltage (the paper's amplifiers: back-EMF damping) | current (ideal)",
+    "noise.enabled": "Gaussian Hall noise, sigma 3.33 mV",
+    "noise.seed": "seed of the Hall noise",
+    "current_reject_a": "a delivered-current message with |i| above this [A] is dropped",
+    "lockstep_stall_s": "lockstep: wall time before an unanswered sample is published again [s]",
+    "sensor_names": "Hall sensors, in the order of hall_voltages",
+    "coil_names": "coils, in the order of coil_currents",
+}
+
+
+def make_plant(model: str, field_model: str, drive: str, noise: bool, seed: int):
+    """The simulated machine for the node's parameters."""
+    if model == "nonlinear":
+        return Plant(DEFAULT, PlantConfig(field_model=field_model, drive=drive, noise=noise,
+                                          seed=seed))
+    if model in ("linear", "paper"):
+        return LinearPlant(DEFAULT, "default" if model == "linear" else "paper", noise=noise,
+                           seed=seed)
+    raise ValueError(f"model = {model!r} is invalid: allowed {MODELS}")
+
+
+class PlantNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("plant", namespace=ri.NAMESPACE, **kwargs)
+        for name, value in PARAMETER_DEFAULTS.items():
+            self.declare_parameter(name, value, ParameterDescriptor(
+                description=DESCRIPTIONS[name], read_only=name in READ_ONLY))
+        p = {name: self.get_parameter(name).value for name in PARAMETER_DEFAULTS}
+        if p["mode"] not in MODES:
+            raise ValueError(f"mode = {p['mode']!r} is invalid: allowed {MODES}")
+        if not p["rate_hz"] > 0:
+            raise ValueError(f"rate_hz = {p['rate_hz']!r} is invalid: allowed (0, inf)")
+        self.mode = p["mode"]
+        self.dt = 1.0 / float(p["rate_hz"])
+        self.reject_a = float(p["current_reject_a"])
+        self.stall_s = float(p["lockstep_stall_s"])
+        self.plant = make_plant(p["model"], p["field_model"], p["drive"], p["noise.enabled"],
+                                int(p["noise.seed"]))
+        self.n_coils = len(COIL_NAMES)
+        self.held = np.zeros(self.n_coils)  # delivered currents applied in the next step
+        self.sim_ns = 0
+        self.steps = 0
+        self.rejected = 0
+        self.divergences = 0
+        self.republished = 0
+        self.stats = ri.LoopStats()
+        self.warn_throttle = ri.Throttle(1.0)
+
+        self.hall_pub = self.create_publisher(Float64MultiArray, ri.HALL_VOLTAGES, ri.QOS)
+        self.truth_pub = self.create_publisher(PoseStamped, ri.POSE_TRUTH, ri.QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, ri.DIAGNOSTICS, 10)
+        self.create_subscription(Float64MultiArray, ri.COIL_CURRENTS, self.on_currents, ri.QOS)
+        self.add_on_set_parameters_callback(self._refuse_parameter_changes)
+        self.create_timer(1.0, self.publish_diagnostics)
+        if self.mode == "realtime":
+            self.create_timer(self.dt, self.on_tick)
+        else:
+            self.clock_pub = self.create_publisher(Clock, "/clock", 10)
+            self.waiting = False
+            self.started = False
+            self.last_publish_wall = 0.0
+            self.create_timer(0.02, self.on_lockstep_watch)
+        self.get_logger().info(
+            f"plant: {p['model']} model, {self.mode} at {p['rate_hz']:g} Hz, "
+            f"noise {'on' if p['noise.enabled'] else 'off'} (seed {p['noise.seed']})")
+
+    # --- parameters -----------------------------------------------------------------------
+    def _refuse_parameter_changes(self, params):
+        names = ", ".join(p.name for p in params)
+        return SetParametersResult(successful=False, reason=f"{names}: the plant reads its "
+                                   "parameters at start-up; restart the node to change them")
+
+    # --- stepping -------------------------------------------------------------------------
+    def _stamp(self) -> Time:
+        if self.mode == "lockstep":
+            return Time(sec=self.sim_ns // 1_000_000_000, nanosec=self.sim_ns % 1_000_000_000)
+        return self.get_clock().now().to_msg()
+
+    def _publish_sample(self) -> None:
+        stamp = self._stamp()
+        self.hall_pub.publish(ri.array_msg(self.plant.hall_voltages(), "hall"))
+        self.truth_pub.publish(ri.pose_msg(self.plant.pose(), stamp))
+
+    def _advance(self) -> None:
+        try:
+            self.plant.step(self.held, self.dt)
+        except DivergenceError as err:
+            self.divergences += 1
+            self.get_logger().error(f"plant diverged ({err}); the body is put back on its stops")
+            self.plant.reset()
+        self.steps += 1
+        self.sim_ns += int(round(self.dt * 1e9))
+
+    def on_tick(self) -> None:
+        t0 = time.perf_counter()
+        self._publish_sample()
+        self._advance()
+        self.stats.tick(time.monotonic(), time.perf_counter() - t0)
+
+    def on_currents(self, msg: Float64MultiArray) -> None:
+        try:
+            currents = ri.read_array(msg, self.n_coils, "coil_currents", max_abs=self.reject_a)
+        except ValueError as err:
+            self.rejected += 1
+            if self.warn_throttle():
+                self.get_logger().warning(f"dropped a delivered-current message: {err} "
+                                          f"({self.rejected} so far)")
+            return
+        if self.mode == "realtime":
+            self.held = currents
+            return
+        if not self.waiting:
+            return  # not an answer to a sample: keep the currents of the last answer
+        t0 = time.perf_counter()
+        self.waiting = False
+        self._advance()  # with the previous answer's currents: one sample of delay
+        self.held = currents
+        self._lockstep_publish()
+        self.stats.tick(time.monotonic(), time.perf_counter() - t0)
+
+    def _lockstep_publish(self) -> None:
+        self.clock_pub.publish(Clock(clock=self._stamp()))
+        self._publish_sample()
+        self.waiting = True
+        self.last_publish_wall = time.monotonic()
+
+    def on_lockstep_watch(self) -> None:
+        """Start once the loop is connected; publish an unanswered sample again."""
+        if not self.started:
+            if (self.hall_pub.get_subscription_count() > 0
+                    and self.count_publishers(self.resolve_topic_name(ri.COIL_CURRENTS)) > 0):
+                self.started = True
+                self._lockstep_publish()
+            else:
+                self.clock_pub.publish(Clock(clock=self._stamp()))
+            return
+        if self.waiting and time.monotonic() - self.last_publish_wall > self.stall_s:
+            self.republished += 1
+            self.clock_pub.publish(Clock(clock=self._stamp()))
+            self._publish_sample()
+            self.last_publish_wall = time.monotonic()
+
+    # --- diagnostics ----------------------------------------------------------------------
+    def publish_diagnostics(self) -> None:
+        pose = self.plant.pose()
+        level, msg = ri.OK, "running"
+        if self.divergences:
+            level, msg = ri.ERROR, f"diverged {self.divergences} times"
+        elif self.rejected:
+            level, msg = ri.WARN, f"{self.rejected} delivered-current messages dropped"
+        values = {"mode": self.mode, "steps": self.steps, "sim_time_s": f"{self.sim_ns * 1e-9:.3f}",
+                  "rejected_messages": self.rejected, "republished_samples": self.republished,
+                  "max_abs_current_a": f"{float(np.abs(self.held).max()):.4f}",
+                  "z_um": f"{pose[2] * 1e6:.2f}"}
+        values.update(self.stats.values())
+        self.stats.reset()
+        self.diag_pub.publish(ri.diagnostic_array(self.get_clock().now().to_msg(), [
+            ri.status(f"{self.get_fully_qualified_name()}: plant", "maglev_sim", level, msg,
+                      values)]))
+
+
+def main(args=None) -> None:
+    ri.run_node(PlantNode, args)
+
+
+if __name__ == "__main__":
+    main()

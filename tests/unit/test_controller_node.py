@@ -1,0 +1,612 @@
+"""The controller node in-process over real rclpy: parameters, one cycle per Hall sample, refusals,
+levitate/land, driver state, stale stream, diagnostics.
+
+Each test gets a fresh rclpy.Context and its own namespace (``--ros-args -r __ns:=...``, which also
+tests that every name is relative); the controller and a small test node spin in one
+SingleThreadedExecutor. Waits are bounded by spin_once iteration counts, never by wall-clock
+thresholds. tests/conftest.py isolates ROS_DOMAIN_ID and keeps discovery on localhost.
+"""
+
+import importlib.metadata
+import math
+import threading
+import uuid
+
+import numpy as np
+import pytest
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from lifecycle_msgs.msg import State, TransitionEvent
+from lifecycle_msgs.srv import GetState
+from rcl_interfaces.srv import SetParameters, SetParametersAtomically
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from maglev_control import controller_node as cn
+from maglev_control.controller import DEFAULT_GAINS, GAIN_RANGES, ControllerConfig, Mode
+from maglev_description import ros_interface as ri
+from maglev_description.machine import AXIS_NAMES, COIL_NAMES, DEFAULT
+from maglev_sim.plant import Plant, PlantConfig
+
+MAX_SPINS = 1000  # spin_once returns early on every callback (the 200 Hz stale timer)
+SPIN_TIMEOUT_S = 0.02
+#: Declared by rclpy itself in every Jazzy node.
+RCLPY_PARAMETERS = {"use_sim_time", "start_type_description_service"}
+REST = Plant(config=PlantConfig(noise=False)).hall_voltages().tolist()
+
+
+class Rig:
+    """The controller node plus a test node in one fresh context and a unique namespace."""
+
+    def __init__(self, overrides=()):
+        self.ns = f"/t{uuid.uuid4().hex[:10]}"
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, args=["--ros-args", "-r", f"__ns:={self.ns}"])
+        self.node = self.tester = self.executor = None
+        try:
+            self.node = cn.ControllerNode(context=self.context,
+                                          parameter_overrides=list(overrides))
+            self.tester = t = Node("tester", context=self.context)
+            self.executor = SingleThreadedExecutor(context=self.context)
+            self.executor.add_node(self.node)
+            self.executor.add_node(t)
+        except BaseException:
+            self.close()
+            raise
+        self.hall_pub = t.create_publisher(Float64MultiArray, ri.HALL_VOLTAGES, ri.QOS)
+        self.setpoint_pub = t.create_publisher(PoseStamped, ri.SETPOINT, ri.QOS)
+        self.event_pub = t.create_publisher(TransitionEvent, "driver/transition_event", ri.QOS)
+        self.clock_pub = t.create_publisher(Clock, "/clock", 10)
+        self.commands, self.poses, self.refs, self.efforts, self.diags = [], [], [], [], []
+        self.cmd_sub = t.create_subscription(Float64MultiArray, ri.COIL_COMMAND,
+                                             self.commands.append, ri.QOS)
+        t.create_subscription(PoseStamped, ri.POSE, self.poses.append, ri.QOS)
+        t.create_subscription(PoseStamped, ri.REFERENCE, self.refs.append, ri.QOS)
+        t.create_subscription(Float64MultiArray, ri.AXIS_EFFORTS, self.efforts.append, ri.QOS)
+        t.create_subscription(DiagnosticArray, ri.DIAGNOSTICS, self.diags.append, ri.QOS)
+        self.set_params = t.create_client(SetParameters, "controller/set_parameters")
+        self.set_atomic = t.create_client(SetParametersAtomically,
+                                          "controller/set_parameters_atomically")
+        self.levitate_client = t.create_client(Trigger, "controller/levitate")
+        self.land_client = t.create_client(Trigger, "controller/land")
+        self.driver_state = None
+
+    # --- spinning --------------------------------------------------------------------------
+    def spin_until(self, predicate, what, max_spins=MAX_SPINS):
+        for _ in range(max_spins):
+            if predicate():
+                return
+            self.executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+        if not predicate():
+            raise AssertionError(f"not within {max_spins} spin_once calls: {what}")
+
+    def spin(self, n):
+        for _ in range(n):
+            self.executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+
+    def call(self, client, request):
+        self.spin_until(client.service_is_ready, f"service {client.srv_name} ready")
+        future = client.call_async(request)
+        self.spin_until(future.done, f"answer from {client.srv_name}")
+        return future.result()
+
+    # --- inputs ----------------------------------------------------------------------------
+    def connected(self):
+        self.spin_until(lambda: self.hall_pub.get_subscription_count() > 0
+                        and self.node._cmd_pub.get_subscription_count() > 0, "topics matched")
+
+    def publish_hall(self, values):
+        msg = Float64MultiArray()
+        msg.data = [float(v) for v in values]
+        self.hall_pub.publish(msg)
+
+    def cycle(self, values=REST):
+        """One Hall sample -> wait for its command."""
+        self.connected()
+        n = len(self.commands)
+        self.publish_hall(values)
+        self.spin_until(lambda: len(self.commands) > n, "a command for the Hall sample")
+        return self.commands[-1]
+
+    def set_parameters(self, **values):
+        req = SetParameters.Request()
+        req.parameters = [Parameter(k.replace("__", "."), value=v).to_parameter_msg()
+                          for k, v in values.items()]
+        return self.call(self.set_params, req).results
+
+    def set_atomically(self, **values):
+        req = SetParametersAtomically.Request()
+        req.parameters = [Parameter(k.replace("__", "."), value=v).to_parameter_msg()
+                          for k, v in values.items()]
+        return self.call(self.set_atomic, req).result
+
+    def fake_driver(self, state_id):
+        """A driver/get_state service answering ``self.driver_state``."""
+        self.driver_state = state_id
+
+        def get_state(request, response):
+            response.current_state = State(id=self.driver_state, label="")
+            return response
+
+        self.tester.create_service(GetState, "driver/get_state", get_state)
+
+    def publish_clock(self, t_ns):
+        """Simulated time t_ns on /clock; returns once the controller's clock shows it."""
+        self.spin_until(lambda: self.clock_pub.get_subscription_count() > 0, "/clock matched")
+        msg = Clock()
+        msg.clock = Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
+        for _ in range(20):  # the time source subscribes best effort: resend if ever lost
+            self.clock_pub.publish(msg)
+            for _ in range(20):
+                if self.node.get_clock().now().nanoseconds == t_ns:
+                    return
+                self.executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+        raise AssertionError(f"the controller's clock does not follow /clock to {t_ns} ns")
+
+    def close(self):
+        if self.executor is not None:
+            self.executor.shutdown()
+        for n in (self.tester, self.node):
+            if n is not None:
+                n.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+@pytest.fixture
+def make_rig():
+    rigs = []
+
+    def make(overrides=()):
+        rig = Rig(overrides)
+        rigs.append(rig)
+        return rig
+
+    yield make
+    for rig in rigs:
+        rig.close()
+
+
+@pytest.fixture
+def rig(make_rig):
+    return make_rig()
+
+
+def levitated_rig(make_rig, *extra):
+    """A rig with an active fake driver, a lift-off of 10 ms and a stale timeout that spinning
+    for service calls (wall time) cannot reach."""
+    rig = make_rig([Parameter("levitate_duration_s", value=0.01),
+                    Parameter("stale_timeout_s", value=30.0), *extra])
+    rig.fake_driver(State.PRIMARY_STATE_ACTIVE)
+    rig.spin_until(lambda: rig.node.driver_state == "active", "driver state polled")
+    return rig
+
+
+def pose6(msg):
+    p, o = msg.pose.position, msg.pose.orientation
+    return [p.x, p.y, p.z, *ri.rpy_from_quaternion(o.x, o.y, o.z, o.w)]
+
+
+# --- parameters ------------------------------------------------------------------------------
+
+def test_parameter_defaults_are_the_declared_parameters_with_their_values(rig):
+    node = rig.node
+    declared = set(node.list_parameters([], 0).names) - RCLPY_PARAMETERS
+    assert declared == set(cn.PARAMETER_DEFAULTS) | set(cn.READ_ONLY_PARAMETERS)
+    for name, default in cn.PARAMETER_DEFAULTS.items():
+        assert node.get_parameter(name).value == default, name
+        assert isinstance(default, float), name
+        assert node.describe_parameter(name).description, name
+    cfg = ControllerConfig()
+    assert cn.PARAMETER_DEFAULTS["rate_hz"] == cfg.rate_hz == 1000.0
+    assert cn.PARAMETER_DEFAULTS["trim_current_a"] == cfg.trim_current_a
+    assert cn.PARAMETER_DEFAULTS["current_limit_a"] == cfg.current_limit_a
+    assert cn.PARAMETER_DEFAULTS["stale_timeout_s"] == 0.05
+    for axis, g in zip(AXIS_NAMES, DEFAULT_GAINS):
+        assert cn.PARAMETER_DEFAULTS[f"gains.{axis}.kp"] == g.kp
+        assert cn.PARAMETER_DEFAULTS[f"gains.{axis}.tau"] == g.tau
+        for field, (lo, hi) in GAIN_RANGES.items():
+            r = node.describe_parameter(f"gains.{axis}.{field}").floating_point_range[0]
+            assert (r.from_value, r.to_value) == (lo, hi)
+    for axis, lim in zip(AXIS_NAMES, (1e-3,) * 3 + (math.radians(1.0),) * 3):
+        assert cn.PARAMETER_DEFAULTS[f"setpoint.{axis}"] == 0.0
+        r = node.describe_parameter(f"setpoint.{axis}").floating_point_range[0]
+        assert r.from_value == pytest.approx(-lim) and r.to_value == pytest.approx(lim)
+    assert node.get_parameter("axis_names").value == list(AXIS_NAMES)
+    assert node.get_parameter("coil_names").value == list(COIL_NAMES)
+    assert node.get_parameter("sensor_names").value == list(DEFAULT.sensor_names)
+    for name in cn.READ_ONLY_PARAMETERS:
+        assert node.describe_parameter(name).read_only
+
+
+def test_read_only_names_cannot_be_set(rig):
+    (res,) = rig.set_parameters(sensor_names=["a", "b"])
+    assert not res.successful and "read-only" in res.reason
+    assert rig.node.get_parameter("sensor_names").value == list(DEFAULT.sensor_names)
+
+
+def test_node_name_and_default_namespace():
+    context = rclpy.Context()
+    rclpy.init(context=context, args=[])
+    try:
+        node = cn.ControllerNode(context=context)
+        assert node.get_fully_qualified_name() == "/maglev/controller"
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def test_namespace_remap_moves_topics_and_services(rig):
+    assert rig.node.get_fully_qualified_name() == f"{rig.ns}/controller"
+    want = {f"{rig.ns}/controller/levitate", f"{rig.ns}/controller/land",
+            f"{rig.ns}/controller/set_parameters"}
+    rig.spin_until(lambda: want <= {n for n, _ in rig.tester.get_service_names_and_types()},
+                   "the controller's services under the namespace")
+    topics = {n for n, _ in rig.node.get_topic_names_and_types()}
+    assert {f"{rig.ns}/coil_currents/command", f"{rig.ns}/hall_voltages", f"{rig.ns}/pose",
+            f"{rig.ns}/reference", f"{rig.ns}/axis_efforts", "/diagnostics"} <= topics
+
+
+def test_setpoint_out_of_range_is_refused_naming_the_range_and_nothing_changes(rig):
+    (res,) = rig.set_parameters(setpoint__z=0.01)
+    assert not res.successful
+    assert "setpoint.z" in res.reason and "0.001" in res.reason and "0.01" in res.reason
+    assert rig.node.get_parameter("setpoint.z").value == 0.0
+    np.testing.assert_array_equal(rig.node.controller.setpoint, np.zeros(6))
+    # just past the edge rclpy tolerates: the core refuses with its message
+    (res,) = rig.set_parameters(setpoint__z=1.0000005e-3)
+    assert not res.successful
+    assert res.reason == "setpoint.z = 0.0010000005 is invalid: allowed [-0.001, 0.001] m"
+    assert rig.node.get_parameter("setpoint.z").value == 0.0
+    np.testing.assert_array_equal(rig.node.controller.setpoint, np.zeros(6))
+
+
+def test_setpoint_in_range_is_accepted(rig):
+    (res,) = rig.set_parameters(setpoint__z=1e-4)
+    assert res.successful, res.reason
+    assert rig.node.get_parameter("setpoint.z").value == 1e-4
+    np.testing.assert_array_equal(rig.node.controller.setpoint, [0, 0, 1e-4, 0, 0, 0])
+
+
+def test_atomic_setpoints_step_together_or_not_at_all(rig):
+    res = rig.set_atomically(setpoint__x=2e-4, setpoint__yaw=1e-3)
+    assert res.successful, res.reason
+    np.testing.assert_array_equal(rig.node.controller.setpoint, [2e-4, 0, 0, 0, 0, 1e-3])
+    res = rig.set_atomically(setpoint__x=3e-4, setpoint__y=0.01)
+    assert not res.successful and "setpoint.y" in res.reason
+    np.testing.assert_array_equal(rig.node.controller.setpoint, [2e-4, 0, 0, 0, 0, 1e-3])
+    assert rig.node.get_parameter("setpoint.x").value == 2e-4
+
+
+@pytest.mark.parametrize("name,value,words", [
+    ("gains__z__kp", -1.0, ("gains.z.kp", "0.0", "1000000.0")),
+    ("gains__roll__tau", 2.0, ("gains.roll.tau", "1.0")),
+    ("gains__x__ki", math.nan, ("gains.x.ki",)),
+    ("gains__yaw__kd", "high", ("type",)),
+])
+def test_bad_gains_are_refused_and_nothing_changes(rig, name, value, words):
+    before = rig.node.controller.config.gains
+    (res,) = rig.set_parameters(**{name: value})
+    assert not res.successful
+    for w in words:
+        assert w in res.reason
+    assert rig.node.controller.config.gains == before
+
+
+def test_gains_retune_atomically(rig):
+    res = rig.set_atomically(gains__z__kp=4000.0, gains__z__ki=-5.0)
+    assert not res.successful
+    assert rig.node.controller.gains("z") == DEFAULT_GAINS[2]
+    assert rig.node.get_parameter("gains.z.kp").value == DEFAULT_GAINS[2].kp
+    res = rig.set_atomically(gains__z__kp=4000.0, gains__z__ki=1.2e5, gains__x__tau=2e-3)
+    assert res.successful, res.reason
+    assert rig.node.controller.gains("z").kp == 4000.0
+    assert rig.node.controller.gains("z").ki == 1.2e5
+    assert rig.node.controller.gains("x").tau == 2e-3
+    assert rig.node.controller.pids[2].config.kp == 4000.0
+
+
+def test_start_up_parameters_are_refused_at_run_time_with_a_reason(rig):
+    (res,) = rig.set_parameters(rate_hz=500.0)
+    assert not res.successful and "start-up" in res.reason and "restart" in res.reason
+    (res,) = rig.set_parameters(current_limit_a=2.0)  # unchanged: accepted, a no-op
+    assert res.successful
+    (res,) = rig.set_parameters(stale_timeout_s=1e-4)
+    assert not res.successful and "stale_timeout_s" in res.reason and "allowed" in res.reason
+    res = rig.set_atomically(stale_timeout_s=0.1, land_duration_s=0.8)
+    assert res.successful, res.reason
+    assert rig.node._stale_timeout_s == 0.1
+    assert rig.node.controller.config.land_duration_s == 0.8
+
+
+def test_start_up_overrides_configure_the_core(make_rig):
+    rig = make_rig([Parameter("rate_hz", value=500.0), Parameter("trim_current_a", value=0.7),
+                    Parameter("setpoint.z", value=2e-4), Parameter("gains.z.kp", value=3000.0),
+                    Parameter("sensor_names", value=["bogus"])])
+    c = rig.node.controller
+    assert c.config.rate_hz == 500.0 and c.config.trim_current_a == 0.7
+    assert c.setpoint[2] == 2e-4 and c.gains("z").kp == 3000.0
+    assert rig.node.get_parameter("sensor_names").value == list(DEFAULT.sensor_names)
+
+
+def test_invalid_start_up_parameter_fails_with_the_reason():
+    context = rclpy.Context()
+    rclpy.init(context=context, args=[])
+    try:
+        with pytest.raises(ValueError, match="stale_timeout_s"):
+            cn.ControllerNode(context=context,
+                              parameter_overrides=[Parameter("stale_timeout_s", value=1e-4)])
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+# --- the cycle -------------------------------------------------------------------------------
+
+def test_one_cycle_per_hall_sample(rig):
+    for k in range(1, 6):
+        rig.cycle()
+        assert len(rig.commands) == k
+    rig.spin_until(lambda: len(rig.refs) == 5 and len(rig.efforts) == 5 and len(rig.poses) == 5,
+                   "pose, reference and efforts of each cycle")
+    rig.spin(20)
+    assert (len(rig.commands), len(rig.refs), len(rig.efforts), len(rig.poses)) == (5,) * 4
+    cmd = rig.commands[-1]
+    assert cmd.layout.dim[0].label == "coil" and cmd.layout.dim[0].size == 14
+    assert list(cmd.data) == [0.0] * 14  # idle: coils off
+    assert rig.efforts[-1].layout.dim[0].label == "axis" and len(rig.efforts[-1].data) == 6
+    pose = pose6(rig.poses[-1])
+    assert rig.poses[-1].header.frame_id == ri.FRAME_ID
+    assert pose[2] == pytest.approx(-1.52e-3, abs=2e-5)  # on the stops
+    assert rig.node.counts["cycles"] == 5
+
+
+def test_without_a_command_subscriber_samples_are_dropped_and_counted(rig):
+    rig.tester.destroy_subscription(rig.cmd_sub)
+    rig.spin_until(lambda: rig.hall_pub.get_subscription_count() > 0
+                   and rig.node._cmd_pub.get_subscription_count() == 0, "no command subscriber")
+    for _ in range(3):
+        rig.publish_hall(REST)
+    rig.spin_until(lambda: rig.node.counts["samples_dropped_no_subscriber"] == 3,
+                   "3 dropped samples")
+    rig.spin(10)
+    assert rig.node.counts["cycles"] == 0 and rig.refs == [] and rig.poses == []
+
+
+def test_wrong_length_and_nan_hall_messages_do_not_crash_and_are_counted(rig):
+    rig.connected()
+    rig.publish_hall([1.0, 2.0, 3.0])
+    rig.spin_until(lambda: rig.node.counts["rejected.hall_voltages"] == 1, "rejected sample")
+    rig.publish_hall([])
+    rig.spin_until(lambda: rig.node.counts["rejected.hall_voltages"] == 2, "rejected sample")
+    assert rig.commands == []
+    rig.cycle([math.nan] * 6)  # data: a cycle with an invalid estimate, no pose
+    rig.cycle(REST[:-1] + [math.inf])
+    rig.cycle(REST[:-1] + [1e3])  # beyond the rail
+    assert rig.node.counts["invalid_estimates"] == 3
+    assert "y2" in rig.node._last_invalid_reason
+    rig.cycle()
+    rig.spin_until(lambda: len(rig.refs) == 4, "a reference per cycle")
+    assert len(rig.poses) == 1  # only the valid estimate is published
+    assert rig.node.counts["cycles"] == 4 and rig.node.counts["callback_errors"] == 0
+
+
+def test_an_exception_in_a_callback_is_logged_and_counted_not_fatal(rig, monkeypatch):
+    update = rig.node.controller.update
+    calls = []
+
+    def broken(*a, **k):
+        calls.append(1)
+        if len(calls) == 1:
+            raise RuntimeError("boom")
+        return update(*a, **k)
+
+    monkeypatch.setattr(rig.node.controller, "update", broken)
+    rig.connected()
+    rig.publish_hall(REST)
+    rig.spin_until(lambda: rig.node.counts["callback_errors"] == 1, "the error counted")
+    rig.cycle()
+    assert len(rig.commands) == 1
+
+
+def test_setpoint_topic_steps_all_axes_and_refuses_bad_ones(rig):
+    def send(pose=(0, 0, 2e-4, 0, 0, 1e-3), quat=None, frame=ri.FRAME_ID):
+        msg = ri.pose_msg(pose, Time(), frame)
+        if quat is not None:
+            o = msg.pose.orientation
+            o.x, o.y, o.z, o.w = quat
+        rig.spin_until(lambda: rig.setpoint_pub.get_subscription_count() > 0, "matched")
+        rig.setpoint_pub.publish(msg)
+
+    send()
+    rig.spin_until(lambda: rig.node.controller.setpoint[2] == pytest.approx(2e-4),
+                   "set-point applied")
+    np.testing.assert_allclose(rig.node.controller.setpoint, [0, 0, 2e-4, 0, 0, 1e-3],
+                               atol=1e-15)
+    good = rig.node.controller.setpoint
+    bad = [dict(quat=(0.0, 0.0, 0.0, 2.0)), dict(pose=(0, 0, 0.01, 0, 0, 0)),
+           dict(pose=(math.nan, 0, 0, 0, 0, 0)), dict(pose=(0, 0, 0, 0, 0, 0.1)),
+           dict(frame="world")]
+    for k, kw in enumerate(bad, 1):
+        send(**kw)
+        rig.spin_until(lambda: rig.node.counts["rejected.setpoint"] == k, f"refusal {k}")
+    np.testing.assert_array_equal(rig.node.controller.setpoint, good)
+
+
+# --- services, driver state, stale stream ----------------------------------------------------
+
+def test_levitate_is_refused_while_no_driver_is_active_with_the_hint(rig):
+    rig.cycle()
+    res = rig.call(rig.levitate_client, Trigger.Request())
+    assert not res.success
+    assert "activate it first" in res.message and "maglev up" in res.message
+    assert f"change_state on {rig.ns}/driver" in res.message
+    rig.fake_driver(State.PRIMARY_STATE_INACTIVE)
+    rig.spin_until(lambda: rig.node.driver_state == "inactive", "driver state polled")
+    res = rig.call(rig.levitate_client, Trigger.Request())
+    assert not res.success and res.message.startswith("driver is inactive: activate it first")
+    assert rig.node.controller.mode is Mode.IDLE
+
+
+def test_levitate_is_refused_without_a_valid_estimate(make_rig):
+    rig = levitated_rig(make_rig)
+    res = rig.call(rig.levitate_client, Trigger.Request())
+    assert not res.success and "no Hall sample" in res.message
+    rig.cycle([math.nan] * 6)
+    res = rig.call(rig.levitate_client, Trigger.Request())
+    assert not res.success and "no valid pose estimate" in res.message
+
+
+def test_levitate_hold_land_and_abort_when_the_driver_goes_inactive(make_rig):
+    rig = levitated_rig(make_rig)
+    rig.cycle()
+    res = rig.call(rig.levitate_client, Trigger.Request())
+    assert res.success, res.message
+    assert rig.node.controller.mode is Mode.LEVITATING
+    for _ in range(12):
+        rig.cycle()
+    assert rig.node.controller.mode is Mode.HOLDING
+    assert max(abs(v) for v in rig.commands[-1].data) > 0.1  # the coils carry current
+    res = rig.set_atomically(setpoint__x=1e-4, setpoint__yaw=1e-3)
+    assert res.successful
+    rig.cycle()
+    rig.spin_until(lambda: len(rig.refs) == len(rig.commands), "reference of the cycle")
+    np.testing.assert_allclose(pose6(rig.refs[-1]), [1e-4, 0, 0, 0, 0, 1e-3], atol=1e-12)
+    # the driver is deactivated: the controller releases at once
+    rig.driver_state = State.PRIMARY_STATE_INACTIVE
+    ev = TransitionEvent()
+    ev.start_state = State(id=State.TRANSITION_STATE_DEACTIVATING, label="deactivating")
+    ev.goal_state = State(id=State.PRIMARY_STATE_INACTIVE, label="inactive")
+    rig.event_pub.publish(ev)
+    rig.spin_until(lambda: rig.node.controller.mode is Mode.RELEASING, "abort on driver loss")
+    assert rig.node.controller.fault == "driver is inactive"
+    assert rig.node.counts["driver_aborts"] == 1
+    for _ in range(110):  # release_duration 0.1 s
+        rig.cycle()
+    assert rig.node.controller.mode is Mode.IDLE and list(rig.commands[-1].data) == [0.0] * 14
+
+
+def test_land_from_holding_descends_then_releases(make_rig):
+    rig = levitated_rig(make_rig, Parameter("land_duration_s", value=0.01))
+    rig.cycle()
+    assert rig.call(rig.levitate_client, Trigger.Request()).success
+    for _ in range(12):
+        rig.cycle()
+    res = rig.call(rig.land_client, Trigger.Request())
+    assert res.success and "landing" in res.message
+    assert rig.node.controller.mode is Mode.LANDING
+    for _ in range(130):
+        rig.cycle()
+    assert rig.node.controller.mode is Mode.IDLE and rig.node.controller.fault == ""
+    res = rig.call(rig.land_client, Trigger.Request())
+    assert res.success and "already idle" in res.message
+
+
+def test_stale_sensor_stream_aborts_and_fades_the_coils_to_zero(make_rig):
+    rig = levitated_rig(make_rig, Parameter("use_sim_time", value=True),
+                        Parameter("stale_timeout_s", value=0.05))
+    t = 100 * 1_000_000_000
+    ms = 1_000_000
+    rig.publish_clock(t)
+    rig.cycle()
+    assert rig.call(rig.levitate_client, Trigger.Request()).success
+    for _ in range(15):
+        t += ms
+        rig.publish_clock(t)
+        rig.cycle()
+    assert rig.node.controller.mode is Mode.HOLDING
+    last_hall = len(rig.commands)
+    for _ in range(400):  # the Hall stream stops; simulated time goes on
+        t += ms
+        rig.publish_clock(t)
+        rig.spin(3)
+        if rig.node.controller.mode is Mode.IDLE:
+            break
+    c = rig.node.controller
+    assert c.mode is Mode.IDLE
+    assert rig.node.counts["stale_aborts"] == 1
+    assert c.fault.startswith("stale sensor stream: no Hall sample for ")
+    age_ms = float(c.fault.split("for ")[1].split(" ms")[0])
+    assert 50 <= age_ms <= 60
+    rig.spin_until(lambda: list(rig.commands[-1].data) == [0.0] * 14, "the final zero command")
+    fade = rig.commands[last_hall:]
+    assert len(fade) >= 10  # commands kept coming without Hall samples
+    assert max(abs(v) for v in fade[0].data) > 0.1  # the fade starts from the held currents
+    n = len(rig.commands)
+    for _ in range(20):
+        t += ms
+        rig.publish_clock(t)
+        rig.spin(2)
+    assert len(rig.commands) == n  # idle: the fade timer stopped
+
+
+# --- diagnostics and the executable ----------------------------------------------------------
+
+def test_diagnostics_report_counters_mode_and_driver_state(rig):
+    rig.cycle()
+    rig.publish_hall([1.0])
+    rig.spin_until(lambda: rig.node.counts["rejected.hall_voltages"] == 1, "rejected sample")
+    name = f"{rig.ns}/controller: control loop"
+
+    def report():
+        for arr in rig.diags:
+            for st in arr.status:
+                values = {kv.key: kv.value for kv in st.values}
+                if st.name == name and values.get("rejected.hall_voltages") == "1":
+                    return st, values
+        return None
+
+    rig.spin_until(lambda: report() is not None, "a diagnostics report", max_spins=2000)
+    st, values = report()
+    level = st.level[0] if isinstance(st.level, bytes) else st.level
+    assert level == ri.WARN and "1 hall_voltages messages refused" in st.message
+    assert values["mode"] == "idle" and values["cycles"] == "1"
+    assert values["driver_state"].startswith("not running")
+    for key in ("samples_dropped_no_subscriber", "rejected.setpoint", "invalid_estimates",
+                "saturated_cycles", "last_limited_axes", "fault", "compute_mean_us",
+                "period_mean_ms", "callback_errors"):
+        assert key in values, key
+
+
+def test_console_script_is_registered():
+    eps = importlib.metadata.entry_points(group="console_scripts", name="controller")
+    assert [ep.value for ep in eps] == ["maglev_control.controller_node:main"]
+
+
+def test_main_spins_and_shuts_down_cleanly():
+    ns = f"/m{uuid.uuid4().hex[:10]}"
+    result = {}
+
+    def run():
+        result["rc"] = cn.main(["--ros-args", "-r", f"__ns:={ns}"])
+
+    observer_context = rclpy.Context()
+    rclpy.init(context=observer_context)
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    try:
+        observer = Node("observer", context=observer_context)
+        reports = []
+        observer.create_subscription(
+            DiagnosticArray, ri.DIAGNOSTICS,
+            lambda m: reports.extend(st.name for st in m.status
+                                     if st.name.startswith(f"{ns}/controller")), ri.QOS)
+        executor = SingleThreadedExecutor(context=observer_context)
+        executor.add_node(observer)
+        for _ in range(MAX_SPINS):  # a diagnostics report: the node is built and spinning
+            if reports:
+                break
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+        assert reports, "main() did not bring up a spinning controller"
+        rclpy.shutdown()  # the default context main() initialised: spin ends
+        thread.join(timeout=30)
+        assert not thread.is_alive() and result["rc"] == 0
+        executor.shutdown()
+        observer.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+        rclpy.try_shutdown(context=observer_context)

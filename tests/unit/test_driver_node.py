@@ -1,0 +1,439 @@
+"""Tests of maglev_driver.driver_node: the lifecycle driver node, in process, over real rclpy.
+
+The driver and a test node share one SingleThreadedExecutor. Every wait is a spin_once loop
+bounded by an iteration count. The driver runs on simulated time (use_sim_time, /clock published
+by the test node, one 1 ms step per control cycle, as the plant does in lockstep mode), so the
+watchdog timing is deterministic. Deliberately no importorskip: a missing rclpy fails the run.
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from lifecycle_msgs.msg import State, Transition
+from lifecycle_msgs.srv import ChangeState, GetState
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64MultiArray
+
+from maglev_description.machine import COIL_NAMES
+from maglev_description.ros_interface import COIL_COMMAND, COIL_CURRENTS, QOS, array_msg
+from maglev_driver import amplifier
+from maglev_driver.amplifier import SimulatedAmplifierBank, register
+from maglev_driver.driver_node import PARAMETER_DEFAULTS, DriverNode
+
+N = len(COIL_NAMES)
+G = COIL_NAMES.index("G")
+MS = 1_000_000  # ns
+T0 = 1_000 * MS  # the first simulated time [ns]
+MAX_ITERATIONS = 400  # per wait; spin_once(timeout_sec=0.05) each
+RCLPY_PARAMETERS = {"use_sim_time", "start_type_description_service"}
+
+
+def command(values=None, **currents):
+    """A 14-current command: ``values`` or zeros with the named coils set."""
+    v = np.zeros(N) if values is None else np.asarray(values, dtype=float)
+    for name, i in currents.items():
+        v[COIL_NAMES.index(name)] = i
+    return v
+
+
+class Rig:
+    """The driver under test plus a test node playing plant and controller."""
+
+    def __init__(self, context, overrides=(), sim_time=True, cli_args=None):
+        params = [Parameter("use_sim_time", value=sim_time)] + list(overrides)
+        self.driver = DriverNode(context=context, parameter_overrides=params, cli_args=cli_args)
+        ns = self.driver.get_namespace()
+        self.node = rclpy.create_node("driver_test", namespace=ns, context=context)
+        self.delivered = []
+        self.diagnostics = []
+        self.node.create_subscription(Float64MultiArray, COIL_CURRENTS, self.delivered.append, QOS)
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, QOS)
+        self.cmd_pub = self.node.create_publisher(Float64MultiArray, COIL_COMMAND, QOS)
+        self.clock_pub = self.node.create_publisher(Clock, "/clock", QOS)
+        self.change_state_cli = self.node.create_client(ChangeState, "driver/change_state")
+        self.get_state_cli = self.node.create_client(GetState, "driver/get_state")
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.driver)
+        self.executor.add_node(self.node)
+        self.t_ns = 0
+        self.spin_until(lambda: self.cmd_pub.get_subscription_count() >= 1
+                        and self.node.count_publishers(COIL_CURRENTS) >= 1
+                        and self.node.count_subscribers("/diagnostics") >= 1
+                        and (not sim_time or self.clock_pub.get_subscription_count() >= 1),
+                        "discovery of the driver's topics")
+        self.spin_until(lambda: self.change_state_cli.service_is_ready()
+                        and self.get_state_cli.service_is_ready(), "the lifecycle services")
+        if sim_time:
+            self.set_clock(T0)
+
+    def _on_diag(self, msg):
+        for st in msg.status:
+            if st.name == self.driver.get_fully_qualified_name():
+                self.diagnostics.append(st)
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.driver.destroy_node()
+
+    # --- waiting -----------------------------------------------------------------------------
+
+    def spin_until(self, condition, what, max_iterations=MAX_ITERATIONS):
+        for _ in range(max_iterations):
+            if condition():
+                return
+            self.executor.spin_once(timeout_sec=0.05)
+        assert condition(), f"timed out waiting for {what} ({max_iterations} spin_once calls)"
+
+    def drain(self):
+        """Until the test node has received every coil_currents message the driver published."""
+        self.spin_until(lambda: len(self.delivered) >= self.driver.published_count,
+                        "the delivered currents")
+        assert len(self.delivered) == self.driver.published_count
+
+    def set_clock(self, t_ns):
+        """Publish /clock = t_ns and wait until the driver's clock reads it."""
+        self.t_ns = t_ns
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = divmod(t_ns, 1_000_000_000)
+        for k in range(MAX_ITERATIONS):
+            if self.driver.get_clock().now().nanoseconds == t_ns:
+                return
+            if k % 20 == 0:  # /clock is best effort on the receiving side: publish again
+                self.clock_pub.publish(msg)
+            self.executor.spin_once(timeout_sec=0.05)
+        assert self.driver.get_clock().now().nanoseconds == t_ns, "the driver never saw /clock"
+
+    def step_clock(self, dt_ns=MS):
+        """One time step without a command: returns the timer's message, or None if it was
+        silent."""
+        before_ticks, before_pub = self.driver.timer_ticks, self.driver.timer_publishes
+        self.set_clock(self.t_ns + dt_ns)
+        self.spin_until(lambda: self.driver.timer_ticks > before_ticks, "the driver's timer")
+        self.drain()
+        return self.delivered[-1] if self.driver.timer_publishes > before_pub else None
+
+    def send(self, msg):
+        """Publish one command message; returns the coil_currents message answering it."""
+        if not isinstance(msg, Float64MultiArray):
+            msg = array_msg(msg, "coil")
+        before = self.driver.commands_received
+        self.cmd_pub.publish(msg)
+        self.spin_until(lambda: self.driver.commands_received > before, "the command callback")
+        self.drain()
+        return self.delivered[-1]
+
+    def cycle(self, msg, dt_ns=MS):
+        """One lockstep control cycle: time advances by dt_ns, then one command message."""
+        if self.t_ns:
+            self.set_clock(self.t_ns + dt_ns)
+        return self.send(msg)
+
+    # --- lifecycle through the services ----------------------------------------------------------
+
+    def _call(self, client, request):
+        future = client.call_async(request)
+        self.spin_until(future.done, f"the answer of {client.srv_name}")
+        return future.result()
+
+    def change_state(self, transition_id):
+        req = ChangeState.Request()
+        req.transition.id = transition_id
+        return self._call(self.change_state_cli, req).success
+
+    def state(self):
+        return self._call(self.get_state_cli, GetState.Request()).current_state
+
+    def activate(self):
+        assert self.change_state(Transition.TRANSITION_CONFIGURE)
+        assert self.change_state(Transition.TRANSITION_ACTIVATE)
+        assert self.state().id == State.PRIMARY_STATE_ACTIVE
+
+    def wait_diagnostics(self, condition, what):
+        self.spin_until(lambda: any(condition(values(st)) for st in self.diagnostics),
+                        f"diagnostics with {what}")
+        return next(st for st in reversed(self.diagnostics) if condition(values(st)))
+
+
+def values(st):
+    return {kv.key: kv.value for kv in st.values}
+
+
+def level(st):
+    return st.level[0] if isinstance(st.level, bytes) else st.level
+
+
+def currents(msg):
+    assert msg.layout.dim[0].label == "coil" and msg.layout.dim[0].size == N
+    a = np.array(msg.data)
+    assert a.shape == (N,)
+    return a
+
+
+@pytest.fixture
+def context():
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    rclpy.try_shutdown(context=ctx)
+
+
+@pytest.fixture
+def rig(context):
+    r = Rig(context)
+    yield r
+    r.close()
+
+
+def settle(rig, cmd, cycles=5):
+    for _ in range(cycles):
+        out = currents(rig.cycle(cmd))
+    return out
+
+
+# --- parameters and names ------------------------------------------------------------------------
+
+def test_parameter_defaults_are_exactly_the_declared_parameters(rig):
+    d = rig.driver
+    declared = set(d._parameters) - RCLPY_PARAMETERS
+    assert declared == set(PARAMETER_DEFAULTS)
+    for name, default in PARAMETER_DEFAULTS.items():
+        assert d.get_parameter(name).value == default, name
+    assert PARAMETER_DEFAULTS["backend"] == "simulated"
+    assert PARAMETER_DEFAULTS["current_limit_a"] == 2.0
+    assert PARAMETER_DEFAULTS["command_timeout_s"] == 0.020
+    assert PARAMETER_DEFAULTS["rate_hz"] == 1000.0
+    assert PARAMETER_DEFAULTS["coil_names"] == list(COIL_NAMES)
+    assert d.describe_parameter("coil_names").read_only
+    assert not d.set_parameters([Parameter("coil_names", value=["x"] * N)])[0].successful
+
+
+def test_default_name_and_namespace_and_a_remapped_namespace(context):
+    r = Rig(context, cli_args=["--ros-args", "-r", "__ns:=/other"], sim_time=False)
+    try:
+        assert r.driver.get_fully_qualified_name() == "/other/driver"
+        absolute = r.node.create_client(GetState, "/other/driver/get_state")
+        r.spin_until(absolute.service_is_ready, "/other/driver/get_state")
+        assert r.state().label == "unconfigured"
+        assert r.node.count_publishers("/other/coil_currents") == 1
+    finally:
+        r.close()
+    d = DriverNode(context=context)
+    try:
+        assert d.get_fully_qualified_name() == "/maglev/driver"
+    finally:
+        d.destroy_node()
+
+
+def test_a_parameter_change_is_validated_and_refused_while_active(rig):
+    d = rig.driver
+    r = d.set_parameters([Parameter("current_limit_a", value=-1.0)])[0]
+    assert not r.successful and "current_limit_a" in r.reason
+    r = d.set_parameters([Parameter("command_reject_a", value=1.0)])[0]
+    assert not r.successful and "current_limit_a" in r.reason
+    assert d.set_parameters([Parameter("current_limit_a", value=1.5)])[0].successful
+    rig.activate()
+    r = d.set_parameters([Parameter("current_limit_a", value=1.0)])[0]
+    assert not r.successful and "active" in r.reason
+    assert d.get_parameter("current_limit_a").value == 1.5  # read at configure: 1.5 applies
+    out = settle(rig, command(G=5.0))
+    assert out[G] == pytest.approx(1.5, abs=1e-9)
+
+
+def test_configure_with_an_unknown_backend_fails_and_stays_unconfigured(context):
+    r = Rig(context, overrides=[Parameter("backend", value="no_such_amplifier")])
+    try:
+        assert not r.change_state(Transition.TRANSITION_CONFIGURE)
+        assert r.state().id == State.PRIMARY_STATE_UNCONFIGURED
+        assert "no_such_amplifier" in r.driver.last_error
+        assert "simulated" in r.driver.last_error  # the message lists the known backends
+        np.testing.assert_array_equal(currents(r.send(command(G=0.5))), np.zeros(N))
+    finally:
+        r.close()
+
+
+# --- zero current unless active -----------------------------------------------------------------
+
+def test_unconfigured_driver_answers_every_command_with_zeros(rig):
+    assert rig.state().id == State.PRIMARY_STATE_UNCONFIGURED
+    for msg in (command(G=0.5), command(np.full(N, 1.5)), command(G=1e6), [0.5] * 3):
+        np.testing.assert_array_equal(currents(rig.cycle(msg)), np.zeros(N))
+    assert rig.driver.commands_rejected == 2
+
+
+def test_inactive_driver_delivers_zeros_and_active_follows_the_command(rig):
+    assert rig.change_state(Transition.TRANSITION_CONFIGURE)
+    assert rig.state().id == State.PRIMARY_STATE_INACTIVE
+    np.testing.assert_array_equal(settle(rig, command(G=0.5)), np.zeros(N))
+    assert rig.change_state(Transition.TRANSITION_ACTIVATE)
+    assert rig.state().label == "active"
+    out = settle(rig, command(G=0.5))
+    assert out[G] == pytest.approx(0.5, abs=1e-6)
+    np.testing.assert_array_equal(np.delete(out, G), np.zeros(N - 1))
+    # Deactivated: zero at once.
+    assert rig.change_state(Transition.TRANSITION_DEACTIVATE)
+    np.testing.assert_array_equal(currents(rig.cycle(command(G=0.5))), np.zeros(N))
+    assert rig.change_state(Transition.TRANSITION_CLEANUP)
+    assert rig.state().id == State.PRIMARY_STATE_UNCONFIGURED and rig.driver.bank is None
+
+
+def test_a_command_is_reached_within_a_few_cycles_and_clamped_at_the_limit(rig):
+    rig.activate()
+    # Slew-rate limited and first order: on its way, monotonic, there after a few 1 ms cycles.
+    g = [currents(rig.cycle(command(G=0.5)))[G] for _ in range(4)]
+    assert all(0.0 <= a <= b <= 0.5 for a, b in zip(g, g[1:])) and 0.0 < g[1]
+    assert g[-1] == pytest.approx(0.5, abs=1e-6)
+    out = settle(rig, command(G=5.0, A=-3.0))  # beyond the 2 A limit, below command_reject_a
+    assert out[G] == pytest.approx(2.0, abs=1e-9) and out[0] == pytest.approx(-2.0, abs=1e-9)
+    assert rig.driver.commands_rejected == 0
+
+
+# --- garbage commands ---------------------------------------------------------------------------
+
+def test_garbage_commands_are_dropped_counted_and_the_last_good_one_stays(rig):
+    rig.activate()
+    good = command(G=0.5, A=-0.25)
+    out = settle(rig, good)
+    np.testing.assert_allclose(out, good, atol=1e-6)
+    wrong_length = array_msg([0.5] * (N - 1), "coil")
+    empty = Float64MultiArray()
+    garbage = [command(G=1e6), command(G=math.nan), command(A=math.inf), command(G=-11.0),
+               wrong_length, empty]
+    for _ in range(3):
+        for msg in garbage:
+            out = currents(rig.cycle(msg))
+            assert np.all(np.isfinite(out)) and np.all(np.abs(out) <= 2.0)
+            np.testing.assert_allclose(out, good, atol=1e-6)
+    assert rig.driver.commands_rejected == 3 * len(garbage)
+    st = rig.wait_diagnostics(lambda v: v["rejected_commands"] == str(3 * len(garbage)),
+                              "the rejected count")
+    assert values(st)["last_rejected"]
+    # The watchdog is fed by good commands only: garbage for a timeout trips it.
+    assert rig.driver.watchdog.state == "armed"
+    for _ in range(25):
+        rig.cycle(command(G=math.nan))
+    assert rig.driver.watchdog.tripped
+
+
+# --- the watchdog -------------------------------------------------------------------------------
+
+def test_watchdog_ramps_to_zero_when_commands_stop_and_stays_latched(rig):
+    rig.activate()
+    good = command(G=0.5)
+    settle(rig, good)
+    t_last = rig.t_ns
+    # One step after the last command the timer is silent (< 1.5 periods): nothing published.
+    assert rig.step_clock() is None
+    trace = []  # (ms since the last command, current of coil G)
+    while rig.t_ns < t_last + 140 * MS:
+        msg = rig.step_clock()
+        assert msg is not None, "the timer publishes once the commands have stopped"
+        out = currents(msg)
+        assert np.all(np.isfinite(out)) and np.all(np.abs(out) <= 2.0)
+        trace.append(((rig.t_ns - t_last) // MS, out[G]))
+    g = dict(trace)
+    # Before the 20 ms timeout: the last good command is held.
+    assert all(g[k] == pytest.approx(0.5, abs=1e-6) for k in range(2, 21))
+    # Then a visible, monotonic ramp, at zero 100 ms after the trip; the outputs are then
+    # switched off: exactly 0 A.
+    ramp = [g[k] for k in range(20, 121)]
+    assert all(a >= b for a, b in zip(ramp, ramp[1:]))
+    assert 0.45 < g[30] < 0.5 and g[70] == pytest.approx(0.25, abs=0.01) and 0 < g[110] < 0.06
+    assert all(g[k] == 0.0 for k in range(120, 141))
+    assert rig.driver.watchdog.tripped and rig.driver.bank.state == "open"
+    st = rig.wait_diagnostics(lambda v: v["watchdog_state"] == "tripped", "the trip")
+    assert level(st) == 2 and "no valid command" in values(st)["watchdog_reason"]
+    assert "no valid command" in st.message
+    # Commands returning do not clear the trip.
+    for _ in range(10):
+        np.testing.assert_array_equal(currents(rig.cycle(good)), np.zeros(N))
+    # Deactivate + activate does.
+    assert rig.change_state(Transition.TRANSITION_DEACTIVATE)
+    assert rig.change_state(Transition.TRANSITION_ACTIVATE)
+    assert rig.driver.watchdog.state == "idle"
+    assert settle(rig, good)[G] == pytest.approx(0.5, abs=1e-6)
+    st = rig.wait_diagnostics(lambda v: v["watchdog_state"] == "armed", "a re-armed watchdog")
+    assert level(st) == 0
+
+
+def test_active_without_any_command_publishes_zeros_from_the_timer(rig):
+    rig.activate()
+    for _ in range(30):
+        msg = rig.step_clock()
+        assert msg is not None
+        np.testing.assert_array_equal(currents(msg), np.zeros(N))
+    assert rig.driver.watchdog.state == "idle"  # nothing to supervise before the first command
+
+
+def test_a_clock_jumping_back_does_not_break_the_cycle(rig):
+    rig.activate()
+    good = command(G=0.5)
+    settle(rig, good)
+    rig.set_clock(T0 - 500 * MS)  # e.g. a restarted simulation
+    for _ in range(30):
+        assert currents(rig.cycle(good))[G] == pytest.approx(0.5, abs=1e-6)
+    assert rig.driver.watchdog.state == "armed" and rig.driver.last_error == ""
+
+
+# --- a registered backend and its faults ---------------------------------------------------------
+
+def _hot_bank(config):
+    """A simulated bank whose coils overheat within a millisecond at 2 A and cool within 0.1 s."""
+    return SimulatedAmplifierBank(dataclasses.replace(
+        config, thermal_time_constant_s=0.01, max_temperature_c=30.0, cooldown_hysteresis_k=1.0))
+
+
+def test_a_registered_backend_is_used_and_its_fault_latches_until_reactivation(context,
+                                                                            monkeypatch):
+    monkeypatch.setattr(amplifier, "_REGISTRY", dict(amplifier._REGISTRY))  # restored after
+    register("test_hot", _hot_bank)
+    r = Rig(context, overrides=[Parameter("backend", value="test_hot")])
+    try:
+        r.activate()
+        assert isinstance(r.driver.bank, SimulatedAmplifierBank)
+        assert r.driver.bank.config.max_temperature_c == 30.0
+        for _ in range(5):
+            out = currents(r.cycle(command(G=5.0)))
+        np.testing.assert_array_equal(out, np.zeros(N))  # over-temperature: outputs off
+        st = r.wait_diagnostics(lambda v: v["amplifier_fault"] != "", "the amplifier fault")
+        assert level(st) == 2 and "over-temperature" in st.message
+        assert r.driver.watchdog.tripped and "amplifier fault" in r.driver.watchdog.reason
+        # Re-activation is refused while the coil is hot, with the reason ...
+        assert r.change_state(Transition.TRANSITION_DEACTIVATE)
+        assert not r.change_state(Transition.TRANSITION_ACTIVATE)
+        assert r.state().id == State.PRIMARY_STATE_INACTIVE
+        assert "clear_fault" in r.driver.last_error
+        # ... and accepted once it has cooled (inactive, the bank still advances).
+        for _ in range(100):
+            np.testing.assert_array_equal(currents(r.cycle(command(G=0.1))), np.zeros(N))
+        assert r.change_state(Transition.TRANSITION_ACTIVATE)
+        assert settle(r, command(G=0.1))[G] == pytest.approx(0.1, abs=1e-6)
+    finally:
+        r.close()
+
+
+# --- diagnostics --------------------------------------------------------------------------------
+
+def test_diagnostics_report_state_amplifier_watchdog_and_loop(rig):
+    st = rig.wait_diagnostics(lambda v: v["lifecycle_state"] == "unconfigured", "unconfigured")
+    assert level(st) == 0
+    rig.activate()
+    settle(rig, command(G=5.0), cycles=10)
+    st = rig.wait_diagnostics(lambda v: v["lifecycle_state"] == "active"
+                              and v["limited_channels"] == "G", "active and G limited")
+    v = values(st)
+    assert v["amplifier_state"] == "enabled" and v["amplifier_fault"] == ""
+    assert v["watchdog_state"] == "armed" and v["backend"] == "simulated"
+    assert float(v["delivered_max_a"]) == pytest.approx(2.0, abs=1e-6)
+    assert float(v["max_temperature_c"]) >= 25.0
+    assert int(v["command_cycles"]) >= 1 and float(v["command_compute_max_us"]) > 0
+    assert level(st) == 1  # at the current limit: a warning
+    # The 1 Hz report keeps coming (steady clock) while simulated time stands still.
+    n = len(rig.diagnostics)
+    rig.spin_until(lambda: len(rig.diagnostics) > n + 1, "two periodic reports")

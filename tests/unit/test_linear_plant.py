@@ -1,0 +1,46 @@
+"""The linear plant used by the plant node's ``model: linear | paper``."""
+
+import numpy as np
+import pytest
+
+from maglev_description.machine import distribution_matrix
+from maglev_sim.linear_plant import LinearPlant
+
+
+@pytest.mark.parametrize("preset", ["default", "paper"])
+def test_trim_holds_the_nominal_pose(preset):
+    p = LinearPlant(preset=preset, noise=False)
+    p.reset(np.zeros(6))
+    for _ in range(100):
+        p.step(p.trim_currents(), 1e-3)
+    np.testing.assert_allclose(p.pose(), 0.0, atol=1e-15)
+    assert p.trim_current_a == pytest.approx(0.765, abs=0.002)
+
+
+def test_z_effort_gives_the_static_deflection_b0_over_a0():
+    p = LinearPlant(noise=False, stops=False)
+    p.reset(np.zeros(6))
+    u = np.array([0, 0, 0.01, 0, 0, 0])
+    for _ in range(2000):  # 20 s: the lightly damped mode (zeta 0.019) has decayed
+        p.step(p.trim_currents() + distribution_matrix() @ u, 1e-2)
+    m = p.models["z"]
+    assert p.pose()[2] == pytest.approx(0.01 * m.b0 / m.a0, rel=1e-3)
+
+
+def test_coils_off_the_body_falls_onto_the_stop_and_rests():
+    p = LinearPlant(noise=False)
+    p.reset(np.zeros(6))
+    for _ in range(500):
+        p.step(np.zeros(14), 1e-3)
+    np.testing.assert_allclose(p.pose(), p.resting_pose(), atol=1e-12)
+
+
+def test_resting_pose_reads_about_minus_8_8_v():
+    p = LinearPlant(noise=False)
+    assert np.all(np.abs(p.hall_voltages()[:3] + 8.8) < 0.1)
+
+
+def test_linear_plant_refuses_bad_currents():
+    p = LinearPlant()
+    with pytest.raises(ValueError, match="currents_a"):
+        p.step([np.nan] * 14, 1e-3)
