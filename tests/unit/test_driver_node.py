@@ -115,7 +115,10 @@ class Rig:
         silent."""
         before_ticks, before_pub = self.driver.timer_ticks, self.driver.timer_publishes
         self.set_clock(self.t_ns + dt_ns)
-        self.spin_until(lambda: self.driver.timer_ticks > before_ticks, "the driver's timer")
+        # the 1 kHz timer ticks unless it is parked (it is while commands flow and for up to
+        # one watch period after they stop)
+        self.spin_until(lambda: self.driver.timer_ticks > before_ticks
+                        or self.driver._timer.is_canceled(), "the driver's timer")
         self.drain()
         return self.delivered[-1] if self.driver.timer_publishes > before_pub else None
 
@@ -333,13 +336,15 @@ def test_watchdog_ramps_to_zero_when_commands_stop_and_stays_latched(rig):
     trace = []  # (ms since the last command, current of coil G)
     while rig.t_ns < t_last + 140 * MS:
         msg = rig.step_clock()
+        if msg is None and rig.t_ns <= t_last + 6 * MS:
+            continue  # the watch timer starts the 1 kHz timer within 5 ms of the last command
         assert msg is not None, "the timer publishes once the commands have stopped"
         out = currents(msg)
         assert np.all(np.isfinite(out)) and np.all(np.abs(out) <= 2.0)
         trace.append(((rig.t_ns - t_last) // MS, out[G]))
     g = dict(trace)
     # Before the 20 ms timeout: the last good command is held.
-    assert all(g[k] == pytest.approx(0.5, abs=1e-6) for k in range(2, 21))
+    assert all(g[k] == pytest.approx(0.5, abs=1e-6) for k in range(7, 21))
     # Then a visible, monotonic ramp, at zero 100 ms after the trip; the outputs are then
     # switched off: exactly 0 A.
     ramp = [g[k] for k in range(20, 121)]

@@ -1,5 +1,67 @@
-# maglev stack parameters (ROS 2 parameter file).
-# Loaded by the bringup launch files; installed to share/maglev_bringup/config.
-# Parameters are added here as the nodes gain them.
-/**:
-  ros__parameters: {}
+# maglev parameters, keyed by node name (any namespace: `/**/<node>`).
+# The defaults in code equal these values (tests/unit/test_config.py checks).
+# SI units: m, rad, s, A, Hz. Strings are quoted (YAML reads a bare y as a boolean).
+
+/**/plant:
+  ros__parameters:
+    mode: 'realtime'
+    rate_hz: 1000.0
+    model: 'nonlinear'
+    field_model: 'coaxial'
+    drive: 'voltage'
+    noise.enabled: true
+    noise.seed: 0
+    current_reject_a: 10.0
+    lockstep_stall_s: 0.5
+    answer_timeout_s: 0.02
+
+/**/controller:
+  ros__parameters:
+    rate_hz: 1000.0
+    trim_current_a: 0.768
+    current_limit_a: 2.0
+    stale_timeout_s: 0.05
+    levitate_duration_s: 0.5
+    land_duration_s: 0.5
+    setpoint.x: 0.0
+    setpoint.y: 0.0
+    setpoint.z: 0.0
+    setpoint.roll: 0.0
+    setpoint.pitch: 0.0
+    setpoint.yaw: 0.0
+    gains.x.kp: 22770.0
+    gains.x.ki: 567800.0
+    gains.x.kd: 285.1
+    gains.x.tau: 0.001563
+    gains.y.kp: 22770.0
+    gains.y.ki: 567800.0
+    gains.y.kd: 285.1
+    gains.y.tau: 0.001563
+    gains.z.kp: 3519.0
+    gains.z.ki: 100100.0
+    gains.z.kd: 49.87
+    gains.z.tau: 0.001566
+    gains.roll.kp: 271.3
+    gains.roll.ki: 7300.0
+    gains.roll.kd: 3.656
+    gains.roll.tau: 0.001564
+    gains.pitch.kp: 271.3
+    gains.pitch.ki: 7300.0
+    gains.pitch.kd: 3.656
+    gains.pitch.tau: 0.001564
+    gains.yaw.kp: 1212.0
+    gains.yaw.ki: 30510.0
+    gains.yaw.kd: 15.32
+    gains.yaw.tau: 0.001563
+
+/**/driver:
+  ros__parameters:
+    backend: 'simulated'
+    current_limit_a: 2.0
+    bandwidth_hz: 2000.0
+    slew_rate_a_per_s: 2000.0
+    supply_voltage_v: 24.0
+    command_timeout_s: 0.02
+    ramp_down_s: 0.1
+    rate_hz: 1000.0
+    command_reject_a: 10.0

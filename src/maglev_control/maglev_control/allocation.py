@@ -59,15 +59,21 @@ class Allocator:
         lim = self.current_limit_a
         # the largest |effort| of each single-group axis: 4 coils x lim / (1/4), or 2 x lim
         self.effort_limits_a = (4 * lim, 4 * lim, 4 * lim, 4 * lim, 4 * lim, 2 * lim)
+        # D as sparse rows: per coil, the (axis, coefficient) pairs that are not zero
+        self._rows = [[(a, float(c)) for a, c in enumerate(row) if c != 0.0] for row in self.D]
 
     def allocate(self, efforts_a) -> Allocation:
-        """Coil currents for the 6 efforts [A]; ValueError for a wrong length or non-finite."""
-        u = np.asarray(efforts_a, dtype=float)
-        if u.shape != (6,):
-            raise ValueError(f"efforts_a has shape {u.shape}: must be (6,)")
-        if not np.all(np.isfinite(u)):
-            raise ValueError(f"efforts_a = {u.tolist()} is invalid: must be finite")
-        u = u.copy()
+        """Coil currents for the 6 efforts [A]; ValueError for a wrong length or non-finite.
+        Plain float arithmetic on the sparse D (it runs every control cycle)."""
+        try:
+            u = [float(v) for v in efforts_a]
+        except (TypeError, ValueError):
+            raise ValueError(f"efforts_a = {efforts_a!r} is invalid: must be 6 finite numbers "
+                             "[A]") from None
+        if len(u) != 6:
+            raise ValueError(f"efforts_a has {len(u)} values: must have 6")
+        if not math.isfinite(math.fsum(u)):
+            raise ValueError(f"efforts_a = {u} is invalid: must be finite")
         limited = [False] * 6
         for ax in (X, Y, YAW, Z):
             lim = self.effort_limits_a[ax]
@@ -89,6 +95,6 @@ class Allocator:
                 if u[ax] != 0.0:
                     u[ax] *= scale
                     limited[ax] = True
-        i = self.D @ u
-        np.clip(i, -lim, lim, out=i)  # rounding only: the policy already keeps |i| <= lim
-        return Allocation(i, u, tuple(limited), scale)
+        # i = D u on the non-zero entries; the clip is for rounding only
+        i = [min(max(sum(c * u[a] for a, c in row), -lim), lim) for row in self._rows]
+        return Allocation(np.array(i), np.array(u), tuple(limited), scale)

@@ -19,8 +19,8 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
-from dataclasses import dataclass, field
-from typing import Dict, Mapping, Optional, Tuple
+from dataclasses import dataclass
+from typing import Mapping, Optional, Tuple
 
 import numpy as np
 
@@ -149,6 +149,7 @@ class Controller:
         self.allocator = Allocator(config.current_limit_a)
         self._ff = np.zeros(6)
         self._ff[2] = 4.0 * config.trim_current_a
+        self._ff_list = self._ff.tolist()
         lim = self.allocator.effort_limits_a
         self._pids = [Pid(self._pid_config(k, g, lim)) for k, g in enumerate(config.gains)]
         self._setpoint = np.zeros(6)
@@ -299,11 +300,10 @@ class Controller:
         else:
             self._invalid = 0
             self._advance_reference(dt)
-            u = self._ff.copy()
-            pose, ref = est.pose, self._reference
-            for k, pid in enumerate(self._pids):
-                u[k] += pid.update(ref[k], pose[k], dt)
-            self._efforts = u
+            ff = self._ff_list
+            pose, ref = est.pose.tolist(), self._reference.tolist()  # floats: cheaper in Pid
+            self._efforts = np.array([ff[k] + pid.update(ref[k], pose[k], dt)
+                                      for k, pid in enumerate(self._pids)])
         alloc = self.allocator.allocate(self._efforts)
         return ControlOutput(alloc.currents_a, alloc.efforts_a, self._reference.copy(), est,
                              self._mode, alloc, self.fault)

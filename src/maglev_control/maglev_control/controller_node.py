@@ -79,7 +79,6 @@ import traceback
 from typing import Dict, List, Optional
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from builtin_interfaces.msg import Time
@@ -88,8 +87,6 @@ from lifecycle_msgs.srv import GetState
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray
@@ -107,7 +104,7 @@ DRIVER_GET_STATE = "driver/get_state"
 DRIVER_TRANSITION_EVENT = "driver/transition_event"
 DRIVER_POLL_PERIOD_S = 0.25
 DRIVER_ANSWER_TIMEOUT_S = 1.0
-STALE_CHECK_PERIOD_S = 0.005
+STALE_CHECK_PERIOD_S = 0.01  # each wake-up costs ~0.3 ms of CPU: keep timers slow
 DIAGNOSTICS_EVERY = 4  # housekeeping ticks (of DRIVER_POLL_PERIOD_S): /diagnostics at 1 Hz
 DEFAULT_STALE_TIMEOUT_S = 0.05
 
@@ -705,27 +702,7 @@ class ControllerNode(Node):
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
-    node = None
-    rc = 0
-    try:
-        node = ControllerNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, ParameterException) as err:  # a bad start-up parameter: which and why
-        print(f"controller: invalid parameter: {err}", file=sys.stderr)
-        rc = 1
-    except Exception:
-        if rclpy.ok():
-            raise  # a real error; after shutdown began (Ctrl-C during start-up) only the race
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return rc
+    return ri.run_node(ControllerNode, args)
 
 
 if __name__ == "__main__":

@@ -478,11 +478,12 @@ class PoseEstimator:
         of each is ``HallChainModel.gap``, the Gauss-Newton solve itself about 5-8 us.
         """
         v = self._input(voltages_v)
-        gaps, valid = self._model.gap(v)
+        gap_list, valid_list = self._model.gap_list(v.tolist())  # the scalar path: cheaper
+        gaps, valid = np.array(gap_list), np.array(valid_list)
         gaps.setflags(write=False)
         valid.setflags(write=False)
         self._iterations = 0
-        if all(valid.tolist()):
+        if all(valid_list):
             plan = self._full
         else:
             why = self._invalid_reason(v, valid)
@@ -492,9 +493,9 @@ class PoseEstimator:
             if not plan.usable:
                 return self._invalid(gaps, valid, f"{why}; {plan.why}")
         if self._linear:
-            pose = np.array(plan.linear(gaps.tolist()))
+            pose = np.array(plan.linear(gap_list))
         else:
-            pose, self._iterations, converged = plan.solve(gaps.tolist())
+            pose, self._iterations, converged = plan.solve(gap_list)
             if not converged:
                 return self._invalid(gaps, valid, f"pose solve did not converge in "
                                      f"max_iterations = {self._max_iterations} Gauss-Newton "

@@ -32,6 +32,7 @@ Everything is numpy, SI units, vectorised over sensors; no rclpy.
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, field
 from typing import Optional, Sequence, Tuple
@@ -227,6 +228,8 @@ class HallChainModel:
             a.setflags(write=False)
         put("_v_nodes", v_inc)
         put("_d_nodes", d_inc)
+        put("_v_list", v_inc.tolist())  # the same table as floats, for the scalar path
+        put("_d_list", d_inc.tolist())
 
         # Choose the Newton count on the worst case: voltages half-way and a quarter of the way
         # between nodes, plus the ends; reference gaps by bisection to float resolution.
@@ -286,6 +289,60 @@ class HallChainModel:
             step = (a + (c1 - c0) / (c0 * c1)) * (q0 * q1) / (q0 - q1)
             d = np.minimum(np.maximum(d - step, lo), hi)
         return d
+
+    # -- scalar paths: the same formulas on Python floats (6 values per 1 kHz cycle are several
+    #    times cheaper this way than through numpy's per-call overhead); tests check that they
+    #    equal the array paths --
+
+    def volts_list(self, gaps_m, noise=None) -> list:
+        """``_volts`` for a short sequence of validated gaps (> 0) [m], as a list [V]."""
+        r2, length, k, off, _ = self._consts
+        lo, hi = self._raw_limits
+        rail = self.chain.rail_v
+        out = []
+        for j, d in enumerate(gaps_m):
+            s0 = math.sqrt(r2 + d * d)
+            e = d + length
+            s1 = math.sqrt(r2 + e * e)
+            v = off + k * (r2 / (s0 * (s0 + d)) - r2 / (s1 * (s1 + e)))
+            v = min(max(v, lo), hi)
+            if noise is not None:
+                v += noise[j]
+            out.append(min(max(v, -rail), rail))
+        return out
+
+    def gap_list(self, voltages_v) -> Tuple[list, list]:
+        """``gap`` for a short sequence of voltages [V]: (gaps [m] with NaN where invalid,
+        valid flags); never raises on sample values."""
+        r2, length, k, off, kr2 = self._consts
+        vn, dn = self._v_list, self._d_list
+        vmin, vmax = self.v_min, self.v_max
+        lo, hi = self.gap_min_m, self.gap_max_m
+        n_newton = self.newton_iterations
+        gaps, valid = [], []
+        for v in voltages_v:
+            if not vmin <= v <= vmax:  # NaN compares False
+                gaps.append(math.nan)
+                valid.append(False)
+                continue
+            j = min(max(bisect.bisect_right(vn, v) - 1, 0), len(vn) - 2)
+            v0, v1 = vn[j], vn[j + 1]
+            d = dn[j] + (dn[j + 1] - dn[j]) * ((v - v0) / (v1 - v0) if v1 != v0 else 0.0)
+            a = (off - v) / kr2
+            for _ in range(n_newton):
+                e = d + length
+                q0 = d * d + r2
+                q1 = e * e + r2
+                s0 = math.sqrt(q0)
+                s1 = math.sqrt(q1)
+                c0 = s0 * (s0 + d)
+                c1 = s1 * (s1 + e)
+                q0 *= s0
+                q1 *= s1
+                d = min(max(d - (a + (c1 - c0) / (c0 * c1)) * (q0 * q1) / (q0 - q1), lo), hi)
+            gaps.append(d)
+            valid.append(True)
+        return gaps, valid
 
     # -- public --
 
@@ -402,6 +459,16 @@ class HallArray:
         else:
             eps = None
         return self._model._volts(g, eps)
+
+    def measure_list(self, gaps_m) -> list:
+        """``measure`` for gaps already known to be n finite values > 0 (the simulator's own),
+        on Python floats; the same noise stream as ``measure``."""
+        n = len(self._sensors)
+        if self._noise and self._chain.noise_sigma_v > 0.0:
+            eps = self._rng.normal(0.0, self._chain.noise_sigma_v, n).tolist()
+        else:
+            eps = None
+        return self._model.volts_list(gaps_m, eps)
 
     def gaps(self, voltages_v) -> Tuple[np.ndarray, np.ndarray]:
         """(gaps [m], valid) from published voltages [V]; see ``HallChainModel.gap``."""

@@ -47,6 +47,35 @@ def array_msg(values, label: str) -> Float64MultiArray:
     return msg
 
 
+class ArrayMessage:
+    """A reused Float64MultiArray with its labelled layout, for 1 kHz publishing: ``fill``
+    sets the data (publish serialises at once, so reuse is safe)."""
+
+    def __init__(self, label: str, size: int):
+        self.msg = array_msg([0.0] * size, label)
+
+    def fill(self, values) -> Float64MultiArray:
+        self.msg.data = values if isinstance(values, list) else [float(v) for v in values]
+        return self.msg
+
+
+class PoseMessage:
+    """A reused PoseStamped (frame ``maglev_base``) filled from [x, y, z, roll, pitch, yaw]."""
+
+    def __init__(self, frame_id: str = FRAME_ID):
+        self.msg = PoseStamped()
+        self.msg.header.frame_id = frame_id
+        self._p, self._o = self.msg.pose.position, self.msg.pose.orientation
+
+    def fill(self, pose6, stamp) -> PoseStamped:
+        self.msg.header.stamp = stamp
+        p, o = self._p, self._o
+        p.x, p.y, p.z = float(pose6[0]), float(pose6[1]), float(pose6[2])
+        o.x, o.y, o.z, o.w = quaternion_from_rpy(float(pose6[3]), float(pose6[4]),
+                                                 float(pose6[5]))
+        return self.msg
+
+
 def read_array(msg: Float64MultiArray, n: int, what: str,
                max_abs: Optional[float] = None) -> np.ndarray:
     """The n values of ``msg`` as floats; ValueError (saying why) for a wrong length, a non-finite
@@ -181,21 +210,58 @@ def labels(names: Sequence[str]) -> list:
     return [str(n) for n in names]
 
 
-def run_node(factory, args=None) -> None:
+def strip_event_handlers(node) -> int:
+    """Remove the QoS-event waitables (incompatible-QoS and similar warnings) that rclpy adds to
+    every publisher and subscription, including its own /rosout and /parameter_events ones.
+    Each is polled at every executor wake-up: with ~12 of them a 1 kHz node spends ~0.2 ms of
+    CPU per cycle on nothing. The stack's endpoints all use ``QOS``, so nothing is lost.
+    Returns how many were removed."""
+    from rclpy.event_handler import EventHandler
+
+    removed = 0
+    for w in list(node.waitables):
+        if isinstance(w, EventHandler):
+            node.remove_waitable(w)
+            removed += 1
+    # Their owners no longer list them either, so destroy_publisher / destroy_subscription do
+    # not look for them; the handles are destroyed with them here.
+    for entity in (*node.publishers, *node.subscriptions):
+        for handler in getattr(entity, "event_handlers", ()):
+            handler.destroy()
+        if hasattr(entity, "event_handlers"):
+            entity.event_handlers = []
+    return removed
+
+
+def run_node(factory, args=None) -> int:
     """The Jazzy node skeleton: init, build the node, spin a SingleThreadedExecutor, and shut
-    down quietly on Ctrl-C / SIGTERM (a callback racing the shutdown is not an error)."""
+    down quietly on Ctrl-C / SIGTERM (a callback racing the shutdown is not an error). A node
+    that refuses its start-up parameters (ValueError) prints why and returns 1."""
+    import sys
+
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.exceptions import ParameterException
+    from rclpy.executors import ExternalShutdownException
+
+    from maglev_description.lean_executor import LeanExecutor
 
     rclpy.init(args=args)
     node = None
+    rc = 0
     try:
         node = factory()
-        executor = SingleThreadedExecutor()
+        strip_event_handlers(node)
+        executor = LeanExecutor()
         executor.add_node(node)
+        for callback, period_s in getattr(node, "periodic", ()):  # wall-clock loops of the node
+            executor.add_periodic(callback, period_s)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except (ValueError, ParameterException) as err:
+        print(f"{getattr(factory, '__name__', 'node')}: invalid parameter: {err}",
+              file=sys.stderr)
+        rc = 1
     except Exception:
         if rclpy.ok():
             raise  # a real error; after shutdown began it is only the race
@@ -203,3 +269,4 @@ def run_node(factory, args=None) -> None:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+    return rc

@@ -81,17 +81,16 @@ from __future__ import annotations
 import array
 import math
 import time
-from typing import Dict, List, Optional
+from typing import Dict, Optional
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from std_msgs.msg import Float64MultiArray
 
+from maglev_description import ros_interface as ri
 from maglev_description.machine import COIL_NAMES
 from maglev_description.ros_interface import (COIL_COMMAND, COIL_CURRENTS, DIAGNOSTICS, ERROR,
                                               NAMESPACE, OK, QOS, WARN, LoopStats, Throttle,
@@ -142,6 +141,7 @@ BACKEND_ENTRY_POINT_GROUP = "maglev_driver.backends"
 
 #: The timer stays silent while a command message came within this many timer periods.
 SILENCE_PERIODS = 1.5
+WATCH_PERIOD_S = 0.005  # how soon the fast timer starts after the commands stop
 #: Upper bound of the time step given to ``bank.advance`` [s].
 MAX_DT_S = 0.1
 DIAGNOSTICS_PERIOD_S = 1.0
@@ -317,11 +317,19 @@ class DriverNode(LifecycleNode):
             self._internal_error(t, e)
         self._stats.tick(t, time.perf_counter() - c0)
 
+    def _on_watch(self) -> None:
+        """Start the fast timer when commands have stopped (it stops itself when they return)."""
+        t = self._now()
+        if self._timer.is_canceled() and (self._t_msg is None or t - self._t_msg >= self._silence_s):
+            self._timer.reset()
+            self._on_timer()
+
     def _on_timer(self) -> None:
         t = self._now()
         self.timer_ticks += 1
         if self._t_msg is not None and t - self._t_msg < self._silence_s:
-            return  # commands are flowing: each one is answered by the command callback
+            self._timer.cancel()  # commands are flowing: each one is answered by its callback
+            return
         try:
             out = self._drive(t) if self._active else self._idle(t)
             self._publish(out)
@@ -456,7 +464,8 @@ class DriverNode(LifecycleNode):
         self._active = False
         if self._timer is not None:
             self.destroy_timer(self._timer)
-            self._timer = None
+            self.destroy_timer(self._watch_timer)
+            self._timer = self._watch_timer = None
         if self._bank is not None:
             try:
                 self._bank.close()
@@ -491,7 +500,10 @@ class DriverNode(LifecycleNode):
         self._silence_s = SILENCE_PERIODS / settings.rate_hz
         self._command = np.zeros(_N)
         self._t_advance = None
+        # The fast timer runs only while commands are missing: a 1 kHz timer that wakes the
+        # executor for nothing costs ~0.3 ms of CPU per wake-up here. A slow watch timer starts it.
         self._timer = self.create_timer(1.0 / settings.rate_hz, self._on_timer)
+        self._watch_timer = self.create_timer(WATCH_PERIOD_S, self._on_watch)
         self._last_error = ""
         self._lifecycle = "inactive"
         a = settings.amplifier
@@ -638,23 +650,8 @@ class DriverNode(LifecycleNode):
                       values)
 
 
-def main(args: Optional[List[str]] = None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = DriverNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        if rclpy.ok():
-            raise  # a real error; after the shutdown began (Ctrl-C, SIGTERM) only a race
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+def main(args=None) -> int:
+    return ri.run_node(DriverNode, args)
 
 
 if __name__ == "__main__":

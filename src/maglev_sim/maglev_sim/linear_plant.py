@@ -101,3 +101,6 @@ class LinearPlant:
 
     def hall_voltages(self) -> np.ndarray:
         return hall_voltages(self.hall, self.sensor_gaps_m())
+
+    def hall_voltages_list(self) -> list:
+        return self.hall_voltages().tolist()

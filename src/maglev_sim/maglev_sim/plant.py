@@ -86,6 +86,8 @@ class Plant:
         self._weight = self._mass * G0 if config.gravity else 0.0
         self._voltage_drive = config.drive == "voltage"
         self.hall = HallArray(machine.sensors, machine.hall, seed=config.seed, noise=config.noise)
+        self._sensors = tuple((tuple(s.magnet_body_m), tuple(s.direction))
+                              for s in machine.sensors)
         self.trim_current_a = magnetics.hover_trim_current_a(machine, config.field_model)
         self._cmd: Tuple[float, ...] = (0.0,) * len(coils)
         self._currents: Tuple[float, ...] = (0.0,) * len(coils)
@@ -259,7 +261,21 @@ class Plant:
 
     def hall_voltages(self) -> np.ndarray:
         """Amplified Hall outputs [V] at the present pose, with the configured seeded noise."""
-        return hall_voltages(self.hall, self.sensor_gaps_m())
+        return np.array(self.hall_voltages_list())
+
+    def hall_voltages_list(self) -> list:
+        """``hall_voltages`` on Python floats (the plant node's 1 kHz path): the same gaps as
+        ``sensor_gaps_m``, the same noise stream."""
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_tuple(self.state.quaternion)
+        px, py, pz = self.state.position_m
+        d0 = self.machine.hall.nominal_gap_m
+        gaps = []
+        for (bx, by, bz), (sx, sy, sz) in self._sensors:
+            dx = r00 * bx + r01 * by + r02 * bz + px - bx
+            dy = r10 * bx + r11 * by + r12 * bz + py - by
+            dz = r20 * bx + r21 * by + r22 * bz + pz - bz
+            gaps.append(max(d0 - (sx * dx + sy * dy + sz * dz), MIN_GAP_M))
+        return self.hall.measure_list(gaps)
 
     def energy_j(self) -> float:
         """Total mechanical energy for constant currents [J]: kinetic + gravity - sum i Lambda +
@@ -290,10 +306,14 @@ def sensor_gaps_m(machine: Machine, position_m, rotation: np.ndarray) -> np.ndar
     return machine.hall.nominal_gap_m - np.einsum("ij,ij->i", disp, direction)
 
 
+#: A gap closed to below this (only possible far beyond the operating range, in the corners of
+#: the stops) reads as this gap: the output is on its rail there anyway [m].
+MIN_GAP_M = 1e-4
+
+
 def hall_voltages(hall: HallArray, gaps_m: np.ndarray) -> np.ndarray:
-    """Hall outputs [V] of the gaps. A gap closed to below 0.1 mm (only possible far beyond the
-    operating range, in the corners of the stops) reads as 0.1 mm: the output is on its rail."""
-    return hall.measure(np.maximum(gaps_m, 1e-4))
+    """Hall outputs [V] of the gaps (gaps below MIN_GAP_M read as MIN_GAP_M)."""
+    return hall.measure(np.maximum(gaps_m, MIN_GAP_M))
 
 
 def _fast_vector(name: str, value, n: int) -> Tuple[float, ...]:

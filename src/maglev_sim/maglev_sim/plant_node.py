@@ -7,6 +7,10 @@ Modes (parameter ``mode``):
 - ``realtime``: a wall-clock timer at ``rate_hz``; each tick publishes the sample of the present
   state, then advances one period with the latest delivered currents held (the command computed
   from a sample acts from the next tick: one sample of computation delay, as the offline loop).
+  The simulated plant never outruns the loop: a tick at which the last sample has not been
+  answered yet (no delivered-current message since) is skipped, for at most
+  ``answer_timeout_s``; on a busy machine the simulation then runs slower than the wall clock
+  instead of adding delay to the loop. A real plant cannot wait; a simulator should not lie.
 - ``lockstep``: the plant owns ``/clock``. It publishes a sample, waits for the delivered-current
   message that answers it, advances one period (with the currents of the previous answer, the
   same one-sample delay), publishes the clock and the next sample. Nothing depends on wall time,
@@ -23,6 +27,8 @@ import time
 import numpy as np
 from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+import rclpy
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
@@ -48,6 +54,7 @@ PARAMETER_DEFAULTS = {
     "noise.seed": 0,
     "current_reject_a": 10.0,
     "lockstep_stall_s": 0.5,
+    "answer_timeout_s": 0.02,
     "sensor_names": list(DEFAULT.sensor_names),
     "coil_names": list(COIL_NAMES),
 }
@@ -63,6 +70,9 @@ DESCRIPTIONS = {
     "noise.seed": "seed of the Hall noise",
     "current_reject_a": "a delivered-current message with |i| above this [A] is dropped",
     "lockstep_stall_s": "lockstep: wall time before an unanswered sample is published again [s]",
+    "answer_timeout_s": "realtime: a tick waits for the answer (a delivered-current message) to "
+                        "the last sample at most this long [s], so the loop keeps its one "
+                        "sample of delay when the machine is busy",
     "sensor_names": "Hall sensors, in the order of hall_voltages",
     "coil_names": "coils, in the order of coil_currents",
 }
@@ -104,17 +114,39 @@ class PlantNode(Node):
         self.divergences = 0
         self.republished = 0
         self.stats = ri.LoopStats()
+        self.answer_timeout_s = float(p["answer_timeout_s"])
+        self.answered = True
+        self.last_sample_wall = 0.0
+        self.late_ticks = 0
+        self._hall_msg = ri.ArrayMessage("hall", len(DEFAULT.sensors))
+        self._truth_msg = ri.PoseMessage()
         self.warn_throttle = ri.Throttle(1.0)
 
-        self.hall_pub = self.create_publisher(Float64MultiArray, ri.HALL_VOLTAGES, ri.QOS)
-        self.truth_pub = self.create_publisher(PoseStamped, ri.POSE_TRUTH, ri.QOS)
+        quiet = PublisherEventCallbacks(use_default_callbacks=False)  # no QoS-event waitables
+        self.hall_pub = self.create_publisher(Float64MultiArray, ri.HALL_VOLTAGES, ri.QOS,
+                                              event_callbacks=quiet)
+        self.truth_pub = self.create_publisher(PoseStamped, ri.POSE_TRUTH, ri.QOS,
+                                               event_callbacks=quiet)
         self.diag_pub = self.create_publisher(DiagnosticArray, ri.DIAGNOSTICS, 10)
-        self.create_subscription(Float64MultiArray, ri.COIL_CURRENTS, self.on_currents, ri.QOS)
+        if self.mode == "realtime":
+            # Read at the tick instead of waking the executor for every message: each wake-up
+            # costs ~0.3 ms of CPU here, and three 1 kHz nodes share two cores. The subscription
+            # lives on a helper node that is not spun (``<name>_input``), and is taken from.
+            self._input_node = rclpy.create_node(self.get_name() + "_input",
+                                                 namespace=self.get_namespace())
+            self._polled = self._input_node.create_subscription(
+                Float64MultiArray, ri.COIL_CURRENTS, lambda msg: None, ri.QOS,
+                event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+        else:
+            self._input_node = None
+            self.create_subscription(Float64MultiArray, ri.COIL_CURRENTS, self.on_currents,
+                                     ri.QOS)
         self.add_on_set_parameters_callback(self._refuse_parameter_changes)
         self.create_timer(1.0, self.publish_diagnostics)
         if self.mode == "realtime":
-            self.create_timer(self.dt, self.on_tick)
+            self.periodic = [(self.on_tick, self.dt)]  # run by the executor: see main()
         else:
+            self.periodic = []
             self.clock_pub = self.create_publisher(Clock, "/clock", 10)
             self.waiting = False
             self.started = False
@@ -137,9 +169,9 @@ class PlantNode(Node):
         return self.get_clock().now().to_msg()
 
     def _publish_sample(self) -> None:
-        stamp = self._stamp()
-        self.hall_pub.publish(ri.array_msg(self.plant.hall_voltages(), "hall"))
-        self.truth_pub.publish(ri.pose_msg(self.plant.pose(), stamp))
+        self.last_hall = self._hall_msg.fill(self.plant.hall_voltages_list())
+        self.hall_pub.publish(self.last_hall)
+        self.truth_pub.publish(self._truth_msg.fill(self.plant.pose(), self._stamp()))
 
     def _advance(self) -> None:
         try:
@@ -151,11 +183,33 @@ class PlantNode(Node):
         self.steps += 1
         self.sim_ns += int(round(self.dt * 1e9))
 
+    def _take_currents(self) -> None:
+        """Apply the newest of the delivered-current messages that arrived since the last tick."""
+        sub = self._polled
+        while True:
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            if taken is None:
+                return
+            self.on_currents(taken[0])
+
+    def destroy_node(self):
+        if self._input_node is not None:
+            self._input_node.destroy_node()
+        return super().destroy_node()
+
     def on_tick(self) -> None:
         t0 = time.perf_counter()
+        self._take_currents()
+        now = time.monotonic()
+        if not self.answered and now - self.last_sample_wall < self.answer_timeout_s:
+            self.late_ticks += 1  # the loop has not answered the last sample yet: wait for it
+            return
         self._publish_sample()
         self._advance()
-        self.stats.tick(time.monotonic(), time.perf_counter() - t0)
+        self.answered = False
+        self.last_sample_wall = now
+        self.stats.tick(now, time.perf_counter() - t0)
 
     def on_currents(self, msg: Float64MultiArray) -> None:
         try:
@@ -168,6 +222,7 @@ class PlantNode(Node):
             return
         if self.mode == "realtime":
             self.held = currents
+            self.answered = True
             return
         if not self.waiting:
             return  # not an answer to a sample: keep the currents of the last answer
@@ -195,9 +250,9 @@ class PlantNode(Node):
                 self.clock_pub.publish(Clock(clock=self._stamp()))
             return
         if self.waiting and time.monotonic() - self.last_publish_wall > self.stall_s:
-            self.republished += 1
+            self.republished += 1  # the same sample again (same noise draw): deterministic
             self.clock_pub.publish(Clock(clock=self._stamp()))
-            self._publish_sample()
+            self.hall_pub.publish(self.last_hall)
             self.last_publish_wall = time.monotonic()
 
     # --- diagnostics ----------------------------------------------------------------------
@@ -210,6 +265,7 @@ class PlantNode(Node):
             level, msg = ri.WARN, f"{self.rejected} delivered-current messages dropped"
         values = {"mode": self.mode, "steps": self.steps, "sim_time_s": f"{self.sim_ns * 1e-9:.3f}",
                   "rejected_messages": self.rejected, "republished_samples": self.republished,
+                  "late_ticks": self.late_ticks,
                   "max_abs_current_a": f"{float(np.abs(self.held).max()):.4f}",
                   "z_um": f"{pose[2] * 1e6:.2f}"}
         values.update(self.stats.values())
@@ -219,8 +275,8 @@ class PlantNode(Node):
                       values)]))
 
 
-def main(args=None) -> None:
-    ri.run_node(PlantNode, args)
+def main(args=None) -> int:
+    return ri.run_node(PlantNode, args)  # run_node's LeanExecutor runs node.periodic
 
 
 if __name__ == "__main__":
