@@ -200,7 +200,7 @@ def test_parameter_defaults_are_the_declared_parameters_with_their_values(rig):
     assert declared == set(cn.PARAMETER_DEFAULTS) | set(cn.READ_ONLY_PARAMETERS)
     for name, default in cn.PARAMETER_DEFAULTS.items():
         assert node.get_parameter(name).value == default, name
-        assert isinstance(default, float), name
+        assert isinstance(default, int if name == "levitate_after_cycles" else float), name
         assert node.describe_parameter(name).description, name
     cfg = ControllerConfig()
     assert cn.PARAMETER_DEFAULTS["rate_hz"] == cfg.rate_hz == 1000.0

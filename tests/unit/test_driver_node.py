@@ -348,7 +348,7 @@ def test_watchdog_ramps_to_zero_when_commands_stop_and_stays_latched(rig):
     # Then a visible, monotonic ramp, at zero 100 ms after the trip; the outputs are then
     # switched off: exactly 0 A.
     ramp = [g[k] for k in range(20, 121)]
-    assert all(a >= b for a, b in zip(ramp, ramp[1:]))
+    assert all(a >= b - 1e-9 for a, b in zip(ramp, ramp[1:]))  # the current loop settles by ~1e-10
     assert 0.45 < g[30] < 0.5 and g[70] == pytest.approx(0.25, abs=0.01) and 0 < g[110] < 0.06
     assert all(g[k] == 0.0 for k in range(120, 141))
     assert rig.driver.watchdog.tripped and rig.driver.bank.state == "open"

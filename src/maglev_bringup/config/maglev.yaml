@@ -23,6 +23,7 @@
     stale_timeout_s: 0.05
     levitate_duration_s: 0.5
     land_duration_s: 0.5
+    levitate_after_cycles: 0
     setpoint.x: 0.0
     setpoint.y: 0.0
     setpoint.z: 0.0

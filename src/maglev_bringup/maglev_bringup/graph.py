@@ -180,15 +180,24 @@ class Client:
     """A small rclpy node in this process for lifecycle, parameter and Trigger calls.
     rclpy must be initialised (``apply_ros_environment`` first)."""
 
-    def __init__(self, name: str = "maglev_cli", namespace: str = "/maglev"):
+    def __init__(self, name: str = "maglev_cli", namespace: str = "/maglev", context=None):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
 
         self.rclpy = rclpy
         self.namespace = namespace.rstrip("/") or "/"
-        self.node = rclpy.create_node(name + f"_{os.getpid()}")
-        self.executor = SingleThreadedExecutor()
+        self.node = rclpy.create_node(name + f"_{os.getpid()}", context=context)
+        self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
+
+    def spin_until(self, condition, timeout_s: float = 30.0) -> bool:
+        """Spin until ``condition()`` holds (True) or ``timeout_s`` of wall time (False)."""
+        deadline = time.monotonic() + timeout_s
+        while not condition():
+            if time.monotonic() > deadline:
+                return False
+            self.executor.spin_once(timeout_sec=0.05)
+        return True
 
     def name(self, relative: str) -> str:
         return f"{self.namespace}/{relative}" if self.namespace != "/" else f"/{relative}"

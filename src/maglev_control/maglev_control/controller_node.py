@@ -119,6 +119,7 @@ PARAMETER_DEFAULTS: Dict[str, object] = {
     "stale_timeout_s": DEFAULT_STALE_TIMEOUT_S,
     "levitate_duration_s": float(_CFG.levitate_duration_s),
     "land_duration_s": float(_CFG.land_duration_s),
+    "levitate_after_cycles": 0,
     **{f"setpoint.{a}": 0.0 for a in AXIS_NAMES},
     **{f"gains.{a}.{f}": float(getattr(g, f)) for a, g in zip(AXIS_NAMES, DEFAULT_GAINS)
        for f in GAIN_FIELDS},
@@ -133,7 +134,7 @@ READ_ONLY_PARAMETERS: Dict[str, List[str]] = {
 }
 
 #: Start-up-only parameters (a run-time change is refused).
-FIXED_PARAMETERS = ("rate_hz", "trim_current_a", "current_limit_a")
+FIXED_PARAMETERS = ("rate_hz", "trim_current_a", "current_limit_a", "levitate_after_cycles")
 
 _UNITS = {"kp": ("A/m", "A/rad"), "ki": ("A/(m s)", "A/(rad s)"), "kd": ("A s/m", "A s/rad"),
           "tau": ("s", "s")}
@@ -149,6 +150,9 @@ _DESCRIPTIONS = {
                             "while levitating"),
     "land_duration_s": ("duration of the landing reference [s]", "> 0; run time, not while "
                         "landing"),
+    "levitate_after_cycles": ("scripted runs: levitate by itself at this control cycle (0: "
+                              "never; wait for the levitate service)", "start-up only; with "
+                              "the lockstep plant, runs with one seed then repeat exactly"),
 }
 
 _LIFECYCLE_LABELS = {
@@ -223,11 +227,17 @@ class ControllerNode(Node):
                                   trim_current_a=p["trim_current_a"],
                                   current_limit_a=p["current_limit_a"],
                                   levitate_duration_s=p["levitate_duration_s"],
-                                  land_duration_s=p["land_duration_s"])
+                                  land_duration_s=p["land_duration_s"],
+                                  # unusable samples are bridged; the time-based stale check
+                                  # below releases the coils when no usable one arrives for
+                                  # stale_timeout_s (a count would let a burst of junk from
+                                  # another publisher abort a healthy loop)
+                                  max_invalid_samples=2 ** 31)
         self.controller = Controller(config)
         self.controller.set_setpoint({a: p[f"setpoint.{a}"] for a in AXIS_NAMES})
         self._dt = config.period_s
         self._stale_timeout_s = self._check_stale_timeout(p["stale_timeout_s"])
+        self._levitate_after = int(p["levitate_after_cycles"])
         self._n_sensors = len(self.controller.estimator.sensor_names)
         self._sensor_names = tuple(self.controller.estimator.sensor_names)
 
@@ -267,7 +277,7 @@ class ControllerNode(Node):
         sub = functools.partial(self.create_subscription, qos_profile=ri.QOS,
                                 event_callbacks=SubscriptionEventCallbacks(
                                     use_default_callbacks=False))
-        sub(Float64MultiArray, ri.HALL_VOLTAGES, self._on_hall)
+        sub(Float64MultiArray, ri.HALL_VOLTAGES, self._on_hall, qos_profile=ri.INPUT_QOS)
         sub(PoseStamped, ri.SETPOINT, self._on_setpoint)
         sub(TransitionEvent, DRIVER_TRANSITION_EVENT, self._on_transition_event)
         self.create_service(Trigger, "~/levitate", self._on_levitate)
@@ -399,7 +409,21 @@ class ControllerNode(Node):
             self._callback_failed("hall_voltages", exc)
 
     def _cycle(self, volts, t0: float) -> None:
+        if self._levitate_after and self.counts["cycles"] == self._levitate_after:
+            try:  # scripted: at a cycle count, not a time, so lockstep runs repeat exactly
+                self.controller.levitate()
+                self.get_logger().info(f"levitating at cycle {self._levitate_after} "
+                                       "(levitate_after_cycles)")
+            except ControllerStateError as err:
+                self.get_logger().error(f"levitate_after_cycles: {err}")
         out = self.controller.update(volts, self._dt)
+        if volts is not None and not out.estimate.ok and out.mode is not Mode.RELEASING:
+            # An unusable sample is not answered: one command per usable sample keeps the
+            # lockstep loop one-to-one whatever else is published on the topic; the core holds
+            # its efforts, and the stale check releases the coils if no usable sample comes.
+            self.counts["invalid_estimates"] += 1
+            self._last_invalid_reason = out.estimate.reason
+            return
         cmd = self._cmd_msg
         cmd.data = out.currents_a.tolist()
         self._cmd_pub.publish(cmd)
@@ -428,8 +452,8 @@ class ControllerNode(Node):
         if alloc is not None and alloc.saturated:
             self.counts["saturated_cycles"] += 1
             self._last_limited = alloc.limited_axes()
-        if volts is not None:
-            self._last_sample_ns = now_ns
+        if volts is not None and out.estimate.ok:
+            self._last_sample_ns = now_ns  # the stale check counts usable samples only
         self.counts["cycles"] += 1
         if out.mode is not self._last_mode:
             self._mode_changed(out)
@@ -594,8 +618,8 @@ class ControllerNode(Node):
             if age is not None and age <= self._stale_timeout_s:
                 return
             if mode is not Mode.RELEASING:
-                what = "no Hall sample received" if age is None else \
-                    f"no Hall sample for {age * 1e3:.0f} ms"
+                what = "no usable Hall sample received" if age is None else \
+                    f"no usable Hall sample for {age * 1e3:.0f} ms"
                 reason = f"stale sensor stream: {what}"
                 self.controller.abort(reason)
                 self.counts["stale_aborts"] += 1

@@ -36,6 +36,11 @@ DIAGNOSTICS = "/diagnostics"
 #: reliable default; a lost sample would cost a control cycle).
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                  reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+#: For the loop's inputs: a deep queue, so that a burst of junk on a topic cannot push the
+#: stack's own samples out of it before the callback runs.
+INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
 
 
 def array_msg(values, label: str) -> Float64MultiArray:

@@ -25,12 +25,12 @@ Lifecycle (only an active driver energises coils)::
   re-arms the watchdog (idle until the first good command).
 - ``deactivate``: outputs to 0 A at once. ``cleanup`` / ``shutdown``: close the bank.
 
-Unconfigured or inactive, the node answers every command message with zeros; active, it follows
+Unconfigured or inactive, the node answers every good command message with zeros; active, it follows
 the valid commands. The delivered-current publisher is a regular (not a lifecycle) publisher, so
 the zeros are published in every state: a plant in lockstep mode steps once per delivered-current
 message.
 
-One cycle (the command callback; per command message, good or bad, exactly one ``coil_currents``
+One cycle (the command callback; per good command message exactly one ``coil_currents``
 message):
 
 1. ``read_array(msg, 14, max_abs=command_reject_a)``: a message of the wrong length, with a NaN
@@ -232,7 +232,7 @@ class DriverNode(LifecycleNode):
         self._t_last = -math.inf
         self._t_offset = 0.0
         self._t_advance: Optional[float] = None
-        self._t_msg: Optional[float] = None  # last command message (good or bad)
+        self._t_msg: Optional[float] = None  # last good command message
 
         # Counters and health, for the diagnostics.
         self.commands_received = 0
@@ -255,7 +255,7 @@ class DriverNode(LifecycleNode):
         self._msg = array_msg(np.zeros(_N), "coil")
         self._pub = self.create_publisher(Float64MultiArray, COIL_CURRENTS, QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, QOS)
-        self.create_subscription(Float64MultiArray, COIL_COMMAND, self._on_command, QOS)
+        self.create_subscription(Float64MultiArray, COIL_COMMAND, self._on_command, ri.INPUT_QOS)
         self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics,
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
@@ -296,18 +296,19 @@ class DriverNode(LifecycleNode):
     def _on_command(self, msg: Float64MultiArray) -> None:
         c0 = time.perf_counter()
         t = self._now()
-        self._t_msg = t
         self.commands_received += 1
         try:
             try:
                 cmd = read_array(msg, _N, COIL_COMMAND, max_abs=self._reject_a)
             except ValueError as e:
-                cmd = None
+                # Dropped without an answer: a delivered-current message answers a command, and
+                # the lockstep plant steps once per answer, so junk must not clock the loop.
                 self._reject(str(e))
+                return
+            self._t_msg = t  # the timer stays silent while good commands flow
             if self._active:
-                if cmd is not None:
-                    self._command = cmd
-                    self._watchdog.feed(t)
+                self._command = cmd
+                self._watchdog.feed(t)
                 out = self._drive(t)
             else:
                 self._idle(t)

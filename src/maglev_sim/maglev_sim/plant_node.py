@@ -15,7 +15,10 @@ Modes (parameter ``mode``):
   message that answers it, advances one period (with the currents of the previous answer, the
   same one-sample delay), publishes the clock and the next sample. Nothing depends on wall time,
   so two runs with one seed produce identical data; run the other nodes with use_sim_time.
-  A sample that gets no answer within ``lockstep_stall_s`` of wall time is published again.
+  A sample that gets no answer within ``lockstep_stall_s`` of wall time is published again (the
+  same data); still unanswered after another ``lockstep_stall_s``, the plant steps with the
+  currents held (the controller does not answer unusable samples; the driver's watchdog then
+  acts on simulated time).
 
 The body starts resting on its stops. Parameters are read at start-up.
 """
@@ -118,6 +121,8 @@ class PlantNode(Node):
         self.answered = True
         self.last_sample_wall = 0.0
         self.late_ticks = 0
+        self.resent = False
+        self.forced_steps = 0
         self._hall_msg = ri.ArrayMessage("hall", len(DEFAULT.sensors))
         self._truth_msg = ri.PoseMessage()
         self.warn_throttle = ri.Throttle(1.0)
@@ -135,12 +140,12 @@ class PlantNode(Node):
             self._input_node = rclpy.create_node(self.get_name() + "_input",
                                                  namespace=self.get_namespace())
             self._polled = self._input_node.create_subscription(
-                Float64MultiArray, ri.COIL_CURRENTS, lambda msg: None, ri.QOS,
+                Float64MultiArray, ri.COIL_CURRENTS, lambda msg: None, ri.INPUT_QOS,
                 event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
         else:
             self._input_node = None
             self.create_subscription(Float64MultiArray, ri.COIL_CURRENTS, self.on_currents,
-                                     ri.QOS)
+                                     ri.INPUT_QOS)
         self.add_on_set_parameters_callback(self._refuse_parameter_changes)
         self.create_timer(1.0, self.publish_diagnostics)
         if self.mode == "realtime":
@@ -234,6 +239,7 @@ class PlantNode(Node):
         self.stats.tick(time.monotonic(), time.perf_counter() - t0)
 
     def _lockstep_publish(self) -> None:
+        self.resent = False
         self.clock_pub.publish(Clock(clock=self._stamp()))
         self._publish_sample()
         self.waiting = True
@@ -250,10 +256,20 @@ class PlantNode(Node):
                 self.clock_pub.publish(Clock(clock=self._stamp()))
             return
         if self.waiting and time.monotonic() - self.last_publish_wall > self.stall_s:
-            self.republished += 1  # the same sample again (same noise draw): deterministic
-            self.clock_pub.publish(Clock(clock=self._stamp()))
-            self.hall_pub.publish(self.last_hall)
-            self.last_publish_wall = time.monotonic()
+            if not self.resent:
+                # the same sample again (same noise draw), for a message lost at start-up
+                self.republished += 1
+                self.resent = True
+                self.clock_pub.publish(Clock(clock=self._stamp()))
+                self.hall_pub.publish(self.last_hall)
+                self.last_publish_wall = time.monotonic()
+            else:
+                # still no answer (the controller does not answer unusable samples): time
+                # goes on with the currents held, so the driver's watchdog can act
+                self.forced_steps += 1
+                self.waiting = False
+                self._advance()
+                self._lockstep_publish()
 
     # --- diagnostics ----------------------------------------------------------------------
     def publish_diagnostics(self) -> None:
@@ -265,7 +281,7 @@ class PlantNode(Node):
             level, msg = ri.WARN, f"{self.rejected} delivered-current messages dropped"
         values = {"mode": self.mode, "steps": self.steps, "sim_time_s": f"{self.sim_ns * 1e-9:.3f}",
                   "rejected_messages": self.rejected, "republished_samples": self.republished,
-                  "late_ticks": self.late_ticks,
+                  "late_ticks": self.late_ticks, "forced_steps": self.forced_steps,
                   "max_abs_current_a": f"{float(np.abs(self.held).max()):.4f}",
                   "z_um": f"{pose[2] * 1e6:.2f}"}
         values.update(self.stats.values())

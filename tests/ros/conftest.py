@@ -1,0 +1,93 @@
+"""Integration fixtures: real node processes over DDS in this session's own ROS_DOMAIN_ID
+(tests/conftest.py), localhost only; a client node in a dedicated rclpy Context."""
+
+import os
+
+import numpy as np
+import pytest
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from std_msgs.msg import Float64MultiArray
+
+from maglev_bringup import graph
+from maglev_description import ros_interface as ri
+
+
+class Probe:
+    """The test's client node: services plus recorders of truth poses and delivered currents."""
+
+    def __init__(self, namespace="/maglev"):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.client = graph.Client("maglev_test", namespace=namespace, context=self.context)
+        self.node = self.client.node
+        self.ns = namespace
+        self.truth, self.stamps, self.delivered = [], [], []
+        self.node.create_subscription(PoseStamped, f"{namespace}/{ri.POSE_TRUTH}",
+                                      self._on_truth, ri.INPUT_QOS)
+        self.node.create_subscription(Float64MultiArray, f"{namespace}/{ri.COIL_CURRENTS}",
+                                      self._on_delivered, ri.INPUT_QOS)
+
+    def _on_delivered(self, msg):
+        if msg.layout.dim and msg.layout.dim[0].label == "coil":  # the driver's, not test junk
+            self.delivered.append(np.array(msg.data))
+
+    def _on_truth(self, msg):
+        self.truth.append(ri.read_pose(msg))
+        self.stamps.append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
+
+    def samples(self, n, timeout_s=120.0):
+        """Spin until n more truth samples arrived; returns them (n x 6)."""
+        start = len(self.truth)
+        assert self.client.spin_until(lambda: len(self.truth) >= start + n, timeout_s), \
+            f"only {len(self.truth) - start} of {n} truth samples in {timeout_s} s"
+        return np.array(self.truth[start:start + n])
+
+    def close(self):
+        self.client.close()
+        rclpy.try_shutdown(context=self.context)
+
+
+def start_stack(tmp_path_factory, name, **kwargs):
+    stack = graph.Stack(domain_id=int(os.environ["ROS_DOMAIN_ID"]),
+                        log_dir=tmp_path_factory.mktemp(name), **kwargs)
+    return stack
+
+
+@pytest.fixture(scope="module")
+def lockstep_stack(tmp_path_factory):
+    """Lockstep stack: driver and controller first, the driver activated, then the plant."""
+    stack = start_stack(tmp_path_factory, "lockstep", lockstep=True)
+    stack.start(("controller", "driver"))
+    probe = Probe()
+    try:
+        probe.client.activate_driver(timeout_s=60.0)
+        stack.start(("plant",))
+        probe.samples(100)
+        yield stack, probe
+    finally:
+        probe.close()
+        stack.stop()
+
+
+@pytest.fixture
+def run_scripted(tmp_path_factory):
+    """run(name, seed, cycles=1500, namespace=None): a lockstep run whose controller levitates by
+    itself at cycle 50; returns the stamps [ns] and truth poses of its first ``cycles`` steps."""
+
+    def run(name, seed, cycles=1500, namespace=None):
+        namespace = namespace or f"/{name}"  # never two stacks on one namespace in one domain
+        params = {"plant": {"noise.seed": seed}, "controller": {"levitate_after_cycles": 50}}
+        stack = start_stack(tmp_path_factory, name, lockstep=True, namespace=namespace,
+                            params=params)
+        stack.start(("controller", "driver"))
+        probe = Probe(namespace)
+        try:
+            probe.client.activate_driver(timeout_s=60.0)
+            stack.start(("plant",))
+            probe.samples(cycles)
+            return np.array(probe.stamps[:cycles]), np.array(probe.truth[:cycles])
+        finally:
+            probe.close()
+            stack.stop()
+    return run

@@ -1,0 +1,73 @@
+"""The three nodes over DDS in lockstep (deterministic): lifecycle, levitation, set-point steps
+through the parameter services, refusals, bad input. Sample counts stand for time: one truth
+sample is one 1 ms step of the plant."""
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.timeout(600)
+
+
+@pytest.fixture(scope="module")
+def levitated(lockstep_stack):
+    stack, probe = lockstep_stack
+    r = probe.client.trigger("controller/levitate", timeout_s=30.0)
+    assert r.success, r.message
+    probe.samples(1500)
+    return stack, probe
+
+
+def test_driver_is_active_after_lifecycle_configure_and_activate(lockstep_stack):
+    _, probe = lockstep_stack
+    assert probe.client.lifecycle_state("driver") == "active"
+
+
+def test_levitate_brings_the_true_pose_within_20_um_of_nominal(levitated):
+    _, probe = levitated
+    last = probe.samples(300)
+    assert np.abs(last[:, :3]).max() < 20e-6
+    assert np.abs(last[:, 3:]).max() < 200e-6
+
+
+def reached(probe, axis, target, tol, n=1000):
+    """Samples until the axis is within tol of target and stays there (None: never)."""
+    y = probe.samples(n)[:, axis]
+    inside = np.abs(y - target) <= tol
+    for k in range(len(y)):
+        if inside[k:].all():
+            return k
+    return None
+
+
+def test_setpoint_z_step_through_set_parameters_is_reached_within_5_um_in_under_1_s(levitated):
+    _, probe = levitated
+    assert probe.client.set_parameters("controller", {"setpoint.z": 1e-4}) == [(True, "")]
+    k = reached(probe, 2, 1e-4, 5e-6)
+    assert k is not None and k < 1000
+    assert probe.client.set_parameters("controller", {"setpoint.z": 0.0}) == [(True, "")]
+    assert reached(probe, 2, 0.0, 5e-6) is not None
+
+
+def test_two_axes_step_together_with_set_parameters_atomically(levitated):
+    _, probe = levitated
+    res = probe.client.set_parameters("controller", {"setpoint.x": 5e-5, "setpoint.yaw": 5e-4},
+                                      atomic=True)
+    assert res == [(True, "")]
+    y = probe.samples(1000)
+    assert np.abs(y[-200:, 0] - 5e-5).max() < 5e-6
+    assert np.abs(y[-200:, 5] - 5e-4).max() < 50e-6
+    got = probe.client.get_parameters("controller", ["setpoint.x", "setpoint.yaw"])
+    assert got == {"setpoint.x": 5e-5, "setpoint.yaw": 5e-4}
+    probe.client.set_parameters("controller", {"setpoint.x": 0.0, "setpoint.yaw": 0.0},
+                                atomic=True)
+    probe.samples(800)
+
+
+def test_out_of_range_setpoint_is_refused_with_a_reason_and_the_pose_is_unaffected(levitated):
+    _, probe = levitated
+    before = probe.samples(50)
+    ((ok, reason),) = probe.client.set_parameters("controller", {"setpoint.z": 0.01})
+    assert not ok and "0.001" in reason and "setpoint.z" in reason
+    after = probe.samples(300)
+    assert np.abs(after[:, 2] - before[:, 2].mean()).max() < 5e-6
+    assert probe.client.get_parameters("controller", ["setpoint.z"]) == {"setpoint.z": 0.0}

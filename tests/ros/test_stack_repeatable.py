@@ -1,0 +1,31 @@
+"""Lockstep runs repeat exactly, and the whole stack moves to another namespace. Each run is a
+stack of its own; /clock is global in a domain, so these never overlap another lockstep stack
+(the module-scoped one of test_stack_lockstep.py is gone when this module runs)."""
+
+import numpy as np
+import pytest
+
+from maglev_bringup import graph
+
+pytestmark = pytest.mark.timeout(600)
+
+
+def test_two_lockstep_runs_with_one_seed_give_identical_pose_sequences(run_scripted):
+    t1, q1 = run_scripted("run1", seed=7, cycles=2000)
+    t2, q2 = run_scripted("run2", seed=7, cycles=2000)
+    for t in (t1, t2):
+        d = np.diff(t)
+        assert np.all(d == 1_000_000), (np.unique(d, return_counts=True), t[:3])
+    # the probe may join a few hundred steps late: compare the steps both runs recorded
+    common = np.intersect1d(t1, t2)
+    assert common.size >= 1000 and common[-1] >= 1_500_000_000
+    a = q1[np.isin(t1, common)]
+    b = q2[np.isin(t2, common)]
+    np.testing.assert_array_equal(a, b)
+    assert np.abs(a[-200:, :3]).max() < 20e-6  # and it did levitate
+
+
+def test_the_whole_stack_runs_in_another_namespace(run_scripted):
+    t, q = run_scripted("ns", seed=1, namespace="/other")
+    assert np.abs(q[-200:, :3]).max() < 20e-6
+    assert graph.Stack(namespace="/other").args_for("plant")[2:4] == ["-r", "__ns:=/other"]
