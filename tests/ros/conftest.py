@@ -25,8 +25,18 @@ class Probe:
         self.truth, self.stamps, self.delivered = [], [], []
         self.node.create_subscription(PoseStamped, f"{namespace}/{ri.POSE_TRUTH}",
                                       self._on_truth, ri.INPUT_QOS)
-        self.node.create_subscription(Float64MultiArray, f"{namespace}/{ri.COIL_CURRENTS}",
-                                      self._on_delivered, ri.INPUT_QOS)
+        self._delivered_sub = None
+
+    def watch_delivered(self, on: bool = True):
+        """Record the driver's delivered currents (a 1 kHz subscription: only while needed, the
+        probe shares two cores with the stack)."""
+        if on and self._delivered_sub is None:
+            self._delivered_sub = self.node.create_subscription(
+                Float64MultiArray, f"{self.ns}/{ri.COIL_CURRENTS}", self._on_delivered,
+                ri.INPUT_QOS)
+        elif not on and self._delivered_sub is not None:
+            self.node.destroy_subscription(self._delivered_sub)
+            self._delivered_sub = None
 
     def _on_delivered(self, msg):
         if msg.layout.dim and msg.layout.dim[0].label == "coil":  # the driver's, not test junk
@@ -91,3 +101,24 @@ def run_scripted(tmp_path_factory):
             probe.close()
             stack.stop()
     return run
+
+
+@pytest.fixture(scope="module")
+def realtime_stack(tmp_path_factory):
+    """Real-time stack with the driver activated.
+
+    The driver's watchdog runs with a 100 ms command timeout here instead of the default 20 ms:
+    the test process shares the two cores with three 1 kHz nodes, and the scheduling stalls it
+    causes (tens of ms when it creates subscriptions) would trip a 20 ms watchdog on a healthy
+    loop. The 20 ms default is tested on simulated time in tests/unit/test_driver_node.py."""
+    stack = start_stack(tmp_path_factory, "realtime", namespace="/rt",
+                        params={"driver": {"command_timeout_s": 0.1}})
+    stack.start()
+    probe = Probe("/rt")
+    try:
+        probe.client.activate_driver(timeout_s=60.0)
+        probe.samples(200)
+        yield stack, probe
+    finally:
+        probe.close()
+        stack.stop()

@@ -2,8 +2,15 @@
 through the parameter services, refusals, bad input. Sample counts stand for time: one truth
 sample is one 1 ms step of the plant."""
 
+import math
+import time
+
 import numpy as np
 import pytest
+from geometry_msgs.msg import PoseStamped
+from std_msgs.msg import Float64MultiArray
+
+from maglev_description import ros_interface as ri
 
 pytestmark = pytest.mark.timeout(600)
 
@@ -71,3 +78,42 @@ def test_out_of_range_setpoint_is_refused_with_a_reason_and_the_pose_is_unaffect
     after = probe.samples(300)
     assert np.abs(after[:, 2] - before[:, 2].mean()).max() < 5e-6
     assert probe.client.get_parameters("controller", ["setpoint.z"]) == {"setpoint.z": 0.0}
+
+
+def test_bad_messages_on_every_input_neither_crash_nor_exceed_limits(levitated):
+    stack, probe = levitated
+    node, ns = probe.node, probe.ns
+    pubs = [node.create_publisher(Float64MultiArray, f"{ns}/{t}", ri.QOS)
+            for t in (ri.HALL_VOLTAGES, ri.COIL_COMMAND, ri.COIL_CURRENTS)]
+    sp = node.create_publisher(PoseStamped, f"{ns}/{ri.SETPOINT}", ri.QOS)
+    # right lengths with bad content, and wrong lengths; labelled "junk" so that the probe's
+    # record of the driver's output ("coil") leaves them out (the nodes check content, not labels)
+    bad = [ri.array_msg(v, "junk") for v in ([math.nan] * 6, [math.inf] * 14, [1.0, 2.0],
+                                             [1e6] * 14, [-1e6] * 6, [math.nan] * 14)]
+    bad.append(Float64MultiArray())
+    stamp = node.get_clock().now().to_msg()
+    bad_poses = [ri.pose_msg([0.0, 0.0, 0.02, 0.0, 0.0, 0.0], stamp),
+                 ri.pose_msg([math.nan] * 6, stamp)]
+    probe.watch_delivered()
+    probe.samples(200)
+    probe.delivered.clear()
+    start, k = len(probe.truth), 0
+    while len(probe.truth) < start + 2000:
+        for pub in pubs:
+            pub.publish(bad[k % len(bad)])
+        sp.publish(bad_poses[k % 2])
+        k += 1
+        # ~100 bursts a second (400 bad messages a second; faster starves the two cores: a
+        # load test, not an input test). Drain the probe meanwhile: a reliable publisher
+        # waits for a subscriber that falls behind, and the probe must not slow the loop.
+        t_end = time.monotonic() + 0.01
+        while time.monotonic() < t_end:
+            probe.client.executor.spin_once(timeout_sec=0.001)
+    assert k > 150  # hundreds of bad messages on every input
+    assert all(stack.alive().values()), stack.alive()
+    delivered = np.array(probe.delivered)
+    assert len(delivered) > 1000 and np.all(np.isfinite(delivered))
+    assert np.abs(delivered).max() <= 2.0
+    probe.watch_delivered(False)
+    last = probe.samples(300)
+    assert np.abs(last[:, :3]).max() < 20e-6  # still levitated

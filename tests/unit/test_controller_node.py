@@ -114,6 +114,15 @@ class Rig:
         self.spin_until(lambda: len(self.commands) > n, "a command for the Hall sample")
         return self.commands[-1]
 
+    def unanswered(self, values):
+        """One unusable Hall sample -> wait until it is counted; it gets no command."""
+        self.connected()
+        n, k = len(self.commands), self.node.counts["invalid_estimates"]
+        self.publish_hall(values)
+        self.spin_until(lambda: self.node.counts["invalid_estimates"] > k,
+                        "the unusable sample counted")
+        assert len(self.commands) == n
+
     def set_parameters(self, **values):
         req = SetParameters.Request()
         req.parameters = [Parameter(k.replace("__", "."), value=v).to_parameter_msg()
@@ -384,15 +393,15 @@ def test_wrong_length_and_nan_hall_messages_do_not_crash_and_are_counted(rig):
     rig.publish_hall([])
     rig.spin_until(lambda: rig.node.counts["rejected.hall_voltages"] == 2, "rejected sample")
     assert rig.commands == []
-    rig.cycle([math.nan] * 6)  # data: a cycle with an invalid estimate, no pose
-    rig.cycle(REST[:-1] + [math.inf])
-    rig.cycle(REST[:-1] + [1e3])  # beyond the rail
+    rig.unanswered([math.nan] * 6)  # data: an invalid estimate; no command, no pose
+    rig.unanswered(REST[:-1] + [math.inf])
+    rig.unanswered(REST[:-1] + [1e3])  # beyond the rail
     assert rig.node.counts["invalid_estimates"] == 3
     assert "y2" in rig.node._last_invalid_reason
     rig.cycle()
-    rig.spin_until(lambda: len(rig.refs) == 4, "a reference per cycle")
+    rig.spin_until(lambda: len(rig.refs) == 1, "a reference for the usable sample")
     assert len(rig.poses) == 1  # only the valid estimate is published
-    assert rig.node.counts["cycles"] == 4 and rig.node.counts["callback_errors"] == 0
+    assert rig.node.counts["callback_errors"] == 0
 
 
 def test_an_exception_in_a_callback_is_logged_and_counted_not_fatal(rig, monkeypatch):
@@ -455,10 +464,10 @@ def test_levitate_is_refused_while_no_driver_is_active_with_the_hint(rig):
 def test_levitate_is_refused_without_a_valid_estimate(make_rig):
     rig = levitated_rig(make_rig)
     res = rig.call(rig.levitate_client, Trigger.Request())
-    assert not res.success and "no Hall sample" in res.message
-    rig.cycle([math.nan] * 6)
+    assert not res.success and "no usable Hall sample" in res.message
+    rig.unanswered([math.nan] * 6)
     res = rig.call(rig.levitate_client, Trigger.Request())
-    assert not res.success and "no valid pose estimate" in res.message
+    assert not res.success and "non-finite sample" in res.message
 
 
 def test_levitate_hold_land_and_abort_when_the_driver_goes_inactive(make_rig):
@@ -529,7 +538,7 @@ def test_stale_sensor_stream_aborts_and_fades_the_coils_to_zero(make_rig):
     c = rig.node.controller
     assert c.mode is Mode.IDLE
     assert rig.node.counts["stale_aborts"] == 1
-    assert c.fault.startswith("stale sensor stream: no Hall sample for ")
+    assert c.fault.startswith("stale sensor stream: no usable Hall sample for ")
     age_ms = float(c.fault.split("for ")[1].split(" ms")[0])
     assert 50 <= age_ms <= 60
     rig.spin_until(lambda: list(rig.commands[-1].data) == [0.0] * 14, "the final zero command")

@@ -497,9 +497,11 @@ class ControllerNode(Node):
             age = self._sample_age_s()
             if age is None or age > self._stale_timeout_s:
                 response.success = False
+                why = (f" (the last one: {self._last_invalid_reason})"
+                       if self._last_invalid_reason else "")
                 response.message = (
-                    "no Hall sample " + ("received yet" if age is None else
-                                         f"for {age * 1e3:.0f} ms")
+                    "no usable Hall sample " + ("received yet" if age is None else
+                                                f"for {age * 1e3:.0f} ms") + why
                     + f" on {self.resolve_topic_name(ri.HALL_VOLTAGES)}: start the plant or "
                     "the sensor stream (and the driver, which must subscribe to "
                     f"{self.resolve_topic_name(ri.COIL_COMMAND)}) first")

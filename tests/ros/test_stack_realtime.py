@@ -1,0 +1,63 @@
+"""The stack in real time over DDS: measured rates (reported, not asserted) and the driver's
+watchdog when the controller process dies. Dynamics are checked in lockstep
+(test_stack_lockstep.py): on the two-core machine the real-time loop runs at the rate it can
+close (the plant waits for the loop's answer), which the rate test reports."""
+
+import signal
+import time
+
+import numpy as np
+import pytest
+from std_msgs.msg import Float64MultiArray
+
+from maglev_description import ros_interface as ri
+
+pytestmark = pytest.mark.timeout(600)
+
+
+def test_realtime_rates_on_the_hall_and_command_topics_are_reported(realtime_stack, capsys):
+    _, probe = realtime_stack
+    counts = {ri.HALL_VOLTAGES: 0, ri.COIL_COMMAND: 0}
+    subs = [probe.node.create_subscription(
+        Float64MultiArray, f"{probe.ns}/{topic}",
+        lambda m, t=topic: counts.__setitem__(t, counts[t] + 1), ri.INPUT_QOS)
+        for topic in counts]
+    probe.samples(300)  # subscriptions matched
+    before, t0 = dict(counts), time.monotonic()
+    probe.samples(2000)
+    dt = time.monotonic() - t0
+    rates = {t: (counts[t] - before[t]) / dt for t in counts}
+    for sub in subs:
+        probe.node.destroy_subscription(sub)
+    with capsys.disabled():
+        print("\n[measured] real-time rates: " + ", ".join(
+            f"{t} {r:.0f} Hz" for t, r in rates.items()) + " (nominal 1000 Hz)")
+    assert all(r > 0 for r in rates.values())
+
+
+def test_killing_the_controller_ramps_the_delivered_currents_to_zero(realtime_stack, capsys):
+    stack, probe = realtime_stack
+    # a fresh activation clears any latched trip; then lift off and hover
+    assert probe.client.lifecycle("driver", "deactivate")
+    assert probe.client.lifecycle("driver", "activate")
+    for _ in range(20):
+        probe.samples(100)
+        r = probe.client.trigger("controller/levitate", timeout_s=30.0)
+        if r.success:
+            break
+    assert r.success, r.message
+    probe.watch_delivered()
+    probe.samples(300)
+    assert np.abs(probe.delivered[-1]).max() > 0.5  # the levitating coils carry the body
+    probe.delivered.clear()
+    t_kill = time.monotonic()
+    stack.kill("controller", signal.SIGKILL)
+    assert probe.client.spin_until(
+        lambda: any(np.all(d == 0.0) for d in probe.delivered[-5:]), timeout_s=30.0)
+    t_zero = time.monotonic()
+    n = next(i for i, d in enumerate(probe.delivered) if np.all(d == 0.0))
+    with capsys.disabled():
+        print(f"\n[measured] controller killed: delivered currents at zero after {n} driver "
+              f"messages, {1e3 * (t_zero - t_kill):.0f} ms wall")
+    assert n <= 300  # 20 ms timeout + 100 ms ramp at the 1 kHz control rate, with margin
+    assert stack.alive()["driver"] and stack.alive()["plant"]
