@@ -55,6 +55,8 @@ def _cmd_up(args: argparse.Namespace) -> int:
               f"({'lockstep' if args.lockstep else 'real time'}), ROS_DOMAIN_ID={domain}, "
               "localhost only", flush=True)
         client.activate_driver()
+        if not client.wait_for_nodes(("plant", "controller", "driver"), timeout_s=60.0):
+            raise CliError("the nodes did not all join the graph within 60 s (see --log-dir)")
         state.parent.mkdir(parents=True, exist_ok=True)
         state.write_text(json.dumps({"pid": os.getpid(), "domain_id": domain, "namespace": ns}))
         print(f"driver active. In another shell: maglev service call {ns}/controller/levitate "

@@ -105,7 +105,9 @@ def entry_point(package: str, executable: str) -> metadata.EntryPoint:
 
 def node_command(package: str, executable: str, ros_args: Sequence[str] = ()) -> List[str]:
     ep = entry_point(package, executable)
-    code = f"import sys; from {ep.module} import {ep.attr}; sys.exit({ep.attr}())"
+    # a Ctrl-C that arrives while the node is still importing ends it quietly too
+    code = (f"import sys\ntry:\n    from {ep.module} import {ep.attr}\n"
+            f"    sys.exit({ep.attr}())\nexcept KeyboardInterrupt:\n    sys.exit(0)")
     return [sys.executable, "-c", code, *(["--ros-args", *ros_args] if ros_args else [])]
 
 
@@ -198,6 +200,12 @@ class Client:
                 return False
             self.executor.spin_once(timeout_sec=0.05)
         return True
+
+    def wait_for_nodes(self, names: Sequence[str], timeout_s: float = 30.0) -> bool:
+        """Spin until every node of ``names`` (in this namespace) is in the graph."""
+        want = {(n, self.namespace) for n in names}
+        return self.spin_until(
+            lambda: want <= set(self.node.get_node_names_and_namespaces()), timeout_s)
 
     def name(self, relative: str) -> str:
         return f"{self.namespace}/{relative}" if self.namespace != "/" else f"/{relative}"

@@ -16,6 +16,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Tuple
 
+from maglev_description.validation import check, finite, finite_positive
+
 MU0 = 4e-7 * math.pi  # vacuum permeability [T m / A]
 G0 = 9.80665  # standard gravity [m/s^2]
 
@@ -28,19 +30,7 @@ COIL_NAMES: Tuple[str, ...] = (
 AXIS_NAMES: Tuple[str, ...] = ("x", "y", "z", "roll", "pitch", "yaw")
 
 
-def _check(cond: bool, name: str, value: object, allowed: str) -> None:
-    if not cond:
-        raise ValueError(f"{name} = {value!r} is invalid: {allowed}")
-
-
-def _finite_positive(name: str, value: float) -> None:
-    _check(isinstance(value, (int, float)) and math.isfinite(value) and value > 0,
-           name, value, "must be a finite number > 0")
-
-
-def _finite(name: str, value: float) -> None:
-    _check(isinstance(value, (int, float)) and math.isfinite(value),
-           name, value, "must be a finite number")
+_check, _finite_positive, _finite = check, finite_positive, finite
 
 
 def _vec3(name: str, value: Vec3) -> None:
@@ -304,6 +294,10 @@ class Machine:
     @property
     def weight_n(self) -> float:
         return self.body.mass_kg * G0
+
+    def trim_currents(self, trim_current_a: float) -> Tuple[float, ...]:
+        """Coil currents [A] of the hover trim: ``trim_current_a`` in each levitating coil."""
+        return tuple(trim_current_a if c.group == "levitating" else 0.0 for c in self.coils)
 
 
 DEFAULT = Machine()

@@ -48,6 +48,7 @@ from typing import Callable, Dict, Optional, Sequence, Tuple
 
 import numpy as np
 
+from maglev_description.validation import check, finite_positive, is_number
 from maglev_description.machine import COIL_NAMES, DEFAULT, Machine
 
 #: The three states of every bank (``AmplifierHealth.state``).
@@ -57,19 +58,10 @@ STATES: Tuple[str, ...] = (CLOSED, OPEN, ENABLED)
 ABSOLUTE_ZERO_C = -273.15
 
 
-def _check(cond: bool, name: str, value: object, allowed: str) -> None:
-    if not cond:
-        raise ValueError(f"{name} = {value!r} is invalid: {allowed}")
+_check, _is_number = check, is_number
 
 
-def _is_number(value: object) -> bool:
-    return (isinstance(value, (int, float, np.integer, np.floating))
-            and not isinstance(value, (bool, np.bool_)))
-
-
-def _finite_positive(name: str, value: float) -> None:
-    _check(_is_number(value) and math.isfinite(value) and value > 0,
-           name, value, "must be a finite number > 0")
+_finite_positive = finite_positive
 
 
 def _machine_resistances(machine: Machine) -> Tuple[float, ...]:

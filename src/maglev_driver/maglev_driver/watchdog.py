@@ -28,20 +28,15 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from maglev_description.validation import check, is_number
+
 IDLE, ARMED, TRIPPED = "idle", "armed", "tripped"
 
 #: Time comparisons are made to this resolution (ROS time is integer nanoseconds).
 TIME_RESOLUTION_S = 1e-9
 
 
-def _check(cond: bool, name: str, value: object, allowed: str) -> None:
-    if not cond:
-        raise ValueError(f"{name} = {value!r} is invalid: {allowed}")
-
-
-def _is_number(value: object) -> bool:
-    return (isinstance(value, (int, float, np.integer, np.floating))
-            and not isinstance(value, (bool, np.bool_)))
+_check, _is_number = check, is_number
 
 
 def _short_repr(value: object, limit: int = 240) -> str:

@@ -48,8 +48,7 @@ class LinearPlant:
         return len(self.machine.coils)
 
     def trim_currents(self) -> np.ndarray:
-        return np.array([self.trim_current_a if c.group == "levitating" else 0.0
-                         for c in self.machine.coils])
+        return np.array(self.machine.trim_currents(self.trim_current_a))
 
     def resting_pose(self) -> np.ndarray:
         return np.array((0.0, 0.0, -self.machine.stops.translation_m, 0.0, 0.0, 0.0))

@@ -102,8 +102,7 @@ class Plant:
 
     def trim_currents(self) -> np.ndarray:
         """Hover trim: the levitating coils carry the weight at q = 0, the others 0 [A]."""
-        return np.array([self.trim_current_a if c.group == "levitating" else 0.0
-                         for c in self.machine.coils])
+        return np.array(self.machine.trim_currents(self.trim_current_a))
 
     def resting_pose(self) -> np.ndarray:
         """Pose of the body resting on the z stop, coils off (weight on the contact spring)."""
