@@ -350,7 +350,9 @@ def test_watchdog_ramps_to_zero_when_commands_stop_and_stays_latched(rig):
     ramp = [g[k] for k in range(20, 121)]
     assert all(a >= b - 1e-9 for a, b in zip(ramp, ramp[1:]))  # the current loop settles by ~1e-10
     assert 0.45 < g[30] < 0.5 and g[70] == pytest.approx(0.25, abs=0.01) and 0 < g[110] < 0.06
-    assert all(g[k] == 0.0 for k in range(120, 141))
+    # the trip is seen within a millisecond of 20 ms (timer order on simulated time), so the
+    # outputs are exactly zero from 122 ms on: 100 ms after the trip
+    assert g[120] <= 0.011 and all(g[k] == 0.0 for k in range(122, 141))
     assert rig.driver.watchdog.tripped and rig.driver.bank.state == "open"
     st = rig.wait_diagnostics(lambda v: v["watchdog_state"] == "tripped", "the trip")
     assert level(st) == 2 and "no valid command" in values(st)["watchdog_reason"]
