@@ -37,8 +37,10 @@ def test_realtime_rates_on_the_hall_and_command_topics_are_reported(realtime_sta
 
 def test_killing_the_controller_ramps_the_delivered_currents_to_zero(realtime_stack, capsys):
     stack, probe = realtime_stack
-    # a fresh activation clears any latched trip; then lift off and hover
-    assert probe.client.lifecycle("driver", "deactivate")
+    # a fresh activation clears any trip (a tripped driver has deactivated itself); then lift
+    # off and hover
+    if probe.client.lifecycle_state("driver") == "active":
+        assert probe.client.lifecycle("driver", "deactivate")
     assert probe.client.lifecycle("driver", "activate")
     for _ in range(20):
         probe.samples(100)
@@ -61,3 +63,6 @@ def test_killing_the_controller_ramps_the_delivered_currents_to_zero(realtime_st
               f"messages, {1e3 * (t_zero - t_kill):.0f} ms wall")
     assert n <= 300  # 20 ms timeout + 100 ms ramp at the 1 kHz control rate, with margin
     assert stack.alive()["driver"] and stack.alive()["plant"]
+    # the tripped driver has deactivated itself: its lifecycle state says the coils are off
+    assert probe.client.spin_until(
+        lambda: probe.client.lifecycle_state("driver") == "inactive", timeout_s=30.0)

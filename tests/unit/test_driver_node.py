@@ -360,8 +360,9 @@ def test_watchdog_ramps_to_zero_when_commands_stop_and_stays_latched(rig):
     # Commands returning do not clear the trip.
     for _ in range(10):
         np.testing.assert_array_equal(currents(rig.cycle(good)), np.zeros(N))
-    # Deactivate + activate does.
-    assert rig.change_state(Transition.TRANSITION_DEACTIVATE)
+    # After the ramp the driver has deactivated itself (its state says the coils are off);
+    # activating it again clears the trip.
+    assert rig.state().label == "inactive"
     assert rig.change_state(Transition.TRANSITION_ACTIVATE)
     assert rig.driver.watchdog.state == "idle"
     assert settle(rig, good)[G] == pytest.approx(0.5, abs=1e-6)

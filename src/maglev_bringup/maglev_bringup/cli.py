@@ -41,15 +41,16 @@ def _cmd_up(args: argparse.Namespace) -> int:
     graph.apply_ros_environment(domain)
     stack = graph.Stack(domain_id=domain, lockstep=args.lockstep, namespace=args.namespace,
                         log_dir=args.log_dir)
-    ns = args.namespace or "/maglev"
-    stack.start()
+    ns = stack.namespace or "/maglev"
     state = graph.state_file()
-    stopping = []
-    signal.signal(signal.SIGTERM, lambda *_: stopping.append(True))
+    # SIGTERM and SIGHUP stop the stack like Ctrl-C, also while it is starting
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    signal.signal(signal.SIGHUP, signal.default_int_handler)
     import rclpy
-    rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     client = None
     try:
+        stack.start()
+        rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         client = graph.Client(namespace=ns)
         print(f"maglev up: plant, controller, driver in {ns} "
               f"({'lockstep' if args.lockstep else 'real time'}), ROS_DOMAIN_ID={domain}, "
@@ -61,14 +62,14 @@ def _cmd_up(args: argparse.Namespace) -> int:
         state.write_text(json.dumps({"pid": os.getpid(), "domain_id": domain, "namespace": ns}))
         print(f"driver active. In another shell: maglev service call {ns}/controller/levitate "
               "std_srvs/srv/Trigger '{}'   (Ctrl-C stops the stack)", flush=True)
-        while not stopping:
+        while True:  # until Ctrl-C, SIGTERM or SIGHUP (KeyboardInterrupt)
             dead = [n for n, ok in stack.alive().items() if not ok]
             if dead:
                 raise CliError(f"node(s) {', '.join(dead)} exited; stopping the stack")
             time.sleep(0.2)
     except KeyboardInterrupt:
         pass
-    except (TimeoutError, RuntimeError) as err:
+    except (TimeoutError, RuntimeError, LookupError) as err:
         raise CliError(str(err)) from None
     finally:
         if client is not None:

@@ -125,6 +125,10 @@ class Stack:
     log_dir: Optional[pathlib.Path] = None
     processes: Dict[str, subprocess.Popen] = field(default_factory=dict)
 
+    def __post_init__(self) -> None:
+        if self.namespace:
+            self.namespace = "/" + self.namespace.strip("/")  # remaps need an absolute one
+
     def args_for(self, name: str) -> List[str]:
         args = ["--params-file", str(config_path())]
         if self.namespace:
@@ -144,9 +148,13 @@ class Stack:
             if self.log_dir is not None:
                 self.log_dir.mkdir(parents=True, exist_ok=True)
                 out = open(self.log_dir / f"{name}.log", "w")
-            self.processes[name] = subprocess.Popen(
-                node_command(package, name, self.args_for(name)), env=env, stdout=out,
-                stderr=subprocess.STDOUT, start_new_session=True)
+            try:
+                self.processes[name] = subprocess.Popen(
+                    node_command(package, name, self.args_for(name)), env=env, stdout=out,
+                    stderr=subprocess.STDOUT, start_new_session=True)
+            finally:
+                if out is not subprocess.DEVNULL:
+                    out.close()  # the child has its own copy
 
     def alive(self) -> Dict[str, bool]:
         return {n: p.poll() is None for n, p in self.processes.items()}

@@ -11,9 +11,11 @@ handlers) makes it fall back to the stock implementation for that wake-up.
 
 from __future__ import annotations
 
+import inspect
 import time
 from typing import Callable, List
 
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import (ExternalShutdownException, ShutdownException,
                              SingleThreadedExecutor)
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
@@ -38,17 +40,21 @@ class LeanExecutor(SingleThreadedExecutor):
         self._periodic.append([time.monotonic() + period_s, float(period_s), callback])
 
     def spin(self) -> None:
-        while self._context.ok() and not self._is_shutdown:
-            timeout_ns = -1
-            if self._periodic:
-                now = time.monotonic()
-                for entry in self._periodic:
-                    if now >= entry[0]:
-                        entry[0] = max(entry[0] + entry[1], now)
-                        entry[2]()
-                now = time.monotonic()
-                timeout_ns = max(0, int((min(e[0] for e in self._periodic) - now) * 1e9))
-            self.spin_once_lean(timeout_ns)
+        try:
+            while self._context.ok() and not self._is_shutdown:
+                timeout_ns = -1
+                if self._periodic:
+                    now = time.monotonic()
+                    for entry in self._periodic:
+                        if now >= entry[0]:
+                            nxt = entry[0] + entry[1]
+                            entry[0] = nxt if nxt > now else now + entry[1]  # no catching up
+                            entry[2]()
+                    now = time.monotonic()
+                    timeout_ns = max(0, int((min(e[0] for e in self._periodic) - now) * 1e9))
+                self.spin_once_lean(timeout_ns)
+        except ShutdownException:  # executor.shutdown(): spin ends, as the stock spin does
+            pass
 
     def spin_once_lean(self, timeout_ns: int = -1) -> None:
         nodes = self.get_nodes()
@@ -91,44 +97,80 @@ class LeanExecutor(SingleThreadedExecutor):
         ready_services = ws.get_ready_entities("service")
         ready_guards = ws.get_ready_entities("guard_condition")
         for t in timers:
-            if t.handle.pointer in ready_timers and t.handle.is_timer_ready():
-                t.handle.call_timer()
-                t.callback()
+            try:
+                with t.handle:
+                    if t.handle.pointer in ready_timers and t.handle.is_timer_ready():
+                        t.handle.call_timer()
+                        self._call(t.callback)
+            except InvalidHandle:  # destroyed by an earlier callback of this wake-up
+                continue
         for s in subs:
-            if s.handle.pointer in ready_subs:
-                taken = s.handle.take_message(s.msg_type, s.raw)
-                if taken is not None:
-                    if s._callback_type is s.CallbackType.MessageOnly:
-                        s.callback(taken[0])
-                    else:
-                        s.callback(*taken)
+            try:
+                with s.handle:
+                    if s.handle.pointer not in ready_subs:
+                        continue
+                    taken = s.handle.take_message(s.msg_type, s.raw)
+            except InvalidHandle:
+                continue
+            if taken is not None:
+                if s._callback_type is s.CallbackType.MessageOnly:
+                    self._call(s.callback, taken[0])
+                else:
+                    self._call(s.callback, *taken)
         for c in clients:
-            if c.handle.pointer in ready_clients:
-                header, response = c.handle.take_response(c.srv_type.Response)
-                if header is not None:
-                    try:
-                        future = c.get_pending_request(header.request_id.sequence_number)
-                    except KeyError:
-                        continue  # the request was cancelled
-                    future._set_executor(self)
-                    future.set_result(response)
+            try:
+                with c.handle:
+                    if c.handle.pointer not in ready_clients:
+                        continue
+                    header, response = c.handle.take_response(c.srv_type.Response)
+            except InvalidHandle:
+                continue
+            if header is not None:
+                try:
+                    future = c.get_pending_request(header.request_id.sequence_number)
+                except KeyError:
+                    continue  # the request was cancelled
+                future._set_executor(self)
+                future.set_result(response)
         for s in services:
-            if s.handle.pointer in ready_services:
-                request, header = s.handle.service_take_request(s.srv_type.Request)
-                if header is not None:
-                    s.send_response(s.callback(request, s.srv_type.Response()), header)
+            try:
+                with s.handle:
+                    if s.handle.pointer not in ready_services:
+                        continue
+                    request, header = s.handle.service_take_request(s.srv_type.Request)
+            except InvalidHandle:
+                continue
+            if header is not None:
+                response = s.callback(request, s.srv_type.Response())
+                if inspect.iscoroutine(response):
+                    self.create_task(self._respond_later(s, response, header))
+                else:
+                    s.send_response(response, header)
         for g in guards:
             if g.handle.pointer in ready_guards and g.callback is not None:
-                g.callback()
+                self._call(g.callback)
         self._run_tasks()
 
+    def _call(self, callback, *args) -> None:
+        """Run a callback; a coroutine callback becomes a task (as the stock executor awaits)."""
+        result = callback(*args)
+        if inspect.iscoroutine(result):
+            self.create_task(result)
+
+    @staticmethod
+    async def _respond_later(service, coroutine, header):
+        service.send_response(await coroutine, header)
+
     def _run_tasks(self) -> None:
-        """Future done-callbacks and coroutines scheduled with create_task."""
+        """Future done-callbacks and coroutines scheduled with create_task; an exception in one
+        is raised, as the stock executor does."""
         with self._tasks_lock:
             tasks, self._tasks = self._tasks, []
         for task, _, _ in tasks:
-            if not task.done() and not task.executing():
+            if not task.done() and not task.cancelled() and not task.executing():
                 task()
-            if not task.done():
+                if task.exception() is not None:
+                    raise task.exception()
+            if not (task.done() or task.cancelled()):
                 with self._tasks_lock:
                     self._tasks.append((task, None, None))

@@ -254,7 +254,12 @@ def run_node(factory, args=None) -> int:
     node = None
     rc = 0
     try:
-        node = factory()
+        try:
+            node = factory()
+        except (ValueError, ParameterException) as err:  # a refused start-up parameter
+            print(f"{getattr(factory, '__name__', 'node')}: invalid parameter: {err}",
+                  file=sys.stderr)
+            return 1
         strip_event_handlers(node)
         executor = LeanExecutor()
         executor.add_node(node)
@@ -263,10 +268,6 @@ def run_node(factory, args=None) -> int:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ValueError, ParameterException) as err:
-        print(f"{getattr(factory, '__name__', 'node')}: invalid parameter: {err}",
-              file=sys.stderr)
-        rc = 1
     except Exception:
         if rclpy.ok():
             raise  # a real error; after shutdown began it is only the race

@@ -233,6 +233,7 @@ class DriverNode(LifecycleNode):
         self._t_offset = 0.0
         self._t_advance: Optional[float] = None
         self._t_msg: Optional[float] = None  # last good command message
+        self._deactivate_after_trip = False
 
         # Counters and health, for the diagnostics.
         self.commands_received = 0
@@ -314,6 +315,7 @@ class DriverNode(LifecycleNode):
                 self._idle(t)
                 out = None
             self._publish(out)
+            self._deactivate_if_tripped()
         except Exception as e:  # never let one message take the node down
             self._internal_error(t, e)
         self._stats.tick(t, time.perf_counter() - c0)
@@ -335,8 +337,14 @@ class DriverNode(LifecycleNode):
             out = self._drive(t) if self._active else self._idle(t)
             self._publish(out)
             self.timer_publishes += 1
+            self._deactivate_if_tripped()
         except Exception as e:
             self._internal_error(t, e)
+
+    def _deactivate_if_tripped(self) -> None:
+        if self._deactivate_after_trip:
+            self._deactivate_after_trip = False
+            self.trigger_deactivate()
 
     def _advance(self, t: float) -> None:
         dt = 0.0 if self._t_advance is None else min(max(t - self._t_advance, 0.0), MAX_DT_S)
@@ -357,8 +365,11 @@ class DriverNode(LifecycleNode):
                 # current loop's exponential tail) until deactivate + activate.
                 bank.disable()
                 self._latched_off = True
-                self.get_logger().warning("watchdog ramp finished: amplifier outputs disabled "
-                                          "until the driver is deactivated and activated again")
+                self.get_logger().warning("watchdog ramp finished: amplifier outputs disabled; "
+                                          "the driver deactivates itself until activated again")
+                # the lifecycle state tells everyone (the controller refuses to levitate with
+                # an inactive driver); activate clears the trip
+                self._deactivate_after_trip = True
         bank.write(out)
         self._advance(t)
         return bank.read()

@@ -138,7 +138,9 @@ class PlantNode(Node):
             # costs ~0.3 ms of CPU here, and three 1 kHz nodes share two cores. The subscription
             # lives on a helper node that is not spun (``<name>_input``), and is taken from.
             self._input_node = rclpy.create_node(self.get_name() + "_input",
-                                                 namespace=self.get_namespace())
+                                                 namespace=self.get_namespace(),
+                                                 start_parameter_services=False,
+                                                 enable_rosout=False)
             self._polled = self._input_node.create_subscription(
                 Float64MultiArray, ri.COIL_CURRENTS, lambda msg: None, ri.INPUT_QOS,
                 event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
