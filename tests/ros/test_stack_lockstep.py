@@ -117,3 +117,28 @@ def test_bad_messages_on_every_input_neither_crash_nor_exceed_limits(levitated):
     probe.watch_delivered(False)
     last = probe.samples(300)
     assert np.abs(last[:, :3]).max() < 20e-6  # still levitated
+
+
+def maglev(*args):
+    import subprocess
+    import sys
+    return subprocess.run([sys.executable, "-m", "maglev_bringup.cli", *args],
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_maglev_step_and_param_verbs_drive_the_running_controller(levitated):
+    _, probe = levitated
+    r = maglev("step", "z", "50um", "--namespace", "/maglev")
+    assert r.returncode == 0, r.stderr
+    assert "setpoint.z = 5e-05" in r.stdout
+    assert reached(probe, 2, 5e-5, 5e-6) is not None
+    r = maglev("param", "get", "controller", "setpoint.z", "--namespace", "/maglev")
+    assert r.returncode == 0 and float(r.stdout) == pytest.approx(5e-5)
+    r = maglev("step", "z", "5mm", "--namespace", "/maglev")
+    assert r.returncode == 1 and "refused by /maglev/controller" in r.stderr
+    assert "0.001" in r.stderr and r.stderr.strip().count("\n") == 0
+    r = maglev("step", "z", "5deg", "--namespace", "/maglev")
+    assert r.returncode == 1 and "not a unit of length" in r.stderr
+    r = maglev("param", "set", "controller", "setpoint.z", "0.0", "--namespace", "/maglev")
+    assert r.returncode == 0, r.stderr
+    assert reached(probe, 2, 0.0, 5e-6) is not None

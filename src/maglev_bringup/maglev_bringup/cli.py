@@ -86,6 +86,66 @@ def _cmd_up(args: argparse.Namespace) -> int:
     return 0
 
 
+def _client(namespace):
+    """An rclpy client node in the stack's domain (the user's, or a running `maglev up`'s)."""
+    from maglev_bringup import graph
+
+    graph.apply_ros_environment()
+    info = graph.running_stack()
+    ns = namespace or (info["namespace"] if info else "/maglev")
+    import rclpy
+    rclpy.init()
+    return graph.Client(namespace=ns), rclpy
+
+
+def _set_parameter(namespace, node: str, name: str, value) -> str:
+    client, rclpy = _client(namespace)
+    try:
+        ((ok, reason),) = client.set_parameters(node, {name: value})
+    except TimeoutError as err:
+        raise CliError(f"{err} (is the stack running? `maglev up`)") from None
+    finally:
+        client.close()
+        rclpy.try_shutdown()
+    if not ok:
+        raise CliError(f"refused by {client.name(node)}: {reason}")
+    return f"{client.name(node)}: {name} = {value!r}"
+
+
+def _cmd_step(args: argparse.Namespace) -> int:
+    from maglev_bringup import units
+
+    try:
+        value = units.parse(args.value, units.kind_of(args.axis))
+    except ValueError as err:
+        raise CliError(str(err)) from None
+    print(_set_parameter(args.namespace, "controller", f"setpoint.{args.axis}", value))
+    return 0
+
+
+def _cmd_param(args: argparse.Namespace) -> int:
+    import yaml
+
+    if args.verb == "set":
+        if args.value is None:
+            raise CliError("param set needs NODE NAME VALUE")
+        value = yaml.safe_load(args.value)
+        print(_set_parameter(args.namespace, args.node, args.name, value))
+        return 0
+    client, rclpy = _client(args.namespace)
+    try:
+        got = client.get_parameters(args.node, [args.name])
+    except TimeoutError as err:
+        raise CliError(f"{err} (is the stack running? `maglev up`)") from None
+    finally:
+        client.close()
+        rclpy.try_shutdown()
+    if got[args.name] is None:
+        raise CliError(f"{args.node} has no parameter {args.name!r}")
+    print(got[args.name])
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="maglev", description="maglev control stack tools.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -110,6 +170,23 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--log-dir", default=None, type=lambda s: __import__("pathlib").Path(s),
                     help="write each node's output to DIR/<node>.log")
     up.set_defaults(func=_cmd_up)
+
+    step = sub.add_parser("step", help="set the set-point of one axis (a step): "
+                                       "`maglev step z 100um`, `maglev step yaw 1mrad`")
+    step.add_argument("axis", choices=("x", "y", "z", "roll", "pitch", "yaw"))
+    step.add_argument("value", help="with a unit: m mm um nm | rad mrad urad deg (bare: SI)")
+    step.add_argument("--namespace", default=None,
+                      help="namespace of the stack (default: the running `maglev up`'s)")
+    step.set_defaults(func=_cmd_step)
+
+    param = sub.add_parser("param", help="like `ros2 param get|set NODE NAME [VALUE]`; NODE is "
+                                         "relative to the namespace (controller, plant, driver)")
+    param.add_argument("verb", choices=("get", "set"))
+    param.add_argument("node")
+    param.add_argument("name")
+    param.add_argument("value", nargs="?", help="YAML value for set (e.g. 0.0001, true)")
+    param.add_argument("--namespace", default=None)
+    param.set_defaults(func=_cmd_param)
     return parser
 
 
