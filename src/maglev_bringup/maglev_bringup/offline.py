@@ -50,7 +50,7 @@ class ClosedLoop:
         self.amplifiers.open()
         self.amplifiers.enable()
         self.dt_s = controller_config.period_s
-        self._pending = np.zeros(machine_coils(machine))
+        self._pending = np.zeros(len(machine.coils))
         self.record = Record()
         self.time_s = 0.0
         self.max_abs_command_a = 0.0
@@ -95,10 +95,6 @@ class ClosedLoop:
     def land(self, timeout_s: float = 2.0) -> None:
         self.controller.land()
         self.run(timeout_s, until=lambda loop: loop.controller.mode == Mode.IDLE)
-
-
-def machine_coils(machine: Machine) -> int:
-    return len(machine.coils)
 
 
 def step_metrics(t, y, ref_before: float, ref_after: float, t_step: float,

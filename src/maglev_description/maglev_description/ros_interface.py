@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Dict, Iterable, Optional, Sequence
+from typing import Dict, Iterable, Optional
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -210,9 +210,6 @@ def diagnostic_array(stamp, statuses: Iterable[DiagnosticStatus]) -> DiagnosticA
 
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
 
-
-def labels(names: Sequence[str]) -> list:
-    return [str(n) for n in names]
 
 
 def strip_event_handlers(node) -> int:

@@ -20,7 +20,6 @@ reciprocity the back-EMF per unit velocity is the same vector (Eq. 13, A13-A19).
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from typing import Dict, Tuple
 
@@ -236,7 +235,3 @@ def actuator(machine: Machine = DEFAULT, model: str = "coaxial") -> Actuator:
                                K_ias=k_ias, K_bc=k_iac / rc, K_bs=k_ias / rc, K_bl=k_iat / rl)
     return Actuator(consts, i0, slope)
 
-
-def with_turns(sol: Solenoid, turns: int) -> Solenoid:
-    """The same solenoid with another number of turns (the paper's N = 1000 against 960)."""
-    return dataclasses.replace(sol, turns=turns)
