@@ -21,9 +21,10 @@ PKG_FILES := $(foreach p,$(PKGS),src/$(p)/setup.py src/$(p)/setup.cfg src/$(p)/p
 # Build tools for the --no-build-isolation editable installs. The venv's own
 # setuptools (65.5 from ensurepip) has no bdist_wheel, so PEP 660 editable
 # builds fail with "invalid command 'bdist_wheel'"; setuptools >= 70.1 has it
-# built in. pip >= 25.3 never falls back to 'setup.py develop', whose
-# [develop] script_dir would put console scripts in .venv/lib/<pkg>/.
-BOOTSTRAP := pip==26.3 setuptools==80.9.0
+# built in (colcon-core, for the colcon build test, needs < 80). pip >= 25.3
+# never falls back to 'setup.py develop', whose [develop] script_dir would put
+# console scripts in .venv/lib/<pkg>/.
+BOOTSTRAP := pip==26.3 setuptools==79.0.1
 PIP_OPTS  := --progress-bar off
 
 .PHONY: help venv test demo bench clean constraints
@@ -70,6 +71,7 @@ constraints:
 	.venv-constraints/bin/python -m pip freeze \
 	    | grep -E '^[A-Za-z0-9][A-Za-z0-9._-]*==[^ ]+$$' \
 	    | grep -viE '^maglev[_-]' > constraints.txt.new
+	grep -q '^setuptools==' constraints.txt.new || echo 'setuptools==79.0.1' >> constraints.txt.new
 	mv constraints.txt.new constraints.txt
 	rm -rf .venv-constraints
 

@@ -10,6 +10,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', ['config/maglev.yaml']),
+        ('share/' + package_name + '/launch', ['launch/maglev.launch.py']),
     ],
     # rclpy and the message packages come from ROS (colcon) or from the
     # ros-jazzy-* wheels in requirements.txt; they are not pip requirements.

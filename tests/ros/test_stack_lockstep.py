@@ -142,3 +142,39 @@ def test_maglev_step_and_param_verbs_drive_the_running_controller(levitated):
     r = maglev("param", "set", "controller", "setpoint.z", "0.0", "--namespace", "/maglev")
     assert r.returncode == 0, r.stderr
     assert reached(probe, 2, 0.0, 5e-6) is not None
+
+
+def test_topic_verbs_list_echo_with_element_names_and_measure_the_rate(levitated):
+    r = maglev("topic", "list", "-t")
+    assert r.returncode == 0, r.stderr
+    for line in ("/maglev/hall_voltages [std_msgs/msg/Float64MultiArray]",
+                 "/maglev/pose/truth [geometry_msgs/msg/PoseStamped]",
+                 "/maglev/coil_currents/command [std_msgs/msg/Float64MultiArray]"):
+        assert line in r.stdout.splitlines()
+    r = maglev("topic", "echo", "hall_voltages", "--once", "--namespace", "/maglev")
+    assert r.returncode == 0, r.stderr
+    assert "label: hall" in r.stdout and "  z1: " in r.stdout and "  y2: " in r.stdout
+    r = maglev("topic", "echo", "/maglev/coil_currents", "--once")
+    assert r.returncode == 0 and "  A': " in r.stdout and "  J: " in r.stdout, r.stderr
+    r = maglev("topic", "hz", "/maglev/hall_voltages", "--duration", "3")
+    assert r.returncode == 0 and "average rate:" in r.stdout, r.stderr
+    r = maglev("topic", "echo", "/maglev/nope", "--once")
+    assert r.returncode == 1 and "unknown topic /maglev/nope" in r.stderr
+    assert r.stderr.strip().count("\n") == 0
+
+
+def test_service_verbs_list_call_and_print_a_refusal_as_one_line(levitated):
+    r = maglev("service", "list", "-t")
+    assert r.returncode == 0, r.stderr
+    assert "/maglev/controller/levitate [std_srvs/srv/Trigger]" in r.stdout.splitlines()
+    r = maglev("service", "call", "/maglev/driver/get_state", "lifecycle_msgs/srv/GetState")
+    assert r.returncode == 0 and "label: active" in r.stdout, r.stderr
+    r = maglev("service", "call", "/maglev/controller/set_parameters",
+               "rcl_interfaces/srv/SetParameters",
+               "{parameters: [{name: setpoint.z, value: {type: 3, double_value: 0.01}}]}")
+    assert r.returncode == 1 and "refused by /maglev/controller/set_parameters" in r.stderr
+    assert "0.001" in r.stderr and r.stderr.strip().count("\n") == 0
+    r = maglev("service", "call", "/maglev/controller/levitate", "std_srvs/srv/Nope", "{}")
+    assert r.returncode == 1 and "unknown srv type 'std_srvs/srv/Nope'" in r.stderr
+    r = maglev("service", "call", "/maglev/controller/levitate", "std_srvs/srv/Trigger", "{x: [")
+    assert r.returncode == 1 and "bad YAML" in r.stderr

@@ -146,6 +146,73 @@ def _cmd_param(args: argparse.Namespace) -> int:
     return 0
 
 
+def _with_graph(namespace, body):
+    """Run ``body(graph, ns)`` with an introspect.Graph on a client node; errors as CliError."""
+    from maglev_bringup import introspect
+
+    client, rclpy = _client(namespace)
+    try:
+        return body(introspect.Graph(client), client.namespace)
+    except introspect.GraphError as err:
+        raise CliError(str(err)) from None
+    except TimeoutError as err:
+        raise CliError(f"{err} (is the stack running? `maglev up`)") from None
+    finally:
+        client.close()
+        rclpy.try_shutdown()
+
+
+def _print_names(pairs, show_types: bool) -> None:
+    for name, types in pairs:
+        print(f"{name} [{', '.join(types)}]" if show_types else name, flush=True)
+
+
+def _cmd_topic(args: argparse.Namespace) -> int:
+    from maglev_bringup import introspect
+
+    def body(g, ns):
+        if args.verb == "list":
+            g.discover()
+            _print_names(g.topics(), args.show_types)
+            return 0
+        if not args.topic:
+            raise CliError(f"topic {args.verb} needs a TOPIC")
+        topic = introspect.resolve(args.topic, ns)
+        out = lambda line: print(line, flush=True)  # noqa: E731
+        if args.verb == "echo":
+            count = 1 if args.once else args.count
+            n = introspect.echo(g, topic, out, count=count, timeout_s=args.timeout)
+            if count is not None and n < count:
+                raise CliError(f"{n} of {count} message(s) on {topic} in {args.timeout} s")
+            return 0
+        introspect.hz(g, topic, out, window=args.window, duration_s=args.duration)
+        return 0
+    try:
+        return _with_graph(args.namespace, body)
+    except KeyboardInterrupt:
+        return 0
+
+
+def _cmd_service(args: argparse.Namespace) -> int:
+    from maglev_bringup import interfaces, introspect
+
+    def body(g, ns):
+        if args.verb == "list":
+            g.discover()
+            _print_names(g.services(), args.show_types)
+            return 0
+        if not args.name or not args.type:
+            raise CliError("service call needs NAME TYPE [YAML]")
+        service = introspect.resolve(args.name, ns)
+        response = g.call(service, args.type, args.request or "", timeout_s=args.timeout)
+        print(introspect.format_message(response), flush=True)
+        reason = interfaces.refusal(response)
+        if reason is not None:
+            raise CliError(f"refused by {service}: {reason}")
+        return 0
+    return _with_graph(args.namespace, body)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="maglev", description="maglev control stack tools.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -187,6 +254,30 @@ def build_parser() -> argparse.ArgumentParser:
     param.add_argument("value", nargs="?", help="YAML value for set (e.g. 0.0001, true)")
     param.add_argument("--namespace", default=None)
     param.set_defaults(func=_cmd_param)
+
+    topic = sub.add_parser("topic", help="like `ros2 topic list | echo TOPIC | hz TOPIC` "
+                                         "(relative names are in the stack's namespace)")
+    topic.add_argument("verb", choices=("list", "echo", "hz"))
+    topic.add_argument("topic", nargs="?")
+    topic.add_argument("-t", "--show-types", action="store_true", help="list: with types")
+    topic.add_argument("--once", action="store_true", help="echo: one message, then exit")
+    topic.add_argument("-n", "--count", type=int, default=None, help="echo: N messages")
+    topic.add_argument("--timeout", type=float, default=None,
+                       help="echo: give up after S seconds (exit 1 if short of --once/-n)")
+    topic.add_argument("--window", type=int, default=10000, help="hz: messages in the window")
+    topic.add_argument("--duration", type=float, default=None, help="hz: stop after S seconds")
+    topic.add_argument("--namespace", default=None)
+    topic.set_defaults(func=_cmd_topic)
+
+    service = sub.add_parser("service", help="like `ros2 service list | call NAME TYPE YAML`")
+    service.add_argument("verb", choices=("list", "call"))
+    service.add_argument("name", nargs="?")
+    service.add_argument("type", nargs="?", help="e.g. std_srvs/srv/Trigger")
+    service.add_argument("request", nargs="?", help="the request as YAML, e.g. '{data: true}'")
+    service.add_argument("-t", "--show-types", action="store_true", help="list: with types")
+    service.add_argument("--timeout", type=float, default=10.0, help="call: seconds to wait")
+    service.add_argument("--namespace", default=None)
+    service.set_defaults(func=_cmd_service)
     return parser
 
 

@@ -216,6 +216,9 @@ class Client:
             lambda: want <= set(self.node.get_node_names_and_namespaces()), timeout_s)
 
     def name(self, relative: str) -> str:
+        """``relative`` in this namespace (an absolute name stays as it is)."""
+        if relative.startswith("/"):
+            return relative
         return f"{self.namespace}/{relative}" if self.namespace != "/" else f"/{relative}"
 
     def call(self, srv_type, service: str, request, timeout_s: float = 10.0):

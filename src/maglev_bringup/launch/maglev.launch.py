@@ -1,0 +1,98 @@
+"""The maglev stack on a ROS install: what ``maglev up`` starts, for ``ros2 launch``.
+
+    ros2 launch maglev_bringup maglev.launch.py [namespace:=maglev] [lockstep:=true]
+
+The plant (maglev_sim), the controller (maglev_control) and the lifecycle driver (maglev_driver)
+in one namespace (default /maglev), each with the installed
+share/maglev_bringup/config/maglev.yaml as its parameter file. ``lockstep:=true`` sets the plant's
+``mode:=lockstep`` and ``use_sim_time:=true`` on the other two, as ``maglev up --lockstep`` does.
+The driver is configured once it has started and activated once configuring has brought it to
+``inactive`` (as the ros2/demos lifecycle launch files do). Only that transition activates it: a
+driver that deactivates itself after a watchdog trip stays inactive until someone activates it
+again, as with ``maglev up``.
+
+Unlike ``maglev up`` this does not choose a ROS_DOMAIN_ID or limit discovery to localhost: the
+launching shell's ROS environment applies.
+
+tests/unit/test_launch_file.py checks (without launching: the ``launch`` packages are not on
+PyPI) that NODES, PARAMS_FILE and LOCKSTEP_PARAMETERS agree with ``maglev_bringup.graph``.
+"""
+
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, EmitEvent, LogInfo, OpaqueFunction
+from launch.actions import RegisterEventHandler
+from launch.events import matches_action
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import LifecycleNode, Node
+from launch_ros.event_handlers import OnStateTransition
+from launch_ros.events.lifecycle import ChangeState
+from lifecycle_msgs.msg import Transition
+
+# (package, executable) of each node, in start order; the node name is the executable's.
+NODES = (('maglev_sim', 'plant'), ('maglev_control', 'controller'), ('maglev_driver', 'driver'))
+LIFECYCLE_NODES = ('driver',)
+# the parameter file, relative to share/maglev_bringup
+PARAMS_FILE = ('config', 'maglev.yaml')
+# parameters set on top of the file when lockstep:=true
+LOCKSTEP_PARAMETERS = {
+    'plant': {'mode': 'lockstep'},
+    'controller': {'use_sim_time': True},
+    'driver': {'use_sim_time': True},
+}
+
+
+def _is_true(text):
+    value = text.strip().lower()
+    if value in ('true', '1', 'yes', 'on'):
+        return True
+    if value in ('false', '0', 'no', 'off', ''):
+        return False
+    raise ValueError(f"lockstep must be true or false, not {text!r}")
+
+
+def _configure_and_activate(node, name):
+    """Actions around the lifecycle ``node`` (named ``name``): activate it once configuring has
+    made it inactive, start it, ask it to configure."""
+    activate = RegisterEventHandler(OnStateTransition(
+        target_lifecycle_node=node, start_state='configuring', goal_state='inactive',
+        entities=[
+            LogInfo(msg=f"maglev: '{name}' is configured, activating it"),
+            EmitEvent(event=ChangeState(lifecycle_node_matcher=matches_action(node),
+                                        transition_id=Transition.TRANSITION_ACTIVATE)),
+        ]))
+    configure = EmitEvent(event=ChangeState(lifecycle_node_matcher=matches_action(node),
+                                            transition_id=Transition.TRANSITION_CONFIGURE))
+    return [activate, node, configure]
+
+
+def _nodes(context):
+    namespace = '/' + LaunchConfiguration('namespace').perform(context).strip('/')
+    lockstep = _is_true(LaunchConfiguration('lockstep').perform(context))
+    params_file = os.path.join(get_package_share_directory('maglev_bringup'), *PARAMS_FILE)
+    actions = []
+    for package, executable in NODES:
+        parameters = [params_file]  # launch_ros passes it as --params-file
+        if lockstep:
+            parameters.append(LOCKSTEP_PARAMETERS[executable])
+        kwargs = dict(package=package, executable=executable, name=executable,
+                      namespace=namespace, parameters=parameters, output='screen',
+                      emulate_tty=True)
+        if executable in LIFECYCLE_NODES:
+            actions += _configure_and_activate(LifecycleNode(**kwargs), executable)
+        else:
+            actions.append(Node(**kwargs))
+    return actions
+
+
+def generate_launch_description():
+    return LaunchDescription([
+        DeclareLaunchArgument('namespace', default_value='maglev',
+                              description='namespace of the three nodes'),
+        DeclareLaunchArgument('lockstep', default_value='false',
+                              description='true: plant mode:=lockstep, use_sim_time:=true '
+                                          'on the controller and the driver'),
+        OpaqueFunction(function=_nodes),
+    ])
