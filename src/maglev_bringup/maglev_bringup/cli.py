@@ -213,6 +213,71 @@ def _cmd_service(args: argparse.Namespace) -> int:
     return _with_graph(args.namespace, body)
 
 
+def _cmd_bag(args: argparse.Namespace) -> int:
+    import pathlib
+
+    from maglev_bringup import bag, graph
+
+    if args.verb == "info":
+        if not args.paths:
+            raise CliError("bag info needs a PATH")
+        try:
+            for path in args.paths:
+                print(bag.format_info(bag.info(path)), flush=True)
+        except (OSError, ValueError) as err:
+            raise CliError(str(err)) from None
+        return 0
+    if not args.paths and not args.all:
+        raise CliError("bag record needs TOPIC... or -a")
+    if args.paths and args.all:
+        raise CliError("bag record takes TOPIC... or -a, not both")
+    graph.apply_ros_environment()
+    info = graph.running_stack()
+    ns = args.namespace or (info["namespace"] if info else "/maglev")
+    out = pathlib.Path(args.output) if args.output else bag.default_bag_path()
+    tty = sys.stdout.isatty()
+
+    def progress(p):
+        line = bag.format_progress(p)
+        print("\r" + line if tty else line, end="" if tty else "\n", flush=True)
+    print(f"maglev bag record: {out} ({'every topic' if args.all else ', '.join(args.paths)}; "
+          "Ctrl-C stops)", flush=True)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    try:
+        result = bag.record(out, args.paths, all_topics=args.all, duration_s=args.duration,
+                            namespace=ns, on_progress=progress)
+    except (OSError, ValueError) as err:
+        raise CliError(str(err)) from None
+    if tty:
+        print()
+    print(f"maglev bag record: {result.messages} messages on {len(result.counts)} topics in "
+          f"{result.wall_s:.1f} s -> {result.path}", flush=True)
+    return 0
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from maglev_bringup import plot
+
+    try:
+        out = plot.plot(args.bag, args.output, period_s=1.0 / args.rate_hz, full=args.full)
+    except (OSError, ValueError) as err:
+        raise CliError(str(err)) from None
+    print(f"maglev plot: {out}", flush=True)
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from maglev_bringup import demo
+
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    try:
+        report = demo.run(args.output, lockstep=args.lockstep, hold_s=args.hold)
+    except (demo.DemoError, TimeoutError, RuntimeError, ValueError) as err:
+        raise CliError(str(err)) from None
+    print(demo.format_report(report), flush=True)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="maglev", description="maglev control stack tools.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -278,6 +343,35 @@ def build_parser() -> argparse.ArgumentParser:
     service.add_argument("--timeout", type=float, default=10.0, help="call: seconds to wait")
     service.add_argument("--namespace", default=None)
     service.set_defaults(func=_cmd_service)
+
+    bagp = sub.add_parser("bag", help="`bag record [-o DIR] [TOPIC... | -a]` and `bag info PATH` "
+                                      "(rosbag2 directories: metadata.yaml + MCAP)")
+    bagp.add_argument("verb", choices=("record", "info"))
+    bagp.add_argument("paths", nargs="*", metavar="TOPIC|PATH",
+                      help="record: topics (relative ones in the stack's namespace); info: bags")
+    bagp.add_argument("-a", "--all", action="store_true", help="record every topic")
+    bagp.add_argument("-o", "--output", default=None,
+                      help="record: the new bag directory (default bags/rosbag2_<time>)")
+    bagp.add_argument("--duration", type=float, default=None, help="record: stop after S s")
+    bagp.add_argument("--namespace", default=None)
+    bagp.set_defaults(func=_cmd_bag)
+
+    plotp = sub.add_parser("plot", help="Fig. 15-style PNG of a bag (reference, estimate, truth "
+                                        "and the errors per axis)")
+    plotp.add_argument("bag")
+    plotp.add_argument("-o", "--output", default=None, help="PNG path (default: in the bag)")
+    plotp.add_argument("--rate-hz", type=float, default=1000.0,
+                       help="the plant rate of a real-time bag (its time base)")
+    plotp.add_argument("--full", action="store_true",
+                       help="the whole bag (default: around the set-point steps)")
+    plotp.set_defaults(func=_cmd_plot)
+
+    demop = sub.add_parser("demo", help="the main job: start the stack, levitate, step every axis "
+                                        "and back, record a bag, print the metrics, plot")
+    demop.add_argument("--lockstep", action="store_true", help="lockstep instead of real time")
+    demop.add_argument("-o", "--output", default="bags", help="directory for the bag (bags/)")
+    demop.add_argument("--hold", type=float, default=0.5, help="hold of each step [s]")
+    demop.set_defaults(func=_cmd_demo)
     return parser
 
 

@@ -1,0 +1,243 @@
+"""Time responses from a bag, in the style of the paper's Fig. 15 (``maglev plot BAG``), and the
+step metrics of the set-point steps found in it (``maglev demo``'s table).
+
+Time base: one truth pose per plant step, so plant time is known exactly from the truth stream:
+the header stamps in lockstep (sim time, the bag has ``/clock``), else sample count x the plant
+period (in real time the stamps are the wall clock, which runs ahead of the simulation when the
+loop is late). Estimates and references are placed on that time base by their receive times.
+"""
+
+from __future__ import annotations
+
+import pathlib
+from dataclasses import dataclass
+from typing import Dict, List, Optional
+
+import numpy as np
+
+from maglev_bringup import bag, offline
+from maglev_description import ros_interface as ri
+
+AXES = ("x", "y", "z", "roll", "pitch", "yaw")
+#: Display unit per axis: (label, factor from SI).
+UNITS = {a: ("um", 1e6) for a in AXES[:3]} | {a: ("mrad", 1e3) for a in AXES[3:]}
+#: Precision unit per axis (as in ``maglev reproduce``).
+PRECISION_UNITS = {a: ("um", 1e6) for a in AXES[:3]} | {a: ("urad", 1e6) for a in AXES[3:]}
+
+
+@dataclass
+class Responses:
+    """The pose streams of one bag on the plant's time base [s]; poses are n x 6 (SI)."""
+
+    t: np.ndarray
+    truth: np.ndarray
+    t_estimate: np.ndarray
+    estimate: np.ndarray
+    t_reference: np.ndarray
+    reference: np.ndarray
+    namespace: str
+    lockstep: bool
+
+    def estimate_on_truth(self) -> np.ndarray:
+        """The estimate at the truth samples (previous value held)."""
+        return _hold(self.t_estimate, self.estimate, self.t)
+
+    def reference_on_truth(self) -> np.ndarray:
+        return _hold(self.t_reference, self.reference, self.t)
+
+
+def _hold(t_src, values, t_dst) -> np.ndarray:
+    if len(t_src) == 0:
+        return np.full((len(t_dst), 6), np.nan)
+    idx = np.clip(np.searchsorted(t_src, t_dst, side="right") - 1, 0, len(t_src) - 1)
+    return values[idx]
+
+
+def _stack_namespace(topics: List[str]) -> str:
+    truth = [t for t in topics if t.endswith("/" + ri.POSE_TRUTH)]
+    if not truth:
+        raise ValueError("the bag has no pose/truth topic (record the plant's topics)")
+    names = sorted(truth, key=lambda t: (t != f"{ri.NAMESPACE}/{ri.POSE_TRUTH}", t))
+    return names[0][: -len("/" + ri.POSE_TRUTH)]
+
+
+def load(path, period_s: float = 1e-3) -> Responses:
+    """Truth, estimate and reference poses of the stack recorded in bag ``path``
+    (``period_s``: the plant period of a real-time bag)."""
+    meta = bag.info(path)
+    topics = [t["name"] for t in meta["topics"]]
+    ns = _stack_namespace(topics)
+    names = {f"{ns}/{ri.POSE_TRUTH}": "truth", f"{ns}/{ri.POSE}": "estimate",
+             f"{ns}/{ri.REFERENCE}": "reference"}
+    series: Dict[str, List] = {v: [] for v in names.values()}
+    stamps, logs = [], {v: [] for v in names.values()}
+    for topic, _, log_ns, msg in bag.read(path, topics=list(names)):
+        key = names[topic]
+        try:
+            pose = ri.read_pose(msg)
+        except ValueError:
+            continue
+        series[key].append(pose)
+        logs[key].append(log_ns)
+        if key == "truth":
+            stamps.append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
+    if len(series["truth"]) < 2:
+        raise ValueError(f"{path}: fewer than two truth poses")
+    lockstep = "/clock" in topics
+    n = len(series["truth"])
+    t = (np.array(stamps) - stamps[0]) * 1e-9 if lockstep else np.arange(n) * period_s
+    log_truth = np.array(logs["truth"], dtype=float)
+
+    def on_timeline(key):
+        lt = np.array(logs[key], dtype=float)
+        return np.interp(lt, log_truth, t) if lt.size else lt
+    return Responses(t=t, truth=np.array(series["truth"]),
+                     t_estimate=on_timeline("estimate"),
+                     estimate=np.array(series["estimate"]).reshape(-1, 6),
+                     t_reference=on_timeline("reference"),
+                     reference=np.array(series["reference"]).reshape(-1, 6),
+                     namespace=ns, lockstep=lockstep)
+
+
+@dataclass
+class Step:
+    axis: str
+    t_s: float  #: plant time of the step [s]
+    before: float
+    after: float
+    hold_s: float  #: until the next reference change (or the end) [s]
+
+
+def find_steps(r: Responses, min_step: Optional[Dict[str, float]] = None) -> List[Step]:
+    """The set-point steps of the reference stream, per axis (at least half the demo's step)."""
+    min_step = min_step or {a: 0.5 * offline.STEP_SIZES[a] for a in AXES}
+    steps: List[Step] = []
+    ref = r.reference
+    if len(ref) < 2:
+        return steps
+    # a hold ends at the next change of the reference on any axis (the next step, a landing)
+    any_change = np.nonzero(np.any(np.abs(np.diff(ref, axis=0)) > 1e-12, axis=1))[0] + 1
+    for k, axis in enumerate(AXES):
+        change = np.nonzero(np.abs(np.diff(ref[:, k])) > 1e-12)[0] + 1
+        # runs of consecutive changes: one sample is a step, a longer run a ramp (lift-off and
+        # landing move the reference over 0.5 s) and not a step
+        runs = np.split(change, np.nonzero(np.diff(change) > 1)[0] + 1) if change.size else []
+        starts = [run[0] for run in runs]
+        for j, run in enumerate(runs):
+            i = run[0]
+            before = ref[i - 1, k]
+            end = starts[j + 1] if j + 1 < len(starts) else len(ref)
+            after = ref[end - 1, k]
+            if len(run) > 2 or abs(after - before) < min_step[axis]:
+                continue
+            nxt = any_change[any_change > run[-1]]
+            t0 = r.t_reference[i]
+            t1 = r.t_reference[nxt[0]] if nxt.size else r.t[-1]
+            steps.append(Step(axis, float(t0), float(before), float(after), float(t1 - t0)))
+    return sorted(steps, key=lambda s: s.t_s)
+
+
+def step_table(r: Responses, hold_s: float = 0.5) -> List[Dict[str, float]]:
+    """Rise, 2 % settling, overshoot and precision (offline.step_metrics) of every step."""
+    rows = []
+    estimate = r.estimate_on_truth()
+    for s in find_steps(r):
+        k = AXES.index(s.axis)
+        hold = min(hold_s, s.hold_s)
+        m = offline.step_metrics(r.t, r.truth[:, k], s.before, s.after, s.t_s,
+                                 measured=estimate[:, k], hold_s=hold,
+                                 window_s=min(0.2, 0.4 * hold))
+        unit, f = PRECISION_UNITS[s.axis]
+        rows.append({"axis": s.axis, "t_s": s.t_s, "step": s.after - s.before,
+                     "rise_ms": m["rise_ms"], "settling_ms": m["settling_ms"],
+                     "overshoot_pct": m["overshoot_pct"], "precision": m["precision"] * f,
+                     "precision_true": m["precision_true"] * f, "unit": unit})
+    return rows
+
+
+def format_table(rows: List[Dict[str, float]]) -> str:
+    """The steps beside the paper's figures (settling ~100 ms, precision +-1 um)."""
+    lines = [f"  {'axis':6s}{'step':>11s}{'rise':>8s}{'settle':>8s}{'overshoot':>10s}"
+             f"{'precision':>12s}{'(true)':>8s}   paper",
+             ]
+    for row in rows:
+        su, sf = UNITS[row["axis"]]
+        paper = "~100 ms, +-1 um" if row["axis"] in AXES[:3] else "~100 ms"
+        lines.append(f"  {row['axis']:6s}{row['step'] * sf:+7.0f}{su:>4s}{row['rise_ms']:6.0f}ms"
+                     f"{row['settling_ms']:6.0f}ms{row['overshoot_pct']:9.2f}%"
+                     f"{row['precision']:8.2f}{row['unit']:>4s}{row['precision_true']:8.2f}"
+                     f"   {paper}")
+    return "\n".join(lines)
+
+
+def step_window(r: Responses, margin_s: float = 0.3):
+    """(start, end) [s] of the set-point steps of a bag (from ``margin_s`` before the first to
+    the end of the last hold), None if it has none: lift-off and landing (a body tumbling on the
+    stops) would set the scales otherwise."""
+    steps = find_steps(r)
+    if not steps:
+        return None
+    return (max(r.t[0], steps[0].t_s - margin_s), max(s.t_s + s.hold_s for s in steps))
+
+
+def figure(r: Responses, title: str = "", window=None):
+    """A matplotlib Figure: per axis the reference, estimate and truth, and beside it the errors
+    (truth - reference: tracking; estimate - truth: estimation), in um / mrad; ``window``:
+    (start, end) of plant time [s] to show (default: all)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(6, 2, figsize=(12, 13), sharex=True,
+                             gridspec_kw={"width_ratios": [3, 2]})
+    ref, est = r.reference_on_truth(), r.estimate_on_truth()
+    if window is not None:
+        sel = (r.t >= window[0]) & (r.t <= window[1])
+        sel_e = (r.t_estimate >= window[0]) & (r.t_estimate <= window[1])
+        r = Responses(r.t[sel], r.truth[sel], r.t_estimate[sel_e], r.estimate[sel_e],
+                      r.t_reference, r.reference, r.namespace, r.lockstep)
+        ref, est = ref[sel], est[sel]
+    for k, axis in enumerate(AXES):
+        unit, f = UNITS[axis]
+        left, right = axes[k]
+        left.plot(r.t, ref[:, k] * f, "k--", lw=1.0, label="reference")
+        left.plot(r.t_estimate, r.estimate[:, k] * f, color="tab:orange", lw=0.6, alpha=0.8,
+                  label="estimate (Hall)")
+        left.plot(r.t, r.truth[:, k] * f, color="tab:blue", lw=1.0, label="truth")
+        left.set_ylabel(f"{axis} [{unit}]")
+        right.plot(r.t, (r.truth[:, k] - ref[:, k]) * f, color="tab:blue", lw=0.6,
+                   label="truth - reference")
+        right.plot(r.t, (est[:, k] - r.truth[:, k]) * f, color="tab:orange", lw=0.6,
+                   alpha=0.8, label="estimate - truth")
+        right.set_ylabel(f"error [{unit}]")
+        for a in (left, right):
+            a.grid(True, lw=0.3)
+    axes[0][0].legend(loc="upper right", fontsize=8)
+    axes[0][1].legend(loc="upper right", fontsize=8)
+    axes[-1][0].set_xlabel("plant time [s]")
+    axes[-1][1].set_xlabel("plant time [s]")
+    fig.suptitle(title or "maglev step responses (Fig. 15 style)")
+    fig.tight_layout()
+    return fig
+
+
+def plot(path, output=None, period_s: float = 1e-3, title: str = "",
+         full: bool = False) -> pathlib.Path:
+    """Write the Fig. 15-style PNG of bag ``path`` (default: ``<bag>/<bag name>.png``): the
+    set-point steps and their surroundings, or the whole bag with ``full`` (or without steps)."""
+    import matplotlib.pyplot as plt
+
+    r = load(path, period_s)
+    window = None if full else step_window(r)
+    bag_path = pathlib.Path(path)
+    out = pathlib.Path(output) if output else (
+        bag_path / f"{bag_path.name}.png" if bag_path.is_dir() else bag_path.with_suffix(".png"))
+    mode = "lockstep" if r.lockstep else "real time"
+    fig = figure(r, title or f"{bag_path.name}: {r.namespace} ({mode}), "
+                             f"{r.t[-1]:.2f} s of plant time", window)
+    try:
+        fig.savefig(out, dpi=90)
+    finally:
+        plt.close(fig)
+    return out
+
