@@ -17,10 +17,10 @@ def test_type_names_resolve_by_importing_the_package():
 
 
 @pytest.mark.parametrize("name, why", [
-    ("std_msgs/msg/Nope", "std_msgs.msg has no Nope"),
-    ("no_pkg/msg/X", "no package no_pkg.msg"),
-    ("std_msgs/srv/Float64MultiArray", "expected pkg/msg/Type"),
-    ("Float64MultiArray", "expected pkg/msg/Type"),
+    ("std_msgs/msg/Nope", "std_msgs.msg has no message 'Nope'"),
+    ("no_pkg/msg/X", "no Python message package 'no_pkg'"),
+    ("std_msgs/srv/Float64MultiArray", "is not a message type"),
+    ("Float64MultiArray", "expected 'pkg/msg/Type'"),
 ])
 def test_unknown_or_malformed_type_names_are_refused_with_the_reason(name, why):
     with pytest.raises(ValueError, match=why):

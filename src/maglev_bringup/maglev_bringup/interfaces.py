@@ -11,22 +11,35 @@ from typing import Any, Dict, Optional
 import numpy as np
 
 
-def interface_type(name: str, kind: str = "msg"):
-    """The class of ``pkg/<kind>/Type`` (``pkg/Type`` is accepted too); ValueError if unknown."""
+_NAME = r"[A-Za-z][A-Za-z0-9_]*"
+_WORD = {"msg": "message", "srv": "service"}
+
+
+def split_type(name: str, kind: str = "msg"):
+    """(package, kind, Type) of ``pkg/<kind>/Type`` or ``pkg/Type``; ValueError if malformed."""
     parts = name.strip("/").split("/")
     if len(parts) == 2:
         parts = [parts[0], kind, parts[1]]
-    if len(parts) != 3 or parts[1] != kind or not all(parts):
-        raise ValueError(f"bad {kind} type name {name!r} (expected pkg/{kind}/Type)")
-    pkg, _, typ = parts
+    if len(parts) != 3 or not all(re.fullmatch(_NAME, p) for p in parts):
+        raise ValueError(f"invalid {_WORD[kind]} type name {name!r}: expected 'pkg/{kind}/Type'")
+    return parts[0], parts[1], parts[2]
+
+
+def interface_type(name: str, kind: str = "msg"):
+    """The class of ``pkg/<kind>/Type`` (``pkg/Type`` is accepted too); ValueError if unknown."""
+    word = _WORD[kind]
+    pkg, got_kind, typ = split_type(name, kind)
+    if got_kind != kind:
+        raise ValueError(f"{name!r} is not a {word} type (expected pkg/{kind}/Type)")
     try:
         module = importlib.import_module(f"{pkg}.{kind}")
     except ImportError:
-        raise ValueError(f"unknown {kind} type {name!r}: no package {pkg}.{kind}") from None
+        raise ValueError(f"unknown {word} type {name!r}: no Python {word} package {pkg!r} "
+                         "is installed") from None
     cls = getattr(module, typ, None)
-    if cls is None or not hasattr(cls, "get_fields_and_field_types" if kind == "msg"
-                                  else "Request"):
-        raise ValueError(f"unknown {kind} type {name!r}: {pkg}.{kind} has no {typ}")
+    if not isinstance(cls, type) or not hasattr(
+            cls, "get_fields_and_field_types" if kind == "msg" else "Request"):
+        raise ValueError(f"unknown {word} type {name!r}: {pkg}.{kind} has no {word} {typ!r}")
     return cls
 
 

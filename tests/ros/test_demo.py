@@ -1,0 +1,66 @@
+"""`maglev demo --lockstep`: the main job end to end with real node processes. It exits 0, and
+leaves a bag that the independent `rosbags` library opens and decodes, with every stack topic at
+the control rate (one message per plant step), the step table and the PNG."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
+
+pytestmark = pytest.mark.timeout(600)
+
+STACK_TOPICS = ("hall_voltages", "coil_currents/command", "coil_currents", "pose", "pose/truth",
+                "reference", "axis_efforts")
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo")
+    r = subprocess.run([sys.executable, "-m", "maglev_bringup.cli", "demo", "--lockstep",
+                        "--hold", "0.3", "-o", str(out)], capture_output=True, text=True,
+                       timeout=500)
+    assert r.returncode == 0, r.stdout + r.stderr
+    (bag,) = [p for p in out.iterdir() if p.is_dir()]
+    return r.stdout, bag
+
+
+def test_demo_prints_the_step_table_beside_the_paper(demo):
+    stdout, _ = demo
+    assert "Step responses of the running stack" in stdout
+    for axis in ("x", "y", "z", "roll", "pitch", "yaw"):
+        assert sum(line.split()[:1] == [axis] for line in stdout.splitlines()) >= 2
+
+
+def test_demo_steps_settle_like_the_offline_loop(demo):
+    _, bag = demo
+    report = json.loads((bag / "demo.json").read_text())
+    assert len(report["steps"]) == 12
+    for row in report["steps"]:
+        assert row["settling_ms"] < 150.0, row
+        assert row["overshoot_pct"] < 5.0, row
+
+
+def test_demo_bag_opens_with_rosbags_and_every_stack_topic_is_at_control_rate(demo):
+    _, bag = demo
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with Reader(bag) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        truth = counts["/maglev/pose/truth"]
+        assert truth > 4000  # 1 s lift-off + 12 holds of 0.3 s + landing, at 1 ms per step
+        for topic in STACK_TOPICS:
+            assert abs(counts[f"/maglev/{topic}"] - truth) <= 0.01 * truth, (topic, counts)
+        assert abs(counts["/clock"] - truth) <= 0.01 * truth
+        decoded = 0
+        for conn, _, raw in reader.messages():
+            store.deserialize_cdr(raw, conn.msgtype)
+            decoded += 1
+        assert decoded == sum(counts.values())
+
+
+def test_demo_writes_the_png_next_to_the_bag(demo):
+    _, bag = demo
+    png = bag / f"{bag.name}.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

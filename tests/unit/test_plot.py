@@ -1,0 +1,105 @@
+"""The bag plot and its step metrics, on a synthetic bag written without ROS processes: a known
+first-order response to a step and back, then a landing ramp that is not a step."""
+
+import math
+
+import numpy as np
+import pytest
+from builtin_interfaces.msg import Time
+from rclpy.serialization import serialize_message
+from rosgraph_msgs.msg import Clock
+
+from maglev_bringup import bag, plot
+from maglev_description import ros_interface as ri
+
+TAU_S = 0.02  # first-order lag of the synthetic truth: rise 2.2 tau, 2 % settling 3.9 tau
+
+
+def synthetic_bag(path, lockstep=True):
+    """2.6 s at 1 kHz: x steps +100 um at 1.0 s and back at 1.5 s; z ramps down from 2.0 s."""
+    n = 2600
+    t = np.arange(n) * 1e-3
+    ref = np.zeros((n, 6))
+    ref[(t >= 1.0) & (t < 1.5), 0] = 100e-6
+    ramp = (t >= 2.0)
+    ref[ramp, 2] = -1.5e-3 * np.minimum(1.0, (t[ramp] - 2.0) / 0.5)
+    truth = np.zeros((n, 6))
+    for k in range(1, n):
+        truth[k] = truth[k - 1] + (ref[k - 1] - truth[k - 1]) * (1 - math.exp(-1e-3 / TAU_S))
+    rng = np.random.default_rng(0)
+    estimate = truth + rng.normal(0.0, 0.2e-6, truth.shape)
+    t0_ns = 1_700_000_000 * 10**9
+    with bag.BagWriter(path) as w:
+        topics = {name: w.add_topic(f"/maglev/{name}", "geometry_msgs/msg/PoseStamped")
+                  for name in (ri.POSE_TRUTH, ri.POSE, ri.REFERENCE)}
+        if lockstep:
+            clock = w.add_topic("/clock", "rosgraph_msgs/msg/Clock")
+        for k in range(n):
+            log = t0_ns + k * 1_000_000 + 123_456  # receive times: the same 1 ms grid
+            stamp = Time(sec=k // 1000, nanosec=(k % 1000) * 10**6)  # sim time
+            for name, pose in ((ri.POSE_TRUTH, truth[k]), (ri.POSE, estimate[k]),
+                               (ri.REFERENCE, ref[k])):
+                w.write(topics[name], serialize_message(ri.pose_msg(pose, stamp)),
+                        log + (name != ri.POSE_TRUTH))
+            if lockstep:
+                w.write(clock, serialize_message(Clock(clock=stamp)), log)
+    return t, ref, truth
+
+
+@pytest.fixture(scope="module")
+def lockstep_bag(tmp_path_factory):
+    path = tmp_path_factory.mktemp("plot") / "synthetic"
+    synthetic_bag(path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def responses(lockstep_bag):
+    return plot.load(lockstep_bag)
+
+
+def test_load_puts_every_stream_on_the_plant_time_base(responses):
+    r = responses
+    assert r.lockstep and r.namespace == "/maglev"
+    assert len(r.t) == 2600 and r.t[1] == pytest.approx(1e-3)
+    assert r.t_reference[1000] == pytest.approx(1.0, abs=1e-6)
+    assert np.array_equal(r.reference_on_truth()[:, 0] > 50e-6, (r.t >= 1.0) & (r.t < 1.5))
+
+
+def test_find_steps_finds_the_step_and_back_but_not_the_landing_ramp(responses):
+    steps = plot.find_steps(responses)
+    assert [(s.axis, round(s.t_s, 3), s.after - s.before) for s in steps] == [
+        ("x", 1.0, pytest.approx(100e-6)), ("x", 1.5, pytest.approx(-100e-6))]
+    assert steps[0].hold_s == pytest.approx(0.5, abs=1e-6)
+    assert steps[1].hold_s == pytest.approx(0.501, abs=1e-6)  # ends where the landing begins
+
+
+def test_step_table_measures_the_known_first_order_response(responses):
+    rows = plot.step_table(responses)
+    assert len(rows) == 2
+    for row in rows:
+        assert row["rise_ms"] == pytest.approx(2.197 * TAU_S * 1e3, abs=1.5)
+        assert row["settling_ms"] == pytest.approx(3.912 * TAU_S * 1e3, abs=1.5)
+        assert row["overshoot_pct"] == 0.0
+        assert row["precision_true"] < 0.01 and row["unit"] == "um"
+        assert row["precision"] == pytest.approx(0.6, rel=0.25)  # 3 sigma of 0.2 um noise
+    text = plot.format_table(rows)
+    assert "+100  um" in text and "-100  um" in text
+
+
+def test_a_real_time_bag_uses_sample_count_times_the_plant_period(tmp_path):
+    path = tmp_path / "rt"
+    synthetic_bag(path, lockstep=False)
+    r = plot.load(path, period_s=2e-3)
+    assert not r.lockstep and r.t[-1] == pytest.approx(2599 * 2e-3)
+
+
+def test_plot_writes_a_png_into_the_bag_and_refuses_a_bag_without_truth(lockstep_bag, tmp_path):
+    out = plot.plot(lockstep_bag)
+    assert out == lockstep_bag / "synthetic.png"
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    empty = tmp_path / "empty"
+    with bag.BagWriter(empty) as w:
+        w.add_topic("/other", "geometry_msgs/msg/PoseStamped")
+    with pytest.raises(ValueError, match="no pose/truth topic"):
+        plot.load(empty)
