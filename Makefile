@@ -33,7 +33,7 @@ help:
 	@echo 'maglev targets:'
 	@echo '  make venv         create/update .venv (requirements + constraints, editable packages)'
 	@echo '  make test         run the test suite (.venv/bin/python -m pytest)'
-	@echo '  make demo         run .venv/bin/maglev reproduce'
+	@echo '  make demo         run .venv/bin/maglev demo (stack, steps, bag under bags/, plot)'
 	@echo '  make bench        run the benchmarks (python -m maglev_bringup.bench)'
 	@echo '  make clean        remove .venv and caches'
 	@echo '  make constraints  regenerate constraints.txt from a fresh venv of requirements.txt'
@@ -56,7 +56,7 @@ test: venv
 	$(VPY) -m pytest $(PYTEST_ARGS)
 
 demo: venv
-	$(VENV)/bin/maglev reproduce
+	$(VENV)/bin/maglev demo
 
 bench: venv
 	$(VPY) -m maglev_bringup.bench

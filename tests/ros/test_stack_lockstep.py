@@ -178,3 +178,31 @@ def test_service_verbs_list_call_and_print_a_refusal_as_one_line(levitated):
     assert r.returncode == 1 and "unknown srv type 'std_srvs/srv/Nope'" in r.stderr
     r = maglev("service", "call", "/maglev/controller/levitate", "std_srvs/srv/Trigger", "{x: [")
     assert r.returncode == 1 and "bad YAML" in r.stderr
+
+
+def test_bag_verbs_record_the_running_stack_and_info_and_plot_read_it(levitated, tmp_path):
+    out = tmp_path / "cli_bag"
+    r = maglev("bag", "record", "-o", str(out), "--duration", "4", "--namespace", "/maglev",
+               "hall_voltages", "pose", "pose/truth", "reference")
+    assert r.returncode == 0, r.stderr
+    assert f"-> {out}" in r.stdout and "msg/s" in r.stdout  # the progress lines
+    r = maglev("bag", "info", str(out))
+    assert r.returncode == 0, r.stderr
+    assert "Storage id:        mcap" in r.stdout
+    counts = {line.split("Topic:")[1].split("|")[0].strip(): int(line.split("Count:")[1].split(
+        "|")[0]) for line in r.stdout.splitlines() if "Topic:" in line}
+    assert set(counts) == {"/maglev/hall_voltages", "/maglev/pose", "/maglev/pose/truth",
+                           "/maglev/reference"}
+    assert min(counts.values()) > 0
+    r = maglev("plot", str(out), "-o", str(tmp_path / "p.png"))
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "p.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_bag_verbs_refuse_bad_arguments_with_one_line():
+    for args, why in ((("bag", "record"), "needs TOPIC... or -a"),
+                      (("bag", "info", "/no/such/bag"), "no such bag"),
+                      (("plot", "/no/such/bag"), "no such bag")):
+        r = maglev(*args)
+        assert r.returncode == 1 and why in r.stderr, (args, r.stderr)
+        assert r.stderr.strip().count("\n") == 0

@@ -219,11 +219,9 @@ def _cmd_bag(args: argparse.Namespace) -> int:
     from maglev_bringup import bag, graph
 
     if args.verb == "info":
-        if not args.paths:
-            raise CliError("bag info needs a PATH")
         try:
             for path in args.paths:
-                print(bag.format_info(bag.info(path)), flush=True)
+                print(bag.format_info(bag.info(path), verbose=args.verbose), flush=True)
         except (OSError, ValueError) as err:
             raise CliError(str(err)) from None
         return 0
@@ -346,15 +344,21 @@ def build_parser() -> argparse.ArgumentParser:
 
     bagp = sub.add_parser("bag", help="`bag record [-o DIR] [TOPIC... | -a]` and `bag info PATH` "
                                       "(rosbag2 directories: metadata.yaml + MCAP)")
-    bagp.add_argument("verb", choices=("record", "info"))
-    bagp.add_argument("paths", nargs="*", metavar="TOPIC|PATH",
-                      help="record: topics (relative ones in the stack's namespace); info: bags")
-    bagp.add_argument("-a", "--all", action="store_true", help="record every topic")
-    bagp.add_argument("-o", "--output", default=None,
-                      help="record: the new bag directory (default bags/rosbag2_<time>)")
-    bagp.add_argument("--duration", type=float, default=None, help="record: stop after S s")
-    bagp.add_argument("--namespace", default=None)
-    bagp.set_defaults(func=_cmd_bag)
+    bagsub = bagp.add_subparsers(dest="verb", metavar="VERB")
+    bagsub.required = True
+    rec = bagsub.add_parser("record", help="record topics into a new bag; Ctrl-C stops")
+    rec.add_argument("paths", nargs="*", metavar="TOPIC",
+                     help="topics (relative ones in the stack's namespace)")
+    rec.add_argument("-a", "--all", action="store_true", help="record every topic")
+    rec.add_argument("-o", "--output", default=None,
+                     help="the new bag directory (default bags/rosbag2_<time>)")
+    rec.add_argument("--duration", type=float, default=None, help="stop after S seconds")
+    rec.add_argument("--namespace", default=None)
+    rec.set_defaults(func=_cmd_bag)
+    inf = bagsub.add_parser("info", help="what a bag holds (like `ros2 bag info`)")
+    inf.add_argument("paths", nargs="+", metavar="PATH")
+    inf.add_argument("-v", "--verbose", action="store_true", help="with QoS and type hashes")
+    inf.set_defaults(func=_cmd_bag)
 
     plotp = sub.add_parser("plot", help="Fig. 15-style PNG of a bag (reference, estimate, truth "
                                         "and the errors per axis)")
@@ -372,10 +376,20 @@ def build_parser() -> argparse.ArgumentParser:
     demop.add_argument("-o", "--output", default="bags", help="directory for the bag (bags/)")
     demop.add_argument("--hold", type=float, default=0.5, help="hold of each step [s]")
     demop.set_defaults(func=_cmd_demo)
+
+    benchp = sub.add_parser("bench", add_help=False,
+                            help="benchmarks: loop timing against the middleware's own limit, "
+                                 "offline simulation speed (writes BENCHMARKS.md); "
+                                 "`maglev bench --help` for the options")
+    benchp.add_argument("options", nargs="*", help="see `maglev bench --help`")
     return parser
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["bench"]:  # its own parser: argparse's REMAINDER drops a leading --option
+        from maglev_bringup import bench
+        return bench.main(argv[1:])
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
