@@ -10,3 +10,36 @@ import os
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
+
+
+import pytest  # noqa: E402  (after the environment is set)
+
+#: The topics a running stack publishes once per control cycle (relative to its namespace).
+STACK_TOPICS = ("hall_voltages", "coil_currents/command", "coil_currents", "pose", "pose/truth",
+                "reference", "axis_efforts")
+
+
+@pytest.fixture
+def cycle_counts():
+    """cycle_counts(bag, namespace="/maglev") -> {topic: count} of the per-cycle stack topics,
+    read with rosbags, from the moment every one of them is being recorded (a recorder
+    subscribes to a topic once it discovers its publisher, so the first milliseconds of the
+    topics that appear last are not in the bag), and the number of messages decoded (all)."""
+    def count(bag, namespace="/maglev"):
+        from rosbags.rosbag2 import Reader
+        from rosbags.typesys import Stores, get_typestore
+
+        store = get_typestore(Stores.ROS2_JAZZY)
+        names = {f"{namespace}/{t}" for t in STACK_TOPICS}
+        stamps, decoded = {n: [] for n in names}, 0
+        with Reader(bag) as reader:
+            for conn, t, raw in reader.messages():
+                store.deserialize_cdr(raw, conn.msgtype)
+                decoded += 1
+                if conn.topic in names:
+                    stamps[conn.topic].append(t)
+            total = sum(c.msgcount for c in reader.connections)
+        start = max(s[0] for s in stamps.values())
+        counts = {n: sum(1 for t in s if t >= start) for n, s in stamps.items()}
+        return counts, decoded, total
+    return count

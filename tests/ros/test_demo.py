@@ -7,13 +7,8 @@ import subprocess
 import sys
 
 import pytest
-from rosbags.rosbag2 import Reader
-from rosbags.typesys import Stores, get_typestore
 
 pytestmark = pytest.mark.timeout(600)
-
-STACK_TOPICS = ("hall_voltages", "coil_currents/command", "coil_currents", "pose", "pose/truth",
-                "reference", "axis_efforts")
 
 
 @pytest.fixture(scope="module")
@@ -34,30 +29,25 @@ def test_demo_prints_the_step_table_beside_the_paper(demo):
         assert sum(line.split()[:1] == [axis] for line in stdout.splitlines()) >= 2
 
 
-def test_demo_steps_settle_like_the_offline_loop(demo):
+def test_demo_steps_meet_the_fig15_targets_of_the_offline_loop(demo):
     _, bag = demo
     report = json.loads((bag / "demo.json").read_text())
     assert len(report["steps"]) == 12
-    for row in report["steps"]:
-        assert row["settling_ms"] < 150.0, row
-        assert row["overshoot_pct"] < 5.0, row
+    for row in report["steps"]:  # tests/closed_loop/test_step_response.py's targets
+        assert row["settling_ms"] <= 110.0, row
+        assert row["overshoot_pct"] <= 2.0, row
+        assert 30.0 <= row["rise_ms"] <= 80.0, row
 
 
-def test_demo_bag_opens_with_rosbags_and_every_stack_topic_is_at_control_rate(demo):
+def test_demo_bag_opens_with_rosbags_and_every_stack_topic_is_at_control_rate(
+        demo, cycle_counts):
     _, bag = demo
-    store = get_typestore(Stores.ROS2_JAZZY)
-    with Reader(bag) as reader:
-        counts = {c.topic: c.msgcount for c in reader.connections}
-        truth = counts["/maglev/pose/truth"]
-        assert truth > 4000  # 1 s lift-off + 12 holds of 0.3 s + landing, at 1 ms per step
-        for topic in STACK_TOPICS:
-            assert abs(counts[f"/maglev/{topic}"] - truth) <= 0.01 * truth, (topic, counts)
-        assert abs(counts["/clock"] - truth) <= 0.01 * truth
-        decoded = 0
-        for conn, _, raw in reader.messages():
-            store.deserialize_cdr(raw, conn.msgtype)
-            decoded += 1
-        assert decoded == sum(counts.values())
+    counts, decoded, total = cycle_counts(bag)
+    assert decoded == total
+    truth = counts["/maglev/pose/truth"]
+    assert truth > 4000  # 1 s lift-off + 12 holds of 0.3 s + landing, at 1 ms per step
+    for topic, n in counts.items():  # one message per cycle on each: none lost
+        assert abs(n - truth) <= 3, (topic, counts)
 
 
 def test_demo_writes_the_png_next_to_the_bag(demo):

@@ -175,7 +175,7 @@ def test_service_verbs_list_call_and_print_a_refusal_as_one_line(levitated):
     assert r.returncode == 1 and "refused by /maglev/controller/set_parameters" in r.stderr
     assert "0.001" in r.stderr and r.stderr.strip().count("\n") == 0
     r = maglev("service", "call", "/maglev/controller/levitate", "std_srvs/srv/Nope", "{}")
-    assert r.returncode == 1 and "unknown srv type 'std_srvs/srv/Nope'" in r.stderr
+    assert r.returncode == 1 and "unknown service type 'std_srvs/srv/Nope'" in r.stderr
     r = maglev("service", "call", "/maglev/controller/levitate", "std_srvs/srv/Trigger", "{x: [")
     assert r.returncode == 1 and "bad YAML" in r.stderr
 

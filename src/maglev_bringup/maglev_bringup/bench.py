@@ -1,20 +1,68 @@
-"""Benchmarks (not tests): the cost of the hot paths, reported, never asserted.
+"""Benchmarks (not tests): speed is measured here, reported, never asserted.
 
-``python -m maglev_bringup.bench`` (or ``make bench``) prints one line per benchmark: the median
-over repeated batches of the wall time per call in microseconds.
+``maglev bench [--json] [--quick]`` (``python -m maglev_bringup.bench``, ``make bench``) measures,
+in one run on one machine, the stack against the best the middleware and the numerics can do:
+
+- ``machine``: CPU model, cores, RAM, Python, rclpy / rmw versions, load before and after;
+- ``ring``: the baseline, three rclpy processes passing one 14-double Float64MultiArray around a
+  ring (``maglev_bringup.ring``): round trips per second, latency p50 / p99;
+- ``realtime_1khz``, ``realtime_2khz``: the three-node stack in real time (plant, controller and
+  driver ``rate_hz``), levitating: achieved sample rate, ``on_time_pct`` (share of Hall samples
+  whose delivered-current answer arrived less than one period after the sample, i.e. before the
+  next sample is due), ``latency_p50_us`` / ``latency_p99_us`` from a Hall sample to its delivered
+  current, CPU and peak RSS per node. The plant measures this itself (``maglev_sim.plant_node``,
+  "Loop timing": publish time of sample k, rmw reception time of the first delivered-current
+  message after it) and writes every sample to ``MAGLEV_PLANT_TIMING_FILE``; no 1 kHz observer
+  process steals CPU;
+- ``lockstep``: cycles per second of the three-node stack in lockstep mode and ``ratio_to_raw``
+  against the ring;
+- ``offline``: ``maglev_bringup.offline.ClosedLoop`` (nonlinear plant, 1 kHz) ``realtime_factor``
+  and ``speedup_vs_solve_ivp`` against scipy's solve_ivp integrating the same closed loop
+  (continuous plant between samples, zero-order-hold controller) to the same accuracy;
+- ``micro``: the plant-step micro benchmarks (median per call over batches);
+- ``goals``: each figure beside its goal.
+
+The figures go to ``BENCHMARKS.md`` (between its ``bench:begin`` / ``bench:end`` markers; the
+prose around them is kept) and, with ``--json``, to stdout. ``--quick`` runs every part briefly
+(seconds; the harness check, not a measurement) and writes a file only with ``--output``.
+Every process it starts runs in its own ROS_DOMAIN_ID with localhost discovery.
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import json
+import math
+import os
+import pathlib
+import platform
+import re
 import statistics
 import sys
+import tempfile
 import time
-from typing import Callable, Dict
+from typing import Callable, Dict, List, Optional
 
 import numpy as np
 
+GOALS = {
+    "realtime_1khz.on_time_pct": (">=", 99.9),
+    "realtime_1khz.latency_p99_us": ("<=", 1000.0),
+    "realtime_2khz.on_time_pct": (">=", 99.0),
+    "lockstep.ratio_to_raw": (">=", 0.9),
+    "offline.realtime_factor": (">=", 100.0),
+    "offline.speedup_vs_solve_ivp": (">=", 10.0),
+}
+MARK_BEGIN = "<!-- bench:begin (written by `maglev bench`; edit outside the markers) -->"
+MARK_END = "<!-- bench:end -->"
+
+
+def _log(msg: str) -> None:
+    print(f"[bench] {msg}", file=sys.stderr, flush=True)
+
+
+# --- micro benchmarks (the plant step) ---------------------------------------------------------
 
 def _per_call_us(fn: Callable[[], None], calls: int, batches: int) -> Dict[str, float]:
     fn()  # warm up
@@ -57,23 +105,602 @@ def hall_measure_and_invert(calls: int, batches: int) -> Dict[str, float]:
     return _per_call_us(once, calls, batches)
 
 
-BENCHMARKS = {"plant_step_1ms": plant_step, "hall_measure_invert": hall_measure_and_invert}
+def controller_update(calls: int, batches: int) -> Dict[str, float]:
+    """One cycle of the control core (Hall volts -> pose -> six I-PD -> 14 currents), holding."""
+    from maglev_bringup.offline import ClosedLoop
+
+    loop = ClosedLoop()
+    loop.levitate(settle_s=0.1)
+    volts = loop.plant.hall_voltages()
+    ctrl = loop.controller
+    return _per_call_us(lambda: ctrl.update(volts, 1e-3), calls, batches)
+
+
+def closed_loop_cycle(calls: int, batches: int) -> Dict[str, float]:
+    """One 1 ms cycle of the offline closed loop (plant, Hall, controller, amplifiers, record)."""
+    from maglev_bringup.offline import ClosedLoop
+
+    loop = ClosedLoop()
+    loop.levitate(settle_s=0.1)
+    return _per_call_us(loop.cycle, calls, batches)
+
+
+BENCHMARKS = {"plant_step_1ms": plant_step, "hall_measure_invert": hall_measure_and_invert,
+              "controller_update": controller_update, "closed_loop_cycle": closed_loop_cycle}
+
+
+def micro(calls: int = 2000, batches: int = 5) -> Dict[str, Dict[str, float]]:
+    return {name: fn(calls, batches) for name, fn in BENCHMARKS.items()}
+
+
+# --- the machine -------------------------------------------------------------------------------
+
+def _dist_version(*names: str) -> Optional[str]:
+    from importlib import metadata
+    for n in names:
+        try:
+            return metadata.version(n)
+        except metadata.PackageNotFoundError:
+            continue
+    return None
+
+
+def _cpu_times() -> List[int]:
+    with open("/proc/stat") as f:
+        return [int(v) for v in f.readline().split()[1:]]
+
+
+def machine() -> Dict[str, object]:
+    info: Dict[str, object] = {"cpu_model": platform.processor() or platform.machine()}
+    try:
+        with open("/proc/cpuinfo") as f:
+            text = f.read()
+        m = re.search(r"^model name\s*:\s*(.+)$", text, re.M)
+        if m:
+            info["cpu_model"] = m.group(1).strip()
+        m = re.search(r"^cpu MHz\s*:\s*(.+)$", text, re.M)
+        if m:
+            info["cpu_mhz"] = float(m.group(1))
+    except OSError:
+        pass
+    info["cores"] = os.cpu_count()
+    try:
+        info["cores_usable"] = len(os.sched_getaffinity(0))
+    except AttributeError:
+        pass
+    try:
+        with open("/proc/meminfo") as f:
+            kb = int(re.search(r"MemTotal:\s+(\d+)", f.read()).group(1))
+        info["ram_gib"] = round(kb / 2 ** 20, 1)
+    except (OSError, AttributeError):
+        pass
+    info["os"] = f"{platform.system()} {platform.release()}"
+    info["python"] = platform.python_version()
+    info["rclpy"] = _dist_version("ros-jazzy-rclpy", "ros-rclpy", "rclpy")
+    info["rmw_implementation"] = os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp (default)")
+    info["rmw_fastrtps_cpp"] = _dist_version("ros-rmw-fastrtps-cpp")
+    info["fastdds"] = _dist_version("ros-fastrtps")
+    info["numpy"] = np.__version__
+    info["scipy"] = _dist_version("scipy")
+    fastdds_env = {k: v for k, v in os.environ.items()
+                   if k.startswith(("FASTDDS_", "FASTRTPS_", "RMW_FASTRTPS_"))}
+    if fastdds_env:
+        info["fastdds_environment"] = fastdds_env
+    info["load_average"] = list(os.getloadavg())
+    return info
+
+
+# --- process figures ---------------------------------------------------------------------------
+
+def _proc_cpu_s(pid: int) -> Optional[float]:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def _peak_rss_mib(pid: int) -> Optional[float]:
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return round(int(line.split()[1]) / 1024.0, 1)
+    except OSError:
+        pass
+    return None
+
+
+def _pct(sorted_values, q: float) -> Optional[float]:
+    n = len(sorted_values)
+    if n == 0:
+        return None
+    return float(sorted_values[min(n - 1, int(math.ceil(q / 100.0 * n)) - 1 if q > 0 else 0)])
+
+
+# --- the three-node stack ----------------------------------------------------------------------
+
+class _Rclpy:
+    """rclpy in its own context in the stack's domain (for the lifecycle and Trigger calls)."""
+
+    def __init__(self, domain_id: int, namespace: str):
+        import rclpy
+        from maglev_bringup import graph
+        os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        self.rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.client = graph.Client("maglev_bench", namespace=namespace, context=self.context)
+
+    def close(self) -> None:
+        self.client.close()
+        self.rclpy.try_shutdown(context=self.context)
+
+
+def run_stack(rate_hz: float = 1000.0, seconds: float = 10.0, lockstep: bool = False,
+              levitate: bool = True, settle_s: float = 1.0,
+              log_dir: Optional[pathlib.Path] = None) -> Dict[str, object]:
+    """Start plant, controller and driver (own domain, namespace /bench), activate the driver,
+    levitate, let it settle, measure for ``seconds`` of wall time, stop; the plant's timing file
+    and /proc give the figures."""
+    from maglev_bringup import graph
+
+    domain = graph.fresh_domain_id()
+    tmp = pathlib.Path(tempfile.mkdtemp(prefix="maglev-bench-"))
+    timing_file = tmp / "plant_timing.npy"
+    params = {"plant": {"rate_hz": float(rate_hz)},
+              "controller": {"rate_hz": float(rate_hz)},
+              # 100 ms instead of 20 ms: a scheduling stall of the shared machine must not trip
+              # the watchdog in the middle of a measurement (it does not change the loop)
+              "driver": {"rate_hz": float(rate_hz), "command_timeout_s": 0.1}}
+    if lockstep and levitate:
+        params["controller"]["levitate_after_cycles"] = 50
+    stack = graph.Stack(domain_id=domain, lockstep=lockstep, namespace="/bench", params=params,
+                        log_dir=log_dir or tmp)
+    saved = os.environ.get("MAGLEV_PLANT_TIMING_FILE")
+    os.environ["MAGLEV_PLANT_TIMING_FILE"] = str(timing_file)
+    ros = None
+    out: Dict[str, object] = {"mode": "lockstep" if lockstep else "realtime",
+                              "rate_hz": float(rate_hz), "domain_id": domain}
+    try:
+        if lockstep:
+            stack.start(("controller", "driver"))
+        else:
+            stack.start()
+        ros = _Rclpy(domain, "/bench")
+        which = ("controller", "driver") if lockstep else ("plant", "controller", "driver")
+        if not ros.client.wait_for_nodes(which, timeout_s=60.0):
+            raise RuntimeError(f"the stack did not come up (logs in {stack.log_dir})")
+        ros.client.activate_driver(timeout_s=60.0)
+        if lockstep:
+            stack.start(("plant",))
+            if not ros.client.wait_for_nodes(("plant",), timeout_s=60.0):
+                raise RuntimeError(f"the plant did not come up (logs in {stack.log_dir})")
+        levitated = False
+        if levitate and not lockstep:
+            deadline = time.monotonic() + 30.0
+            while time.monotonic() < deadline:
+                r = ros.client.trigger("controller/levitate", timeout_s=10.0)
+                if r.success:
+                    levitated = True
+                    break
+                time.sleep(0.2)  # no sample yet: the loop is still connecting
+            if not levitated:
+                raise RuntimeError(f"levitate refused: {r.message}")
+        elif levitate:
+            levitated = True  # levitate_after_cycles
+        time.sleep(settle_s + (0.5 if levitate else 0.0))  # lift-off, then settle
+        pids = {n: p.pid for n, p in stack.processes.items()}
+        cpu0 = {n: _proc_cpu_s(pid) for n, pid in pids.items()}
+        sys0 = _cpu_times()
+        t0_ns, w0 = time.time_ns(), time.monotonic()
+        time.sleep(seconds)
+        t1_ns, w1 = time.time_ns(), time.monotonic()
+        sys1 = _cpu_times()
+        cpu1 = {n: _proc_cpu_s(pid) for n, pid in pids.items()}
+        wall = w1 - w0
+        out["peak_rss_mib"] = {n: _peak_rss_mib(pid) for n, pid in pids.items()}
+        out["cpu_pct"] = {n: (round(100.0 * (cpu1[n] - cpu0[n]) / wall, 1)
+                              if cpu0[n] is not None and cpu1[n] is not None else None)
+                          for n in pids}
+        busy = [b - a for a, b in zip(sys0, sys1)]
+        total = sum(busy)
+        idle = busy[3] + (busy[4] if len(busy) > 4 else 0)
+        out["machine_busy_pct"] = round(100.0 * (total - idle) / total * (os.cpu_count() or 1),
+                                        1) if total else None
+        out["levitated"] = levitated
+        # "active" unless the watchdog tripped during the run (the figures are then suspect)
+        out["driver_state_after"] = ros.client.lifecycle_state("driver", timeout_s=10.0)
+    finally:
+        if ros is not None:
+            ros.close()
+        stack.stop()
+        if saved is None:
+            os.environ.pop("MAGLEV_PLANT_TIMING_FILE", None)
+        else:
+            os.environ["MAGLEV_PLANT_TIMING_FILE"] = saved
+    if not timing_file.is_file():
+        raise RuntimeError(f"the plant wrote no timing file (logs in {stack.log_dir})")
+    rec = np.load(timing_file)
+    sel = rec[(rec[:, 0] >= t0_ns) & (rec[:, 0] < t1_ns)]
+    window_s = (t1_ns - t0_ns) * 1e-9
+    period_ns = 1e9 / rate_hz
+    lat = sel[:, 1]
+    answered = np.sort(lat[lat >= 0]) * 1e-3
+    n = len(sel)
+    out.update({
+        "seconds": round(window_s, 3), "samples": int(n),
+        "achieved_rate_hz": round(n / window_s, 1),
+        "unanswered": int(np.count_nonzero(lat < 0)),
+        "on_time_pct": round(100.0 * np.count_nonzero((lat >= 0) & (lat < period_ns)) / n, 3)
+        if n else None,
+        "latency_p50_us": _round(_pct(answered, 50)),
+        "latency_p99_us": _round(_pct(answered, 99)),
+        "latency_p999_us": _round(_pct(answered, 99.9)),
+        "latency_max_us": _round(float(answered[-1]) if len(answered) else None),
+    })
+    if lockstep:
+        out["cycles_per_s"] = out["achieved_rate_hz"]
+    try:
+        for f in tmp.iterdir():
+            f.unlink()
+        tmp.rmdir()
+    except OSError:
+        pass
+    return out
+
+
+def _round(v, nd: int = 1):
+    return None if v is None else round(float(v), nd)
+
+
+# --- offline: ClosedLoop against solve_ivp -----------------------------------------------------
+
+def _ivp_step_factory(plant, method: str, rtol: float, atol):
+    """A replacement for ``plant.step``: the 6-DOF equations of motion (the same wrench code as
+    the DKD step) integrated by scipy's solve_ivp over the held-current interval."""
+    from scipy.integrate import solve_ivp
+
+    from maglev_sim.rigid_body import RigidBodyState
+
+    mass = plant._mass
+    ix, iy, iz = plant._inertia
+    stats = {"calls": 0, "nfev": 0, "seconds": 0.0}
+
+    def rhs(_t, y):
+        qw, qx, qy, qz = y[3:7]
+        n = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        st = RigidBodyState([y[0], y[1], y[2]], [qw * n, qx * n, qy * n, qz * n],
+                            [y[7], y[8], y[9]], [y[10], y[11], y[12]])
+        plant._refresh(st)
+        (fx, fy, fz), (tx, ty, tz) = plant._wrench(st)
+        wx, wy, wz = y[10], y[11], y[12]
+        return [y[7], y[8], y[9],
+                0.5 * (-qx * wx - qy * wy - qz * wz), 0.5 * (qw * wx + qy * wz - qz * wy),
+                0.5 * (qw * wy - qx * wz + qz * wx), 0.5 * (qw * wz + qx * wy - qy * wx),
+                fx / mass, fy / mass, fz / mass,
+                (tx - (iz - iy) * wy * wz) / ix, (ty - (ix - iz) * wz * wx) / iy,
+                (tz - (iy - ix) * wx * wy) / iz]
+
+    def step(currents_a, dt_s):
+        t0 = time.perf_counter()
+        plant._cmd = tuple(float(v) for v in currents_a)
+        s = plant.state
+        y0 = [*s.position_m, *s.quaternion, *s.velocity_m_s, *s.omega_body_rad_s]
+        sol = solve_ivp(rhs, (0.0, dt_s), y0, method=method, rtol=rtol, atol=atol)
+        y = sol.y[:, -1].tolist()
+        n = 1.0 / math.sqrt(sum(c * c for c in y[3:7]))
+        plant.state = RigidBodyState(y[0:3], [c * n for c in y[3:7]], y[7:10], y[10:13])
+        plant._refresh(plant.state)
+        plant._check()
+        plant.time_s += dt_s
+        stats["calls"] += 1
+        stats["nfev"] += sol.nfev
+        stats["seconds"] += time.perf_counter() - t0
+
+    return step, stats
+
+
+#: atol per state component at tol = 1: position [m], quaternion, velocity [m/s], rate [rad/s]
+_ATOL_SCALE = np.array([1e-3] * 3 + [1.0] * 4 + [1e-2] * 3 + [1.0] * 3)
+
+
+def run_offline(seconds: float = 1.0, quick: bool = False) -> Dict[str, object]:
+    """ClosedLoop (DKD plant step, 1 kHz) against the same loop with solve_ivp for the plant.
+
+    Both start from one levitated state (a deep copy: the same controller state, amplifier
+    state and Hall-noise stream), step z by 100 um and hold for ``seconds``. Accuracy is judged
+    against a reference solve_ivp run (DOP853, rtol 1e-10): the DKD loop's max deviation from it
+    is the accuracy to match; solve_ivp (RK45) runs at the loosest tolerance of 1e-3, 1e-4, ...
+    whose deviation is no larger, and is timed there."""
+    from maglev_bringup.offline import ClosedLoop
+
+    base = ClosedLoop()
+    base.levitate(settle_s=0.2)
+    base.record = type(base.record)()
+    k_z = 2
+
+    def prepare():
+        loop = copy.deepcopy(base)
+        loop.controller.set_setpoint({"z": 100e-6})
+        return loop
+
+    def trajectory(loop):
+        return np.array(loop.record.truth)
+
+    # the loop as it is
+    loop = prepare()
+    t0 = time.perf_counter()
+    loop.run(seconds)
+    wall_dkd = time.perf_counter() - t0
+    traj_dkd = trajectory(loop)
+
+    def ivp_run(method, rtol, atol_scale=1.0):
+        lp = prepare()
+        step, stats = _ivp_step_factory(lp.plant, method, rtol, rtol * atol_scale * _ATOL_SCALE)
+        lp.plant.step = step
+        t = time.perf_counter()
+        lp.run(seconds)
+        return trajectory(lp), time.perf_counter() - t, stats
+
+    ref_tol = 1e-8 if quick else 1e-10
+    traj_ref, wall_ref, _ = ivp_run("DOP853", ref_tol, 1e-3)
+
+    def deviation(traj):
+        d = np.abs(traj - traj_ref)
+        return float(d[:, :3].max()), float(d[:, 3:].max())
+
+    dev_dkd = deviation(traj_dkd)
+    chosen = None
+    tried = []
+    for tol in (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8):
+        traj, wall, stats = ivp_run("RK45", tol)
+        dev = deviation(traj)
+        tried.append({"rtol": tol, "max_dev_m": dev[0], "max_dev_rad": dev[1],
+                      "wall_s": round(wall, 3), "nfev_per_cycle": stats["nfev"] / stats["calls"]})
+        chosen = (tol, traj, wall, stats, dev)
+        if dev[0] <= dev_dkd[0] and dev[1] <= dev_dkd[1]:
+            break
+    tol, traj_ivp, wall_ivp, stats, dev_ivp = chosen
+    sim_s = len(traj_dkd) * base.dt_s
+    between = np.abs(traj_dkd - traj_ivp)
+    z_final = float(traj_dkd[-1, k_z])
+    return {
+        "sim_seconds": round(sim_s, 3), "experiment": "levitated, z step 100 um, hold",
+        "closed_loop_wall_s": round(wall_dkd, 4),
+        "realtime_factor": round(sim_s / wall_dkd, 2),
+        "cycle_us": round(wall_dkd / len(traj_dkd) * 1e6, 1),
+        "solve_ivp_method": "RK45", "solve_ivp_rtol": tol,
+        "solve_ivp_atol": "rtol x (1e-3 m, 1 (quaternion), 1e-2 m/s, 1 rad/s)",
+        "solve_ivp_wall_s": round(wall_ivp, 4),
+        "solve_ivp_realtime_factor": round(sim_s / wall_ivp, 3),
+        "solve_ivp_nfev_per_cycle": round(stats["nfev"] / stats["calls"], 2),
+        "speedup_vs_solve_ivp": round(wall_ivp / wall_dkd, 2),
+        "plant_integration_us": {"dkd": None, "solve_ivp": round(
+            stats["seconds"] / stats["calls"] * 1e6, 1)},
+        "reference": f"DOP853 rtol {ref_tol:g}",
+        "max_deviation_from_reference": {
+            "closed_loop_m": dev_dkd[0], "closed_loop_rad": dev_dkd[1],
+            "solve_ivp_m": dev_ivp[0], "solve_ivp_rad": dev_ivp[1]},
+        "max_deviation_closed_loop_vs_solve_ivp": {"m": float(between[:, :3].max()),
+                                                   "rad": float(between[:, 3:].max())},
+        "z_final_um": round(z_final * 1e6, 3),
+        "solve_ivp_tolerances_tried": tried,
+    }
+
+
+# --- everything --------------------------------------------------------------------------------
+
+def _get(results: dict, dotted: str):
+    v = results
+    for k in dotted.split("."):
+        if not isinstance(v, dict) or k not in v:
+            return None
+        v = v[k]
+    return v
+
+
+def goals(results: dict) -> Dict[str, Dict[str, object]]:
+    out = {}
+    for key, (op, target) in GOALS.items():
+        v = _get(results, key)
+        met = None if v is None else bool(v >= target if op == ">=" else v <= target)
+        out[key] = {"value": v, "goal": f"{op} {target:g}", "met": met}
+    return out
+
+
+def run_all(quick: bool = False, seconds: Optional[float] = None, parts=None) -> Dict[str, object]:
+    parts = set(parts or ("ring", "realtime_1khz", "realtime_2khz", "lockstep", "offline",
+                          "micro"))
+    rt_s = seconds if seconds is not None else (1.0 if quick else 10.0)
+    results: Dict[str, object] = {"quick": quick, "machine": machine()}
+    t_start = time.monotonic()
+    if "ring" in parts:
+        from maglev_bringup import ring
+        _log("ring (baseline: three rclpy processes, one 14-double message)")
+        results["ring"] = ring.run_ring(seconds=1.0 if quick else rt_s, warmup_s=0.3 if quick
+                                        else 1.0)
+        if not quick:
+            _log("ring with rclpy's SingleThreadedExecutor")
+            results["ring_stock_executor"] = ring.run_ring(seconds=min(rt_s, 5.0),
+                                                           executor="stock")
+    for name, rate in (("realtime_1khz", 1000.0), ("realtime_2khz", 2000.0)):
+        if name in parts:
+            _log(f"{name}: the stack in real time at {rate:g} Hz for {rt_s:g} s")
+            results[name] = run_stack(rate, rt_s, levitate=not quick,
+                                      settle_s=0.2 if quick else 1.0)
+    if "lockstep" in parts:
+        _log(f"lockstep: the stack in lockstep for {rt_s:g} s")
+        r = run_stack(1000.0, rt_s, lockstep=True, levitate=not quick,
+                      settle_s=0.5 if quick else 1.0)
+        ring_rate = _get(results, "ring.round_trips_per_s")
+        r["ratio_to_raw"] = round(r["cycles_per_s"] / ring_rate, 3) if ring_rate else None
+        results["lockstep"] = r
+    if "offline" in parts:
+        _log("offline: ClosedLoop against solve_ivp")
+        results["offline"] = run_offline(0.2 if quick else 1.0, quick=quick)
+    if "micro" in parts:
+        _log("micro benchmarks")
+        results["micro"] = micro(200 if quick else 2000, 3 if quick else 5)
+        if "offline" in results:
+            results["offline"]["plant_integration_us"]["dkd"] = round(
+                results["micro"]["plant_step_1ms"]["median_us"], 1)
+    results["goals"] = goals(results)
+    results["machine"]["load_average_after"] = list(os.getloadavg())
+    results["bench_wall_s"] = round(time.monotonic() - t_start, 1)
+    return results
+
+
+# --- the report --------------------------------------------------------------------------------
+
+def _f(v, fmt="{:.1f}") -> str:
+    if v is None:
+        return "–"
+    if isinstance(v, float) and not math.isfinite(v):
+        return "–"
+    return fmt.format(v) if isinstance(v, (int, float)) else str(v)
+
+
+def figures_markdown(r: dict) -> str:
+    m = r["machine"]
+    lines = [f"Measured {time.strftime('%Y-%m-%d %H:%M')}"
+             + (" with `--quick` (harness check, not a measurement)" if r.get("quick") else "")
+             + f", {r.get('bench_wall_s', '?')} s.", "",
+             "| machine | |", "|---|---|",
+             f"| CPU | {m.get('cpu_model')} ({m.get('cores')} cores, {m.get('cores_usable', '?')} "
+             "usable) |",
+             f"| RAM | {m.get('ram_gib')} GiB |", f"| OS | {m.get('os')} |",
+             f"| Python | {m.get('python')} |",
+             f"| rclpy / rmw | rclpy {m.get('rclpy')}, {m.get('rmw_implementation')}, "
+             f"rmw_fastrtps_cpp {m.get('rmw_fastrtps_cpp')}, Fast DDS {m.get('fastdds')} |",
+             f"| numpy / scipy | {m.get('numpy')} / {m.get('scipy')} |",
+             f"| load average before / after | "
+             f"{', '.join(f'{x:.2f}' for x in m.get('load_average', []))} / "
+             f"{', '.join(f'{x:.2f}' for x in m.get('load_average_after', []))} |"]
+    if m.get("fastdds_environment"):
+        lines.append(f"| Fast DDS environment | `{m['fastdds_environment']}` |")
+    lines += ["", "| goal | value | target | met |", "|---|---|---|---|"]
+    for k, g in r.get("goals", {}).items():
+        lines.append(f"| `{k}` | {_f(g['value'], '{:.3f}' if isinstance(g['value'], float) and abs(g['value']) < 10 else '{:.1f}')} "
+                     f"| {g['goal']} | {'yes' if g['met'] else ('no' if g['met'] is False else '–')} |")
+    rings = [(k, r[k]) for k in ("ring", "ring_stock_executor") if k in r]
+    if rings:
+        lines += ["", "Baseline ring (3 processes, 3 hops, one Float64MultiArray of 14 doubles, "
+                  "reliable keep-last 10):", "",
+                  "| wait | round trips/s | p50 µs | p99 µs | max µs | lost |",
+                  "|---|---|---|---|---|---|"]
+        for k, g in rings:
+            lines.append(f"| {g['executor']} | {_f(g['round_trips_per_s'], '{:.0f}')} | "
+                         f"{_f(g['latency_p50_us'], '{:.0f}')} | {_f(g['latency_p99_us'], '{:.0f}')} | "
+                         f"{_f(g['latency_max_us'], '{:.0f}')} | {g['lost']} |")
+    stacks = [(k, r[k]) for k in ("realtime_1khz", "realtime_2khz", "lockstep") if k in r]
+    if stacks:
+        lines += ["", "The three-node stack (plant → controller → driver → plant; figures from the "
+                  "plant's per-sample timing):", "",
+                  "| run | nominal Hz | achieved Hz | on time % | p50 µs | p99 µs | p99.9 µs | "
+                  "max µs | unanswered | CPU % plant / ctrl / driver | machine busy % | "
+                  "peak RSS MiB plant / ctrl / driver | driver after |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for k, g in stacks:
+            cpu, rss = g.get("cpu_pct", {}), g.get("peak_rss_mib", {})
+            nodes = ("plant", "controller", "driver")
+            lines.append(
+                f"| `{k}` | {_f(g['rate_hz'], '{:.0f}')} | {_f(g['achieved_rate_hz'])} | "
+                f"{_f(g['on_time_pct'], '{:.2f}') if k != 'lockstep' else '–'} | "
+                f"{_f(g['latency_p50_us'], '{:.0f}')} | {_f(g['latency_p99_us'], '{:.0f}')} | "
+                f"{_f(g['latency_p999_us'], '{:.0f}')} | {_f(g['latency_max_us'], '{:.0f}')} | "
+                f"{g['unanswered']} | {' / '.join(_f(cpu.get(n), '{:.0f}') for n in nodes)} | "
+                f"{_f(g.get('machine_busy_pct'), '{:.0f}')} | "
+                f"{' / '.join(_f(rss.get(n), '{:.0f}') for n in nodes)} | "
+                f"{g.get('driver_state_after', '–')} |")
+        if "lockstep" in r:
+            lines += ["", f"Lockstep: {_f(r['lockstep']['cycles_per_s'])} cycles/s, "
+                      f"ratio to the raw ring {_f(r['lockstep'].get('ratio_to_raw'), '{:.3f}')}."]
+    if "offline" in r:
+        o = r["offline"]
+        d = o["max_deviation_from_reference"]
+        b = o["max_deviation_closed_loop_vs_solve_ivp"]
+        lines += ["", f"Offline closed loop ({o['experiment']}, {o['sim_seconds']} s simulated):", "",
+                  "| integrator | wall s | real-time factor | plant µs/cycle | max dev. from "
+                  "reference (m / rad) |", "|---|---|---|---|---|",
+                  f"| ClosedLoop (DKD, 1 step per 1 ms) | {o['closed_loop_wall_s']} | "
+                  f"{o['realtime_factor']} | {_f(o['plant_integration_us'].get('dkd'))} | "
+                  f"{d['closed_loop_m']:.2e} / {d['closed_loop_rad']:.2e} |",
+                  f"| solve_ivp {o['solve_ivp_method']} rtol {o['solve_ivp_rtol']:g} "
+                  f"({o['solve_ivp_nfev_per_cycle']} evaluations per cycle) | "
+                  f"{o['solve_ivp_wall_s']} | {o['solve_ivp_realtime_factor']} | "
+                  f"{_f(o['plant_integration_us'].get('solve_ivp'))} | "
+                  f"{d['solve_ivp_m']:.2e} / {d['solve_ivp_rad']:.2e} |", "",
+                  f"Speed-up {o['speedup_vs_solve_ivp']}×; reference {o['reference']}; the two "
+                  f"trajectories differ by at most {b['m']:.2e} m / {b['rad']:.2e} rad "
+                  f"(final z {o['z_final_um']} µm for the 100 µm step)."]
+    if "micro" in r:
+        lines += ["", "| micro benchmark | median µs | min µs | max µs |", "|---|---|---|---|"]
+        for k, g in r["micro"].items():
+            lines.append(f"| `{k}` | {g['median_us']:.1f} | {g['min_us']:.1f} | {g['max_us']:.1f} |")
+    return "\n".join(lines)
+
+
+DEFAULT_PREAMBLE = """# Benchmarks
+
+`maglev bench [--json] [--quick]` measures; the figures below are rewritten by it.
+"""
+
+
+def default_output() -> pathlib.Path:
+    here = pathlib.Path(__file__).resolve()
+    for parent in here.parents:
+        if (parent / "Makefile").is_file() and (parent / "src").is_dir():
+            return parent / "BENCHMARKS.md"
+    return pathlib.Path.cwd() / "BENCHMARKS.md"
+
+
+def write_markdown(results: dict, path: pathlib.Path) -> None:
+    block = f"{MARK_BEGIN}\n\n{figures_markdown(results)}\n\n{MARK_END}"
+    text = path.read_text() if path.is_file() else DEFAULT_PREAMBLE
+    if MARK_BEGIN in text and MARK_END in text:
+        head, rest = text.split(MARK_BEGIN, 1)
+        tail = rest.split(MARK_END, 1)[1]
+        text = head + block + tail
+    else:
+        text = text.rstrip("\n") + "\n\n" + block + "\n"
+    path.write_text(text)
+
+
+def _print_summary(r: dict) -> None:
+    print(figures_markdown(r))
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="maglev-bench", description=__doc__)
-    parser.add_argument("--calls", type=int, default=2000)
-    parser.add_argument("--batches", type=int, default=5)
-    parser.add_argument("--json", action="store_true")
+    parser = argparse.ArgumentParser(prog="maglev bench", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--json", action="store_true", help="print the figures as JSON")
+    parser.add_argument("--quick", action="store_true",
+                        help="every part briefly (seconds): checks the harness, measures little")
+    parser.add_argument("--seconds", type=float, default=None,
+                        help="measuring window of each stack run and the ring (default 10, "
+                             "--quick 1)")
+    parser.add_argument("--only", action="append",
+                        choices=("ring", "realtime_1khz", "realtime_2khz", "lockstep", "offline",
+                                 "micro"), help="run only these parts (repeatable)")
+    parser.add_argument("--output", type=pathlib.Path, default=None,
+                        help="the Markdown file to write (default BENCHMARKS.md at the repository "
+                             "root; --quick writes none unless given)")
+    parser.add_argument("--no-write", action="store_true", help="write no Markdown file")
     args = parser.parse_args(argv)
-    results = {name: fn(args.calls, args.batches) for name, fn in BENCHMARKS.items()}
+    results = run_all(quick=args.quick, seconds=args.seconds, parts=args.only)
+    out = args.output
+    if out is None and not args.quick and not args.only:
+        out = default_output()
+    if out is not None and not args.no_write:
+        write_markdown(results, out)
+        _log(f"figures written to {out}")
     if args.json:
         json.dump(results, sys.stdout, indent=2)
         print()
     else:
-        for name, r in results.items():
-            print(f"{name:24s} median {r['median_us']:8.1f} us  (min {r['min_us']:.1f}, "
-                  f"max {r['max_us']:.1f}, {r['calls']} calls)")
+        _print_summary(results)
     return 0
 
 

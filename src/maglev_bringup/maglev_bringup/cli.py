@@ -72,6 +72,7 @@ def _cmd_up(args: argparse.Namespace) -> int:
     except (TimeoutError, RuntimeError, LookupError) as err:
         raise CliError(str(err)) from None
     finally:
+        _ignore_stop_signals()  # a second Ctrl-C or SIGTERM must not orphan the nodes
         if client is not None:
             client.close()
         rclpy.try_shutdown()
@@ -84,6 +85,13 @@ def _cmd_up(args: argparse.Namespace) -> int:
         print("maglev up: stopped (" + ", ".join(f"{n} {c}" for n, c in codes.items()) + ")",
               flush=True)
     return 0
+
+
+def _ignore_stop_signals() -> None:
+    """From here on, cleanup runs to the end: SIGINT, SIGTERM and SIGHUP are ignored (the node
+    processes are stopped with SIGINT, then SIGKILL after a timeout)."""
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, signal.SIG_IGN)
 
 
 def _client(namespace):
@@ -269,8 +277,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     try:
-        report = demo.run(args.output, lockstep=args.lockstep, hold_s=args.hold)
-    except (demo.DemoError, TimeoutError, RuntimeError, ValueError) as err:
+        report = demo.run(args.output, lockstep=args.lockstep, hold_s=args.hold,
+                          name=args.name)
+    except (demo.DemoError, TimeoutError, RuntimeError, ValueError, OSError) as err:
         raise CliError(str(err)) from None
     print(demo.format_report(report), flush=True)
     return 0
@@ -375,6 +384,7 @@ def build_parser() -> argparse.ArgumentParser:
     demop.add_argument("--lockstep", action="store_true", help="lockstep instead of real time")
     demop.add_argument("-o", "--output", default="bags", help="directory for the bag (bags/)")
     demop.add_argument("--hold", type=float, default=0.5, help="hold of each step [s]")
+    demop.add_argument("--name", default=None, help="the bag's name (default demo_<time>)")
     demop.set_defaults(func=_cmd_demo)
 
     benchp = sub.add_parser("bench", add_help=False,

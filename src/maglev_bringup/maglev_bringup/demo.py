@@ -13,6 +13,7 @@ from __future__ import annotations
 import datetime
 import json
 import pathlib
+import signal
 import tempfile
 import threading
 import time
@@ -60,15 +61,21 @@ class _Run:
         self.say(f"starting plant, controller, driver in {self.ns} "
                  f"({'lockstep' if self.stack.lockstep else 'real time'}), "
                  f"ROS_DOMAIN_ID={self.stack.domain_id}")
-        self.stack.start(("controller", "driver"))
+        # lockstep: the plant last, so that its first sample finds the loop ready; real time:
+        # all at once, the driver activated while samples (and so commands) flow, or its
+        # watchdog would trip before the first command
+        lockstep = self.stack.lockstep
+        self.stack.start(("controller", "driver") if lockstep else ("plant", "controller",
+                                                                    "driver"))
         rclpy.init()
         self.client = graph.Client("maglev_demo", namespace=self.ns)
-        self.client.activate_driver(timeout_s=60.0)
         self.recorder = bag.Recorder(self.out, all_topics=True, namespace=self.ns,
                                      log=self.say)
         self.thread = threading.Thread(target=self.recorder.run, name="recorder", daemon=True)
         self.thread.start()
-        self.stack.start(("plant",))
+        self.client.activate_driver(timeout_s=60.0)
+        if lockstep:
+            self.stack.start(("plant",))
         if not self.client.wait_for_nodes(("plant", "controller", "driver"), timeout_s=60.0):
             raise DemoError("the nodes did not all join the graph within 60 s")
         want = {f"{self.ns}/{t}" for t in REQUIRED}
@@ -131,13 +138,16 @@ class _Run:
 
 
 def run(out_dir="bags", lockstep: bool = False, hold_s: float = 0.5,
-        namespace: str = ri.NAMESPACE, log_dir=None,
+        namespace: str = ri.NAMESPACE, log_dir=None, name: Optional[str] = None,
         write: Callable[[str], None] = lambda s: print(s, flush=True)) -> Dict[str, object]:
-    """The demo; returns {bag, png, steps (plot.step_table rows), counts, rates_hz}.
-    DemoError if a step of it fails (the stack is stopped and the bag closed in every case)."""
+    """The demo; returns {bag, png, steps (plot.step_table rows), counts, rates_hz}; the bag is
+    ``out_dir/name`` (default ``demo_<time>``). DemoError if a step of it fails (the stack is
+    stopped and the bag closed in every case)."""
     if not 0.1 <= hold_s <= 10.0:
         raise ValueError(f"hold_s = {hold_s!r} is invalid: allowed [0.1, 10] s")
-    out = pathlib.Path(out_dir) / bag_name()
+    out = pathlib.Path(out_dir) / (name or bag_name())
+    if out.exists():
+        raise FileExistsError(f"{out} exists already (a bag is never overwritten)")
     hold = int(round(hold_s * 1000))
     logs = tempfile.TemporaryDirectory(prefix="maglev-demo-") if log_dir is None else None
     demo = _Run(out, lockstep, namespace, log_dir or pathlib.Path(logs.name), write)
@@ -157,8 +167,16 @@ def run(out_dir="bags", lockstep: bool = False, hold_s: float = 0.5,
             demo.check_levitating(f"the {axis} step")
         demo.trigger("land")
         demo.plant_steps(800)
+    except KeyboardInterrupt:
+        raise DemoError("interrupted; the bag so far is closed") from None
     finally:
-        result = demo.stop()
+        handlers = {sig: signal.signal(sig, signal.SIG_IGN)  # cleanup must not be cut short
+                    for sig in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            result = demo.stop()
+        finally:
+            for sig, handler in handlers.items():
+                signal.signal(sig, handler)
         if logs is not None:
             logs.cleanup()
     if result is None:
@@ -187,9 +205,3 @@ def format_report(report: Dict[str, object]) -> str:
         lines.append(f"  {name:36s}{n:8d} msgs  {report['rates_hz'].get(name, 0.0):7.1f} Hz")
     lines.append(f"plot: {report['png']}")
     return "\n".join(lines)
-
-
-def main(out_dir="bags", lockstep: bool = False, hold_s: float = 0.5) -> int:
-    report = run(out_dir, lockstep=lockstep, hold_s=hold_s)
-    print(format_report(report), flush=True)
-    return 0

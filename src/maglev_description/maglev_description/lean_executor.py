@@ -58,7 +58,8 @@ class LeanExecutor(SingleThreadedExecutor):
 
     def spin_once_lean(self, timeout_ns: int = -1) -> None:
         nodes = self.get_nodes()
-        if any(node.waitables for node in nodes):
+        # Node.waitables is a generator (always truthy): look for an element
+        if any(True for node in nodes for _ in node.waitables):
             self.spin_once(None if timeout_ns < 0 else timeout_ns * 1e-9)
             return
         subs, timers, clients, services, guards = [], [], [], [], []

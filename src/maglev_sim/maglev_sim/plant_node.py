@@ -8,9 +8,12 @@ Modes (parameter ``mode``):
   state, then advances one period with the latest delivered currents held (the command computed
   from a sample acts from the next tick: one sample of computation delay, as the offline loop).
   The simulated plant never outruns the loop: a tick at which the last sample has not been
-  answered yet (no delivered-current message since) is skipped, for at most
-  ``answer_timeout_s``; on a busy machine the simulation then runs slower than the wall clock
-  instead of adding delay to the loop. A real plant cannot wait; a simulator should not lie.
+  answered yet (no delivered-current message since) waits for the answer, at most until
+  ``answer_timeout_s`` after that sample, and publishes the moment it arrives (a wait on the
+  input subscription, no polling: a skipped tick would cost a whole period, halving the rate);
+  on a busy machine the simulation then runs slower than the wall clock instead of adding delay
+  to the loop. A real plant cannot wait; a simulator should not lie. ``late_ticks`` counts the
+  ticks that had to wait.
 - ``lockstep``: the plant owns ``/clock``. It publishes a sample, waits for the delivered-current
   message that answers it, advances one period (with the currents of the previous answer, the
   same one-sample delay), publishes the clock and the next sample. Nothing depends on wall time,
@@ -20,12 +23,26 @@ Modes (parameter ``mode``):
   currents held (the controller does not answer unusable samples; the driver's watchdog then
   acts on simulated time).
 
+Loop timing (both modes): the plant knows when it published sample k and when the
+delivered-current message answering it arrived (the rmw's reception timestamp, so the figure does
+not depend on when the plant looks). Sample k is answered by the first delivered-current message
+received after it was published (the loop is one-to-one: one sample, one command, one answer;
+the plant publishes no new sample before the answer, or ``answer_timeout_s``). The answer is
+on time when it arrived less than one period after the sample, i.e. before the next sample is
+due. ``/diagnostics`` reports, per 1 s report, ``answer_latency_p50_us`` / ``_p99_us`` /
+``_max_us``, ``on_time_pct`` and ``unanswered_samples``. With the environment variable
+``MAGLEV_PLANT_TIMING_FILE`` set to a path, the node also keeps every sample's publish time and
+answer latency [ns] (-1: no answer) and writes them there (``numpy.save``, an n x 2 int64 array)
+when it is destroyed; ``maglev bench`` reads it.
+
 The body starts resting on its stops. Parameters are read at start-up.
 """
 
 from __future__ import annotations
 
+import os
 import time
+from array import array
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -81,6 +98,61 @@ DESCRIPTIONS = {
 }
 
 
+class AnswerTiming:
+    """Publish-to-answer latency of the samples (module docstring, "Loop timing")."""
+
+    def __init__(self, period_s: float, keep: bool = False) -> None:
+        self.period_ns = int(round(period_s * 1e9))
+        self.pending_ns = None  # publish time of the unanswered sample
+        self.keep = keep
+        self.t_pub = array("q")
+        self.latency = array("q")
+        self.window: list = []
+        self.window_unanswered = 0
+
+    def published(self, t_ns: int) -> None:
+        if self.pending_ns is not None:  # the last sample got no answer
+            self.window_unanswered += 1
+            if self.keep:
+                self.latency.append(-1)
+        self.pending_ns = t_ns
+        if self.keep:
+            self.t_pub.append(t_ns)
+
+    def answered(self, received_ns: int) -> None:
+        t = self.pending_ns
+        if t is None or received_ns < t:
+            return  # not an answer to the pending sample
+        self.pending_ns = None
+        lat = received_ns - t
+        self.window.append(lat)
+        if self.keep:
+            self.latency.append(lat)
+
+    def values(self):
+        """Figures of the samples answered since the last call; starts a new window."""
+        w = sorted(self.window)
+        n = len(w) + self.window_unanswered
+        out = {"answered_samples": len(w), "unanswered_samples": self.window_unanswered}
+        if w:
+            on_time = sum(1 for v in w if v < self.period_ns)
+            p99 = w[min(len(w) - 1, (99 * len(w)) // 100)]
+            out.update({"answer_latency_p50_us": f"{w[len(w) // 2] * 1e-3:.1f}",
+                        "answer_latency_p99_us": f"{p99 * 1e-3:.1f}",
+                        "answer_latency_max_us": f"{w[-1] * 1e-3:.1f}",
+                        "on_time_pct": f"{100.0 * on_time / n:.2f}"})
+        self.window = []
+        self.window_unanswered = 0
+        return out
+
+    def save(self, path: str) -> None:
+        n = len(self.t_pub)
+        lat = list(self.latency) + [-1] * (n - len(self.latency))
+        np.save(path, np.column_stack([np.frombuffer(self.t_pub, dtype=np.int64),
+                                       np.array(lat[:n], dtype=np.int64)])
+                if n else np.zeros((0, 2), dtype=np.int64))
+
+
 def make_plant(model: str, field_model: str, drive: str, noise: bool, seed: int):
     """The simulated machine for the node's parameters."""
     if model == "nonlinear":
@@ -123,6 +195,9 @@ class PlantNode(Node):
         self.late_ticks = 0
         self.resent = False
         self.forced_steps = 0
+        self._answer_wait_set = None
+        self._timing_file = os.environ.get("MAGLEV_PLANT_TIMING_FILE") or None
+        self.timing = AnswerTiming(self.dt, keep=self._timing_file is not None)
         self._hall_msg = ri.ArrayMessage("hall", len(DEFAULT.sensors))
         self._truth_msg = ri.PoseMessage()
         self.warn_throttle = ri.Throttle(1.0)
@@ -177,6 +252,7 @@ class PlantNode(Node):
 
     def _publish_sample(self) -> None:
         self.last_hall = self._hall_msg.fill(self.plant.hall_voltages_list())
+        self.timing.published(time.time_ns())
         self.hall_pub.publish(self.last_hall)
         self.truth_pub.publish(self._truth_msg.fill(self.plant.pose(), self._stamp()))
 
@@ -198,9 +274,32 @@ class PlantNode(Node):
                 taken = sub.handle.take_message(sub.msg_type, sub.raw)
             if taken is None:
                 return
-            self.on_currents(taken[0])
+            if self.on_currents(taken[0]):
+                self.timing.answered(taken[1]["received_timestamp"])
+
+    def _wait_for_answer(self, deadline: float) -> None:
+        """Block on the input subscription until the answer came or ``deadline`` (monotonic)."""
+        sub = self._polled
+        ws = self._answer_wait_set
+        if ws is None:
+            from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+            ws = self._answer_wait_set = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, self.context.handle)
+        while not self.answered:
+            left = deadline - time.monotonic()
+            if left <= 0 or not self.context.ok():
+                return
+            ws.clear_entities()
+            with sub.handle:
+                ws.add_subscription(sub.handle)
+            ws.wait(int(left * 1e9))
+            self._take_currents()
 
     def destroy_node(self):
+        if self._timing_file is not None:
+            try:
+                self.timing.save(self._timing_file)
+            except OSError as err:
+                self.get_logger().error(f"timing file {self._timing_file}: {err}")
         if self._input_node is not None:
             self._input_node.destroy_node()
         return super().destroy_node()
@@ -211,14 +310,16 @@ class PlantNode(Node):
         now = time.monotonic()
         if not self.answered and now - self.last_sample_wall < self.answer_timeout_s:
             self.late_ticks += 1  # the loop has not answered the last sample yet: wait for it
-            return
+            self._wait_for_answer(self.last_sample_wall + self.answer_timeout_s)
+            now = time.monotonic()
         self._publish_sample()
         self._advance()
         self.answered = False
         self.last_sample_wall = now
         self.stats.tick(now, time.perf_counter() - t0)
 
-    def on_currents(self, msg: Float64MultiArray) -> None:
+    def on_currents(self, msg: Float64MultiArray) -> bool:
+        """Apply a delivered-current message; True if it was used (realtime: held)."""
         try:
             currents = ri.read_array(msg, self.n_coils, "coil_currents", max_abs=self.reject_a)
         except ValueError as err:
@@ -226,19 +327,21 @@ class PlantNode(Node):
             if self.warn_throttle():
                 self.get_logger().warning(f"dropped a delivered-current message: {err} "
                                           f"({self.rejected} so far)")
-            return
+            return False
         if self.mode == "realtime":
             self.held = currents
             self.answered = True
-            return
+            return True
         if not self.waiting:
-            return  # not an answer to a sample: keep the currents of the last answer
+            return False  # not an answer to a sample: keep the currents of the last answer
+        self.timing.answered(time.time_ns())
         t0 = time.perf_counter()
         self.waiting = False
         self._advance()  # with the previous answer's currents: one sample of delay
         self.held = currents
         self._lockstep_publish()
         self.stats.tick(time.monotonic(), time.perf_counter() - t0)
+        return True
 
     def _lockstep_publish(self) -> None:
         self.resent = False
@@ -287,6 +390,7 @@ class PlantNode(Node):
                   "max_abs_current_a": f"{float(np.abs(self.held).max()):.4f}",
                   "z_um": f"{pose[2] * 1e6:.2f}"}
         values.update(self.stats.values())
+        values.update(self.timing.values())
         self.stats.reset()
         self.diag_pub.publish(ri.diagnostic_array(self.get_clock().now().to_msg(), [
             ri.status(f"{self.get_fully_qualified_name()}: plant", "maglev_sim", level, msg,

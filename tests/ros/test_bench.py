@@ -1,0 +1,43 @@
+"""`maglev bench --quick --json`: the harness runs end to end (ring, the stack in real time at
+1 and 2 kHz and in lockstep, the offline loop against solve_ivp, the micro benchmarks) and
+reports every key. Speed is measured, never asserted: no thresholds here (BENCHMARKS.md)."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+pytestmark = pytest.mark.timeout(300)
+
+STACK_KEYS = ("achieved_rate_hz", "on_time_pct", "latency_p50_us", "latency_p99_us",
+              "peak_rss_mib", "cpu_pct", "samples")
+
+
+def test_quick_bench_prints_every_key_and_writes_the_markdown(tmp_path):
+    out_md = tmp_path / "BENCHMARKS.md"
+    r = subprocess.run([sys.executable, "-m", "maglev_bringup.bench", "--quick", "--json",
+                        "--output", str(out_md)], capture_output=True, text=True, timeout=240)
+    assert r.returncode == 0, r.stderr[-3000:]
+    res = json.loads(r.stdout)
+    for key in ("machine", "ring", "realtime_1khz", "realtime_2khz", "lockstep", "offline",
+                "micro", "goals"):
+        assert key in res, key
+    for key in ("cpu_model", "cores", "ram_gib", "python", "rclpy", "rmw_implementation"):
+        assert key in res["machine"], key
+    for key in ("round_trips_per_s", "latency_p50_us", "latency_p99_us"):
+        assert res["ring"][key] is not None, key
+    for run in ("realtime_1khz", "realtime_2khz"):
+        for key in STACK_KEYS:
+            assert key in res[run], (run, key)
+        assert res[run]["samples"] > 0, run
+        assert set(res[run]["peak_rss_mib"]) == {"plant", "controller", "driver"}
+    assert res["lockstep"]["cycles_per_s"] > 0
+    assert "ratio_to_raw" in res["lockstep"]
+    for key in ("realtime_factor", "speedup_vs_solve_ivp", "solve_ivp_rtol",
+                "max_deviation_closed_loop_vs_solve_ivp"):
+        assert key in res["offline"], key
+    assert "plant_step_1ms" in res["micro"]
+    text = out_md.read_text()
+    assert "bench:begin" in text and "bench:end" in text and "realtime_1khz" in text
+    print(f"\n[measured, --quick] bench ran in {res['bench_wall_s']} s")
