@@ -81,7 +81,6 @@ from typing import Dict, List, Optional
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
-from builtin_interfaces.msg import Time
 from lifecycle_msgs.msg import State, TransitionEvent
 from lifecycle_msgs.srv import GetState
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
@@ -173,19 +172,6 @@ def _state_label(state: State) -> str:
     return _LIFECYCLE_LABELS.get(state.id) or state.label or f"state {state.id}"
 
 
-def _fill_pose(msg: PoseStamped, q: list) -> None:
-    """Write [x, y, z, roll, pitch, yaw] into a PoseStamped in place (as ri.pose_msg does)."""
-    p = msg.pose.position
-    p.x, p.y, p.z = q[0], q[1], q[2]
-    o = msg.pose.orientation
-    o.x, o.y, o.z, o.w = ri.quaternion_from_rpy(q[3], q[4], q[5])
-
-
-def _stamp(msg: PoseStamped, sec: int, nsec: int) -> None:
-    st = msg.header.stamp
-    st.sec, st.nanosec = sec, nsec
-
-
 def _descriptor(name: str) -> ParameterDescriptor:
     """Descriptor (description, units, range) of a PARAMETER_DEFAULTS entry."""
     d = ParameterDescriptor()
@@ -268,16 +254,15 @@ class ControllerNode(Node):
         self._diag_pub = pub(DiagnosticArray, ri.DIAGNOSTICS)
         # Every outgoing message is built once and refilled per cycle (publish serialises at
         # once, so reuse is safe): a PoseStamped constructed per cycle costs ~16 us in Python.
-        self._cmd_msg = ri.array_msg(np.zeros(len(COIL_NAMES)), "coil")
-        self._eff_msg = ri.array_msg(np.zeros(len(AXIS_NAMES)), "axis")
-        self._pose_out = ri.pose_msg(np.zeros(6), Time())
-        self._ref_out = ri.pose_msg(np.zeros(6), Time())
-        self._ref_last: list = [0.0] * 6
+        self._cmd_enc = ri.ArrayMessage("coil", len(COIL_NAMES))
+        self._eff_enc = ri.ArrayMessage("axis", len(AXIS_NAMES))
+        self._pose_enc = ri.PoseEncoder()
 
         sub = functools.partial(self.create_subscription, qos_profile=ri.QOS,
                                 event_callbacks=SubscriptionEventCallbacks(
                                     use_default_callbacks=False))
-        sub(Float64MultiArray, ri.HALL_VOLTAGES, self._on_hall, qos_profile=ri.INPUT_QOS)
+        sub(Float64MultiArray, ri.HALL_VOLTAGES, self._on_hall, qos_profile=ri.INPUT_QOS,
+            raw=True)  # CDR bytes: ros_interface, "CDR on the 1 kHz path"
         sub(PoseStamped, ri.SETPOINT, self._on_setpoint)
         sub(TransitionEvent, DRIVER_TRANSITION_EVENT, self._on_transition_event)
         self.create_service(Trigger, "~/levitate", self._on_levitate)
@@ -385,22 +370,27 @@ class ControllerNode(Node):
         return setpoint, gains, config_changes, stale
 
     # --- the control cycle ----------------------------------------------------------------
-    def _on_hall(self, msg: Float64MultiArray) -> None:
+    def _on_hall(self, msg) -> None:
+        """One Hall sample: its CDR bytes (the subscription is raw) or a Float64MultiArray."""
         try:
             t0 = time.perf_counter()
-            data = msg.data
+            if isinstance(msg, bytes):
+                try:
+                    data = ri.decode_array(msg)[1]
+                except ValueError as err:
+                    self._reject("hall_voltages", str(err))
+                    return
+            else:
+                data = msg.data
             if len(data) != self._n_sensors:
                 self._reject("hall_voltages", f"{len(data)} values, expected {self._n_sensors} "
                              f"(one per sensor {self._sensor_names})")
                 return
             try:
-                volts = np.frombuffer(data, dtype=np.float64)
+                volts = np.array(data, dtype=np.float64)
             except (TypeError, ValueError):
-                try:
-                    volts = np.array(data, dtype=np.float64)
-                except (TypeError, ValueError):
-                    self._reject("hall_voltages", "non-numeric values")
-                    return
+                self._reject("hall_voltages", "non-numeric values")
+                return
             if self._cmd_pub.get_subscription_count() == 0:
                 self.counts["samples_dropped_no_subscriber"] += 1
                 return
@@ -424,30 +414,17 @@ class ControllerNode(Node):
             self.counts["invalid_estimates"] += 1
             self._last_invalid_reason = out.estimate.reason
             return
-        cmd = self._cmd_msg
-        cmd.data = out.currents_a.tolist()
-        self._cmd_pub.publish(cmd)
+        self._cmd_pub.publish(self._cmd_enc.encode(out.currents_a.tolist()))
         now_ns = self.get_clock().now().nanoseconds
         sec, nsec = divmod(now_ns, 1_000_000_000)
         est = out.estimate
         if est.ok:
-            msg = self._pose_out
-            _fill_pose(msg, est.pose.tolist())
-            _stamp(msg, sec, nsec)
-            self._pose_pub.publish(msg)
+            self._pose_pub.publish(self._pose_enc.encode(est.pose.tolist(), sec, nsec))
         elif volts is not None:
             self.counts["invalid_estimates"] += 1
             self._last_invalid_reason = est.reason
-        msg = self._ref_out
-        ref = out.reference.tolist()
-        if ref != self._ref_last:
-            _fill_pose(msg, ref)
-            self._ref_last = ref
-        _stamp(msg, sec, nsec)
-        self._ref_pub.publish(msg)
-        eff = self._eff_msg
-        eff.data = out.efforts_a.tolist()
-        self._eff_pub.publish(eff)
+        self._ref_pub.publish(self._pose_enc.encode(out.reference.tolist(), sec, nsec))
+        self._eff_pub.publish(self._eff_enc.encode(out.efforts_a.tolist()))
         alloc = out.allocation
         if alloc is not None and alloc.saturated:
             self.counts["saturated_cycles"] += 1

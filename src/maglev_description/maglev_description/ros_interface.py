@@ -10,6 +10,7 @@ forward_command_controller does; the element names are read-only node parameters
 from __future__ import annotations
 
 import math
+import struct
 import time
 from typing import Dict, Iterable, Optional
 
@@ -52,16 +53,117 @@ def array_msg(values, label: str) -> Float64MultiArray:
     return msg
 
 
+# --- CDR on the 1 kHz path ----------------------------------------------------------------------
+# rclpy converts every message between Python objects and C structs field by field: a
+# Float64MultiArray costs ~27 us to publish and ~30 us to take, plus ~12 us to check. The loop's
+# own arrays and poses are written and read as their CDR bytes instead (``publish(bytes)``,
+# ``raw=True`` subscriptions): ~15 us and ~7 us. The bytes are exactly what
+# ``rclpy.serialization.serialize_message`` gives (tests/unit/test_cdr.py), so nothing changes on
+# the wire: any ROS tool sees ordinary messages.
+
+_CDR_LE = b"\x00\x01\x00\x00"  # encapsulation: plain CDR, little endian
+_U32 = {True: struct.Struct("<I"), False: struct.Struct(">I")}
+
+
+def _pad(offset: int, align: int) -> int:
+    """Padding before a field at ``offset`` (from the start, encapsulation included): CDR aligns
+    relative to the end of the 4-byte encapsulation header."""
+    return -(offset - 4) % align
+
+
+def _cdr_string(text: str, offset: int) -> bytes:
+    """A CDR string (length with the NUL, bytes, NUL) at a 4-aligned ``offset``."""
+    data = text.encode() + b"\x00"
+    return struct.pack("<I", len(data)) + data
+
+
 class ArrayMessage:
-    """A reused Float64MultiArray with its labelled layout, for 1 kHz publishing: ``fill``
-    sets the data (publish serialises at once, so reuse is safe)."""
+    """A Float64MultiArray with one labelled dimension, for 1 kHz publishing. ``encode`` gives
+    its CDR bytes (publish those); ``fill`` a reused message object (publish serialises at once,
+    so reuse is safe)."""
 
     def __init__(self, label: str, size: int):
         self.msg = array_msg([0.0] * size, label)
+        self.size = size
+        head = _CDR_LE + struct.pack("<I", 1)  # one dimension
+        head += _cdr_string(label, len(head))
+        head += b"\x00" * _pad(len(head), 4) + struct.pack("<III", size, size, 0)  # data_offset 0
+        head += struct.pack("<I", size)
+        head += b"\x00" * _pad(len(head), 8)
+        self._head = head
+        self._pack = struct.Struct(f"<{size}d").pack
 
     def fill(self, values) -> Float64MultiArray:
         self.msg.data = values if isinstance(values, list) else [float(v) for v in values]
         return self.msg
+
+    def encode(self, values) -> bytes:
+        """The CDR bytes of the message with ``values`` (exactly ``size`` of them)."""
+        return self._head + self._pack(*values)
+
+
+def decode_array(raw: bytes):
+    """(label of the first dimension or "", values) of a CDR Float64MultiArray; ValueError for
+    bytes that are not one (truncated, unknown encapsulation)."""
+    try:
+        if raw[0] != 0 or raw[1] not in (0, 1):
+            raise ValueError(f"unknown CDR encapsulation {raw[:2].hex()}")
+        little = raw[1] == 1
+        u32 = _U32[little].unpack_from
+        o = 4
+        (ndim,) = u32(raw, o)
+        o += 4
+        label = ""
+        for k in range(ndim):
+            (n,) = u32(raw, o)
+            if k == 0:
+                label = raw[o + 4:o + 3 + n].decode(errors="replace")
+            o += 4 + n
+            o += _pad(o, 4) + 8  # size, stride
+            if o > len(raw):
+                raise ValueError("truncated layout")
+        o += 4  # data_offset
+        (count,) = u32(raw, o)
+        o += 4
+        o += _pad(o, 8)
+        if o + 8 * count > len(raw):
+            raise ValueError(f"truncated data ({count} values announced)")
+        return label, struct.unpack_from(f"{'<' if little else '>'}{count}d", raw, o)
+    except (struct.error, IndexError) as err:
+        raise ValueError(f"not a Float64MultiArray: {err}") from None
+
+
+def read_raw_array(raw: bytes, n: int, what: str, max_abs: Optional[float] = None) -> list:
+    """The n values of a CDR Float64MultiArray as floats, checked like :func:`read_array`."""
+    try:
+        _, vals = decode_array(raw)
+    except ValueError as err:
+        raise ValueError(f"{what}: {err}") from None
+    if len(vals) != n:
+        raise ValueError(f"{what}: {len(vals)} values, expected {n}")
+    limit = math.inf if max_abs is None else max_abs
+    for k, v in enumerate(vals):
+        if not -limit <= v <= limit:  # NaN fails every comparison
+            if not math.isfinite(v):
+                raise ValueError(f"{what}: non-finite value at index {k}")
+            raise ValueError(f"{what}: value {v:g} at index {k} beyond +-{max_abs:g}")
+    return list(vals)
+
+
+class PoseEncoder:
+    """CDR bytes of a PoseStamped (frame ``frame_id``) from [x, y, z, roll, pitch, yaw] and a
+    stamp, for 1 kHz publishing."""
+
+    def __init__(self, frame_id: str = FRAME_ID):
+        frame = _cdr_string(frame_id, 12)
+        self._frame = frame + b"\x00" * _pad(12 + len(frame), 8)
+        self._stamp = struct.Struct("<iI").pack
+        self._pose = struct.Struct("<7d").pack
+
+    def encode(self, pose6, sec: int, nanosec: int) -> bytes:
+        qx, qy, qz, qw = quaternion_from_rpy(pose6[3], pose6[4], pose6[5])
+        return (_CDR_LE + self._stamp(sec, nanosec) + self._frame
+                + self._pose(pose6[0], pose6[1], pose6[2], qx, qy, qz, qw))
 
 
 class PoseMessage:

@@ -65,9 +65,11 @@ is active is refused with a reason; otherwise the new value is validated at once
 at the next ``configure`` (from inactive: ``cleanup``, then ``configure``). ``coil_names`` is read
 only (the topic order, INTERFACE.md).
 
-Cost of one command message, active (dev container, wall clock): ~120 us, of which rclpy's
-publish ~25 us, the simulated bank ~22-30 us, ``read_array`` ~12 us, the watchdog ~9 us and
-reading the clock ~6 us; diagnostics ~100 us once a second.
+Cost of one command message, active (dev container, wall clock): the command arrives and the
+delivered currents leave as CDR bytes (``ros_interface``, "CDR on the 1 kHz path": take ~6 us,
+check ~2 us, publish ~15 us instead of ~30, ~12 and ~27 us as message objects), the simulated
+bank ~22-30 us, the watchdog ~9 us and reading the clock ~6 us; diagnostics ~100 us once a
+second.
 
 Amplifier backends: ``backend`` names an entry of the amplifier registry. A hardware backend
 registers itself with :func:`maglev_driver.amplifier.register` on import; a backend that is not
@@ -78,7 +80,6 @@ registers itself), so a hardware package plugs in without touching this node.
 
 from __future__ import annotations
 
-import array
 import math
 import time
 from typing import Dict, Optional
@@ -94,7 +95,7 @@ from maglev_description import ros_interface as ri
 from maglev_description.machine import COIL_NAMES
 from maglev_description.ros_interface import (COIL_COMMAND, COIL_CURRENTS, DIAGNOSTICS, ERROR,
                                               NAMESPACE, OK, QOS, WARN, LoopStats, Throttle,
-                                              array_msg, diagnostic_array, read_array, status)
+                                              diagnostic_array, read_array, status)
 from maglev_driver.amplifier import (AmplifierBank, AmplifierConfig, backends, create,
                                      register)
 from maglev_driver.watchdog import CommandWatchdog, WatchdogConfig
@@ -225,7 +226,6 @@ class DriverNode(LifecycleNode):
         self._reject_a = float(self.get_parameter("command_reject_a").value)
         self._silence_s = SILENCE_PERIODS / float(self.get_parameter("rate_hz").value)
         self._command = np.zeros(_N)  # the last good command
-        self._zeros = array.array("d", bytes(8 * _N))
 
         # Time: node clock, re-based on backward jumps so it stays monotonic.
         self._ros_clock = self.get_clock()
@@ -253,10 +253,13 @@ class DriverNode(LifecycleNode):
         self._warn_throttle = Throttle(1.0)
         self._error_throttle = Throttle(1.0)
 
-        self._msg = array_msg(np.zeros(_N), "coil")
+        # CDR bytes in and out on the 1 kHz path (ros_interface, "CDR on the 1 kHz path")
+        self._enc = ri.ArrayMessage("coil", _N)
+        self._zero_bytes = self._enc.encode([0.0] * _N)
         self._pub = self.create_publisher(Float64MultiArray, COIL_CURRENTS, QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, QOS)
-        self.create_subscription(Float64MultiArray, COIL_COMMAND, self._on_command, ri.INPUT_QOS)
+        self.create_subscription(Float64MultiArray, COIL_COMMAND, self._on_command, ri.INPUT_QOS,
+                                 raw=True)
         self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics,
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
@@ -300,7 +303,11 @@ class DriverNode(LifecycleNode):
         self.commands_received += 1
         try:
             try:
-                cmd = read_array(msg, _N, COIL_COMMAND, max_abs=self._reject_a)
+                if isinstance(msg, bytes):  # the raw subscription's CDR bytes
+                    cmd = np.array(ri.read_raw_array(msg, _N, COIL_COMMAND,
+                                                     max_abs=self._reject_a))
+                else:
+                    cmd = read_array(msg, _N, COIL_COMMAND, max_abs=self._reject_a)
             except ValueError as e:
                 # Dropped without an answer: a delivered-current message answers a command, and
                 # the lockstep plant steps once per answer, so junk must not clock the loop.
@@ -381,9 +388,8 @@ class DriverNode(LifecycleNode):
         return None
 
     def _publish(self, out: Optional[np.ndarray]) -> None:
-        msg = self._msg
         if out is None:
-            msg.data = self._zeros
+            data = self._zero_bytes
             self._delivered_max = 0.0
         else:
             # Belt and braces, on the 14 Python floats (cheaper than numpy calls at this size):
@@ -399,8 +405,8 @@ class DriverNode(LifecycleNode):
             self._delivered_max = m
             if m > self._delivered_peak:
                 self._delivered_peak = m
-            msg.data = array.array("d", lst)
-        self._pub.publish(msg)
+            data = self._enc.encode(lst)
+        self._pub.publish(data)
         self.published_count += 1
 
     def _reject(self, why: str) -> None:

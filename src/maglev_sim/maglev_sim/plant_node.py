@@ -199,7 +199,7 @@ class PlantNode(Node):
         self._timing_file = os.environ.get("MAGLEV_PLANT_TIMING_FILE") or None
         self.timing = AnswerTiming(self.dt, keep=self._timing_file is not None)
         self._hall_msg = ri.ArrayMessage("hall", len(DEFAULT.sensors))
-        self._truth_msg = ri.PoseMessage()
+        self._truth = ri.PoseEncoder()
         self.warn_throttle = ri.Throttle(1.0)
 
         quiet = PublisherEventCallbacks(use_default_callbacks=False)  # no QoS-event waitables
@@ -217,12 +217,12 @@ class PlantNode(Node):
                                                  start_parameter_services=False,
                                                  enable_rosout=False)
             self._polled = self._input_node.create_subscription(
-                Float64MultiArray, ri.COIL_CURRENTS, lambda msg: None, ri.INPUT_QOS,
+                Float64MultiArray, ri.COIL_CURRENTS, lambda msg: None, ri.INPUT_QOS, raw=True,
                 event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
         else:
             self._input_node = None
             self.create_subscription(Float64MultiArray, ri.COIL_CURRENTS, self.on_currents,
-                                     ri.INPUT_QOS)
+                                     ri.INPUT_QOS, raw=True)
         self.add_on_set_parameters_callback(self._refuse_parameter_changes)
         self.create_timer(1.0, self.publish_diagnostics)
         if self.mode == "realtime":
@@ -251,10 +251,12 @@ class PlantNode(Node):
         return self.get_clock().now().to_msg()
 
     def _publish_sample(self) -> None:
-        self.last_hall = self._hall_msg.fill(self.plant.hall_voltages_list())
+        # CDR bytes, not message objects (ros_interface, "CDR on the 1 kHz path")
+        self.last_hall = self._hall_msg.encode(self.plant.hall_voltages_list())
         self.timing.published(time.time_ns())
         self.hall_pub.publish(self.last_hall)
-        self.truth_pub.publish(self._truth_msg.fill(self.plant.pose(), self._stamp()))
+        ns = self.sim_ns if self.mode == "lockstep" else self.get_clock().now().nanoseconds
+        self.truth_pub.publish(self._truth.encode(self.plant.pose(), *divmod(ns, 1_000_000_000)))
 
     def _advance(self) -> None:
         try:
@@ -318,10 +320,16 @@ class PlantNode(Node):
         self.last_sample_wall = now
         self.stats.tick(now, time.perf_counter() - t0)
 
-    def on_currents(self, msg: Float64MultiArray) -> bool:
-        """Apply a delivered-current message; True if it was used (realtime: held)."""
+    def on_currents(self, msg) -> bool:
+        """Apply a delivered-current message (its CDR bytes, or a Float64MultiArray); True if it
+        was used (realtime: held)."""
         try:
-            currents = ri.read_array(msg, self.n_coils, "coil_currents", max_abs=self.reject_a)
+            if isinstance(msg, bytes):
+                currents = ri.read_raw_array(msg, self.n_coils, "coil_currents",
+                                             max_abs=self.reject_a)
+            else:
+                currents = ri.read_array(msg, self.n_coils, "coil_currents",
+                                         max_abs=self.reject_a)
         except ValueError as err:
             self.rejected += 1
             if self.warn_throttle():

@@ -1,0 +1,78 @@
+"""The CDR codec of the 1 kHz path: its bytes are rclpy's serialize_message output (same length,
+same bytes but the alignment padding, which rclpy leaves uninitialised), they deserialise to the
+same message, and the decoder reads any Float64MultiArray rclpy writes (other labels, several
+dimensions, empty) and refuses what is not one."""
+
+import math
+
+import pytest
+from builtin_interfaces.msg import Time
+from rclpy.serialization import deserialize_message, serialize_message
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from maglev_description import ros_interface as ri
+
+
+def same_cdr(ours: bytes, msg) -> None:
+    theirs = serialize_message(msg)
+    assert len(ours) == len(theirs)
+    differ = [k for k, (a, b) in enumerate(zip(ours, theirs)) if a != b]
+    assert all(ours[k] == 0 for k in differ), differ  # only padding, zero in ours
+    assert deserialize_message(ours, type(msg)) == msg
+
+
+@pytest.mark.parametrize("label, n", [("coil", 14), ("hall", 6), ("axis", 6), ("", 3),
+                                      ("abc", 1), ("x" * 13, 2)])
+def test_array_encoding_is_what_serialize_message_writes(label, n):
+    values = [0.1 * k - 0.3 for k in range(n)]
+    same_cdr(ri.ArrayMessage(label, n).encode(values), ri.array_msg(values, label))
+
+
+@pytest.mark.parametrize("frame", ["maglev_base", "", "a", "abcdefgh"])
+def test_pose_encoding_is_what_serialize_message_writes(frame):
+    pose = [1e-4, -2e-5, 3e-6, 1e-3, -2e-3, 5e-4]
+    same_cdr(ri.PoseEncoder(frame).encode(pose, 12, 345_000_000),
+             ri.pose_msg(pose, Time(sec=12, nanosec=345_000_000), frame))
+
+
+def _msg(dims, data):
+    m = Float64MultiArray()
+    m.layout.dim = [MultiArrayDimension(label=lab, size=s, stride=s) for lab, s in dims]
+    m.data = data
+    return serialize_message(m)
+
+
+@pytest.mark.parametrize("dims, data", [
+    ([("coil", 14)], [0.5] * 14), ([], [1.0, 2.0]), ([("a", 2), ("bb", 1), ("ccc", 2)], [3.0]),
+    ([("hall", 6)], []), ([("z", 1)], [math.inf, math.nan]),
+])
+def test_decode_reads_what_rclpy_writes(dims, data):
+    label, values = ri.decode_array(_msg(dims, data))
+    assert label == (dims[0][0] if dims else "")
+    assert len(values) == len(data)
+    assert all(a == b or (math.isnan(a) and math.isnan(b)) for a, b in zip(values, data))
+
+
+@pytest.mark.parametrize("raw", [b"", b"\x00\x01\x00", b"\x07\x01\x00\x00" + bytes(20),
+                                 _msg([("coil", 14)], [0.5] * 14)[:-9]])
+def test_decode_refuses_bytes_that_are_not_an_array(raw):
+    with pytest.raises(ValueError):
+        ri.decode_array(raw)
+
+
+@pytest.mark.parametrize("data, why", [
+    ([0.1] * 13, "13 values, expected 14"), ([math.nan] + [0.0] * 13, "non-finite value at index 0"),
+    ([0.0] * 13 + [math.inf], "non-finite value at index 13"),
+    ([0.0] * 5 + [1e6] + [0.0] * 8, "value 1e\\+06 at index 5 beyond \\+-10"),
+])
+def test_read_raw_array_checks_like_read_array(data, why):
+    raw = _msg([("coil", len(data))], data)
+    with pytest.raises(ValueError, match=why):
+        ri.read_raw_array(raw, 14, "cmd", max_abs=10.0)
+    with pytest.raises(ValueError, match=why):
+        ri.read_array(ri.array_msg(data, "coil"), 14, "cmd", max_abs=10.0)
+
+
+def test_read_raw_array_returns_the_values():
+    vals = [0.01 * k for k in range(14)]
+    assert ri.read_raw_array(_msg([("coil", 14)], vals), 14, "cmd", max_abs=10.0) == vals
