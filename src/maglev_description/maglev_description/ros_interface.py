@@ -341,6 +341,7 @@ def run_node(factory, args=None) -> int:
     """The Jazzy node skeleton: init, build the node, spin a SingleThreadedExecutor, and shut
     down quietly on Ctrl-C / SIGTERM (a callback racing the shutdown is not an error). A node
     that refuses its start-up parameters (ValueError) prints why and returns 1."""
+    import gc
     import sys
 
     import rclpy
@@ -364,6 +365,10 @@ def run_node(factory, args=None) -> int:
         executor.add_node(node)
         for callback, period_s in getattr(node, "periodic", ()):  # wall-clock loops of the node
             executor.add_periodic(callback, period_s)
+        # Everything built so far (modules, node, tables) lives as long as the process: out of
+        # the collector's sight, so that a full collection during the loop does not walk it
+        gc.collect()
+        gc.freeze()
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
