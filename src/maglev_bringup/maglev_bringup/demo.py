@@ -181,9 +181,7 @@ def run(out_dir="bags", lockstep: bool = False, hold_s: float = 0.5,
             logs.cleanup()
     if result is None:
         raise DemoError("nothing was recorded")
-    meta = bag.info(out)
-    duration_s = (meta["duration_ns"] or 0) * 1e-9
-    rates = {t["name"]: t["count"] / duration_s if duration_s else 0.0 for t in meta["topics"]}
+    rates = topic_rates(out)
     responses = plot.load(out)
     rows = plot.step_table(responses, hold_s)
     if len(rows) != 2 * len(AXES):
@@ -196,12 +194,24 @@ def run(out_dir="bags", lockstep: bool = False, hold_s: float = 0.5,
     return report
 
 
+def topic_rates(path) -> Dict[str, float]:
+    """Messages per second of each topic of a bag, over the span of its own messages [Hz]."""
+    span: Dict[str, list] = {}
+    for topic, _, t_ns, _ in bag.read(path, raw=True):
+        s = span.setdefault(topic, [t_ns, t_ns, 0])
+        s[1], s[2] = t_ns, s[2] + 1
+    return {topic: (n - 1) / ((t1 - t0) * 1e-9) if n > 1 and t1 > t0 else 0.0
+            for topic, (t0, t1, n) in span.items()}
+
+
 def format_report(report: Dict[str, object]) -> str:
-    """The step table beside the paper's, then what the bag holds."""
+    """The step table beside the paper's, then what the bag holds (rates over each topic's own
+    span of messages)."""
     lines = ["", "Step responses of the running stack (truth; precision: +-3 sigma over the last "
                  "200 ms of each hold)", plot.format_table(report["steps"]), "",
              f"bag: {report['bag']}  ({report['plant_time_s']:.2f} s of plant time)"]
     for name, n in sorted(report["counts"].items()):
-        lines.append(f"  {name:36s}{n:8d} msgs  {report['rates_hz'].get(name, 0.0):7.1f} Hz")
+        rate = report["rates_hz"].get(name, 0.0)
+        lines.append(f"  {name:36s}{n:8d} msgs" + (f"  {rate:7.1f} Hz" if n >= 10 else ""))
     lines.append(f"plot: {report['png']}")
     return "\n".join(lines)

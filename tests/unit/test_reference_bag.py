@@ -1,0 +1,51 @@
+"""The committed reference bag (bags/reference_demo: `maglev demo --lockstep`): the independent
+`rosbags` library opens it and decodes every message, every stack topic is at the control rate,
+and its twelve steps meet the Fig. 15 targets of tests/closed_loop/test_step_response.py."""
+
+import json
+import pathlib
+
+import pytest
+
+from maglev_bringup import plot
+
+BAG = pathlib.Path(__file__).resolve().parents[2] / "bags" / "reference_demo"
+
+
+def test_reference_bag_is_small_and_documented():
+    size = sum(p.stat().st_size for p in BAG.iterdir())
+    assert size < 8 * 2**20
+    readme = (BAG.parent / "README.md").read_text()
+    assert "reference_demo" in readme
+
+
+def test_rosbags_decodes_every_message_and_every_stack_topic_is_at_control_rate(cycle_counts):
+    counts, decoded, total = cycle_counts(BAG)
+    assert decoded == total
+    truth = counts["/maglev/pose/truth"]
+    for topic, n in counts.items():
+        assert abs(n - truth) <= 3, (topic, counts)
+
+
+@pytest.fixture(scope="module")
+def steps():
+    return plot.step_table(plot.load(BAG))
+
+
+def test_the_twelve_steps_meet_the_fig15_targets(steps):
+    assert [(r["axis"], r["step"] > 0) for r in steps] == [
+        (a, up) for a in plot.AXES for up in (True, False)]
+    for row in steps:
+        assert row["settling_ms"] <= 110.0, row
+        assert row["overshoot_pct"] <= 2.0, row
+        assert 30.0 <= row["rise_ms"] <= 80.0, row
+        bound = 1.2 if row["axis"] in ("x", "y", "z") else 30.0  # um | urad
+        assert row["precision"] <= bound and row["precision_true"] <= bound, row
+
+
+def test_the_demo_table_stored_with_the_bag_matches_a_fresh_analysis(steps):
+    stored = json.loads((BAG / "demo.json").read_text())["steps"]
+    assert len(stored) == len(steps)
+    for a, b in zip(stored, steps):
+        assert a["axis"] == b["axis"]
+        assert a["settling_ms"] == pytest.approx(b["settling_ms"])
