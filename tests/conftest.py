@@ -20,6 +20,17 @@ STACK_TOPICS = ("hall_voltages", "coil_currents/command", "coil_currents", "pose
 
 
 @pytest.fixture
+def context():
+    """An rclpy Context of the test's own (initialised; shut down after it)."""
+    import rclpy
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    rclpy.try_shutdown(context=ctx)
+
+
+@pytest.fixture
 def cycle_counts():
     """cycle_counts(bag, namespace="/maglev") -> {topic: count} of the per-cycle stack topics,
     read with rosbags, from the moment every one of them is being recorded (a recorder

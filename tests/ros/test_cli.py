@@ -68,3 +68,23 @@ def test_up_starts_the_stack_activates_the_driver_and_stops_it_on_ctrl_c(tmp_pat
     assert proc.returncode == 0, "".join(lines) + out
     assert "maglev up: stopped (plant 0, controller 0, driver 0)" in out
     assert (tmp_path / "plant.log").read_text()
+
+
+def test_topic_echo_receives_a_latched_message_published_before_it_started():
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    from std_msgs.msg import String
+    topic = f"/latched_{os.getpid()}"
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("latcher", context=ctx)
+    try:
+        pub = node.create_publisher(String, topic, QoSProfile(
+            depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        pub.publish(String(data="hello from before"))
+        r = subprocess.run(MAGLEV + ["topic", "echo", topic, "--once", "--timeout", "30"],
+                           capture_output=True, text=True, timeout=90)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    assert r.returncode == 0, r.stderr
+    assert "data: hello from before" in r.stdout

@@ -487,3 +487,25 @@ def test_info_of_a_missing_bag_says_so(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(FileNotFoundError, match="no .mcap"):
         bag.info(tmp_path / "empty")
+
+
+def test_a_corrupt_bag_is_a_value_error_never_a_crash(recorded, tmp_path):
+    """Damaged chunks (zstd, record framing, channel ids) give one clear error for
+    `maglev bag info`, `maglev plot` and the demo's report, whatever the damage."""
+    import random
+    import shutil
+    path = recorded[0]
+    rng = random.Random(0)
+    data = (path / f"{path.name}_0.mcap").read_bytes()
+    for trial in range(20):
+        bad = tmp_path / f"bad{trial}" / path.name
+        shutil.copytree(path, bad)
+        b = bytearray(data)
+        for _ in range(10):
+            b[rng.randrange(64, len(b))] = rng.randrange(256)
+        (bad / f"{path.name}_0.mcap").write_bytes(bytes(b))
+        for use in (lambda: bag.info(bad), lambda: list(bag.read(bad))):
+            try:
+                use()
+            except ValueError:
+                pass

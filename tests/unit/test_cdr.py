@@ -76,3 +76,10 @@ def test_read_raw_array_checks_like_read_array(data, why):
 def test_read_raw_array_returns_the_values():
     vals = [0.01 * k for k in range(14)]
     assert ri.read_raw_array(_msg([("coil", 14)], vals), 14, "cmd", max_abs=10.0) == vals
+
+
+def test_read_raw_array_refuses_inf_without_a_limit_too():
+    with pytest.raises(ValueError, match="non-finite value at index 1"):
+        ri.read_raw_array(_msg([("coil", 2)], [0.0, math.inf]), 2, "x")
+    with pytest.raises(ValueError, match="non-finite value at index 0"):
+        ri.read_raw_array(_msg([("coil", 2)], [-math.inf, 0.0]), 2, "x")

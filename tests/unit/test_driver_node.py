@@ -180,14 +180,6 @@ def currents(msg):
 
 
 @pytest.fixture
-def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
-
-
-@pytest.fixture
 def rig(context):
     r = Rig(context)
     yield r

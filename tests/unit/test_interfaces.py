@@ -82,3 +82,30 @@ def test_echo_format_names_the_elements_of_a_labelled_array():
     assert "label: coil" in text
     # names of the wrong length are not applied
     assert "- 0.5" in introspect.format_message(ri.array_msg([0.5, 0.25], "coil"), ["A"])
+
+
+@pytest.mark.parametrize("cls, data, why", [
+    ("lifecycle_msgs/srv/ChangeState", {"transition": {"id": 259}}, r"allowed \[0, 255\]"),
+    ("std_msgs/msg/Int8", {"data": -200}, r"allowed \[-128, 127\]"),
+    ("rcl_interfaces/srv/SetParameters",
+     {"parameters": [{"name": "x", "value": {"type": 2, "integer_value": 2**70}}]},
+     r"parameters\[0\].value.integer_value.*allowed"),
+    ("geometry_msgs/msg/PoseWithCovariance", {"covariance": [1.0, 2.0]},
+     "needs exactly 36 elements, got 2"),
+    ("std_msgs/msg/Bool", {"data": 1}, "needs true or false"),
+    ("std_msgs/msg/Float64MultiArray", {"data": [1.0, "x"]}, r"data\[1\].*needs a number"),
+])
+def test_fill_refuses_values_the_wire_would_wrap_or_pad(cls, data, why):
+    """Without ROS_PYTHON_CHECK_FIELDS rclpy's setters accept anything: 259 in a uint8 would go
+    out as 3 (ChangeState id 3 is activate), a short fixed array as leftover memory."""
+    kind = "srv" if "/srv/" in cls else "msg"
+    typ = interfaces.interface_type(cls, kind)
+    with pytest.raises(ValueError, match=why):
+        interfaces.fill(typ.Request() if kind == "srv" else typ(), data)
+
+
+def test_fill_converts_integers_for_float_fields_and_octets():
+    from std_msgs.msg import Byte, Float64MultiArray
+    msg = interfaces.fill(Float64MultiArray(), {"data": [1, 2.5]})
+    assert list(msg.data) == [1.0, 2.5]
+    assert interfaces.fill(Byte(), {"data": 7}).data == b"\x07"

@@ -36,7 +36,8 @@ def synthetic_bag(path, lockstep=True):
             clock = w.add_topic("/clock", "rosgraph_msgs/msg/Clock")
         for k in range(n):
             log = t0_ns + k * 1_000_000 + 123_456  # receive times: the same 1 ms grid
-            stamp = Time(sec=k // 1000, nanosec=(k % 1000) * 10**6)  # sim time
+            ns = k * 10**6 + (0 if lockstep else int(rng.integers(0, 300_000)))  # wall jitter
+            stamp = Time(sec=ns // 10**9, nanosec=ns % 10**9)
             for name, pose in ((ri.POSE_TRUTH, truth[k]), (ri.POSE, estimate[k]),
                                (ri.REFERENCE, ref[k])):
                 w.write(topics[name], serialize_message(ri.pose_msg(pose, stamp)),

@@ -617,6 +617,8 @@ def record(output: PathLike, topics: Sequence[str] = (), *, all_topics: bool = F
     ``options``: the keyword arguments of :class:`Recorder` (``namespace``, ``on_progress``...)."""
     import rclpy
 
+    if duration_s is not None and not duration_s > 0:  # before any directory is made
+        raise ValueError(f"duration_s = {duration_s!r} is invalid: allowed (0, inf)")
     own = context is None
     if own:
         context = rclpy.Context()
@@ -754,20 +756,45 @@ def read(path: PathLike, topics: Optional[Iterable[str]] = None, raw: bool = Fal
     classes: Dict[str, type] = {}
     _, _, files = _bag_files(path)
     for mcap_path in files:
-        for schema, channel, message in _iter_mcap(mcap_path, wanted):
-            type_name = schema.name if schema is not None else ""
-            if raw:
-                yield BagMessage(channel.topic, type_name, message.log_time, message.data)
-                continue
-            cls = classes.get(type_name)
-            if cls is None:
-                cls = classes[type_name] = message_type(type_name)
-            yield BagMessage(channel.topic, type_name, message.log_time,
-                             deserialize_message(message.data, cls))
+        messages = _iter_mcap(mcap_path, wanted)
+        while True:
+            try:
+                item = next(messages, None)
+                if item is None:
+                    break
+                schema, channel, message = item
+                type_name = schema.name if schema is not None else ""
+                if raw:
+                    out = BagMessage(channel.topic, type_name, message.log_time, message.data)
+                else:
+                    cls = classes.get(type_name)
+                    if cls is None:
+                        cls = classes[type_name] = message_type(type_name)
+                    out = BagMessage(channel.topic, type_name, message.log_time,
+                                     deserialize_message(message.data, cls))
+            except ValueError:
+                raise
+            except Exception as err:  # zstd, struct, KeyError, the rmw's own errors
+                raise _corrupt(mcap_path, err) from None
+            yield out
+
+
+def _corrupt(path, err: BaseException) -> ValueError:
+    return ValueError(f"{path}: corrupt MCAP ({type(err).__name__}: {err})")
 
 
 def _scan(path: pathlib.Path) -> dict:
-    """Channels, counts and time range of one MCAP file (from its summary, else by a scan)."""
+    """Channels, counts and time range of one MCAP file (from its summary, else by a scan);
+    ValueError for a corrupt file."""
+    try:
+        return _scan_file(path)
+    except (OSError, ValueError):
+        raise
+    except Exception as err:  # zstd, struct, KeyError from a damaged file
+        raise _corrupt(path, err) from None
+
+
+def _scan_file(path: pathlib.Path) -> dict:
     out = {"complete": False, "channels": {}, "counts": {}, "start": None, "end": None}
     with open(path, "rb") as f:
         summary = _summary(f)

@@ -137,7 +137,16 @@ def _cmd_param(args: argparse.Namespace) -> int:
     if args.verb == "set":
         if args.value is None:
             raise CliError("param set needs NODE NAME VALUE")
-        value = yaml.safe_load(args.value)
+        try:
+            value = yaml.safe_load(args.value)
+        except yaml.YAMLError as err:
+            raise CliError(f"bad YAML {args.value!r}: {str(err).splitlines()[0]}") from None
+        allowed = (bool, int, float, str)
+        if not (isinstance(value, allowed) or (
+                isinstance(value, list) and value and len({type(v) for v in value}) == 1
+                and isinstance(value[0], allowed))):
+            raise CliError(f"{args.value!r} is not a parameter value: allowed a bool, an "
+                           "integer, a float, a string or a list of one of them")
         print(_set_parameter(args.namespace, args.node, args.name, value))
         return 0
     client, rclpy = _client(args.namespace)
@@ -185,6 +194,8 @@ def _cmd_topic(args: argparse.Namespace) -> int:
             return 0
         if not args.topic:
             raise CliError(f"topic {args.verb} needs a TOPIC")
+        if args.window < 2:
+            raise CliError(f"--window {args.window} is invalid: allowed an integer >= 2")
         topic = introspect.resolve(args.topic, ns)
         out = lambda line: print(line, flush=True)  # noqa: E731
         if args.verb == "echo":
@@ -265,6 +276,8 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     from maglev_bringup import plot
 
     try:
+        if not args.rate_hz > 0:
+            raise ValueError(f"--rate-hz {args.rate_hz!r} is invalid: allowed (0, inf)")
         out = plot.plot(args.bag, args.output, period_s=1.0 / args.rate_hz, full=args.full)
     except (OSError, ValueError) as err:
         raise CliError(str(err)) from None
@@ -403,13 +416,17 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        from maglev_bringup import graph
+        graph.check_domain_id()
         return args.func(args)
-    except CliError as err:
+    except (CliError, graph.RosEnvironmentError) as err:
         print(f"maglev {args.command}: {err}", file=sys.stderr)
         return 1
     except BrokenPipeError:  # `maglev ... | head`
         sys.stderr.close()
         return 0
+    except KeyboardInterrupt:  # Ctrl-C in a verb that has nothing to clean up
+        return 130
 
 
 if __name__ == "__main__":

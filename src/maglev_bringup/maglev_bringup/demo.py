@@ -50,6 +50,7 @@ class _Run:
                                  log_dir=log_dir)
         self.out = out
         self.client = self.recorder = self.thread = None
+        self.record_error: Optional[BaseException] = None
         self.truth_topic = f"{namespace}/{ri.POSE_TRUTH}"
 
     def say(self, text: str) -> None:
@@ -71,7 +72,7 @@ class _Run:
         self.client = graph.Client("maglev_demo", namespace=self.ns)
         self.recorder = bag.Recorder(self.out, all_topics=True, namespace=self.ns,
                                      log=self.say)
-        self.thread = threading.Thread(target=self.recorder.run, name="recorder", daemon=True)
+        self.thread = threading.Thread(target=self._record, name="recorder", daemon=True)
         self.thread.start()
         self.client.activate_driver(timeout_s=60.0)
         if lockstep:
@@ -84,10 +85,18 @@ class _Run:
             raise DemoError(f"no messages on {', '.join(missing)} within 60 s")
         self.say(f"recording every topic into {self.out}")
 
+    def _record(self) -> None:
+        try:
+            self.recorder.run()
+        except BaseException as err:  # noqa: BLE001 -- reported by the main thread
+            self.record_error = err
+
     def counts(self) -> Dict[str, int]:
         return {t.name: t.count for t in list(self.recorder.bag.topics.values())}
 
     def _wait(self, condition: Callable[[], bool], timeout_s: float) -> bool:
+        if self.record_error is not None:
+            raise DemoError(f"the recorder failed: {self.record_error!r}")
         for name, alive in self.stack.alive().items():
             if not alive:
                 raise DemoError(f"the {name} node exited (see its log)")
@@ -127,8 +136,11 @@ class _Run:
         if self.recorder is not None:
             self.recorder.stop()
             if self.thread is not None:
-                self.thread.join(timeout=30.0)
-            result = self.recorder.close()
+                self.thread.join(timeout=60.0)
+            if self.thread is None or not self.thread.is_alive():
+                result = self.recorder.close()  # never under a thread still writing
+            if self.record_error is not None:
+                self.say(f"the recorder failed: {self.record_error!r}")
         if self.client is not None:
             self.client.close()
         rclpy.try_shutdown()
@@ -179,8 +191,10 @@ def run(out_dir="bags", lockstep: bool = False, hold_s: float = 0.5,
                 signal.signal(sig, handler)
         if logs is not None:
             logs.cleanup()
+    if demo.record_error is not None:
+        raise DemoError(f"the recorder failed: {demo.record_error!r}")
     if result is None:
-        raise DemoError("nothing was recorded")
+        raise DemoError("the recorder did not finish; the bag may be incomplete")
     rates = topic_rates(out)
     responses = plot.load(out)
     rows = plot.step_table(responses, hold_s)

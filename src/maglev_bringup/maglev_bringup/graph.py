@@ -63,6 +63,24 @@ def apply_ros_environment(domain_id: Optional[int] = None) -> Dict[str, str]:
     return env
 
 
+class RosEnvironmentError(ValueError):
+    """A ROS environment variable with a value ROS would refuse."""
+
+
+def check_domain_id() -> None:
+    """RosEnvironmentError if the user's ROS_DOMAIN_ID is not an integer in [0, 232]."""
+    text = os.environ.get("ROS_DOMAIN_ID")
+    if text is None or text == "":
+        return
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if not 0 <= value <= 232:
+        raise RosEnvironmentError(f"ROS_DOMAIN_ID = {text!r} is invalid: allowed an integer in "
+                                "[0, 232]")
+
+
 def fresh_domain_id() -> int:
     """A domain for a new stack: the user's if set, else derived from this process."""
     if "ROS_DOMAIN_ID" in os.environ:

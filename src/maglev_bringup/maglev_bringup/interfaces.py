@@ -84,8 +84,8 @@ def fill(msg, data: Dict[str, Any], path: str = ""):
             if not isinstance(value, list):
                 raise ValueError(f"field {where!r} ({fields[key]}) needs a list, got {value!r}")
             value = [fill(element(), v, f"{where}[{i}]") for i, v in enumerate(value)]
-        if element is None and not _fits(fields[key], value):
-            raise ValueError(f"bad value {value!r} for field {where!r} ({fields[key]})")
+        if element is None:
+            value = _coerce(fields[key], value, where)
         try:
             setattr(msg, key, value)
         except (AssertionError, TypeError, ValueError) as err:
@@ -115,21 +115,54 @@ def refusal(response) -> Optional[str]:
     return None
 
 
-_NUMBER = ("double", "float", "int", "uint", "byte", "octet", "char")
+_INT_BOUNDS = {f"{'u' if u else ''}int{b}": ((0, 2**b - 1) if u else (-2**(b - 1), 2**(b - 1) - 1))
+               for b in (8, 16, 32, 64) for u in (False, True)}
+_INT_BOUNDS.update({"char": (0, 255), "byte": (0, 255)})
 
 
-def _fits(field_type: str, value) -> bool:
-    """Whether a plain value can be the value of a primitive field (the generated setters check
-    only when ROS_PYTHON_CHECK_FIELDS is set)."""
-    if field_type.startswith("sequence<") or field_type.endswith("]"):
-        inner = re.sub(r"^sequence<([^,>]+).*$|\[\d*\]$", r"\1", field_type)
-        return isinstance(value, (list, tuple)) and all(_fits(inner, v) for v in value)
+def _coerce(field_type: str, value, where: str):
+    """``value`` as the value of a field of ``field_type`` (rosidl's names: ``double``, ``uint8``,
+    ``string<5>``, ``double[36]``, ``sequence<int32, 3>``...); ValueError naming the field and
+    the allowed values otherwise. The generated setters check nothing unless
+    ROS_PYTHON_CHECK_FIELDS is set, and an int out of range would be wrapped on the wire."""
+    def bad(allowed):
+        return ValueError(f"bad value {value!r} for field {where!r} ({field_type}): {allowed}")
+    m = re.fullmatch(r"sequence<(.+?)(?:, (\d+))?>", field_type)
+    if m or re.fullmatch(r".+\[\d+\]", field_type):
+        if m:
+            inner, bound, exact = m.group(1), m.group(2), None
+        else:
+            inner, exact = re.fullmatch(r"(.+)\[(\d+)\]", field_type).groups()
+            bound = None
+        if not isinstance(value, (list, tuple)):
+            raise bad("needs a list")
+        if exact is not None and len(value) != int(exact):
+            raise bad(f"needs exactly {exact} elements, got {len(value)}")
+        if bound is not None and len(value) > int(bound):
+            raise bad(f"allows at most {bound} elements, got {len(value)}")
+        return [_coerce(inner, v, f"{where}[{k}]") for k, v in enumerate(value)]
     if field_type == "boolean":
-        return isinstance(value, bool)
-    if "string" in field_type:
-        return isinstance(value, str)
-    if field_type.startswith(("double", "float")):
-        return isinstance(value, (int, float)) and not isinstance(value, bool)
-    if field_type.startswith(_NUMBER):
-        return isinstance(value, int) and not isinstance(value, bool)
-    return True
+        if not isinstance(value, bool):
+            raise bad("needs true or false")
+        return value
+    m = re.fullmatch(r"w?string(?:<(\d+)>)?", field_type)
+    if m:
+        if not isinstance(value, str):
+            raise bad("needs a string")
+        if m.group(1) is not None and len(value) > int(m.group(1)):
+            raise bad(f"allows at most {m.group(1)} characters")
+        return value
+    if field_type in ("double", "float", "float32", "float64"):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise bad("needs a number")
+        return float(value)
+    if field_type in _INT_BOUNDS or field_type == "octet":
+        lo, hi = _INT_BOUNDS.get(field_type, (0, 255))
+        if field_type == "octet" and isinstance(value, bytes) and len(value) == 1:
+            return value
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise bad(f"needs an integer in [{lo}, {hi}]")
+        if not lo <= value <= hi:
+            raise bad(f"allowed [{lo}, {hi}]")
+        return bytes([value]) if field_type == "octet" else value
+    return value

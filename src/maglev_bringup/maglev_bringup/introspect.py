@@ -1,9 +1,11 @@
 """The graph from outside: ``maglev topic list | echo | hz`` and ``maglev service list | call``
 (ros2cli has no wheel).
 
-Subscriptions here are best effort with a deep queue, and drained by polling (direct takes, no
-callback per message): a terminal that cannot keep up with a 1 kHz topic drops lines instead of
-slowing the stack's reliable publishers, and ``hz`` costs a few percent of a core.
+Subscriptions here are best effort with a deep queue (reliable and transient local for a topic
+whose publishers all are transient local: latched messages arrive), and drained by polling
+(direct takes, no callback per message): a terminal that cannot keep up with a 1 kHz topic drops
+lines instead of slowing the stack's reliable publishers, and ``hz`` costs a few percent of a
+core.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import time
 from typing import Callable, Dict, Iterator, List, Optional, Sequence, Tuple
 
 import yaml
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from maglev_bringup import interfaces
 
@@ -80,15 +82,15 @@ class Graph:
     def element_names(self, topic: str, label: str, wait_s: float = 5.0) -> Optional[List[str]]:
         """The names of a labelled array's elements, from a node parameter (``sensor_names``,
         ``coil_names``, ``axis_names``) of the publisher or a node of the topic's namespace.
-        Discovery can lag the first message: tries for up to ``wait_s``; None if no node has
-        them (then asked again after a second)."""
+        Discovery can lag the first message: tries for up to ``wait_s`` (each node at most
+        twice); None if no node has them (then asked again after 10 s)."""
         key = (topic, label)
         param = NAMES_PARAMETER.get(label)
         cached = self._names.get(key)
         if param is None or (cached is not None and (cached[0] is not None
                                                      or time.monotonic() < cached[1])):
             return cached[0] if cached else None
-        names, tried = None, set()
+        names, tried, attempts = None, set(), {}
         deadline = time.monotonic() + (wait_s if cached is None else 0.0)
         ns = topic.rsplit("/", 1)[0] or "/"
         while names is None:
@@ -102,8 +104,11 @@ class Graph:
                     continue
                 try:
                     got = self.client.get_parameters(full, [param], timeout_s=1.0)
-                except TimeoutError:
-                    continue  # its parameter services are not discovered yet
+                except TimeoutError:  # not discovered yet, or a node without parameters
+                    attempts[full] = attempts.get(full, 0) + 1
+                    if attempts[full] >= 2:
+                        tried.add(full)
+                    continue
                 tried.add(full)
                 if isinstance(got.get(param), list):
                     names = [str(v) for v in got[param]]
@@ -111,7 +116,7 @@ class Graph:
             if names is None and time.monotonic() > deadline:
                 break
             self.client.executor.spin_once(timeout_sec=0.05)
-        self._names[key] = (names, time.monotonic() + 1.0)
+        self._names[key] = (names, time.monotonic() + 10.0)
         return names
 
     def observe(self, topic: str, raw: bool) -> "Observer":
@@ -120,7 +125,15 @@ class Graph:
             cls = interfaces.message_type(type_name)
         except ValueError as err:
             raise GraphError(str(err)) from None
-        return Observer(self.client.rclpy, self.node.context, topic, cls, type_name, raw)
+        offered = [i.qos_profile for i in self.node.get_publishers_info_by_topic(topic)]
+        qos = OBSERVER_QOS
+        if offered and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered):
+            # latched topics (low rate: reliable costs nothing there, and DDS delivers the
+            # stored messages to a reliable late joiner only)
+            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=OBSERVER_QOS.depth,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        return Observer(self.client.rclpy, self.node.context, topic, cls, type_name, raw, qos)
 
     def call(self, service: str, type_name: str, request_yaml: str, timeout_s: float = 10.0):
         """Call ``service`` with a request from YAML; the response message."""
@@ -146,11 +159,12 @@ class Graph:
 class Observer:
     """A polled best-effort subscription on a node of its own (not in any executor)."""
 
-    def __init__(self, rclpy, context, topic: str, cls, type_name: str, raw: bool):
+    def __init__(self, rclpy, context, topic: str, cls, type_name: str, raw: bool,
+                 qos: QoSProfile = OBSERVER_QOS):
         self.topic, self.type_name, self.cls = topic, type_name, cls
         self.node = rclpy.create_node(f"maglev_observer_{id(self):x}", context=context,
                                       enable_rosout=False, start_parameter_services=False)
-        self.sub = self.node.create_subscription(cls, topic, lambda _m: None, OBSERVER_QOS,
+        self.sub = self.node.create_subscription(cls, topic, lambda _m: None, qos,
                                                  raw=raw)
 
     def take(self) -> Iterator[Tuple[object, int]]:
@@ -219,26 +233,34 @@ def hz(graph: Graph, topic: str, write: Callable[[str], None], window: int = 100
        duration_s: Optional[float] = None, period_s: float = 1.0) -> Optional[Dict[str, float]]:
     """Print the receive rate of ``topic`` every ``period_s`` (over the last ``window``
     messages) until ``duration_s`` (forever if None); returns the last report."""
+    if window < 2:
+        raise ValueError(f"window = {window!r} is invalid: allowed an integer >= 2")
     obs = graph.observe(topic, raw=True)
     stamps: List[int] = []
     report = None
     start = next_print = time.monotonic()
     next_print += period_s
+    fresh = False  # messages since the last line
     try:
         while duration_s is None or time.monotonic() - start < duration_s:
-            stamps.extend(t for _, t in obs.take())
+            new = [t for _, t in obs.take()]
+            stamps.extend(new)
+            fresh |= bool(new)
             del stamps[:-window]
             if time.monotonic() >= next_print:
                 next_print += period_s
-                report = rate_report(stamps)
+                report = rate_report(stamps) if fresh else None
                 write(format_rate(report) if report else "no new messages")
+                fresh = False
             graph.client.executor.spin_once(timeout_sec=0.01)
-        stamps.extend(t for _, t in obs.take())
+        new = [t for _, t in obs.take()]
+        stamps.extend(new)
         del stamps[:-window]
-        final = rate_report(stamps)
-        if final is not None and final != report:
-            report = final
-            write(format_rate(report))
+        if fresh or new:
+            final = rate_report(stamps)
+            if final is not None and final != report:
+                report = final
+                write(format_rate(report))
     finally:
         obs.close()
     return report

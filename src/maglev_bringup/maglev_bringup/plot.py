@@ -1,10 +1,11 @@
 """Time responses from a bag, in the style of the paper's Fig. 15 (``maglev plot BAG``), and the
 step metrics of the set-point steps found in it (``maglev demo``'s table).
 
-Time base: one truth pose per plant step, so plant time is known exactly from the truth stream:
-the header stamps in lockstep (sim time, the bag has ``/clock``), else sample count x the plant
-period (in real time the stamps are the wall clock, which runs ahead of the simulation when the
-loop is late). Estimates and references are placed on that time base by their receive times.
+Time base: one truth pose per plant step, so plant time is known exactly from the truth
+stream: the header stamps in lockstep (sim time: they advance by exactly one period), else
+sample count x the plant period (in real time the stamps are the wall clock, which runs ahead
+of the simulation when the loop is late). Estimates and references are placed on that time base
+by their receive times.
 """
 
 from __future__ import annotations
@@ -83,7 +84,8 @@ def load(path, period_s: float = 1e-3) -> Responses:
             stamps.append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
     if len(series["truth"]) < 2:
         raise ValueError(f"{path}: fewer than two truth poses")
-    lockstep = "/clock" in topics
+    # sim time: the truth stamps advance by exactly one period (wall-clock stamps never do)
+    lockstep = len(set(np.diff(stamps).tolist())) == 1
     n = len(series["truth"])
     t = (np.array(stamps) - stamps[0]) * 1e-9 if lockstep else np.arange(n) * period_s
     log_truth = np.array(logs["truth"], dtype=float)
@@ -119,8 +121,9 @@ def find_steps(r: Responses, min_step: Optional[Dict[str, float]] = None) -> Lis
     any_change = np.nonzero(np.any(np.abs(np.diff(ref, axis=0)) > 1e-12, axis=1))[0] + 1
     for k, axis in enumerate(AXES):
         change = np.nonzero(np.abs(np.diff(ref[:, k])) > 1e-12)[0] + 1
-        # runs of consecutive changes: one sample is a step, a longer run a ramp (lift-off and
-        # landing move the reference over 0.5 s) and not a step
+        # runs of consecutive changes: one or two samples are a step (a set-point change may
+        # land between two samples), a longer run a ramp (lift-off and landing move the
+        # reference over 0.5 s) and not a step
         runs = np.split(change, np.nonzero(np.diff(change) > 1)[0] + 1) if change.size else []
         starts = [run[0] for run in runs]
         for j, run in enumerate(runs):

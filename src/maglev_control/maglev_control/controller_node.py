@@ -252,8 +252,8 @@ class ControllerNode(Node):
         self._ref_pub = pub(PoseStamped, ri.REFERENCE)
         self._eff_pub = pub(Float64MultiArray, ri.AXIS_EFFORTS)
         self._diag_pub = pub(DiagnosticArray, ri.DIAGNOSTICS)
-        # Every outgoing message is built once and refilled per cycle (publish serialises at
-        # once, so reuse is safe): a PoseStamped constructed per cycle costs ~16 us in Python.
+        # The 1 kHz messages leave as CDR bytes (ros_interface, "CDR on the 1 kHz path"): a
+        # PoseStamped object filled and published per cycle costs ~30 us in Python, ~10 us so.
         self._cmd_enc = ri.ArrayMessage("coil", len(COIL_NAMES))
         self._eff_enc = ri.ArrayMessage("axis", len(AXIS_NAMES))
         self._pose_enc = ri.PoseEncoder()
@@ -386,11 +386,7 @@ class ControllerNode(Node):
                 self._reject("hall_voltages", f"{len(data)} values, expected {self._n_sensors} "
                              f"(one per sensor {self._sensor_names})")
                 return
-            try:
-                volts = np.array(data, dtype=np.float64)
-            except (TypeError, ValueError):
-                self._reject("hall_voltages", "non-numeric values")
-                return
+            volts = np.array(data, dtype=np.float64)  # float64 values, from CDR or a message
             if self._cmd_pub.get_subscription_count() == 0:
                 self.counts["samples_dropped_no_subscriber"] += 1
                 return

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import struct
+import sys
 import time
 from typing import Dict, Iterable, Optional
 
@@ -57,9 +58,10 @@ def array_msg(values, label: str) -> Float64MultiArray:
 # rclpy converts every message between Python objects and C structs field by field: a
 # Float64MultiArray costs ~27 us to publish and ~30 us to take, plus ~12 us to check. The loop's
 # own arrays and poses are written and read as their CDR bytes instead (``publish(bytes)``,
-# ``raw=True`` subscriptions): ~15 us and ~7 us. The bytes are exactly what
-# ``rclpy.serialization.serialize_message`` gives (tests/unit/test_cdr.py), so nothing changes on
-# the wire: any ROS tool sees ordinary messages.
+# ``raw=True`` subscriptions): ~15 us and ~7 us. The bytes are what
+# ``rclpy.serialization.serialize_message`` gives (the same length and bytes; the alignment
+# padding, which rclpy leaves uninitialised, is zero here: tests/unit/test_cdr.py), so nothing
+# changes on the wire: any ROS tool sees ordinary messages.
 
 _CDR_LE = b"\x00\x01\x00\x00"  # encapsulation: plain CDR, little endian
 _U32 = {True: struct.Struct("<I"), False: struct.Struct(">I")}
@@ -71,31 +73,25 @@ def _pad(offset: int, align: int) -> int:
     return -(offset - 4) % align
 
 
-def _cdr_string(text: str, offset: int) -> bytes:
-    """A CDR string (length with the NUL, bytes, NUL) at a 4-aligned ``offset``."""
+def _cdr_string(text: str) -> bytes:
+    """A CDR string (length with the NUL, bytes, NUL), to be placed at a 4-aligned offset."""
     data = text.encode() + b"\x00"
     return struct.pack("<I", len(data)) + data
 
 
 class ArrayMessage:
-    """A Float64MultiArray with one labelled dimension, for 1 kHz publishing. ``encode`` gives
-    its CDR bytes (publish those); ``fill`` a reused message object (publish serialises at once,
-    so reuse is safe)."""
+    """A Float64MultiArray with one labelled dimension, for 1 kHz publishing: ``encode`` gives
+    its CDR bytes (publish those)."""
 
     def __init__(self, label: str, size: int):
-        self.msg = array_msg([0.0] * size, label)
         self.size = size
         head = _CDR_LE + struct.pack("<I", 1)  # one dimension
-        head += _cdr_string(label, len(head))
+        head += _cdr_string(label)
         head += b"\x00" * _pad(len(head), 4) + struct.pack("<III", size, size, 0)  # data_offset 0
         head += struct.pack("<I", size)
         head += b"\x00" * _pad(len(head), 8)
         self._head = head
         self._pack = struct.Struct(f"<{size}d").pack
-
-    def fill(self, values) -> Float64MultiArray:
-        self.msg.data = values if isinstance(values, list) else [float(v) for v in values]
-        return self.msg
 
     def encode(self, values) -> bytes:
         """The CDR bytes of the message with ``values`` (exactly ``size`` of them)."""
@@ -141,7 +137,7 @@ def read_raw_array(raw: bytes, n: int, what: str, max_abs: Optional[float] = Non
         raise ValueError(f"{what}: {err}") from None
     if len(vals) != n:
         raise ValueError(f"{what}: {len(vals)} values, expected {n}")
-    limit = math.inf if max_abs is None else max_abs
+    limit = sys.float_info.max if max_abs is None else max_abs  # inf is refused either way
     for k, v in enumerate(vals):
         if not -limit <= v <= limit:  # NaN fails every comparison
             if not math.isfinite(v):
@@ -155,7 +151,7 @@ class PoseEncoder:
     stamp, for 1 kHz publishing."""
 
     def __init__(self, frame_id: str = FRAME_ID):
-        frame = _cdr_string(frame_id, 12)
+        frame = _cdr_string(frame_id)  # at offset 12, after the stamp
         self._frame = frame + b"\x00" * _pad(12 + len(frame), 8)
         self._stamp = struct.Struct("<iI").pack
         self._pose = struct.Struct("<7d").pack
@@ -164,23 +160,6 @@ class PoseEncoder:
         qx, qy, qz, qw = quaternion_from_rpy(pose6[3], pose6[4], pose6[5])
         return (_CDR_LE + self._stamp(sec, nanosec) + self._frame
                 + self._pose(pose6[0], pose6[1], pose6[2], qx, qy, qz, qw))
-
-
-class PoseMessage:
-    """A reused PoseStamped (frame ``maglev_base``) filled from [x, y, z, roll, pitch, yaw]."""
-
-    def __init__(self, frame_id: str = FRAME_ID):
-        self.msg = PoseStamped()
-        self.msg.header.frame_id = frame_id
-        self._p, self._o = self.msg.pose.position, self.msg.pose.orientation
-
-    def fill(self, pose6, stamp) -> PoseStamped:
-        self.msg.header.stamp = stamp
-        p, o = self._p, self._o
-        p.x, p.y, p.z = float(pose6[0]), float(pose6[1]), float(pose6[2])
-        o.x, o.y, o.z, o.w = quaternion_from_rpy(float(pose6[3]), float(pose6[4]),
-                                                 float(pose6[5]))
-        return self.msg
 
 
 def read_array(msg: Float64MultiArray, n: int, what: str,
@@ -352,7 +331,6 @@ def run_node(factory, args=None) -> int:
 
     rclpy.init(args=args)
     node = None
-    rc = 0
     try:
         try:
             node = factory()
@@ -379,4 +357,4 @@ def run_node(factory, args=None) -> int:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    return rc
+    return 0

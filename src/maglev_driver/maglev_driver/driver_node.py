@@ -33,7 +33,8 @@ message.
 One cycle (the command callback; per good command message exactly one ``coil_currents``
 message):
 
-1. ``read_array(msg, 14, max_abs=command_reject_a)``: a message of the wrong length, with a NaN
+1. ``read_raw_array(msg, 14, max_abs=command_reject_a)`` (the command's CDR bytes; ``read_array``
+   for a message object): a message that is not a Float64MultiArray, of the wrong length, with a NaN
    or inf, or with any ``|value| > command_reject_a`` is garbage: dropped, counted in the
    diagnostics, warned about (throttled); it never replaces the last good command. Commands between
    ``current_limit_a`` and ``command_reject_a`` are clamped by the bank.
@@ -297,7 +298,8 @@ class DriverNode(LifecycleNode):
 
     # --- the cycle ---------------------------------------------------------------------------
 
-    def _on_command(self, msg: Float64MultiArray) -> None:
+    def _on_command(self, msg) -> None:
+        """One command: its CDR bytes (the subscription is raw) or a Float64MultiArray."""
         c0 = time.perf_counter()
         t = self._now()
         self.commands_received += 1

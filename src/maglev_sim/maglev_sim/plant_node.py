@@ -40,6 +40,7 @@ The body starts resting on its stops. Parameters are read at start-up.
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from array import array
@@ -173,8 +174,9 @@ class PlantNode(Node):
         p = {name: self.get_parameter(name).value for name in PARAMETER_DEFAULTS}
         if p["mode"] not in MODES:
             raise ValueError(f"mode = {p['mode']!r} is invalid: allowed {MODES}")
-        if not p["rate_hz"] > 0:
-            raise ValueError(f"rate_hz = {p['rate_hz']!r} is invalid: allowed (0, inf)")
+        for name in ("rate_hz", "current_reject_a", "lockstep_stall_s", "answer_timeout_s"):
+            if not (math.isfinite(p[name]) and p[name] > 0):  # NaN fails both
+                raise ValueError(f"{name} = {p[name]!r} is invalid: allowed (0, inf)")
         self.mode = p["mode"]
         self.dt = 1.0 / float(p["rate_hz"])
         self.reject_a = float(p["current_reject_a"])
@@ -261,7 +263,7 @@ class PlantNode(Node):
     def _advance(self) -> None:
         try:
             self.plant.step(self.held, self.dt)
-        except DivergenceError as err:
+        except (DivergenceError, ValueError) as err:  # ValueError: currents the model refuses
             self.divergences += 1
             self.get_logger().error(f"plant diverged ({err}); the body is put back on its stops")
             self.plant.reset()
