@@ -214,12 +214,17 @@ class PlantNode(Node):
             # Read at the tick instead of waking the executor for every message: each wake-up
             # costs ~0.3 ms of CPU here, and three 1 kHz nodes share two cores. The subscription
             # lives on a helper node that is not spun (``<name>_input``), and is taken from.
+            # The helper ignores the command line (a ``__node`` remap would give it the plant's
+            # name) and subscribes to the topic name as the plant node resolves it (remaps kept).
             self._input_node = rclpy.create_node(self.get_name() + "_input",
                                                  namespace=self.get_namespace(),
+                                                 context=self.context,
+                                                 use_global_arguments=False,
                                                  start_parameter_services=False,
                                                  enable_rosout=False)
             self._polled = self._input_node.create_subscription(
-                Float64MultiArray, ri.COIL_CURRENTS, lambda msg: None, ri.INPUT_QOS, raw=True,
+                Float64MultiArray, self.resolve_topic_name(ri.COIL_CURRENTS), lambda msg: None,
+                ri.INPUT_QOS, raw=True,
                 event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
         else:
             self._input_node = None
