@@ -189,7 +189,7 @@ def _cmd_topic(args: argparse.Namespace) -> int:
 
     def body(g, ns):
         if args.verb == "list":
-            g.discover()
+            g.discover(min_s=args.spin_time)
             _print_names(g.topics(), args.show_types)
             return 0
         if not args.topic:
@@ -217,7 +217,7 @@ def _cmd_service(args: argparse.Namespace) -> int:
 
     def body(g, ns):
         if args.verb == "list":
-            g.discover()
+            g.discover(min_s=args.spin_time)
             _print_names(g.services(), args.show_types)
             return 0
         if not args.name or not args.type:
@@ -345,6 +345,8 @@ def build_parser() -> argparse.ArgumentParser:
     topic.add_argument("verb", choices=("list", "echo", "hz"))
     topic.add_argument("topic", nargs="?")
     topic.add_argument("-t", "--show-types", action="store_true", help="list: with types")
+    topic.add_argument("--spin-time", type=float, default=2.0,
+                       help="list: seconds to discover at least (then until the graph is quiet)")
     topic.add_argument("--once", action="store_true", help="echo: one message, then exit")
     topic.add_argument("-n", "--count", type=int, default=None, help="echo: N messages")
     topic.add_argument("--timeout", type=float, default=None,
@@ -360,6 +362,8 @@ def build_parser() -> argparse.ArgumentParser:
     service.add_argument("type", nargs="?", help="e.g. std_srvs/srv/Trigger")
     service.add_argument("request", nargs="?", help="the request as YAML, e.g. '{data: true}'")
     service.add_argument("-t", "--show-types", action="store_true", help="list: with types")
+    service.add_argument("--spin-time", type=float, default=2.0,
+                         help="list: seconds to discover at least (then until the graph is quiet)")
     service.add_argument("--timeout", type=float, default=10.0, help="call: seconds to wait")
     service.add_argument("--namespace", default=None)
     service.set_defaults(func=_cmd_service)

@@ -118,8 +118,17 @@ class _Run:
                 "command_timeout_s and released the coils (a machine too busy for the real-time "
                 "loop; `maglev demo --lockstep` does not depend on the wall clock)")
 
-    def trigger(self, service: str) -> None:
-        r = self.client.trigger(f"controller/{service}", timeout_s=30.0)
+    def trigger(self, service: str, settle_s: float = 10.0) -> None:
+        """Call a controller Trigger. Refusals of a stack still starting are retried for
+        ``settle_s``: the controller learns the driver's lifecycle state from its events and a
+        0.25 s poll, so just after the activation it may still see the driver inactive."""
+        deadline = time.monotonic() + settle_s
+        while True:
+            r = self.client.trigger(f"controller/{service}", timeout_s=30.0)
+            starting = r.message.startswith(("driver is", "no usable Hall sample"))
+            if r.success or not starting or time.monotonic() > deadline:
+                break
+            self.client.spin_until(lambda: False, 0.1)
         if not r.success:
             raise DemoError(f"{service} refused: {r.message}")
         self.say(f"{service}: {r.message}")

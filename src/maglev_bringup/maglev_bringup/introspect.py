@@ -47,9 +47,11 @@ class Graph:
         self.node = client.node
         self._names: Dict[Tuple[str, str], Tuple[Optional[List[str]], float]] = {}
 
-    def discover(self, min_s: float = 2.0, quiet_s: float = 1.5, max_s: float = 10.0) -> None:
+    def discover(self, min_s: float = 2.0, quiet_s: float = 2.0, max_s: float = 15.0) -> None:
         """Spin until discovery has filled the graph cache: at least ``min_s``, then until the
-        topics and services have not changed for ``quiet_s`` (at most ``max_s``)."""
+        topics and services have not changed for ``quiet_s`` (at most ``max_s``). There is no
+        daemon holding the graph (ros2cli's ``--spin-time`` case): on a busy machine the
+        endpoints of a node arrive over a few seconds."""
         start = last_change = time.monotonic()
         seen = None
         while True:
