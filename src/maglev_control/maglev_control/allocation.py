@@ -59,8 +59,11 @@ class Allocator:
         lim = self.current_limit_a
         # the largest |effort| of each single-group axis: 4 coils x lim / (1/4), or 2 x lim
         self.effort_limits_a = (4 * lim, 4 * lim, 4 * lim, 4 * lim, 4 * lim, 2 * lim)
-        # D as sparse rows: per coil, the (axis, coefficient) pairs that are not zero
-        self._rows = [[(a, float(c)) for a, c in enumerate(row) if c != 0.0] for row in self.D]
+        # i = D u as one generated expression over the non-zero entries of D (Eq. 65-71: one to
+        # three terms per coil): ~3 us a cycle instead of ~30 us for a loop over sparse rows
+        terms = ["+".join(f"{float(c)!r}*u[{a}]" for a, c in enumerate(row) if c != 0.0)
+                 or "0.0" for row in self.D]
+        self._distribute = eval("lambda u: (" + ", ".join(terms) + ",)")  # noqa: S307 (ours)
 
     def allocate(self, efforts_a) -> Allocation:
         """Coil currents for the 6 efforts [A]; ValueError for a wrong length or non-finite.
@@ -95,6 +98,6 @@ class Allocator:
                 if u[ax] != 0.0:
                     u[ax] *= scale
                     limited[ax] = True
-        # i = D u on the non-zero entries; the clip is for rounding only
-        i = [min(max(sum(c * u[a] for a, c in row), -lim), lim) for row in self._rows]
+        # i = D u; the clip is for rounding only
+        i = [lim if v > lim else (-lim if v < -lim else v) for v in self._distribute(u)]
         return Allocation(np.array(i), np.array(u), tuple(limited), scale)
