@@ -206,3 +206,17 @@ def test_bag_verbs_refuse_bad_arguments_with_one_line():
         r = maglev(*args)
         assert r.returncode == 1 and why in r.stderr, (args, r.stderr)
         assert r.stderr.strip().count("\n") == 0
+
+
+def test_param_list_names_the_parameters_of_one_node_or_of_the_whole_stack(levitated):
+    r = maglev("param", "list", "controller", "--namespace", "/maglev")
+    assert r.returncode == 0, r.stderr
+    names = r.stdout.split()
+    assert "setpoint.z" in names and "gains.yaw.kp" in names and names == sorted(names)
+    r = maglev("param", "list", "--namespace", "/maglev")
+    assert r.returncode == 0, r.stderr
+    for heading in ("/maglev/plant:", "/maglev/controller:", "/maglev/driver:"):
+        assert heading in r.stdout.splitlines()
+    assert "  command_timeout_s" in r.stdout.splitlines()
+    r = maglev("param", "get", "controller")
+    assert r.returncode == 1 and "param get needs NODE NAME" in r.stderr

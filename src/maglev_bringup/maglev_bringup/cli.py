@@ -131,9 +131,33 @@ def _cmd_step(args: argparse.Namespace) -> int:
     return 0
 
 
+def _list_parameters(namespace, node) -> int:
+    """``param list [NODE]``: the parameter names of NODE, or of every node of the stack."""
+    client, rclpy = _client(namespace)
+    try:
+        nodes = [node] if node else ["plant", "controller", "driver"]
+        for name in nodes:
+            names = client.list_parameters(name)
+            if node is None:  # as ros2 param list: a heading per node, names indented
+                print(f"{client.name(name)}:")
+            for n in names:
+                print(n if node else f"  {n}", flush=True)
+    except TimeoutError as err:
+        raise CliError(f"{err} (is the stack running? `maglev up`)") from None
+    finally:
+        client.close()
+        rclpy.try_shutdown()
+    return 0
+
+
 def _cmd_param(args: argparse.Namespace) -> int:
     import yaml
 
+    if args.verb == "list":
+        return _list_parameters(args.namespace, args.node)
+    if args.node is None or args.name is None:
+        raise CliError(f"param {args.verb} needs NODE NAME" + (" VALUE" if args.verb == "set"
+                                                                else ""))
     if args.verb == "set":
         if args.value is None:
             raise CliError("param set needs NODE NAME VALUE")
@@ -331,11 +355,12 @@ def build_parser() -> argparse.ArgumentParser:
                       help="namespace of the stack (default: the running `maglev up`'s)")
     step.set_defaults(func=_cmd_step)
 
-    param = sub.add_parser("param", help="like `ros2 param get|set NODE NAME [VALUE]`; NODE is "
-                                         "relative to the namespace (controller, plant, driver)")
-    param.add_argument("verb", choices=("get", "set"))
-    param.add_argument("node")
-    param.add_argument("name")
+    param = sub.add_parser("param", help="like `ros2 param list [NODE] | get NODE NAME | set NODE "
+                                         "NAME VALUE`; NODE is relative to the namespace "
+                                         "(controller, plant, driver)")
+    param.add_argument("verb", choices=("list", "get", "set"))
+    param.add_argument("node", nargs="?")
+    param.add_argument("name", nargs="?")
     param.add_argument("value", nargs="?", help="YAML value for set (e.g. 0.0001, true)")
     param.add_argument("--namespace", default=None)
     param.set_defaults(func=_cmd_param)

@@ -295,6 +295,13 @@ class Client:
         return [(r.successful, r.reason) for r in
                 self.call(SetParameters, f"{node}/set_parameters", req, timeout_s).results]
 
+    def list_parameters(self, node: str, timeout_s: float = 10.0) -> List[str]:
+        """The names of ``node``'s parameters, sorted."""
+        from rcl_interfaces.srv import ListParameters
+        res = self.call(ListParameters, f"{node}/list_parameters", ListParameters.Request(),
+                        timeout_s)
+        return sorted(res.result.names)
+
     def get_parameters(self, node: str, names: Sequence[str], timeout_s: float = 10.0):
         from rcl_interfaces.srv import GetParameters
         from rclpy.parameter import parameter_value_to_python
