@@ -2,10 +2,10 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 13311380370
+    nanoseconds: 14364449292
   starting_time:
-    nanoseconds_since_epoch: 1797155152227155079
-  message_count: 68447
+    nanoseconds_since_epoch: 1797157962933333769
+  message_count: 67043
   topics_with_message_count:
   - topic_metadata:
       name: /parameter_events
@@ -102,7 +102,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-    message_count: 39
+    message_count: 42
   - topic_metadata:
       name: /maglev/axis_efforts
       type: std_msgs/msg/Float64MultiArray
@@ -124,7 +124,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
-    message_count: 8583
+    message_count: 8370
   - topic_metadata:
       name: /maglev/coil_currents
       type: std_msgs/msg/Float64MultiArray
@@ -146,7 +146,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
-    message_count: 8582
+    message_count: 8370
   - topic_metadata:
       name: /maglev/coil_currents/command
       type: std_msgs/msg/Float64MultiArray
@@ -168,7 +168,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
-    message_count: 8583
+    message_count: 8370
   - topic_metadata:
       name: /maglev/driver/transition_event
       type: lifecycle_msgs/msg/TransitionEvent
@@ -190,7 +190,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_d5f8873a2f0146498f812d7885c7327ce27e463d36811d8792f35ee38c0d6c38
-    message_count: 4
+    message_count: 0
   - topic_metadata:
       name: /maglev/pose
       type: geometry_msgs/msg/PoseStamped
@@ -212,7 +212,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
-    message_count: 8583
+    message_count: 8370
   - topic_metadata:
       name: /maglev/reference
       type: geometry_msgs/msg/PoseStamped
@@ -234,7 +234,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
-    message_count: 8583
+    message_count: 8370
   - topic_metadata:
       name: /clock
       type: rosgraph_msgs/msg/Clock
@@ -256,7 +256,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-    message_count: 8490
+    message_count: 8371
   - topic_metadata:
       name: /maglev/hall_voltages
       type: std_msgs/msg/Float64MultiArray
@@ -278,7 +278,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
-    message_count: 8483
+    message_count: 8370
   - topic_metadata:
       name: /maglev/pose/truth
       type: geometry_msgs/msg/PoseStamped
@@ -300,7 +300,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
-    message_count: 8477
+    message_count: 8370
   compression_format: ''
   compression_mode: ''
   relative_file_paths:
@@ -308,9 +308,9 @@ rosbag2_bagfile_information:
   files:
   - path: reference_demo_0.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797155152227155079
+      nanoseconds_since_epoch: 1797157962933333769
     duration:
-      nanoseconds: 13311380370
-    message_count: 68447
+      nanoseconds: 14364449292
+    message_count: 67043
   custom_data: null
   ros_distro: jazzy

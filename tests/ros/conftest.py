@@ -87,7 +87,9 @@ def run_scripted(tmp_path_factory):
 
     def run(name, seed, cycles=1500, namespace=None):
         namespace = namespace or f"/{name}"  # never two stacks on one namespace in one domain
-        params = {"plant": {"noise.seed": seed}, "controller": {"levitate_after_cycles": 50}}
+        # the plant's first step waits for the probe: it records every step of the run
+        params = {"plant": {"noise.seed": seed, "lockstep_wait_subscribers": 1},
+                  "controller": {"levitate_after_cycles": 50}}
         stack = start_stack(tmp_path_factory, name, lockstep=True, namespace=namespace,
                             params=params)
         stack.start(("controller", "driver"))

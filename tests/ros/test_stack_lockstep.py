@@ -220,3 +220,28 @@ def test_param_list_names_the_parameters_of_one_node_or_of_the_whole_stack(levit
     assert "  command_timeout_s" in r.stdout.splitlines()
     r = maglev("param", "get", "controller")
     assert r.returncode == 1 and "param get needs NODE NAME" in r.stderr
+
+
+def test_bag_record_all_stopped_by_ctrl_c_leaves_a_closed_bag_rosbags_reads(levitated, tmp_path,
+                                                                            cycle_counts):
+    import signal
+    import subprocess
+    import sys
+    out = tmp_path / "ctrl_c"
+    proc = subprocess.Popen([sys.executable, "-m", "maglev_bringup.cli", "bag", "record", "-a",
+                             "-o", str(out), "--namespace", "/maglev"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        for line in proc.stdout:  # the progress lines: wait for a few seconds of recording
+            if line.split()[:1] and line.split()[0].replace(".", "").isdigit() \
+                    and float(line.split()[0]) >= 4.0:
+                break
+    finally:
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 0, stderr
+    assert "Traceback" not in stderr
+    from maglev_bringup import bag
+    assert bag.info(out)["complete"]  # the MCAP summary and footer were written
+    counts, decoded, total = cycle_counts(out)
+    assert decoded == total and min(counts.values()) > 100

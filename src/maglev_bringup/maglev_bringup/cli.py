@@ -36,6 +36,7 @@ def _cmd_up(args: argparse.Namespace) -> int:
     import json
 
     from maglev_bringup import graph
+    from maglev_description import ros_interface as ri
 
     domain = graph.fresh_domain_id()
     graph.apply_ros_environment(domain)
@@ -58,6 +59,9 @@ def _cmd_up(args: argparse.Namespace) -> int:
         client.activate_driver()
         if not client.wait_for_nodes(("plant", "controller", "driver"), timeout_s=60.0):
             raise CliError("the nodes did not all join the graph within 60 s (see --log-dir)")
+        if not client.wait_for_publishers((ri.HALL_VOLTAGES, ri.COIL_COMMAND, ri.COIL_CURRENTS),
+                                          timeout_s=60.0):  # built, not just named
+            raise CliError("the nodes did not all start publishing within 60 s (see --log-dir)")
         state.parent.mkdir(parents=True, exist_ok=True)
         state.write_text(json.dumps({"pid": os.getpid(), "domain_id": domain, "namespace": ns}))
         print(f"driver active. In another shell: maglev service call {ns}/controller/levitate "

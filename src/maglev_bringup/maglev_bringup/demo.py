@@ -46,8 +46,10 @@ class _Run:
         self.ns = namespace
         domain = graph.fresh_domain_id()
         graph.apply_ros_environment(domain)
+        # lockstep: the plant's first step waits for the recorder, so the bag has every step
+        params = {"plant": {"lockstep_wait_subscribers": 1}} if lockstep else {}
         self.stack = graph.Stack(domain_id=domain, lockstep=lockstep, namespace=namespace,
-                                 log_dir=log_dir)
+                                 log_dir=log_dir, params=params)
         self.out = out
         self.client = self.recorder = self.thread = None
         self.record_error: Optional[BaseException] = None

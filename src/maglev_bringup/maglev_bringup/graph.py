@@ -233,6 +233,12 @@ class Client:
         return self.spin_until(
             lambda: want <= set(self.node.get_node_names_and_namespaces()), timeout_s)
 
+    def wait_for_publishers(self, topics: Sequence[str], timeout_s: float = 30.0) -> bool:
+        """Spin until every topic of ``topics`` (relative: in this namespace) has a publisher:
+        a node is in the graph as soon as it is created, its publishers once it is built."""
+        return self.spin_until(
+            lambda: all(self.node.count_publishers(self.name(t)) > 0 for t in topics), timeout_s)
+
     def name(self, relative: str) -> str:
         """``relative`` in this namespace (an absolute name stays as it is)."""
         if relative.startswith("/"):

@@ -76,6 +76,7 @@ PARAMETER_DEFAULTS = {
     "current_reject_a": 10.0,
     "lockstep_stall_s": 0.5,
     "answer_timeout_s": 0.02,
+    "lockstep_wait_subscribers": 0,
     "sensor_names": list(DEFAULT.sensor_names),
     "coil_names": list(COIL_NAMES),
 }
@@ -94,6 +95,9 @@ DESCRIPTIONS = {
     "answer_timeout_s": "realtime: a tick waits for the answer (a delivered-current message) to "
                         "the last sample at most this long [s], so the loop keeps its one "
                         "sample of delay when the machine is busy",
+    "lockstep_wait_subscribers": "lockstep: the first step waits until pose/truth has this many "
+                                 "subscribers (a recorder or test probe that must see every "
+                                 "step; 0: only the loop)",
     "sensor_names": "Hall sensors, in the order of hall_voltages",
     "coil_names": "coils, in the order of coil_currents",
 }
@@ -181,6 +185,11 @@ class PlantNode(Node):
         self.dt = 1.0 / float(p["rate_hz"])
         self.reject_a = float(p["current_reject_a"])
         self.stall_s = float(p["lockstep_stall_s"])
+        if not (isinstance(p["lockstep_wait_subscribers"], int)
+                and p["lockstep_wait_subscribers"] >= 0):
+            raise ValueError(f"lockstep_wait_subscribers = {p['lockstep_wait_subscribers']!r} "
+                             "is invalid: allowed an integer >= 0")
+        self.wait_subscribers = p["lockstep_wait_subscribers"]
         self.plant = make_plant(p["model"], p["field_model"], p["drive"], p["noise.enabled"],
                                 int(p["noise.seed"]))
         self.n_coils = len(COIL_NAMES)
@@ -369,7 +378,8 @@ class PlantNode(Node):
         """Start once the loop is connected; publish an unanswered sample again."""
         if not self.started:
             if (self.hall_pub.get_subscription_count() > 0
-                    and self.count_publishers(self.resolve_topic_name(ri.COIL_CURRENTS)) > 0):
+                    and self.count_publishers(self.resolve_topic_name(ri.COIL_CURRENTS)) > 0
+                    and self.truth_pub.get_subscription_count() >= self.wait_subscribers):
                 self.started = True
                 self._lockstep_publish()
             else:
