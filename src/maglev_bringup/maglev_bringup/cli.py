@@ -319,7 +319,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     try:
         report = demo.run(args.output, lockstep=args.lockstep, hold_s=args.hold,
-                          name=args.name)
+                          name=args.name, log_dir=args.log_dir)
     except (demo.DemoError, TimeoutError, RuntimeError, ValueError, OSError) as err:
         raise CliError(str(err)) from None
     print(demo.format_report(report), flush=True)
@@ -431,6 +431,8 @@ def build_parser() -> argparse.ArgumentParser:
     demop.add_argument("-o", "--output", default="bags", help="directory for the bag (bags/)")
     demop.add_argument("--hold", type=float, default=0.5, help="hold of each step [s]")
     demop.add_argument("--name", default=None, help="the bag's name (default demo_<time>)")
+    demop.add_argument("--log-dir", default=None, type=lambda v: __import__("pathlib").Path(v),
+                       help="write each node's output to DIR/<node>.log (default: discarded)")
     demop.set_defaults(func=_cmd_demo)
 
     benchp = sub.add_parser("bench", add_help=False,

@@ -23,6 +23,8 @@ from maglev_bringup import bag, graph, offline, plot
 from maglev_description import ros_interface as ri
 
 AXES = plot.AXES
+#: The real-time demo's driver watchdog timeout [s] (the node's default is 0.02 s).
+REALTIME_COMMAND_TIMEOUT_S = 0.1
 #: Topics the demo needs in the bag (relative to the namespace).
 REQUIRED = (ri.HALL_VOLTAGES, ri.COIL_COMMAND, ri.COIL_CURRENTS, ri.POSE, ri.POSE_TRUTH,
             ri.REFERENCE, ri.AXIS_EFFORTS)
@@ -46,8 +48,13 @@ class _Run:
         self.ns = namespace
         domain = graph.fresh_domain_id()
         graph.apply_ros_environment(domain)
-        # lockstep: the plant's first step waits for the recorder, so the bag has every step
-        params = {"plant": {"lockstep_wait_subscribers": 1}} if lockstep else {}
+        # lockstep: the plant's first step waits for the recorder, so the bag has every step.
+        # Real time: the driver's watchdog at 100 ms instead of the default 20 ms, as in the
+        # real-time integration tests: the demo's recorder shares the two cores with the loop,
+        # and a stall of its process (a flush, a collection) briefly holds up the stack's
+        # reliable publishers (README, "Interface notes").
+        params = ({"plant": {"lockstep_wait_subscribers": 1}} if lockstep
+                  else {"driver": {"command_timeout_s": REALTIME_COMMAND_TIMEOUT_S}})
         self.stack = graph.Stack(domain_id=domain, lockstep=lockstep, namespace=namespace,
                                  log_dir=log_dir, params=params)
         self.out = out
@@ -62,8 +69,9 @@ class _Run:
         import rclpy
 
         self.say(f"starting plant, controller, driver in {self.ns} "
-                 f"({'lockstep' if self.stack.lockstep else 'real time'}), "
-                 f"ROS_DOMAIN_ID={self.stack.domain_id}")
+                 + ("(lockstep" if self.stack.lockstep else
+                    f"(real time, driver watchdog {REALTIME_COMMAND_TIMEOUT_S * 1e3:.0f} ms")
+                 + f"), ROS_DOMAIN_ID={self.stack.domain_id}")
         # lockstep: the plant last, so that its first sample finds the loop ready; real time:
         # all at once, the driver activated while samples (and so commands) flow, or its
         # watchdog would trip before the first command
