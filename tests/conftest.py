@@ -32,10 +32,9 @@ def context():
 
 @pytest.fixture
 def cycle_counts():
-    """cycle_counts(bag, namespace="/maglev") -> {topic: count} of the per-cycle stack topics,
-    read with rosbags, from the moment every one of them is being recorded (a recorder
-    subscribes to a topic once it discovers its publisher, so the first milliseconds of the
-    topics that appear last are not in the bag), and the number of messages decoded (all)."""
+    """cycle_counts(bag, namespace="/maglev") -> ({topic: count} of the per-cycle stack topics
+    over the span in which all of them were recorded, messages decoded, messages in the bag),
+    read with rosbags."""
     def count(bag, namespace="/maglev"):
         from rosbags.rosbag2 import Reader
         from rosbags.typesys import Stores, get_typestore
@@ -50,7 +49,10 @@ def cycle_counts():
                 if conn.topic in names:
                     stamps[conn.topic].append(t)
             total = sum(c.msgcount for c in reader.connections)
+        # the span over which every one of them was recorded: the recorder joins each topic
+        # when it discovers it, and its last drain cuts each at a slightly different moment
         start = max(s[0] for s in stamps.values())
-        counts = {n: sum(1 for t in s if t >= start) for n, s in stamps.items()}
+        end = min(s[-1] for s in stamps.values())
+        counts = {n: sum(1 for t in s if start <= t <= end) for n, s in stamps.items()}
         return counts, decoded, total
     return count

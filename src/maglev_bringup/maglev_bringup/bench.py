@@ -233,6 +233,26 @@ class _Rclpy:
         rclpy.init(context=self.context, domain_id=domain_id)
         self.client = graph.Client("maglev_bench", namespace=namespace, context=self.context)
 
+    def wait_for_steps(self, topic: str, timeout_s: float = 60.0) -> bool:
+        """Spin until a message of ``topic`` arrives (best effort, polled): the plant steps.
+        A node is in the graph as soon as it is created; its model takes a moment to build,
+        and the loop to connect."""
+        from maglev_bringup import introspect
+        graph_ = introspect.Graph(self.client)
+        deadline = time.monotonic() + timeout_s
+        obs = None
+        while obs is None:
+            try:
+                obs = graph_.observe(topic, raw=True)  # waits a few seconds for the topic
+            except introspect.GraphError:
+                if time.monotonic() > deadline:
+                    return False
+        try:
+            return self.client.spin_until(lambda: any(True for _ in obs.take()),
+                                          max(0.0, deadline - time.monotonic()))
+        finally:
+            obs.close()
+
     def close(self) -> None:
         self.client.close()
         self.rclpy.try_shutdown(context=self.context)
@@ -277,6 +297,8 @@ def run_stack(rate_hz: float = 1000.0, seconds: float = 10.0, lockstep: bool = F
             stack.start(("plant",))
             if not ros.client.wait_for_nodes(("plant",), timeout_s=60.0):
                 raise RuntimeError(f"the plant did not come up (logs in {stack.log_dir})")
+        if not ros.wait_for_steps("/bench/pose/truth", timeout_s=60.0):
+            raise RuntimeError(f"the plant did not start stepping (logs in {stack.log_dir})")
         levitated = False
         if levitate and not lockstep:
             deadline = time.monotonic() + 30.0
