@@ -44,9 +44,8 @@ def _cmd_up(args: argparse.Namespace) -> int:
                         log_dir=args.log_dir)
     ns = stack.namespace or "/maglev"
     state = graph.state_file()
-    # SIGTERM and SIGHUP stop the stack like Ctrl-C, also while it is starting
-    signal.signal(signal.SIGTERM, signal.default_int_handler)
-    signal.signal(signal.SIGHUP, signal.default_int_handler)
+    # Ctrl-C, SIGTERM and SIGHUP stop the stack, also while it is starting
+    _stop_on_signals()
     import rclpy
     client = None
     try:
@@ -89,6 +88,14 @@ def _cmd_up(args: argparse.Namespace) -> int:
         print("maglev up: stopped (" + ", ".join(f"{n} {c}" for n, c in codes.items()) + ")",
               flush=True)
     return 0
+
+
+def _stop_on_signals() -> None:
+    """Ctrl-C (SIGINT), SIGTERM and SIGHUP raise KeyboardInterrupt, so a long-running verb stops
+    cleanly. SIGINT too: a command started with ``&`` from a script inherits it ignored, and
+    Python then never installs its own handler."""
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, signal.default_int_handler)
 
 
 def _ignore_stop_signals() -> None:
@@ -287,7 +294,7 @@ def _cmd_bag(args: argparse.Namespace) -> int:
         print("\r" + line if tty else line, end="" if tty else "\n", flush=True)
     print(f"maglev bag record: {out} ({'every topic' if args.all else ', '.join(args.paths)}; "
           "Ctrl-C stops)", flush=True)
-    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    _stop_on_signals()
     try:
         result = bag.record(out, args.paths, all_topics=args.all, duration_s=args.duration,
                             namespace=ns, on_progress=progress)
@@ -316,7 +323,7 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 def _cmd_demo(args: argparse.Namespace) -> int:
     from maglev_bringup import demo
 
-    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    _stop_on_signals()
     try:
         report = demo.run(args.output, lockstep=args.lockstep, hold_s=args.hold,
                           name=args.name, log_dir=args.log_dir)
