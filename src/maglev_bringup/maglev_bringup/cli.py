@@ -4,6 +4,7 @@ ship no ros2cli, rosbag2 or launch). Each verb is thin and calls a module of mag
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import signal
 import sys
@@ -105,8 +106,10 @@ def _ignore_stop_signals() -> None:
         signal.signal(sig, signal.SIG_IGN)
 
 
+@contextlib.contextmanager
 def _client(namespace):
-    """An rclpy client node in the stack's domain (the user's, or a running `maglev up`'s)."""
+    """An rclpy client node in the stack's domain (the user's, or a running `maglev up`'s), shut
+    down afterwards; a TimeoutError (no such node or service) becomes a CliError."""
     from maglev_bringup import graph
 
     graph.apply_ros_environment()
@@ -114,18 +117,19 @@ def _client(namespace):
     ns = namespace or (info["namespace"] if info else "/maglev")
     import rclpy
     rclpy.init()
-    return graph.Client(namespace=ns), rclpy
-
-
-def _set_parameter(namespace, node: str, name: str, value) -> str:
-    client, rclpy = _client(namespace)
+    client = graph.Client(namespace=ns)
     try:
-        ((ok, reason),) = client.set_parameters(node, {name: value})
+        yield client
     except TimeoutError as err:
         raise CliError(f"{err} (is the stack running? `maglev up`)") from None
     finally:
         client.close()
         rclpy.try_shutdown()
+
+
+def _set_parameter(namespace, node: str, name: str, value) -> str:
+    with _client(namespace) as client:
+        ((ok, reason),) = client.set_parameters(node, {name: value})
     if not ok:
         raise CliError(f"refused by {client.name(node)}: {reason}")
     return f"{client.name(node)}: {name} = {value!r}"
@@ -144,20 +148,13 @@ def _cmd_step(args: argparse.Namespace) -> int:
 
 def _list_parameters(namespace, node) -> int:
     """``param list [NODE]``: the parameter names of NODE, or of every node of the stack."""
-    client, rclpy = _client(namespace)
-    try:
-        nodes = [node] if node else ["plant", "controller", "driver"]
-        for name in nodes:
+    with _client(namespace) as client:
+        for name in [node] if node else ["plant", "controller", "driver"]:
             names = client.list_parameters(name)
             if node is None:  # as ros2 param list: a heading per node, names indented
                 print(f"{client.name(name)}:")
             for n in names:
                 print(n if node else f"  {n}", flush=True)
-    except TimeoutError as err:
-        raise CliError(f"{err} (is the stack running? `maglev up`)") from None
-    finally:
-        client.close()
-        rclpy.try_shutdown()
     return 0
 
 
@@ -184,14 +181,8 @@ def _cmd_param(args: argparse.Namespace) -> int:
                            "integer, a float, a string or a list of one of them")
         print(_set_parameter(args.namespace, args.node, args.name, value))
         return 0
-    client, rclpy = _client(args.namespace)
-    try:
+    with _client(args.namespace) as client:
         got = client.get_parameters(args.node, [args.name])
-    except TimeoutError as err:
-        raise CliError(f"{err} (is the stack running? `maglev up`)") from None
-    finally:
-        client.close()
-        rclpy.try_shutdown()
     if got[args.name] is None:
         raise CliError(f"{args.node} has no parameter {args.name!r}")
     print(got[args.name])
@@ -202,16 +193,11 @@ def _with_graph(namespace, body):
     """Run ``body(graph, ns)`` with an introspect.Graph on a client node; errors as CliError."""
     from maglev_bringup import introspect
 
-    client, rclpy = _client(namespace)
-    try:
-        return body(introspect.Graph(client), client.namespace)
-    except introspect.GraphError as err:
-        raise CliError(str(err)) from None
-    except TimeoutError as err:
-        raise CliError(f"{err} (is the stack running? `maglev up`)") from None
-    finally:
-        client.close()
-        rclpy.try_shutdown()
+    with _client(namespace) as client:
+        try:
+            return body(introspect.Graph(client), client.namespace)
+        except introspect.GraphError as err:
+            raise CliError(str(err)) from None
 
 
 def _print_names(pairs, show_types: bool) -> None:

@@ -371,22 +371,19 @@ class ControllerNode(Node):
 
     # --- the control cycle ----------------------------------------------------------------
     def _on_hall(self, msg) -> None:
-        """One Hall sample: its CDR bytes (the subscription is raw) or a Float64MultiArray."""
+        """One Hall sample: its CDR bytes (the subscription is raw)."""
         try:
             t0 = time.perf_counter()
-            if isinstance(msg, bytes):
-                try:
-                    data = ri.decode_array(msg)[1]
-                except ValueError as err:
-                    self._reject("hall_voltages", str(err))
-                    return
-            else:
-                data = msg.data
+            try:
+                data = ri.decode_array(msg)[1]
+            except ValueError as err:
+                self._reject("hall_voltages", str(err))
+                return
             if len(data) != self._n_sensors:
                 self._reject("hall_voltages", f"{len(data)} values, expected {self._n_sensors} "
                              f"(one per sensor {self._sensor_names})")
                 return
-            volts = np.array(data, dtype=np.float64)  # float64 values, from CDR or a message
+            volts = np.array(data, dtype=np.float64)
             if self._cmd_pub.get_subscription_count() == 0:
                 self.counts["samples_dropped_no_subscriber"] += 1
                 return

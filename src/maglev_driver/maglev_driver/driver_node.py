@@ -33,8 +33,8 @@ message.
 One cycle (the command callback; per good command message exactly one ``coil_currents``
 message):
 
-1. ``read_raw_array(msg, 14, max_abs=command_reject_a)`` (the command's CDR bytes; ``read_array``
-   for a message object): a message that is not a Float64MultiArray, of the wrong length, with a NaN
+1. ``read_raw_array(msg, 14, max_abs=command_reject_a)`` on the command's CDR bytes: a message
+   that is not a Float64MultiArray, of the wrong length, with a NaN
    or inf, or with any ``|value| > command_reject_a`` is garbage: dropped, counted in the
    diagnostics, warned about (throttled); it never replaces the last good command. Commands between
    ``current_limit_a`` and ``command_reject_a`` are clamped by the bank.
@@ -96,7 +96,7 @@ from maglev_description import ros_interface as ri
 from maglev_description.machine import COIL_NAMES
 from maglev_description.ros_interface import (COIL_COMMAND, COIL_CURRENTS, DIAGNOSTICS, ERROR,
                                               NAMESPACE, OK, QOS, WARN, LoopStats, Throttle,
-                                              diagnostic_array, read_array, status)
+                                              diagnostic_array, status)
 from maglev_driver.amplifier import (AmplifierBank, AmplifierConfig, backends, create,
                                      register)
 from maglev_driver.watchdog import CommandWatchdog, WatchdogConfig
@@ -299,17 +299,13 @@ class DriverNode(LifecycleNode):
     # --- the cycle ---------------------------------------------------------------------------
 
     def _on_command(self, msg) -> None:
-        """One command: its CDR bytes (the subscription is raw) or a Float64MultiArray."""
+        """One command: its CDR bytes (the subscription is raw)."""
         c0 = time.perf_counter()
         t = self._now()
         self.commands_received += 1
         try:
             try:
-                if isinstance(msg, bytes):  # the raw subscription's CDR bytes
-                    cmd = np.array(ri.read_raw_array(msg, _N, COIL_COMMAND,
-                                                     max_abs=self._reject_a))
-                else:
-                    cmd = read_array(msg, _N, COIL_COMMAND, max_abs=self._reject_a)
+                cmd = np.array(ri.read_raw_array(msg, _N, COIL_COMMAND, max_abs=self._reject_a))
             except ValueError as e:
                 # Dropped without an answer: a delivered-current message answers a command, and
                 # the lockstep plant steps once per answer, so junk must not clock the loop.

@@ -337,14 +337,10 @@ class PlantNode(Node):
         self.stats.tick(now, time.perf_counter() - t0)
 
     def on_currents(self, msg) -> bool:
-        """Apply a delivered-current message (its CDR bytes, or a Float64MultiArray); True if it
-        was used (realtime: held)."""
+        """Apply a delivered-current message (its CDR bytes: the subscription is raw); True if
+        it was used (realtime: held)."""
         try:
-            if isinstance(msg, bytes):
-                currents = ri.read_raw_array(msg, self.n_coils, "coil_currents",
-                                             max_abs=self.reject_a)
-            else:
-                currents = ri.read_array(msg, self.n_coils, "coil_currents",
+            currents = ri.read_raw_array(msg, self.n_coils, "coil_currents",
                                          max_abs=self.reject_a)
         except ValueError as err:
             self.rejected += 1
