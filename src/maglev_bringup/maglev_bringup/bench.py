@@ -16,10 +16,13 @@ in one run on one machine, the stack against the best the middleware and the num
   process steals CPU;
 - ``lockstep``: cycles per second of the three-node stack in lockstep mode and ``ratio_to_raw``
   against the ring;
-- ``offline``: ``maglev_bringup.offline.ClosedLoop`` (nonlinear plant, 1 kHz) ``realtime_factor``
-  and ``speedup_vs_solve_ivp`` against scipy's solve_ivp integrating the same closed loop
-  (continuous plant between samples, zero-order-hold controller) to the same accuracy;
-- ``micro``: the plant-step micro benchmarks (median per call over batches);
+- ``offline``: ``maglev_bringup.offline.ClosedLoop`` (nonlinear plant, 1 kHz, through its
+  compiled twin ``offline_kernel``) ``realtime_factor`` and ``speedup_vs_solve_ivp`` against
+  scipy's solve_ivp integrating the same closed loop (continuous plant between samples on the
+  same compiled force code, zero-order-hold controller, the rest compiled too) to the same
+  accuracy; under ``python``, the same two loops as the Python reference code;
+- ``micro``: the micro benchmarks of the Python code and the compiled cycle (median per call
+  over batches);
 - ``goals``: each figure beside its goal.
 
 The figures go to ``BENCHMARKS.md`` (between its ``bench:begin`` / ``bench:end`` markers; the
@@ -93,6 +96,27 @@ def plant_step(calls: int, batches: int) -> Dict[str, float]:
     return _per_call_us(step, calls, batches)
 
 
+def plant_step_compiled(calls: int, batches: int) -> Dict[str, float]:
+    """The same plant step compiled (``offline_kernel``), 100 steps per call from Python."""
+    from maglev_bringup import offline_kernel as K
+    from maglev_bringup.offline import ClosedLoop
+
+    loop = ClosedLoop()
+    loop.plant.reset(np.zeros(6))
+    loop._twin_ready()
+    tw = loop._twin
+    h = tw.handover(loop, 1)
+    rng = np.random.default_rng(0)
+    trim = loop.plant.trim_currents()
+    currents = np.array([trim + 1e-3 * rng.standard_normal(14) for _ in range(16)])
+    wr, per = np.empty(6), 100
+
+    def steps():
+        K.plant_steps(per, h.x, tw.pk, currents, h.rot, h.geo, h.offsets, h.currents, wr)
+    out = _per_call_us(steps, max(1, calls // per), batches)
+    return {k: (v / per if k.endswith("_us") else v * per) for k, v in out.items()}
+
+
 def hall_measure_and_invert(calls: int, batches: int) -> Dict[str, float]:
     """Six Hall outputs from the plant's pose plus their exact inversion to gaps."""
     from maglev_sim.plant import Plant
@@ -125,8 +149,22 @@ def closed_loop_cycle(calls: int, batches: int) -> Dict[str, float]:
     return _per_call_us(loop.cycle, calls, batches)
 
 
-BENCHMARKS = {"plant_step_1ms": plant_step, "hall_measure_invert": hall_measure_and_invert,
-              "controller_update": controller_update, "closed_loop_cycle": closed_loop_cycle}
+def closed_loop_cycle_compiled(calls: int, batches: int) -> Dict[str, float]:
+    """One cycle of the same loop through its compiled twin (``ClosedLoop.run``, 100 cycles per
+    call, the figure per cycle)."""
+    from maglev_bringup.offline import ClosedLoop
+
+    loop = ClosedLoop()
+    loop.levitate(settle_s=0.1)
+    per = 100
+    out = _per_call_us(lambda: loop.run(per * loop.dt_s), max(1, calls // per), batches)
+    return {k: (v / per if k.endswith("_us") else v * per) for k, v in out.items()}
+
+
+BENCHMARKS = {"plant_step_1ms": plant_step, "plant_step_1ms_compiled": plant_step_compiled,
+              "hall_measure_invert": hall_measure_and_invert,
+              "controller_update": controller_update, "closed_loop_cycle": closed_loop_cycle,
+              "closed_loop_cycle_compiled": closed_loop_cycle_compiled}
 
 
 def micro(calls: int = 2000, batches: int = 5) -> Dict[str, Dict[str, float]]:
@@ -428,19 +466,84 @@ def _ivp_step_factory(plant, method: str, rtol: float, atol):
 _ATOL_SCALE = np.array([1e-3] * 3 + [1.0] * 4 + [1e-2] * 3 + [1.0] * 3)
 
 
-def run_offline(seconds: float = 1.0, quick: bool = False) -> Dict[str, object]:
-    """ClosedLoop (DKD plant step, 1 kHz) against the same loop with solve_ivp for the plant.
+def _ivp_run_compiled(loop, seconds: float, method: str, rtol: float, atol):
+    """The closed loop with solve_ivp for the plant, everything else compiled: per cycle the
+    kernel's ``sense`` (Hall voltages, amplifiers), solve_ivp over the period with the kernel's
+    ``rhs`` (the DKD step's force code) and the delivered currents held, then the kernel's
+    ``estimate`` and ``control``; the same state, noise and order as ``ClosedLoop.cycle``.
+    Returns (true pose per cycle, wall s, solve_ivp statistics)."""
+    from scipy.integrate import solve_ivp
 
-    Both start from one levitated state (a deep copy: the same controller state, amplifier
+    from maglev_bringup import offline_kernel as K
+    from maglev_sim.rigid_body import DivergenceError
+
+    if not loop._twin_ready():
+        raise RuntimeError("the compiled twin does not cover this loop")
+    tw, dt = loop._twin, loop.dt_s
+    n = int(round(seconds / dt))
+    h = tw.handover(loop, n)
+    pk = tw.pk
+    rot_f, geo, offs = np.empty(9), h.geo.copy(), h.offsets.copy()
+    cur, wr = np.empty(len(h.pending)), np.empty(6)
+    rot, volts, gaps, pose = np.empty(9), np.empty(6), np.empty(6), np.empty(6)
+    applied, currents = np.empty(6), np.empty(len(h.pending))
+    traj = np.empty((n, 6))
+    stats = {"calls": 0, "nfev": 0, "seconds": 0.0}
+    cmd = h.current  # the delivered currents, held over the period
+
+    def fun(_t, y):
+        dy = np.empty(13)
+        if not K.rhs(y, pk, cmd, rot_f, geo, offs, cur, wr, dy):
+            raise DivergenceError("a magnet left its coil's force table")
+        return dy
+
+    t0 = time.perf_counter()
+    for c in range(n):
+        if K.sense(h.x, pk, tw.hk, h.mk, h.noise[c], h.pending, h.written, h.command,
+                   h.current, h.rise, rot, volts) != K.DONE:
+            raise RuntimeError("amplifier over-temperature")
+        ts = time.perf_counter()
+        sol = solve_ivp(fun, (0.0, dt), h.x.copy(), method=method, rtol=rtol, atol=atol)
+        y = sol.y[:, -1].tolist()
+        nq = 1.0 / math.sqrt(sum(v * v for v in y[3:7]))
+        h.x[:] = y[0:3] + [v * nq for v in y[3:7]] + y[7:13]
+        stats["calls"] += 1
+        stats["nfev"] += sol.nfev
+        stats["seconds"] += time.perf_counter() - ts
+        if K.estimate(tw.hk_inverse, tw.ek, volts, gaps, pose, h.cs) != K.DONE:
+            raise RuntimeError("invalid pose estimate")
+        K.control(h.ck, tw.ak, h.cs, h.pid_st, h.reference, h.efforts, h.release_from, pose,
+                  dt, applied, currents)
+        h.pending[:] = currents
+        K.body_pose(h.x, rot, traj[c])
+    return traj, time.perf_counter() - t0, stats
+
+
+def _ivp_run_python(loop, seconds: float, method: str, rtol: float, atol):
+    """The Python ClosedLoop (``compiled=False``) with ``plant.step`` replaced by solve_ivp on
+    the Python force code."""
+    loop.compiled = False
+    step, stats = _ivp_step_factory(loop.plant, method, rtol, atol)
+    loop.plant.step = step
+    t = time.perf_counter()
+    loop.run(seconds)
+    return np.array(loop.record.truth), time.perf_counter() - t, stats
+
+
+def run_offline(seconds: float = 1.0, quick: bool = False) -> Dict[str, object]:
+    """ClosedLoop (DKD plant step, 1 kHz, compiled) against the same loop with solve_ivp for
+    the plant (the rest compiled too), and both as the Python reference code.
+
+    All start from one levitated state (a deep copy: the same controller state, amplifier
     state and Hall-noise stream), step z by 100 um and hold for ``seconds``. Accuracy is judged
     against a reference solve_ivp run (DOP853, rtol 1e-10): the DKD loop's max deviation from it
     is the accuracy to match; solve_ivp (RK45) runs at the loosest tolerance of 1e-3, 1e-4, ...
     whose deviation is no larger, and is timed there."""
-    from maglev_bringup.offline import ClosedLoop
+    from maglev_bringup.offline import ClosedLoop, Record
 
     base = ClosedLoop()
     base.levitate(settle_s=0.2)
-    base.record = type(base.record)()
+    base.record = Record()
     k_z = 2
 
     def prepare():
@@ -448,26 +551,25 @@ def run_offline(seconds: float = 1.0, quick: bool = False) -> Dict[str, object]:
         loop.controller.set_setpoint({"z": 100e-6})
         return loop
 
-    def trajectory(loop):
-        return np.array(loop.record.truth)
-
-    # the loop as it is
+    # the loop as it is (compiled), and the Python reference code it mirrors
     loop = prepare()
     t0 = time.perf_counter()
     loop.run(seconds)
     wall_dkd = time.perf_counter() - t0
-    traj_dkd = trajectory(loop)
+    traj_dkd = np.array(loop.record.truth)
+    loop_py = prepare()
+    loop_py.compiled = False
+    t0 = time.perf_counter()
+    loop_py.run(seconds)
+    wall_py = time.perf_counter() - t0
+    traj_py = np.array(loop_py.record.truth)
 
-    def ivp_run(method, rtol, atol_scale=1.0):
-        lp = prepare()
-        step, stats = _ivp_step_factory(lp.plant, method, rtol, rtol * atol_scale * _ATOL_SCALE)
-        lp.plant.step = step
-        t = time.perf_counter()
-        lp.run(seconds)
-        return trajectory(lp), time.perf_counter() - t, stats
+    def ivp_run(method, rtol, atol_scale=1.0, python=False):
+        run = _ivp_run_python if python else _ivp_run_compiled
+        return run(prepare(), seconds, method, rtol, rtol * atol_scale * _ATOL_SCALE)
 
     ref_tol = 1e-8 if quick else 1e-10
-    traj_ref, wall_ref, _ = ivp_run("DOP853", ref_tol, 1e-3)
+    traj_ref, _, _ = ivp_run("DOP853", ref_tol, 1e-3)
 
     def deviation(traj):
         d = np.abs(traj - traj_ref)
@@ -485,6 +587,7 @@ def run_offline(seconds: float = 1.0, quick: bool = False) -> Dict[str, object]:
         if dev[0] <= dev_dkd[0] and dev[1] <= dev_dkd[1]:
             break
     tol, traj_ivp, wall_ivp, stats, dev_ivp = chosen
+    traj_ivp_py, wall_ivp_py, stats_py = ivp_run("RK45", tol, python=True)
     sim_s = len(traj_dkd) * base.dt_s
     between = np.abs(traj_dkd - traj_ivp)
     z_final = float(traj_dkd[-1, k_z])
@@ -492,7 +595,7 @@ def run_offline(seconds: float = 1.0, quick: bool = False) -> Dict[str, object]:
         "sim_seconds": round(sim_s, 3), "experiment": "levitated, z step 100 um, hold",
         "closed_loop_wall_s": round(wall_dkd, 4),
         "realtime_factor": round(sim_s / wall_dkd, 2),
-        "cycle_us": round(wall_dkd / len(traj_dkd) * 1e6, 1),
+        "cycle_us": round(wall_dkd / len(traj_dkd) * 1e6, 2),
         "solve_ivp_method": "RK45", "solve_ivp_rtol": tol,
         "solve_ivp_atol": "rtol x (1e-3 m, 1 (quaternion), 1e-2 m/s, 1 rad/s)",
         "solve_ivp_wall_s": round(wall_ivp, 4),
@@ -509,6 +612,16 @@ def run_offline(seconds: float = 1.0, quick: bool = False) -> Dict[str, object]:
                                                    "rad": float(between[:, 3:].max())},
         "z_final_um": round(z_final * 1e6, 3),
         "solve_ivp_tolerances_tried": tried,
+        "python": {
+            "closed_loop_wall_s": round(wall_py, 4),
+            "realtime_factor": round(sim_s / wall_py, 2),
+            "max_deviation_from_compiled_m": float(np.abs(traj_py - traj_dkd)[:, :3].max()),
+            "solve_ivp_wall_s": round(wall_ivp_py, 4),
+            "solve_ivp_plant_integration_us": round(
+                stats_py["seconds"] / stats_py["calls"] * 1e6, 1),
+            "speedup_vs_solve_ivp": round(wall_ivp_py / wall_py, 2),
+            "solve_ivp_max_deviation_from_compiled_m": float(
+                np.abs(traj_ivp_py - traj_ivp)[:, :3].max())},
     }
 
 
@@ -567,7 +680,7 @@ def run_all(quick: bool = False, seconds: Optional[float] = None, parts=None) ->
         results["micro"] = micro(200 if quick else 2000, 3 if quick else 5)
         if "offline" in results:
             results["offline"]["plant_integration_us"]["dkd"] = round(
-                results["micro"]["plant_step_1ms"]["median_us"], 1)
+                results["micro"]["plant_step_1ms_compiled"]["median_us"], 2)
     results["goals"] = goals(results)
     results["machine"]["load_average_after"] = list(os.getloadavg())
     results["bench_wall_s"] = round(time.monotonic() - t_start, 1)
@@ -657,6 +770,19 @@ def figures_markdown(r: dict) -> str:
                   f"Speed-up {o['speedup_vs_solve_ivp']}×; reference {o['reference']}; the two "
                   f"trajectories differ by at most {b['m']:.2e} m / {b['rad']:.2e} rad "
                   f"(final z {o['z_final_um']} µm for the 100 µm step)."]
+        py = o.get("python")
+        if py:
+            lines += ["", "The same two loops as the Python reference code (`compiled=False`; "
+                      "the plant step replaced by solve_ivp on the Python force code):", "",
+                      "| loop | wall s | real-time factor | max dev. from the compiled loop m |",
+                      "|---|---|---|---|",
+                      f"| ClosedLoop, Python | {py['closed_loop_wall_s']} | "
+                      f"{py['realtime_factor']} | {py['max_deviation_from_compiled_m']:.2e} |",
+                      f"| solve_ivp, Python ({_f(py['solve_ivp_plant_integration_us'])} µs "
+                      f"per plant interval) | {py['solve_ivp_wall_s']} | "
+                      f"{round(o['sim_seconds'] / py['solve_ivp_wall_s'], 3)} | "
+                      f"{py['solve_ivp_max_deviation_from_compiled_m']:.2e} |", "",
+                      f"Speed-up between the Python loops {py['speedup_vs_solve_ivp']}×."]
     if "micro" in r:
         lines += ["", "| micro benchmark | median µs | min µs | max µs |", "|---|---|---|---|"]
         for k, g in r["micro"].items():

@@ -4,20 +4,30 @@ t_(k+1)), as the ROS graph runs it. Usable from Python and by ``maglev reproduce
 
 ``ClosedLoop.run(seconds)`` advances and records; ``step_response`` is the Fig. 15 experiment and
 ``step_metrics`` its figures (rise, 2 % settling, overshoot, precision).
+
+``run`` and ``land`` take their cycles through the compiled twin of the loop
+(``offline_kernel``, ``compiled=True``, the default) wherever it covers them; ``cycle`` and a run
+with an ``until`` callback are the Python modules' own code, which the twin reproduces to
+rounding (``tests/closed_loop/test_offline_kernel.py``).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable, Dict, List, Optional
+from types import SimpleNamespace
+from typing import Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
+from maglev_bringup import offline_kernel as kernel
 from maglev_control.controller import Controller, ControllerConfig, Mode
+from maglev_control.estimation import PoseEstimate
 from maglev_description.machine import AXIS_NAMES, DEFAULT, Machine
-from maglev_driver.amplifier import AmplifierConfig, SimulatedAmplifierBank
+from maglev_driver.amplifier import ENABLED, OPEN, AmplifierConfig, SimulatedAmplifierBank
+from maglev_sim import plant as plant_module
 from maglev_sim.plant import Plant, PlantConfig
+from maglev_sim.rigid_body import RigidBodyState
 
 
 @dataclass
@@ -43,7 +53,7 @@ class ClosedLoop:
 
     def __init__(self, machine: Machine = DEFAULT, plant_config: PlantConfig = PlantConfig(),
                  controller_config: ControllerConfig = ControllerConfig(),
-                 amplifier_config: Optional[AmplifierConfig] = None):
+                 amplifier_config: Optional[AmplifierConfig] = None, compiled: bool = True):
         self.plant = Plant(machine, plant_config)
         self.controller = Controller(controller_config, machine)
         self.amplifiers = SimulatedAmplifierBank(amplifier_config or AmplifierConfig())
@@ -55,6 +65,13 @@ class ClosedLoop:
         self.time_s = 0.0
         self.max_abs_command_a = 0.0
         self.max_abs_delivered_a = 0.0
+        if not isinstance(compiled, bool):
+            raise ValueError(f"compiled = {compiled!r} is invalid: must be True or False")
+        self.compiled = compiled
+        self._twin: Optional[_Twin] = None
+        #: cycles taken by the compiled twin, by the Python code (``cycle``)
+        self.compiled_cycles = 0
+        self.python_cycles = 0
 
     def cycle(self) -> None:
         """Sample, apply the previous command for one period, compute the next command."""
@@ -77,12 +94,40 @@ class ClosedLoop:
         r.delivered_a.append(delivered)
         r.efforts_a.append(out.efforts_a)
         r.mode.append(out.mode.value)
+        self.python_cycles += 1
 
     def run(self, seconds: float, until: Optional[Callable[["ClosedLoop"], bool]] = None) -> None:
-        for _ in range(int(round(seconds / self.dt_s))):
-            self.cycle()
-            if until is not None and until(self):
+        """Advance by ``seconds`` (whole cycles), or until ``until(loop)`` is true after a cycle
+        (that run is Python's: the callback sees every cycle)."""
+        n = int(round(seconds / self.dt_s))
+        if until is not None or not self._twin_ready():
+            for _ in range(n):
+                self.cycle()
+                if until is not None and until(self):
+                    return
+            return
+        self._run_compiled(n, stop_on_idle=False)
+
+    def _twin_ready(self) -> bool:
+        if not self.compiled:
+            return False
+        if self._twin is None:
+            self._twin = _Twin.build(self)
+        return self._twin.usable(self)
+
+    def _run_compiled(self, n: int, stop_on_idle: bool) -> None:
+        done = 0
+        while done < n:
+            k, reason = self._twin.run(self, n - done, stop_on_idle)
+            done += k
+            self.compiled_cycles += k
+            if reason == kernel.STOPPED_IDLE:
                 return
+            if done < n and reason != kernel.DONE:  # a cycle the twin does not cover
+                self.cycle()
+                done += 1
+                if stop_on_idle and self.controller.mode == Mode.IDLE:
+                    return
 
     def levitate(self, settle_s: float = 0.5) -> None:
         """From rest on the stops: a first sample, levitate, lift, then settle at the set-point."""
@@ -93,8 +138,203 @@ class ClosedLoop:
             raise RuntimeError(f"levitation did not complete: mode {self.controller.mode.value}")
 
     def land(self, timeout_s: float = 2.0) -> None:
+        """Descend onto the stops and release; returns once idle or after ``timeout_s``."""
         self.controller.land()
-        self.run(timeout_s, until=lambda loop: loop.controller.mode == Mode.IDLE)
+        if self._twin_ready():
+            self._run_compiled(int(round(timeout_s / self.dt_s)), stop_on_idle=True)
+        else:
+            self.run(timeout_s, until=lambda loop: loop.controller.mode == Mode.IDLE)
+
+
+class _Twin:
+    """The bridge to ``offline_kernel``: the loop's constants as the kernel's tuples (built once),
+    its state handed over and taken back around each call. It reads the private state of the
+    plant, Hall array, estimator, PIDs, allocator and amplifier bank, which the kernel mirrors;
+    the equivalence test holds the two together."""
+
+    #: largest number of cycles per kernel call (the record buffers)
+    CHUNK = 20000
+
+    def __init__(self, loop: ClosedLoop):
+        plant, ctrl = loop.plant, loop.controller
+        dt = loop.dt_s
+        self.dt = dt
+        coils = plant._coils
+        nmax = max(c[6] for c in coils)
+        coef = np.zeros((len(coils), nmax, 4))
+        for k, c in enumerate(coils):
+            coef[k, :c[6]] = np.array(c[7])
+        st, cfg = plant.machine.stops, plant.config
+        n_sub = max(1, math.ceil(dt / cfg.max_substep_s - 1e-9))
+        self.pk = kernel.PlantK(
+            np.array([c[0] for c in coils]), np.array([c[1] for c in coils]),
+            np.array([c[2] for c in coils]), np.array([c[3] for c in coils]),
+            np.array([c[4] for c in coils]), np.array([c[5] for c in coils]),
+            np.array([c[6] for c in coils], dtype=np.int64), coef, np.array(plant._inv_r),
+            float(plant._mass), np.array(plant._inertia), float(plant._weight),
+            bool(plant._voltage_drive), bool(cfg.stops), float(st.translation_m),
+            float(st.rotation_rad), float(st.stiffness_n_per_m), float(st.damping_ns_per_m),
+            float(st.rot_stiffness_nm_per_rad), float(st.rot_damping_nms_per_rad), n_sub,
+            dt / n_sub, float(cfg.divergence_limit_m), float(cfg.divergence_limit_rad),
+            np.array([s[0] for s in plant._sensors]), np.array([s[1] for s in plant._sensors]),
+            float(plant.machine.hall.nominal_gap_m), float(plant_module.MIN_GAP_M))
+        self.hk = _hall_k(plant.hall.model)
+        est = ctrl.estimator
+        self.hk_inverse = _hall_k(est.chain_model)
+        plan = est._full
+        a = plan.arrays
+        self.square = bool(a["square"]) and est.method == "nonlinear" and len(plan.index) == 6
+        m_pinv, s_pinv, t_eq, c = a["m_pinv"], a["s_pinv"], a["t_eq"], a["c"]
+        self.ek = kernel.EstimatorK(
+            m_pinv @ np.full(len(plan.index), est._d0), m_pinv, t_eq, t_eq @ c, a["e"], a["f"],
+            s_pinv @ c, s_pinv, float(plan.thr), int(est._max_iterations))
+        al = ctrl.allocator
+        self.ak = kernel.AllocK(np.array(al.D, dtype=float), np.array(al.effort_limits_a),
+                                float(al.current_limit_a), np.array(al._lev, dtype=np.int64),
+                                np.array(al._sr), np.array(al._sp))
+        self.n_sensors = len(plant._sensors)
+
+    @classmethod
+    def build(cls, loop: ClosedLoop) -> "_Twin":
+        return cls(loop)
+
+    def usable(self, loop: ClosedLoop) -> bool:
+        """The twin covers this loop: six sensors, the nonlinear solve, a simulated bank that
+        is open, the loop's fixed dt."""
+        return (self.square and self.n_sensors == 6 and loop.dt_s == self.dt
+                and type(loop.amplifiers) is SimulatedAmplifierBank
+                and loop.amplifiers.state in (OPEN, ENABLED))
+
+    def _amp_k(self, bank: SimulatedAmplifierBank) -> "kernel.AmpK":
+        dt = self.dt
+        if dt != bank._dt_cached:  # as SimulatedAmplifierBank.advance does
+            bank._dt_cached = dt
+            bank._decay = math.exp(-bank._omega * dt)
+            bank._thermal_decay = math.exp(-dt / bank._config.thermal_time_constant_s)
+            bank._thermal_gain = bank._r_rth * (1.0 - bank._thermal_decay)
+        return kernel.AmpK(bank._limit, float(bank._omega), float(bank._slew),
+                           float(bank._linear_error), float(bank._decay),
+                           float(bank._thermal_decay), np.asarray(bank._thermal_gain, float),
+                           float(bank._max_rise_k),
+                           bool(bank.state == ENABLED and not bank._fault), dt)
+
+    def handover(self, loop: ClosedLoop, n: int) -> SimpleNamespace:
+        """The loop's state as the kernel's arrays, with n rows of noise drawn from the plant's
+        generator and record buffers for n cycles (the amplifier bank's arrays themselves)."""
+        plant, ctrl, bank = loop.plant, loop.controller, loop.amplifiers
+        pids = ctrl._pids
+        h = SimpleNamespace(n=n)
+        h.ck = kernel.CtrlK(
+            np.array(ctrl._ff, dtype=float), float(ctrl.config.levitate_duration_s),
+            float(ctrl.config.land_duration_s), float(ctrl.config.release_duration_s),
+            np.array(ctrl._seq_from, dtype=float), np.array(ctrl._seq_to, dtype=float),
+            np.array(ctrl._setpoint, dtype=float),
+            np.array([[p._kp, p._ki, p._kd, p._tau, p._beta, p._gamma, p._umin, p._umax,
+                       float(p._aw), p._inv_tt] for p in pids]))
+        h.mk = self._amp_k(bank)
+        s = plant.state
+        h.x = np.array((*s.position_m, *s.quaternion, *s.velocity_m_s, *s.omega_body_rad_s))
+        h.cs = np.array((kernel.MODE_NAMES.index(ctrl._mode.value), ctrl._seq_t, ctrl._invalid,
+                         ctrl.estimator._iterations, loop.time_s, loop.max_abs_command_a,
+                         loop.max_abs_delivered_a))
+        h.pid_st = np.array([[p._i, p._v, p._r_prev, p._y_prev, float(p._fresh), p._u,
+                              float(p._saturated), p._p_last, p._i_last, p._d_last]
+                             for p in pids])
+        h.reference = np.array(ctrl._reference, dtype=float)
+        h.efforts = np.array(ctrl._efforts, dtype=float)
+        h.release_from = np.array(ctrl._release_from, dtype=float)
+        h.pending = np.array(loop._pending, dtype=float)
+        h.written = np.zeros(len(h.pending))
+        h.command, h.current, h.rise = bank._command, bank._current, bank._rise_k
+        hall = plant.hall
+        h.sigma = hall.chain.noise_sigma_v
+        h.noisy = hall.noise and h.sigma > 0.0
+        if h.noisy:
+            h.rng_state = hall._rng.bit_generator.state
+            h.noise = hall._rng.normal(0.0, h.sigma, (n, self.n_sensors))
+        else:
+            h.noise = np.zeros((n, self.n_sensors))
+        nc = len(h.pending)
+        h.rec = (np.empty(n), np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6)),
+                 np.empty((n, nc)), np.empty((n, nc)), np.empty((n, 6)), np.empty(n, np.int64))
+        h.gaps = np.empty(self.n_sensors)
+        h.rot = np.array(plant._rot, dtype=float)
+        h.geo = np.array(plant._geo, dtype=float)
+        h.offsets = np.array(plant._offsets, dtype=float)
+        h.currents = np.array(plant._currents, dtype=float)
+        return h
+
+    def run(self, loop: ClosedLoop, n: int, stop_on_idle: bool) -> Tuple[int, int]:
+        """Up to n cycles in the kernel; the state taken back. (cycles done, reason code)."""
+        h = self.handover(loop, min(n, self.CHUNK))
+        k, reason = kernel.run_cycles(
+            h.n, self.dt, stop_on_idle, self.pk, self.hk, self.hk_inverse, self.ek, self.ak,
+            h.mk, h.ck, h.x, h.written, h.command, h.current, h.rise, h.cs, h.pid_st,
+            h.reference, h.efforts, h.release_from, h.pending, h.noise, *h.rec, h.gaps, h.rot,
+            h.geo, h.offsets, h.currents)
+        self.take_back(loop, h, k)
+        return k, reason
+
+    def take_back(self, loop: ClosedLoop, h: SimpleNamespace, k: int) -> None:
+        """Write the state after k cycles back into the loop's objects and extend its record;
+        the noise of the cycles not taken goes back to the generator."""
+        plant, ctrl, bank = loop.plant, loop.controller, loop.amplifiers
+        hall = plant.hall
+        if h.noisy and k < h.n:
+            hall._rng.bit_generator.state = h.rng_state
+            if k:
+                hall._rng.normal(0.0, h.sigma, (k, self.n_sensors))
+        if k == 0:
+            return
+        x = h.x.tolist()
+        plant.state = RigidBodyState(x[0:3], x[3:7], x[7:10], x[10:13])
+        for _ in range(k):
+            plant.time_s += self.dt
+        plant._cmd = tuple(bank._current.tolist())
+        plant._currents = h.currents.tolist()
+        plant._rot = tuple(h.rot.tolist())
+        plant._geo = [tuple(row) for row in h.geo.tolist()]
+        plant._offsets = [tuple(row) for row in h.offsets.tolist()]
+        np.not_equal(h.written, bank._command, out=bank._limited)
+        cs = h.cs
+        ctrl._mode = Mode(kernel.MODE_NAMES[int(cs[0])])
+        ctrl._seq_t = float(cs[1])
+        ctrl._invalid = int(cs[2])
+        ctrl.estimator._iterations = int(cs[3])
+        ctrl._reference, ctrl._efforts, ctrl._release_from = (h.reference, h.efforts,
+                                                               h.release_from)
+        for p, row in zip(ctrl._pids, h.pid_st.tolist()):
+            (p._i, p._v, p._r_prev, p._y_prev, fresh, p._u, sat, p._p_last, p._i_last,
+             p._d_last) = row
+            p._fresh, p._saturated = fresh != 0.0, sat != 0.0
+        pose, g = h.rec[2][k - 1].copy(), h.gaps.copy()
+        valid = np.ones(self.n_sensors, dtype=bool)
+        for arr in (pose, g, valid):
+            arr.setflags(write=False)
+        ctrl._last_estimate = PoseEstimate(pose, g, valid, True, "")
+        loop._pending = h.pending
+        loop.time_s = float(cs[4])
+        loop.max_abs_command_a = float(cs[5])
+        loop.max_abs_delivered_a = float(cs[6])
+        r = loop.record
+        t, truth, estimate, ref, command, delivered, eff, mode = (a[:k] for a in h.rec)
+        r.t.extend(t.tolist())
+        for lst, arr in ((r.truth, truth), (r.estimate, estimate), (r.reference, ref),
+                         (r.command_a, command), (r.delivered_a, delivered),
+                         (r.efforts_a, eff)):
+            lst.extend(arr)
+        names = kernel.MODE_NAMES
+        r.mode.extend(names[m] for m in mode.tolist())
+
+
+def _hall_k(model) -> "kernel.HallK":
+    r2, length, k, off, kr2 = model._consts
+    lo, hi = model._raw_limits
+    return kernel.HallK(float(r2), float(length), float(k), float(off), float(kr2), float(lo),
+                        float(hi), float(model.chain.rail_v), float(model.v_min),
+                        float(model.v_max), float(model.gap_min_m), float(model.gap_max_m),
+                        int(model.newton_iterations), np.array(model._v_nodes),
+                        np.array(model._d_nodes))
 
 
 def step_metrics(t, y, ref_before: float, ref_after: float, t_step: float,

@@ -265,7 +265,7 @@ class _Plan:
     """Precomputed solver for one set of valid sensors (rows ``index`` of the layout)."""
 
     __slots__ = ("index", "usable", "why", "cond", "thr", "sigma0", "kappa", "solve", "linear",
-                 "source")
+                 "source", "arrays")
 
     def __init__(self, index: np.ndarray, usable: bool, why: str, cond: float) -> None:
         self.index, self.usable, self.why, self.cond = index, usable, why, cond
@@ -412,6 +412,9 @@ class PoseEstimator:
         tol2 = self._tol * self._tol
         # Six sensors: Newton's quadratic bound certifies the error; more: the step itself.
         plan.thr = max(tol2, self._tol / plan.kappa) if square else tol2
+        # the solver's constants as arrays, for a compiled twin (maglev_bringup.offline_kernel)
+        plan.arrays = {"m_pinv": m_pinv, "s_pinv": s_pinv, "t_eq": t_eq, "e": e, "f": f, "c": c,
+                       "square": square}
         plan.source, plan.solve, plan.linear = _compile_solver(
             index, m_pinv, s_pinv, t_eq, e, f, c, self._d0, plan.thr, self._max_iterations,
             square)
