@@ -116,7 +116,7 @@ def _client(namespace):
     info = graph.running_stack()
     ns = namespace or (info["namespace"] if info else "/maglev")
     import rclpy
-    rclpy.init()
+    rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)  # ours stop it
     client = graph.Client(namespace=ns)
     try:
         yield client

@@ -78,7 +78,9 @@ class _Run:
         lockstep = self.stack.lockstep
         self.stack.start(("controller", "driver") if lockstep else ("plant", "controller",
                                                                     "driver"))
-        rclpy.init()
+        # no rclpy signal handlers: Ctrl-C / SIGTERM raise KeyboardInterrupt (cli) and the
+        # demo stops the stack and closes the bag itself
+        rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         self.client = graph.Client("maglev_demo", namespace=self.ns)
         self.recorder = bag.Recorder(self.out, all_topics=True, namespace=self.ns,
                                      log=self.say)
