@@ -9,7 +9,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', ['config/maglev.yaml']),
+        ('share/' + package_name + '/config', ['config/maglev.yaml',
+                                               'config/fastdds_localhost.xml']),
         ('share/' + package_name + '/launch', ['launch/maglev.launch.py']),
     ],
     # rclpy and the message packages come from ROS (colcon) or from the

@@ -8,6 +8,7 @@ import time
 
 import numpy as np
 import pytest
+import rclpy
 from std_msgs.msg import Float64MultiArray
 
 from maglev_description import ros_interface as ri
@@ -35,8 +36,7 @@ def test_realtime_rates_on_the_hall_and_command_topics_are_reported(realtime_sta
     assert all(r > 0 for r in rates.values())
 
 
-def test_killing_the_controller_ramps_the_delivered_currents_to_zero(realtime_stack, capsys):
-    stack, probe = realtime_stack
+def _activate_and_levitate(probe) -> None:
     # a fresh activation clears any trip (a tripped driver has deactivated itself); then lift
     # off and hover
     if probe.client.lifecycle_state("driver") == "active":
@@ -48,6 +48,33 @@ def test_killing_the_controller_ramps_the_delivered_currents_to_zero(realtime_st
         if r.success:
             break
     assert r.success, r.message
+
+
+def test_participants_joining_mid_flight_do_not_trip_the_watchdog(realtime_stack):
+    """With Fast DDS's shared-memory transport a new participant blocks the stack's publishers
+    for ~333 ms (eProsima/Fast-DDS#6535), more than the 100 ms watchdog: a `ros2` or `maglev`
+    command started while levitating released the coils. The stack's processes run on maglev's
+    loopback-UDP profile (graph.localhost_transport); four participants join and leave here,
+    over more than two 3 s discovery announcement periods."""
+    stack, probe = realtime_stack
+    _activate_and_levitate(probe)
+    probe.samples(700)  # lifted off and settled
+    for k in range(4):
+        context = rclpy.Context()
+        rclpy.init(context=context)
+        node = rclpy.create_node(f"joiner_{k}", context=context)
+        try:
+            probe.samples(1500)
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown(context=context)
+    assert probe.client.lifecycle_state("driver") == "active"
+    assert stack.alive() == {"plant": True, "controller": True, "driver": True}
+
+
+def test_killing_the_controller_ramps_the_delivered_currents_to_zero(realtime_stack, capsys):
+    stack, probe = realtime_stack
+    _activate_and_levitate(probe)
     probe.watch_delivered()
     probe.samples(300)
     assert np.abs(probe.delivered[-1]).max() > 0.5  # the levitating coils carry the body

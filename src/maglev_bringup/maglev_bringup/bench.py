@@ -266,6 +266,7 @@ class _Rclpy:
         import rclpy
         from maglev_bringup import graph
         os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        graph.localhost_transport(os.environ)  # as the stack's processes (graph.ros_environment)
         self.rclpy = rclpy
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)

@@ -41,9 +41,17 @@ def running_stack() -> Optional[dict]:
         return None
 
 
+#: The Fast DDS participant profile that carries LOCALHOST discovery (config/, see there)
+FASTDDS_PROFILE = "fastdds_localhost.xml"
+#: The variables ``apply_ros_environment`` sets in this process
+ISOLATION_VARIABLES = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
+                       "FASTRTPS_DEFAULT_PROFILES_FILE")
+
+
 def ros_environment(domain_id: Optional[int] = None) -> Dict[str, str]:
     """os.environ with the isolation settings: the given domain, else the user's, else the one
-    of a running ``maglev up``, else a per-user default (1 + uid % 100)."""
+    of a running ``maglev up``, else a per-user default (1 + uid % 100); discovery on this host
+    only (``localhost_transport``)."""
     env = dict(os.environ)
     if domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(domain_id)
@@ -51,15 +59,34 @@ def ros_environment(domain_id: Optional[int] = None) -> Dict[str, str]:
         info = running_stack()
         env["ROS_DOMAIN_ID"] = str(info["domain_id"] if info else 1 + os.getuid() % 100)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    localhost_transport(env)
     env.setdefault("PYTHONUNBUFFERED", "1")
+    return env
+
+
+def localhost_transport(env: Dict[str, str]) -> Dict[str, str]:
+    """LOCALHOST discovery (the user's, or maglev's default) carried out by maglev's Fast DDS
+    profile ``config/fastdds_localhost.xml``: UDP on 127.0.0.1 only, no shared memory, and
+    ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT so that rmw_fastrtps_cpp applies the profile
+    instead of installing its own transports. The shared-memory transport lets any new
+    participant on the machine block the stack's publishers for ~333 ms (eProsima/Fast-DDS#6535;
+    measured in the profile's comment). Left alone: another discovery range, a profile of the
+    user's (FASTRTPS_DEFAULT_PROFILES_FILE / FASTDDS_DEFAULT_PROFILES_FILE), another RMW."""
+    if (env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "LOCALHOST"
+            and not env.get("FASTRTPS_DEFAULT_PROFILES_FILE")
+            and not env.get("FASTDDS_DEFAULT_PROFILES_FILE")
+            and env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") == "rmw_fastrtps_cpp"):
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(config_path(FASTDDS_PROFILE))
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SYSTEM_DEFAULT"
     return env
 
 
 def apply_ros_environment(domain_id: Optional[int] = None) -> Dict[str, str]:
     """Set the isolation variables in this process (before rclpy.init)."""
     env = ros_environment(domain_id)
-    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
-        os.environ[key] = env[key]
+    for key in ISOLATION_VARIABLES:
+        if key in env:
+            os.environ[key] = env[key]
     return env
 
 
@@ -88,21 +115,21 @@ def fresh_domain_id() -> int:
     return 1 + (os.getpid() % 100)
 
 
-def config_path() -> pathlib.Path:
-    """maglev_bringup/config/maglev.yaml: the installed share directory on a ROS install, else
-    the copy beside the package source (editable installs)."""
+def config_path(name: str = "maglev.yaml") -> pathlib.Path:
+    """maglev_bringup/config/<name> (the parameter file by default): the installed share
+    directory on a ROS install, else the copy beside the package source (editable installs)."""
     try:
         from ament_index_python.packages import get_package_share_directory
-        p = pathlib.Path(get_package_share_directory("maglev_bringup")) / "config" / "maglev.yaml"
+        p = pathlib.Path(get_package_share_directory("maglev_bringup")) / "config" / name
         if p.is_file():
             return p
     except Exception:  # no ament index in a plain venv
         pass
-    for p in (pathlib.Path(sys.prefix) / "share" / "maglev_bringup" / "config" / "maglev.yaml",
-              pathlib.Path(__file__).resolve().parent.parent / "config" / "maglev.yaml"):
+    for p in (pathlib.Path(sys.prefix) / "share" / "maglev_bringup" / "config" / name,
+              pathlib.Path(__file__).resolve().parent.parent / "config" / name):
         if p.is_file():
             return p
-    raise FileNotFoundError("maglev_bringup/config/maglev.yaml not found")
+    raise FileNotFoundError(f"maglev_bringup/config/{name} not found")
 
 
 # --- executables -----------------------------------------------------------------------------
