@@ -36,7 +36,7 @@ DIAGNOSTICS = "/diagnostics"
 
 #: Reliable, volatile, keep-last 10: every cycle's message is delivered in order (REP 2003's
 #: reliable default; a lost sample would cost a control cycle).
-QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                  reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 #: For the loop's inputs: a deep queue, so that a burst of junk on a topic cannot push the
 #: stack's own samples out of it before the callback runs.
