@@ -277,6 +277,7 @@ class ControllerNode(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         # one steady housekeeping timer: driver poll every tick, diagnostics every 4th
         self._ticks = 0
+        self._diagnostics = ri.AfterCycle(self._publish_diagnostics)
         self.create_timer(DRIVER_POLL_PERIOD_S, self._housekeeping, clock=steady)
         # stale stream watch (runs only while not idle) and the release fade without samples
         # (created only while needed), both on the node clock
@@ -428,6 +429,7 @@ class ControllerNode(Node):
         if out.mode is not self._last_mode:
             self._mode_changed(out)
         self._stats.tick(t0, time.perf_counter() - t0)
+        self._diagnostics.cycle_done()
 
     def _mode_changed(self, out) -> None:
         log = self.get_logger()
@@ -519,7 +521,7 @@ class ControllerNode(Node):
         self._poll_driver()
         self._ticks += 1
         if self._ticks % DIAGNOSTICS_EVERY == 0:
-            self._publish_diagnostics()
+            self._diagnostics.timer()  # after the next cycle while the loop runs
 
     def _poll_driver(self) -> None:
         try:

@@ -13,7 +13,7 @@ import math
 import struct
 import sys
 import time
-from typing import Dict, Iterable, Optional
+from typing import Callable, Dict, Iterable, Optional
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -271,6 +271,34 @@ class Throttle:
             self._next = now + self.period_s
             return True
         return False
+
+
+class AfterCycle:
+    """A periodic report (diagnostics) run right after a control cycle instead of when its timer
+    fires: ``timer()`` (the timer's callback) only marks it due while the loop runs, and the
+    node calls ``cycle_done()`` after a cycle's publish, in the idle time before the next
+    sample. Its ~0.2-0.5 ms of Python then no longer delays a sample that arrives meanwhile
+    (measured: a third of the late answers at 1 kHz fell on the nodes' 1 Hz diagnostics). With
+    no cycle for ``idle_s``, the timer runs the report itself."""
+
+    def __init__(self, report: Callable[[], None], idle_s: float = 0.05) -> None:
+        self.report = report
+        self.idle_s = idle_s
+        self.due = False
+        self._last_cycle = -math.inf
+
+    def timer(self) -> None:
+        if time.monotonic() - self._last_cycle > self.idle_s:
+            self.due = False
+            self.report()
+        else:
+            self.due = True
+
+    def cycle_done(self) -> None:
+        self._last_cycle = time.monotonic()
+        if self.due:
+            self.due = False
+            self.report()
 
 
 def status(name: str, hardware_id: str, level: int, message: str,

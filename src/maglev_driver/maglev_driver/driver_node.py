@@ -261,7 +261,9 @@ class DriverNode(LifecycleNode):
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, QOS)
         self.create_subscription(Float64MultiArray, COIL_COMMAND, self._on_command, ri.INPUT_QOS,
                                  raw=True)
-        self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics,
+        # after the next answered command while commands flow (ros_interface.AfterCycle)
+        self._diagnostics = ri.AfterCycle(self._publish_diagnostics)
+        self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._diagnostics.timer,
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f"unconfigured (outputs 0 A); backends: {', '.join(backends())}; configure and "
@@ -324,6 +326,7 @@ class DriverNode(LifecycleNode):
         except Exception as e:  # never let one message take the node down
             self._internal_error(t, e)
         self._stats.tick(t, time.perf_counter() - c0)
+        self._diagnostics.cycle_done()
 
     def _on_watch(self) -> None:
         """Start the fast timer when commands have stopped (it stops itself when they return)."""
