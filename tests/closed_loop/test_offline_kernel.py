@@ -88,3 +88,25 @@ def test_a_run_with_a_callback_sees_every_cycle_in_python():
 def test_compiled_must_be_a_bool():
     with pytest.raises(ValueError, match="compiled = 'yes' is invalid"):
         ClosedLoop(compiled="yes")
+
+
+def test_a_patched_plant_step_is_run_not_bypassed_by_the_twin():
+    loop = ClosedLoop()
+    loop.levitate(settle_s=0.05)
+    calls = []
+    step = loop.plant.step
+    loop.plant.step = lambda currents, dt: (calls.append(dt), step(currents, dt))
+    loop.run(0.02)
+    assert len(calls) == 20 and loop.python_cycles >= 20
+
+
+def test_a_replaced_controller_gets_a_new_twin():
+    from maglev_control.controller import Controller
+
+    fast, slow = ClosedLoop(), ClosedLoop(compiled=False)
+    for loop in (fast, slow):
+        loop.levitate(settle_s=0.05)
+        loop.controller = Controller(loop.controller.config)  # idle: the body falls back
+        loop.run(0.1)
+    assert fast.compiled_cycles > 0
+    _assert_same(fast, slow)

@@ -27,3 +27,12 @@ def test_without_cycles_the_timer_runs_the_report_itself():
     time.sleep(0.001)
     report.timer()  # the last cycle is older than idle_s
     assert runs == [1, 1] and not report.due
+
+
+def test_a_report_still_due_at_the_next_tick_runs_then():
+    runs = []
+    report = AfterCycle(lambda: runs.append(1), idle_s=10.0)
+    report.cycle_done()
+    report.timer()  # due; then the loop stops (no cycle_done) ...
+    report.timer()  # ... and the next tick reports instead of skipping a period
+    assert runs == [1] and not report.due

@@ -105,3 +105,18 @@ def test_entities_created_or_destroyed_between_wake_ups_are_taken_into_account(
         if second:
             break
     assert first and second and len(first) == n_first
+
+
+def test_an_entity_destroyed_behind_its_nodes_back_does_not_crash_the_spin(node_and_executor):
+    node, executor = node_and_executor
+    fired = []
+    timer = node.create_timer(0.001, lambda: fired.append(1))
+    ri.strip_event_handlers(node)
+    executor.spin_once_lean(10_000_000)  # the snapshot holds the timer
+    timer.destroy()  # the handle is gone, the node still lists the timer
+    node.create_timer(0.001, lambda: fired.append(2))
+    for _ in range(50):
+        executor.spin_once_lean(10_000_000)
+        if 2 in fired:
+            break
+    assert 2 in fired

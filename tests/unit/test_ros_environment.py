@@ -38,8 +38,23 @@ def test_a_users_own_profile_range_or_rmw_is_left_alone():
                 {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
                  "FASTDDS_DEFAULT_PROFILES_FILE": "/my/profile.xml"},
                 {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-                 "RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"}):
+                 "RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"},
+                {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_STATIC_PEERS": "10.0.0.2"},
+                {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_LOCALHOST_ONLY": "1"}):
         assert graph.localhost_transport(dict(env)) == env
+
+
+def test_without_a_readable_profile_localhost_discovery_stays_as_it_was(monkeypatch, tmp_path):
+    broken = tmp_path / "fastdds_localhost.xml"
+    broken.write_text("<profiles><participant")
+    monkeypatch.setattr(graph, "config_path", lambda name="maglev.yaml": broken)
+    env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    assert graph.localhost_transport(dict(env)) == env  # never a fall back to the whole LAN
+
+    def missing(name="maglev.yaml"):
+        raise FileNotFoundError(name)
+    monkeypatch.setattr(graph, "config_path", missing)
+    assert graph.localhost_transport(dict(env)) == env
 
 
 def test_ros_environment_isolates_by_default(monkeypatch):

@@ -220,8 +220,14 @@ def machine() -> Dict[str, object]:
     info["fastdds"] = _dist_version("ros-fastrtps")
     info["numpy"] = np.__version__
     info["scipy"] = _dist_version("scipy")
-    fastdds_env = {k: v for k, v in os.environ.items()
-                   if k.startswith(("FASTDDS_", "FASTRTPS_", "RMW_FASTRTPS_"))}
+    from maglev_bringup import graph
+    stack_env = graph.ros_environment(0)  # what the stacks and the ring run with
+    fastdds_env = {k: v for k, v in stack_env.items()
+                   if k.startswith(("FASTDDS_", "FASTRTPS_", "RMW_FASTRTPS_"))
+                   or k == "ROS_AUTOMATIC_DISCOVERY_RANGE"}
+    if "FASTRTPS_DEFAULT_PROFILES_FILE" in fastdds_env:  # the path says nothing on another clone
+        fastdds_env["FASTRTPS_DEFAULT_PROFILES_FILE"] = pathlib.Path(
+            fastdds_env["FASTRTPS_DEFAULT_PROFILES_FILE"]).name
     if fastdds_env:
         info["fastdds_environment"] = fastdds_env
     info["load_average"] = list(os.getloadavg())

@@ -19,6 +19,7 @@ import time
 from dataclasses import dataclass, field
 from importlib import metadata
 from typing import Dict, List, Optional, Sequence
+from xml.etree import ElementTree
 
 NODES = (("maglev_sim", "plant"), ("maglev_control", "controller"), ("maglev_driver", "driver"))
 
@@ -70,14 +71,26 @@ def localhost_transport(env: Dict[str, str]) -> Dict[str, str]:
     ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT so that rmw_fastrtps_cpp applies the profile
     instead of installing its own transports. The shared-memory transport lets any new
     participant on the machine block the stack's publishers for ~333 ms (eProsima/Fast-DDS#6535;
-    measured in the profile's comment). Left alone: another discovery range, a profile of the
-    user's (FASTRTPS_DEFAULT_PROFILES_FILE / FASTDDS_DEFAULT_PROFILES_FILE), another RMW."""
-    if (env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "LOCALHOST"
+    measured in the profile's comment). Left alone: another discovery range, static peers
+    (ROS_STATIC_PEERS: rmw adds them only under LOCALHOST or SUBNET), ROS_LOCALHOST_ONLY=1 (rcl
+    then forces LOCALHOST whatever the range says), a profile of the user's
+    (FASTRTPS_DEFAULT_PROFILES_FILE / FASTDDS_DEFAULT_PROFILES_FILE), another RMW, and a
+    profile file that is missing or does not parse (Fast DDS would then fall back to its
+    defaults, multicast discovery on every interface: LOCALHOST stays as it was)."""
+    if not (env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "LOCALHOST"
+            and not env.get("ROS_STATIC_PEERS", "").strip()
+            and env.get("ROS_LOCALHOST_ONLY", "") != "1"
             and not env.get("FASTRTPS_DEFAULT_PROFILES_FILE")
             and not env.get("FASTDDS_DEFAULT_PROFILES_FILE")
             and env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") == "rmw_fastrtps_cpp"):
-        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(config_path(FASTDDS_PROFILE))
-        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SYSTEM_DEFAULT"
+        return env
+    try:
+        profile = config_path(FASTDDS_PROFILE)
+        ElementTree.parse(profile)
+    except (OSError, ElementTree.ParseError):
+        return env
+    env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SYSTEM_DEFAULT"
     return env
 
 

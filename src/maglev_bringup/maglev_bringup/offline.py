@@ -111,21 +111,25 @@ class ClosedLoop:
     def _twin_ready(self) -> bool:
         if not self.compiled:
             return False
-        if self._twin is None:
-            self._twin = _Twin.build(self)
+        if self._twin is None or not self._twin.built_for(self):
+            self._twin = _Twin.build(self)  # first use, or the loop's parts were replaced
         return self._twin.usable(self)
 
     def _run_compiled(self, n: int, stop_on_idle: bool) -> None:
         done = 0
+        chunk = _Twin.CHUNK
         while done < n:
-            k, reason = self._twin.run(self, n - done, stop_on_idle)
+            k, reason = self._twin.run(self, min(n - done, chunk), stop_on_idle)
             done += k
             self.compiled_cycles += k
             if reason == kernel.STOPPED_IDLE:
                 return
-            if done < n and reason != kernel.DONE:  # a cycle the twin does not cover
+            if reason == kernel.DONE:
+                chunk = min(2 * chunk, _Twin.CHUNK)  # a hand-over costs ~1 us per cycle asked
+            elif done < n:  # a cycle the twin does not cover; then small chunks again
                 self.cycle()
                 done += 1
+                chunk = _Twin.FIRST_CHUNK
                 if stop_on_idle and self.controller.mode == Mode.IDLE:
                     return
 
@@ -152,8 +156,11 @@ class _Twin:
     plant, Hall array, estimator, PIDs, allocator and amplifier bank, which the kernel mirrors;
     the equivalence test holds the two together."""
 
-    #: largest number of cycles per kernel call (the record buffers)
+    #: largest number of cycles per kernel call (the record buffers), and the first after a
+    #: cycle the twin gave back: the hand-over draws the noise and allocates the records for
+    #: every cycle asked, so the calls then start small and double while they run through
     CHUNK = 20000
+    FIRST_CHUNK = 64
 
     def __init__(self, loop: ClosedLoop):
         plant, ctrl = loop.plant, loop.controller
@@ -193,15 +200,26 @@ class _Twin:
                                 float(al.current_limit_a), np.array(al._lev, dtype=np.int64),
                                 np.array(al._sr), np.array(al._sp))
         self.n_sensors = len(plant._sensors)
+        self.parts = _parts(loop)
 
     @classmethod
     def build(cls, loop: ClosedLoop) -> "_Twin":
         return cls(loop)
 
+    def built_for(self, loop: ClosedLoop) -> bool:
+        """The loop still has the parts whose constants this twin holds."""
+        return self.parts == _parts(loop)
+
     def usable(self, loop: ClosedLoop) -> bool:
         """The twin covers this loop: six sensors, the nonlinear solve, a simulated bank that
-        is open, the loop's fixed dt."""
-        return (self.square and self.n_sensors == 6 and loop.dt_s == self.dt
+        is open, the loop's fixed dt, and none of the mirrored methods replaced on an instance
+        (a patched ``plant.step`` must run: the benchmark's solve_ivp plant is one)."""
+        patched = any(name in vars(obj) for obj, names in (
+            (loop.plant, ("step", "hall_voltages", "hall_voltages_list")),
+            (loop.controller, ("update",)), (loop.controller.estimator, ("estimate",)),
+            (loop.amplifiers, ("write", "advance", "read"))) for name in names)
+        return (not patched and self.square and self.n_sensors == 6 and loop.dt_s == self.dt
+                and type(loop.plant) is Plant and type(loop.controller) is Controller
                 and type(loop.amplifiers) is SimulatedAmplifierBank
                 and loop.amplifiers.state in (OPEN, ENABLED))
 
@@ -325,6 +343,13 @@ class _Twin:
             lst.extend(arr)
         names = kernel.MODE_NAMES
         r.mode.extend(names[m] for m in mode.tolist())
+
+
+def _parts(loop: ClosedLoop) -> tuple:
+    """The objects whose constants a twin holds (replaced ones need a new twin)."""
+    ctrl = loop.controller
+    return tuple(id(o) for o in (loop.plant, loop.plant.hall, ctrl, ctrl.estimator,
+                                 ctrl.allocator, loop.amplifiers))
 
 
 def _hall_k(model) -> "kernel.HallK":

@@ -129,8 +129,11 @@ class LeanExecutor(SingleThreadedExecutor):
                 ws.add_timer(h)
             for h in snap.guard_handles:
                 ws.add_guard_condition(h)
-        except InvalidHandle:  # an entity was destroyed: rebuild at the next wake-up
+        except (InvalidHandle, _rclpy.RCLError):
+            # an entity destroyed but still listed (entity.destroy() without the node's
+            # destroy_*): the stock path, which skips it, serves this wake-up; rebuild next time
             self._lean_snapshot = None
+            self.spin_once(None if timeout_ns < 0 else timeout_ns * 1e-9)
             return
         ws.wait(timeout_ns)
         if self._is_shutdown:

@@ -288,7 +288,8 @@ class AfterCycle:
         self._last_cycle = -math.inf
 
     def timer(self) -> None:
-        if time.monotonic() - self._last_cycle > self.idle_s:
+        if self.due or time.monotonic() - self._last_cycle > self.idle_s:
+            # idle, or still due from the last tick (no cycle ended since): report now
             self.due = False
             self.report()
         else:
