@@ -229,3 +229,22 @@ def test_the_driver_is_configured_then_activated_after_configuring(launch_module
 def test_a_lockstep_value_that_is_not_a_bool_is_refused(launch_module):
     with pytest.raises(ValueError, match="lockstep"):
         _node_actions(launch_module, lockstep="maybe")
+
+
+@pytest.mark.parametrize("discovery", ["LOCALHOST", "SUBNET"])
+def test_localhost_discovery_gets_the_loopback_udp_profile_as_with_maglev_up(
+        launch_module, monkeypatch, discovery):
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", discovery)
+    for key in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE",
+                "ROS_STATIC_PEERS", "ROS_LOCALHOST_ONLY", "RMW_IMPLEMENTATION"):
+        monkeypatch.delenv(key, raising=False)
+    nodes = [a for a in _node_actions(launch_module)
+             if type(a).__name__ in ("Node", "LifecycleNode")]
+    expected = {k: v for k, v in graph.ros_environment(0).items()
+                if k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE")}
+    for node in nodes:
+        if discovery == "LOCALHOST":
+            assert node.kwargs["additional_env"] == expected
+            assert expected["FASTRTPS_DEFAULT_PROFILES_FILE"].endswith("fastdds_localhost.xml")
+        else:
+            assert "additional_env" not in node.kwargs

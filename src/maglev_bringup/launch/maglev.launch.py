@@ -12,7 +12,10 @@ driver that deactivates itself after a watchdog trip stays inactive until someon
 again, as with ``maglev up``.
 
 Unlike ``maglev up`` this does not choose a ROS_DOMAIN_ID or limit discovery to localhost: the
-launching shell's ROS environment applies.
+launching shell's ROS environment applies. Where that environment asks for LOCALHOST discovery,
+the nodes get it as ``maglev up``'s do, on maglev's loopback-UDP Fast DDS profile
+(``maglev_bringup.graph.localhost_transport``: without the shared-memory transport, whose ~333 ms
+stalls when another participant appears would trip the driver's watchdog).
 
 tests/unit/test_launch_file.py checks (without launching: the ``launch`` packages are not on
 PyPI) that NODES, PARAMS_FILE and LOCKSTEP_PARAMETERS agree with ``maglev_bringup.graph``.
@@ -68,10 +71,19 @@ def _configure_and_activate(node, name):
     return [activate, node, configure]
 
 
+def _transport_env():
+    """The variables ``graph.localhost_transport`` changes in this environment ({} if none)."""
+    from maglev_bringup import graph
+
+    env = dict(os.environ)
+    return {k: v for k, v in graph.localhost_transport(dict(env)).items() if env.get(k) != v}
+
+
 def _nodes(context):
     namespace = '/' + LaunchConfiguration('namespace').perform(context).strip('/')
     lockstep = _is_true(LaunchConfiguration('lockstep').perform(context))
     params_file = os.path.join(get_package_share_directory('maglev_bringup'), *PARAMS_FILE)
+    transport_env = _transport_env()
     actions = []
     for package, executable in NODES:
         parameters = [params_file]  # launch_ros passes it as --params-file
@@ -80,6 +92,8 @@ def _nodes(context):
         kwargs = dict(package=package, executable=executable, name=executable,
                       namespace=namespace, parameters=parameters, output='screen',
                       emulate_tty=True)
+        if transport_env:
+            kwargs['additional_env'] = transport_env
         if executable in LIFECYCLE_NODES:
             actions += _configure_and_activate(LifecycleNode(**kwargs), executable)
         else:
