@@ -35,6 +35,13 @@ def test_pose_encoding_is_what_serialize_message_writes(frame):
              ri.pose_msg(pose, Time(sec=12, nanosec=345_000_000), frame))
 
 
+@pytest.mark.parametrize("ns", [0, 1, 999_999_999, 1_000_000_000, 12_345_678_901_234])
+def test_clock_encoding_is_what_serialize_message_writes(ns):
+    from rosgraph_msgs.msg import Clock
+
+    same_cdr(ri.encode_clock(ns), Clock(clock=Time(sec=ns // 10**9, nanosec=ns % 10**9)))
+
+
 def _msg(dims, data):
     m = Float64MultiArray()
     m.layout.dim = [MultiArrayDimension(label=lab, size=s, stride=s) for lab, s in dims]

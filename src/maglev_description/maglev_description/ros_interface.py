@@ -146,6 +146,17 @@ def read_raw_array(raw: bytes, n: int, what: str, max_abs: Optional[float] = Non
     return list(vals)
 
 
+_CLOCK = struct.Struct("<4siI")
+_CDR_HEADER = b"\x00\x01\x00\x00"  # CDR, little endian, no options
+
+
+def encode_clock(ns: int) -> bytes:
+    """rosgraph_msgs/Clock at ``ns`` nanoseconds as CDR bytes (what serialize_message writes):
+    the lockstep plant publishes one per step."""
+    sec, nsec = divmod(ns, 1_000_000_000)
+    return _CLOCK.pack(_CDR_HEADER, sec, nsec)
+
+
 class PoseEncoder:
     """CDR bytes of a PoseStamped (frame ``frame_id``) from [x, y, z, roll, pitch, yaw] and a
     stamp, for 1 kHz publishing."""

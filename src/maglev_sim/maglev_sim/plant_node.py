@@ -365,7 +365,7 @@ class PlantNode(Node):
 
     def _lockstep_publish(self) -> None:
         self.resent = False
-        self.clock_pub.publish(Clock(clock=self._stamp()))
+        self.clock_pub.publish(ri.encode_clock(self.sim_ns))
         self._publish_sample()
         self.waiting = True
         self.last_publish_wall = time.monotonic()
@@ -379,14 +379,14 @@ class PlantNode(Node):
                 self.started = True
                 self._lockstep_publish()
             else:
-                self.clock_pub.publish(Clock(clock=self._stamp()))
+                self.clock_pub.publish(ri.encode_clock(self.sim_ns))
             return
         if self.waiting and time.monotonic() - self.last_publish_wall > self.stall_s:
             if not self.resent:
                 # the same sample again (same noise draw), for a message lost at start-up
                 self.republished += 1
                 self.resent = True
-                self.clock_pub.publish(Clock(clock=self._stamp()))
+                self.clock_pub.publish(ri.encode_clock(self.sim_ns))
                 self.hall_pub.publish(self.last_hall)
                 self.last_publish_wall = time.monotonic()
             else:
