@@ -67,16 +67,19 @@ def _log(msg: str) -> None:
 
 # --- micro benchmarks (the plant step) ---------------------------------------------------------
 
-def _per_call_us(fn: Callable[[], None], calls: int, batches: int) -> Dict[str, float]:
+def _per_call_us(fn: Callable[[], None], calls: int, batches: int,
+                 per_call: int = 1) -> Dict[str, float]:
+    """Median / min / max µs per unit over batches of ``calls`` calls, each call doing
+    ``per_call`` units (steps, cycles)."""
     fn()  # warm up
     samples = []
     for _ in range(batches):
         t0 = time.perf_counter()
         for _ in range(calls):
             fn()
-        samples.append((time.perf_counter() - t0) / calls * 1e6)
+        samples.append((time.perf_counter() - t0) / (calls * per_call) * 1e6)
     return {"median_us": statistics.median(samples), "min_us": min(samples),
-            "max_us": max(samples), "calls": calls * batches}
+            "max_us": max(samples), "calls": calls * batches * per_call}
 
 
 def plant_step(calls: int, batches: int) -> Dict[str, float]:
@@ -113,8 +116,7 @@ def plant_step_compiled(calls: int, batches: int) -> Dict[str, float]:
 
     def steps():
         K.plant_steps(per, h.x, tw.pk, currents, h.rot, h.geo, h.offsets, h.currents, wr)
-    out = _per_call_us(steps, max(1, calls // per), batches)
-    return {k: (v / per if k.endswith("_us") else v * per) for k, v in out.items()}
+    return _per_call_us(steps, max(1, calls // per), batches, per)
 
 
 def hall_measure_and_invert(calls: int, batches: int) -> Dict[str, float]:
@@ -157,8 +159,7 @@ def closed_loop_cycle_compiled(calls: int, batches: int) -> Dict[str, float]:
     loop = ClosedLoop()
     loop.levitate(settle_s=0.1)
     per = 100
-    out = _per_call_us(lambda: loop.run(per * loop.dt_s), max(1, calls // per), batches)
-    return {k: (v / per if k.endswith("_us") else v * per) for k, v in out.items()}
+    return _per_call_us(lambda: loop.run(per * loop.dt_s), max(1, calls // per), batches, per)
 
 
 BENCHMARKS = {"plant_step_1ms": plant_step, "plant_step_1ms_compiled": plant_step_compiled,

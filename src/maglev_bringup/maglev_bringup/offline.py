@@ -112,7 +112,7 @@ class ClosedLoop:
         if not self.compiled:
             return False
         if self._twin is None or not self._twin.built_for(self):
-            self._twin = _Twin.build(self)  # first use, or the loop's parts were replaced
+            self._twin = _Twin(self)  # first use, or the loop's parts were replaced
         return self._twin.usable(self)
 
     def _run_compiled(self, n: int, stop_on_idle: bool) -> None:
@@ -202,10 +202,6 @@ class _Twin:
         self.n_sensors = len(plant._sensors)
         self.parts = _parts(loop)
 
-    @classmethod
-    def build(cls, loop: ClosedLoop) -> "_Twin":
-        return cls(loop)
-
     def built_for(self, loop: ClosedLoop) -> bool:
         """The loop still has the parts whose constants this twin holds."""
         return self.parts == _parts(loop)
@@ -225,11 +221,7 @@ class _Twin:
 
     def _amp_k(self, bank: SimulatedAmplifierBank) -> "kernel.AmpK":
         dt = self.dt
-        if dt != bank._dt_cached:  # as SimulatedAmplifierBank.advance does
-            bank._dt_cached = dt
-            bank._decay = math.exp(-bank._omega * dt)
-            bank._thermal_decay = math.exp(-dt / bank._config.thermal_time_constant_s)
-            bank._thermal_gain = bank._r_rth * (1.0 - bank._thermal_decay)
+        bank._prepare_step(dt)  # the factors SimulatedAmplifierBank.advance uses
         return kernel.AmpK(bank._limit, float(bank._omega), float(bank._slew),
                            float(bank._linear_error), float(bank._decay),
                            float(bank._thermal_decay), np.asarray(bank._thermal_gain, float),

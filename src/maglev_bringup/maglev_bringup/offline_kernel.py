@@ -153,6 +153,17 @@ def _refresh(x, p, rot, geo, offsets):
 
 
 @njit(cache=True)
+def _contact(q, rate, lim, stiffness, damping):
+    """The push of one one-sided stop beyond +-lim on coordinate q moving at rate (0 inside;
+    it only pushes, no sticking), signed like q: what ``Plant._stops`` subtracts."""
+    pen = abs(q) - lim
+    if pen > 0:
+        sg = 1.0 if q > 0 else -1.0
+        return sg * max(stiffness * pen + damping * rate * sg, 0.0)
+    return 0.0
+
+
+@njit(cache=True)
 def _wrench(x, p, rot, geo, cmd, currents, out):
     """``Plant._wrench`` (with ``_stops``): force (base frame) and torque (body frame) into out."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = (rot[0], rot[1], rot[2], rot[3], rot[4],
@@ -176,22 +187,14 @@ def _wrench(x, p, rot, geo, cmd, currents, out):
         tx += i * gtx
         ty += i * gty
         tz += i * gtz
-    if p.stops:
-        f = np.array((fx, fy, fz))
-        t = np.array((tx, ty, tz))
+    if p.stops:  # Plant._stops: rotation vector 2 sign(w) (x, y, z) of the quaternion
         sign_w = 2.0 if x[3] >= 0 else -2.0
-        wb = (wx, wy, wz)
-        for k in range(3):
-            pen = abs(x[k]) - p.stop_lim
-            if pen > 0:
-                sg = 1.0 if x[k] > 0 else -1.0
-                f[k] -= sg * max(p.stop_k * pen + p.stop_d * x[7 + k] * sg, 0.0)
-            rv = sign_w * x[4 + k]
-            pen = abs(rv) - p.stop_rlim
-            if pen > 0:
-                sg = 1.0 if rv > 0 else -1.0
-                t[k] -= sg * max(p.stop_kr * pen + p.stop_dr * wb[k] * sg, 0.0)
-        fx, fy, fz, tx, ty, tz = f[0], f[1], f[2], t[0], t[1], t[2]
+        fx -= _contact(x[0], x[7], p.stop_lim, p.stop_k, p.stop_d)
+        fy -= _contact(x[1], x[8], p.stop_lim, p.stop_k, p.stop_d)
+        fz -= _contact(x[2], x[9], p.stop_lim, p.stop_k, p.stop_d)
+        tx -= _contact(sign_w * x[4], wx, p.stop_rlim, p.stop_kr, p.stop_dr)
+        ty -= _contact(sign_w * x[5], wy, p.stop_rlim, p.stop_kr, p.stop_dr)
+        tz -= _contact(sign_w * x[6], wz, p.stop_rlim, p.stop_kr, p.stop_dr)
     out[0], out[1], out[2] = fx, fy, fz
     out[3] = r00 * tx + r10 * ty + r20 * tz
     out[4] = r01 * tx + r11 * ty + r21 * tz
@@ -631,26 +634,23 @@ def run_cycles(n, dt, stop_on_idle, pk, hk, hk_inverse, ek, ak, mk, ck, x, amp_w
     currents = np.empty(n_coils)
     wr = np.empty(6)
     rot = np.empty(9)
-    saved = (x.copy(), amp_command.copy(), amp_current.copy(), amp_rise.copy(), cs.copy(),
-             pid_st.copy(), reference.copy(), efforts.copy(), release_from.copy(),
-             last_geo.copy(), last_offsets.copy(), last_currents.copy(), last_rot.copy(),
-             amp_written.copy())
+    # What a cycle changes before its last point of return (sense, the plant step, the
+    # estimate): saved for the rollback; the controller state changes only after it
+    x0, wr0, cmd0, cur0, rise0 = (x.copy(), amp_written.copy(), amp_command.copy(),
+                                  amp_current.copy(), amp_rise.copy())
+    rot0, geo0, off0, lc0 = (last_rot.copy(), last_geo.copy(), last_offsets.copy(),
+                             last_currents.copy())
     for c in range(n):
-        x0, cmd0, cur0, rise0, cs0, pid0, ref0, eff0, rel0, geo0, off0, lc0, rot0, wr0 = saved
         x0[:] = x
+        wr0[:] = amp_written
         cmd0[:] = amp_command
         cur0[:] = amp_current
         rise0[:] = amp_rise
-        cs0[:] = cs
-        pid0[:] = pid_st
-        ref0[:] = reference
-        eff0[:] = efforts
-        rel0[:] = release_from
+        rot0[:] = last_rot
         geo0[:] = last_geo
         off0[:] = last_offsets
         lc0[:] = last_currents
-        rot0[:] = last_rot
-        wr0[:] = amp_written
+        iterations = cs[3]
         reason = sense(x, pk, hk, mk, noise[c], pending, amp_written, amp_command, amp_current,
                        amp_rise, rot, volts)
         if reason == DONE:
@@ -660,19 +660,15 @@ def run_cycles(n, dt, stop_on_idle, pk, hk, hk_inverse, ek, ak, mk, ck, x, amp_w
             reason = estimate(hk_inverse, ek, volts, gaps, pose, cs)
         if reason != DONE:
             x[:] = x0
+            amp_written[:] = wr0
             amp_command[:] = cmd0
             amp_current[:] = cur0
             amp_rise[:] = rise0
-            cs[:] = cs0
-            pid_st[:] = pid0
-            reference[:] = ref0
-            efforts[:] = eff0
-            release_from[:] = rel0
+            last_rot[:] = rot0
             last_geo[:] = geo0
             last_offsets[:] = off0
             last_currents[:] = lc0
-            last_rot[:] = rot0
-            amp_written[:] = wr0
+            cs[3] = iterations
             return c, reason
         last_gaps[:] = gaps
         control(ck, ak, cs, pid_st, reference, efforts, release_from, pose, dt, applied,

@@ -423,13 +423,18 @@ class SimulatedAmplifierBank(AmplifierBank):
 
     # --- the model ---------------------------------------------------------------------------
 
-    def advance(self, dt_s: float) -> None:
-        dt = _check_dt(dt_s)
+    def _prepare_step(self, dt: float) -> None:
+        """The per-step factors for a step of dt [s] (validated), computed when dt changes:
+        the current loop's exp(-omega dt) and the heating's decay and gain."""
         if dt != self._dt_cached:
             self._dt_cached = dt
             self._decay = math.exp(-self._omega * dt)
             self._thermal_decay = math.exp(-dt / self._config.thermal_time_constant_s)
             self._thermal_gain = self._r_rth * (1.0 - self._thermal_decay)
+
+    def advance(self, dt_s: float) -> None:
+        dt = _check_dt(dt_s)
+        self._prepare_step(dt)
         i = self._current
         if self._state == ENABLED and not self._fault:
             self._step_current(self._command, dt)
