@@ -21,6 +21,8 @@ def test_the_profile_uses_udp_on_127_0_0_1_only_and_no_builtin_transports():
     assert [t.findtext("p:type", namespaces=NS) for t in transports] == ["UDPv4"]
     assert [a.text for a in transports[0].findall("p:interfaceWhiteList/p:address", NS)] == [
         "127.0.0.1"]
+    for size in ("sendBufferSize", "receiveBufferSize"):  # a busy recorder must not overflow
+        assert int(transports[0].findtext(f"p:{size}", namespaces=NS)) >= 4 * 2**20
     (participant,) = root.findall("p:participant", NS)
     assert participant.get("is_default_profile") == "true"
     rtps = participant.find("p:rtps", NS)

@@ -23,6 +23,12 @@
       </interfaceWhiteList>
       <!-- participants per host and domain that unicast discovery reaches (rmw's LOCALHOST: 32) -->
       <maxInitialPeersRange>32</maxInitialPeersRange>
+      <!-- 4 MiB socket buffers (the kernel caps them at net.core.rmem_max / wmem_max): with the
+           212 KiB default a recorder's receive buffer overflowed while its process was busy
+           (678 datagrams dropped, /proc/net/snmp RcvbufErrors), and a reliable keep-last-10
+           writer cannot resend that far back: the bag lost 25-90 ms of the loop -->
+      <sendBufferSize>4194304</sendBufferSize>
+      <receiveBufferSize>4194304</receiveBufferSize>
     </transport_descriptor>
   </transport_descriptors>
   <participant profile_name="maglev_localhost" is_default_profile="true">
