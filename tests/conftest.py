@@ -3,20 +3,13 @@
 Set at import time, before any test imports rclpy, so that ROS 2 discovery
 stays on this host and parallel test sessions never see each other's
 topics: each session gets its own ROS_DOMAIN_ID, derived from its pid,
-unless the caller already chose one. The session's own participants (probes,
-recorders) carry that LOCALHOST discovery as the processes maglev starts do
-(maglev_bringup.graph.localhost_transport: loopback UDP with large socket
-buffers, no shared memory).
+unless the caller already chose one.
 """
 
 import os
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
-
-from maglev_bringup import graph  # noqa: E402  (no rclpy import: the environment first)
-
-graph.localhost_transport(os.environ)
 
 
 import pytest  # noqa: E402  (after the environment is set)
