@@ -6,6 +6,9 @@ one truth pose (stamped with the plant's 1 ms steps), so loss shows as a gap in 
 or as counts that disagree over the window in which all four topics were being recorded."""
 
 import os
+import re
+import subprocess
+import sys
 import threading
 from pathlib import Path
 
@@ -25,12 +28,14 @@ NS = "/bagtest"
 LOOP = [f"{NS}/{t}" for t in (ri.HALL_VOLTAGES, ri.COIL_COMMAND, ri.COIL_CURRENTS,
                              ri.POSE_TRUTH)]
 RECORD_S = 4.0
+MAGLEV = [sys.executable, "-m", "maglev_bringup.cli"]
 
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
-    """The lockstep stack in its own namespace, recorded with -a for RECORD_S of wall time;
-    yields (bag path, RecordResult)."""
+    """The lockstep stack in its own namespace, recorded with ``maglev bag record -a`` (its own
+    process, as a user runs it, with maglev's transport profile) for RECORD_S of wall time;
+    yields (bag path, {"messages": n, "topics": m} as the command reported them)."""
     stack = graph.Stack(domain_id=int(os.environ["ROS_DOMAIN_ID"]), lockstep=True,
                         namespace=NS, log_dir=tmp_path_factory.mktemp("bagstack"))
     stack.start(("controller", "driver"))
@@ -44,16 +49,15 @@ def recording(tmp_path_factory):
         client.close()
         client = None
         out = tmp_path_factory.mktemp("bagrec") / "stack"
-        lines = []
-        result = bag.record(out, all_topics=True, duration_s=RECORD_S, context=ctx,
-                            on_progress=lambda p: lines.append(bag.format_progress(p)))
-        print("\n".join(lines))
-        print(f"recorded {result.messages} messages in {result.wall_s:.2f} s: process CPU "
-              f"{result.cpu_per_message_us:.1f} us/message, recording thread "
-              f"{result.loop_cpu_s / max(result.messages, 1) * 1e6:.1f} us/message, "
-              f"{result.cpu_s / result.wall_s * 100:.0f} % of a core")
+        r = subprocess.run(MAGLEV + ["bag", "record", "-a", "-o", str(out), "--namespace", NS,
+                                     "--duration", str(RECORD_S)],
+                           capture_output=True, text=True, timeout=90)
+        print(r.stdout, r.stderr)
+        assert r.returncode == 0, r.stderr
+        done = re.search(r"maglev bag record: (\d+) messages on (\d+) topics", r.stdout)
+        assert done, r.stdout
         assert all(stack.alive().values()), stack.alive()
-        yield out, result
+        yield out, {"messages": int(done[1]), "topics": int(done[2])}
     finally:
         if client is not None:
             client.close()
@@ -70,7 +74,7 @@ def test_every_topic_of_the_stack_is_recorded(recording):
                      ri.DIAGNOSTICS, "/clock"]:
         assert t in names, t
     counts = {t["name"]: t["count"] for t in info["topics"]}
-    assert counts == result.counts
+    assert len(counts) == result["topics"] and sum(counts.values()) == result["messages"]
     assert min(counts[t] for t in LOOP) > 200  # the loop ran while it was recorded
     print(bag.format_info(info))
 
@@ -88,7 +92,7 @@ def test_rosbags_decodes_every_recorded_message(recording):
                 assert msg.layout.dim[0].label in ("hall", "coil")
                 assert len(msg.data) == msg.layout.dim[0].size
             n += 1
-    assert n == result.messages
+    assert n == result["messages"]
 
 
 def test_no_message_of_the_loop_is_lost(recording):
