@@ -7,14 +7,26 @@ import numpy as np
 import pytest
 import rclpy
 from geometry_msgs.msg import PoseStamped
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
 
 from maglev_bringup import graph
 from maglev_description import ros_interface as ri
 
+#: The probe's recorders: reliable, keep-last 1000.
+OBSERVER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
+
 
 class Probe:
-    """The test's client node: services plus recorders of truth poses and delivered currents."""
+    """The test's client node: services plus recorders of truth poses and delivered currents.
+
+    The recorders' subscriptions live on a helper node that is not spun: reading ``truth``,
+    ``stamps`` or ``delivered`` takes every message that arrived (rclpy's executor serves one
+    message per wake-up, ~0.2 ms here, and a probe that shares the two cores with the stack, or
+    competes with a CPU hog, fell behind a 1 kHz stream until the reader's queue overflowed).
+    Reliable, keep-last 1000 (1 s of the loop): no step of the stack is missed."""
 
     def __init__(self, namespace="/maglev"):
         self.context = rclpy.Context()
@@ -22,29 +34,61 @@ class Probe:
         self.client = graph.Client("maglev_test", namespace=namespace, context=self.context)
         self.node = self.client.node
         self.ns = namespace
-        self.truth, self.stamps, self.delivered = [], [], []
-        self.node.create_subscription(PoseStamped, f"{namespace}/{ri.POSE_TRUTH}",
-                                      self._on_truth, ri.INPUT_QOS)
+        self._truth, self._stamps, self._delivered = [], [], []
+        self._taps = rclpy.create_node("maglev_test_taps", namespace=namespace,
+                                       context=self.context, use_global_arguments=False,
+                                       start_parameter_services=False, enable_rosout=False)
+        self._truth_sub = self._taps.create_subscription(
+            PoseStamped, f"{namespace}/{ri.POSE_TRUTH}", lambda msg: None, OBSERVER_QOS)
         self._delivered_sub = None
 
+    @staticmethod
+    def _drain(sub):
+        while True:
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            if taken is None:
+                return
+            yield taken[0]
+
+    def _take(self):
+        """Take every truth pose and delivered current that arrived."""
+        for msg in self._drain(self._truth_sub):
+            self._truth.append(ri.read_pose(msg))
+            self._stamps.append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
+        if self._delivered_sub is not None:
+            for msg in self._drain(self._delivered_sub):
+                if msg.layout.dim and msg.layout.dim[0].label == "coil":  # not test junk
+                    self._delivered.append(np.array(msg.data))
+
+    @property
+    def truth(self):
+        """Truth poses (6-vectors) received so far, in order."""
+        self._take()
+        return self._truth
+
+    @property
+    def stamps(self):
+        """The truth poses' stamps [ns]."""
+        self._take()
+        return self._stamps
+
+    @property
+    def delivered(self):
+        """The driver's delivered currents received while watch_delivered() was on."""
+        self._take()
+        return self._delivered
+
     def watch_delivered(self, on: bool = True):
-        """Record the driver's delivered currents (a 1 kHz subscription: only while needed, the
-        probe shares two cores with the stack)."""
+        """Record the driver's delivered currents (a 1 kHz subscription: only while needed)."""
         if on and self._delivered_sub is None:
-            self._delivered_sub = self.node.create_subscription(
-                Float64MultiArray, f"{self.ns}/{ri.COIL_CURRENTS}", self._on_delivered,
-                ri.INPUT_QOS)
+            self._delivered_sub = self._taps.create_subscription(
+                Float64MultiArray, f"{self.ns}/{ri.COIL_CURRENTS}", lambda msg: None,
+                OBSERVER_QOS)
         elif not on and self._delivered_sub is not None:
-            self.node.destroy_subscription(self._delivered_sub)
+            self._take()
+            self._taps.destroy_subscription(self._delivered_sub)
             self._delivered_sub = None
-
-    def _on_delivered(self, msg):
-        if msg.layout.dim and msg.layout.dim[0].label == "coil":  # the driver's, not test junk
-            self.delivered.append(np.array(msg.data))
-
-    def _on_truth(self, msg):
-        self.truth.append(ri.read_pose(msg))
-        self.stamps.append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
 
     def samples(self, n, timeout_s=120.0):
         """Spin until n more truth samples arrived; returns them (n x 6)."""
@@ -54,6 +98,7 @@ class Probe:
         return np.array(self.truth[start:start + n])
 
     def close(self):
+        self._taps.destroy_node()
         self.client.close()
         rclpy.try_shutdown(context=self.context)
 

@@ -98,14 +98,15 @@ def test_bad_messages_on_every_input_neither_crash_nor_exceed_limits(levitated):
     probe.samples(200)
     probe.delivered.clear()
     start, k = len(probe.truth), 0
-    while len(probe.truth) < start + 2000:
+    # at least 2000 cycles and 150 bursts (a loaded machine runs fewer bursts per cycle)
+    while len(probe.truth) < start + 2000 or k <= 150:
         for pub in pubs:
             pub.publish(bad[k % len(bad)])
         sp.publish(bad_poses[k % 2])
         k += 1
         # ~100 bursts a second (400 bad messages a second; faster starves the two cores: a
-        # load test, not an input test). Drain the probe meanwhile: a reliable publisher
-        # waits for a subscriber that falls behind, and the probe must not slow the loop.
+        # load test, not an input test). The loop condition drains the probe's queues (a
+        # queue that overflows loses messages) and spin_once serves the client node.
         t_end = time.monotonic() + 0.01
         while time.monotonic() < t_end:
             probe.client.executor.spin_once(timeout_sec=0.001)
