@@ -1,5 +1,6 @@
-"""The plant node refuses start-up parameters it cannot run with, and survives delivered currents
-its model refuses (the body goes back on its stops; the node keeps running)."""
+"""The plant node refuses start-up parameters it cannot run with, survives delivered currents
+its model refuses (the body goes back on its stops; the node keeps running), and in lockstep
+publishes what stepping on each answer would."""
 
 import math
 
@@ -7,7 +8,8 @@ import pytest
 from rclpy.parameter import Parameter
 
 from maglev_description import ros_interface as ri
-from maglev_sim.plant_node import PlantNode
+from maglev_description.machine import DEFAULT
+from maglev_sim.plant_node import PlantNode, make_plant
 
 
 @pytest.mark.parametrize("name, value", [("current_reject_a", math.inf),
@@ -30,3 +32,47 @@ def test_currents_the_model_refuses_put_the_body_back_instead_of_crashing(contex
         assert node.divergences == 1 and node.steps == 2
     finally:
         node.destroy_node()
+
+
+def test_lockstep_look_ahead_publishes_what_stepping_on_each_answer_would(context):
+    """The lockstep plant takes its next step while the loop computes the answer (the step
+    uses the previous answer's currents): the samples, truth poses and clock it publishes are
+    those of stepping when each answer arrives, noise draws in the same order."""
+    seed, n = 3, 40
+    node = PlantNode(context=context, parameter_overrides=[
+        Parameter("mode", value="lockstep"), Parameter("noise.seed", value=seed)])
+    sent = {"hall": [], "truth": [], "clock": []}
+    try:
+        for name in sent:
+            pub = getattr(node, f"{name}_pub")
+            pub.publish = sent[name].append
+        node.started = True
+        node._lockstep_publish()  # as on_lockstep_watch starts the loop
+        answers = [[0.2 * math.sin(0.3 * k + c) for c in range(14)] for k in range(n)]
+        for a in answers:
+            assert node.on_currents(ri.ArrayMessage("coil", 14).encode(a))
+        values = {s.key: s.value for s in _diagnostics(node)}
+    finally:
+        node.destroy_node()
+
+    ref = make_plant("nonlinear", "coaxial", "voltage", True, seed)
+    hall, truth = ri.ArrayMessage("hall", len(DEFAULT.sensors)), ri.PoseEncoder()
+    held = [0.0] * 14
+    for k in range(n + 1):
+        ns = k * 1_000_000
+        assert sent["clock"][k] == ri.encode_clock(ns), k
+        assert sent["hall"][k] == hall.encode(ref.hall_voltages_list()), k
+        assert sent["truth"][k] == truth.encode(ref.pose(), *divmod(ns, 10**9)), k
+        if k < n:
+            ref.step(held, 1e-3)  # the answer to sample k is applied one step later
+            held = answers[k]
+    assert len(sent["hall"]) == n + 1
+    # the diagnostics describe the last published sample, not the prepared one
+    assert values["steps"] == str(n) and values["sim_time_s"] == f"{n * 1e-3:.3f}"
+
+
+def _diagnostics(node):
+    out = []
+    node.diag_pub.publish = out.append
+    node.publish_diagnostics()
+    return out[0].status[0].values

@@ -18,6 +18,10 @@ Modes (parameter ``mode``):
   message that answers it, advances one period (with the currents of the previous answer, the
   same one-sample delay), publishes the clock and the next sample. Nothing depends on wall time,
   so two runs with one seed produce identical data; run the other nodes with use_sim_time.
+  Because the step uses the previous answer, the plant takes it (and draws the next sample) as
+  soon as a sample is out, while the loop computes the answer: the answer is met by a sample
+  ready to publish, and the step is off the loop's critical path (the same data, in the same
+  order of noise draws).
   A sample that gets no answer within ``lockstep_stall_s`` of wall time is published again (the
   same data); still unanswered after another ``lockstep_stall_s``, the plant steps with the
   currents held (the controller does not answer unusable samples; the driver's watchdog then
@@ -44,9 +48,9 @@ import math
 import os
 import time
 from array import array
+from typing import NamedTuple
 
 import numpy as np
-from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 import rclpy
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
@@ -169,6 +173,17 @@ def make_plant(model: str, field_model: str, drive: str, noise: bool, seed: int)
     raise ValueError(f"model = {model!r} is invalid: allowed {MODELS}")
 
 
+class _Sample(NamedTuple):
+    """A lockstep sample ready to publish: its time [ns], /clock, Hall and truth CDR bytes,
+    and the truth pose (x, y, z, roll, pitch, yaw)."""
+
+    ns: int
+    clock: bytes
+    hall: bytes
+    truth: bytes
+    pose: np.ndarray
+
+
 class PlantNode(Node):
     def __init__(self, **kwargs):
         super().__init__("plant", namespace=ri.NAMESPACE, **kwargs)
@@ -249,6 +264,8 @@ class PlantNode(Node):
             self.waiting = False
             self.started = False
             self.last_publish_wall = 0.0
+            self._next = self._sense()  # the first sample: the body at rest, time 0
+            self._shown = self._next
             self.create_timer(0.02, self.on_lockstep_watch)
         self.get_logger().info(
             f"plant: {p['model']} model, {self.mode} at {p['rate_hz']:g} Hz, "
@@ -261,11 +278,6 @@ class PlantNode(Node):
                                    "parameters at start-up; restart the node to change them")
 
     # --- stepping -------------------------------------------------------------------------
-    def _stamp(self) -> Time:
-        if self.mode == "lockstep":
-            return Time(sec=self.sim_ns // 1_000_000_000, nanosec=self.sim_ns % 1_000_000_000)
-        return self.get_clock().now().to_msg()
-
     def _publish_sample(self) -> None:
         # CDR bytes, not message objects (ros_interface, "CDR on the 1 kHz path")
         self.last_hall = self._hall_msg.encode(self.plant.hall_voltages_list())
@@ -357,18 +369,33 @@ class PlantNode(Node):
         self.timing.answered(time.time_ns())
         t0 = time.perf_counter()
         self.waiting = False
-        self._advance()  # with the previous answer's currents: one sample of delay
-        self.held = currents
+        self.held = currents  # for the step after the next: one sample of delay
         self._lockstep_publish()
         self.stats.tick(time.monotonic(), time.perf_counter() - t0)
         return True
 
+    def _sense(self) -> "_Sample":
+        """Lockstep: the sample of the present state, as the bytes to publish."""
+        pose = self.plant.pose()
+        sec, nsec = divmod(self.sim_ns, 1_000_000_000)
+        return _Sample(self.sim_ns, ri.encode_clock(self.sim_ns),
+                       self._hall_msg.encode(self.plant.hall_voltages_list()),
+                       self._truth.encode(pose, sec, nsec), pose)
+
     def _lockstep_publish(self) -> None:
+        """Publish the prepared sample (clock, Hall, truth), then take the next step with the
+        currents held (the previous answer's: one sample of delay) and prepare its sample."""
         self.resent = False
-        self.clock_pub.publish(ri.encode_clock(self.sim_ns))
-        self._publish_sample()
+        shown = self._shown = self._next
+        self.clock_pub.publish(shown.clock)
+        self.last_hall = shown.hall
+        self.timing.published(time.time_ns())
+        self.hall_pub.publish(shown.hall)
+        self.truth_pub.publish(shown.truth)
         self.waiting = True
         self.last_publish_wall = time.monotonic()
+        self._advance()
+        self._next = self._sense()
 
     def on_lockstep_watch(self) -> None:
         """Start once the loop is connected; publish an unanswered sample again."""
@@ -379,14 +406,14 @@ class PlantNode(Node):
                 self.started = True
                 self._lockstep_publish()
             else:
-                self.clock_pub.publish(ri.encode_clock(self.sim_ns))
+                self.clock_pub.publish(self._shown.clock)
             return
         if self.waiting and time.monotonic() - self.last_publish_wall > self.stall_s:
             if not self.resent:
                 # the same sample again (same noise draw), for a message lost at start-up
                 self.republished += 1
                 self.resent = True
-                self.clock_pub.publish(ri.encode_clock(self.sim_ns))
+                self.clock_pub.publish(self._shown.clock)
                 self.hall_pub.publish(self.last_hall)
                 self.last_publish_wall = time.monotonic()
             else:
@@ -394,18 +421,20 @@ class PlantNode(Node):
                 # goes on with the currents held, so the driver's watchdog can act
                 self.forced_steps += 1
                 self.waiting = False
-                self._advance()
-                self._lockstep_publish()
+                self._lockstep_publish()  # the step prepared with the currents held
 
     # --- diagnostics ----------------------------------------------------------------------
     def publish_diagnostics(self) -> None:
-        pose = self.plant.pose()
+        # lockstep: the plant is one prepared step ahead of what it published
+        ahead = self.mode == "lockstep"
+        pose = self._shown.pose if ahead else self.plant.pose()
+        steps, sim_ns = (self.steps - 1, self._shown.ns) if ahead else (self.steps, self.sim_ns)
         level, msg = ri.OK, "running"
         if self.divergences:
             level, msg = ri.ERROR, f"diverged {self.divergences} times"
         elif self.rejected:
             level, msg = ri.WARN, f"{self.rejected} delivered-current messages dropped"
-        values = {"mode": self.mode, "steps": self.steps, "sim_time_s": f"{self.sim_ns * 1e-9:.3f}",
+        values = {"mode": self.mode, "steps": steps, "sim_time_s": f"{sim_ns * 1e-9:.3f}",
                   "rejected_messages": self.rejected, "republished_samples": self.republished,
                   "late_ticks": self.late_ticks, "forced_steps": self.forced_steps,
                   "max_abs_current_a": f"{float(np.abs(self.held).max()):.4f}",
