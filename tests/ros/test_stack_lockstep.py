@@ -3,6 +3,7 @@ through the parameter services, refusals, bad input. Sample counts stand for tim
 sample is one 1 ms step of the plant."""
 
 import math
+import os
 import time
 
 import numpy as np
@@ -11,6 +12,7 @@ from geometry_msgs.msg import PoseStamped
 from std_msgs.msg import Float64MultiArray
 
 from maglev_description import ros_interface as ri
+from maglev_description import scheduling
 
 pytestmark = pytest.mark.timeout(600)
 
@@ -27,6 +29,15 @@ def levitated(lockstep_stack):
 def test_driver_is_active_after_lifecycle_configure_and_activate(lockstep_stack):
     _, probe = lockstep_stack
     assert probe.client.lifecycle_state("driver") == "active"
+
+
+def test_lockstep_nodes_stay_on_the_normal_scheduler(lockstep_stack):
+    """Simulated time has no deadlines and the loop runs flat out: realtime_priority is not
+    applied (it would only take the cores from every other process)."""
+    stack, _ = lockstep_stack
+    for name, proc in stack.processes.items():
+        tasks = os.listdir(f"/proc/{proc.pid}/task")
+        assert {scheduling.describe(int(t)) for t in tasks} == {"SCHED_OTHER"}, name
 
 
 def test_levitate_brings_the_true_pose_within_20_um_of_nominal(levitated):

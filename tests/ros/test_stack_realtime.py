@@ -3,7 +3,10 @@ watchdog when the controller process dies. Dynamics are checked in lockstep
 (test_stack_lockstep.py): on the two-core machine the real-time loop runs at the rate it can
 close (the plant waits for the loop's answer), which the rate test reports."""
 
+import os
 import signal
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -12,6 +15,7 @@ import rclpy
 from std_msgs.msg import Float64MultiArray
 
 from maglev_description import ros_interface as ri
+from maglev_description import scheduling
 
 pytestmark = pytest.mark.timeout(600)
 
@@ -34,6 +38,28 @@ def test_realtime_rates_on_the_hall_and_command_topics_are_reported(realtime_sta
         print("\n[measured] real-time rates: " + ", ".join(
             f"{t} {r:.0f} Hz" for t, r in rates.items()) + " (nominal 1000 Hz)")
     assert all(r > 0 for r in rates.values())
+
+
+def may_use_fifo(priority: int) -> bool:
+    """Whether a process started like the nodes may take SCHED_FIFO ``priority`` here."""
+    out = subprocess.run([sys.executable, "-c", "from maglev_description import scheduling; "
+                          f"print(scheduling.apply_priority({priority})[0])"],
+                         capture_output=True, text=True, timeout=60, check=True).stdout
+    return out.strip() == "True"
+
+
+def thread_policies(pid: int) -> set:
+    return {scheduling.describe(int(t)) for t in os.listdir(f"/proc/{pid}/task")}
+
+
+def test_every_thread_of_the_realtime_nodes_runs_at_their_realtime_priority(realtime_stack):
+    """realtime_priority (default 50): SCHED_FIFO for every thread of the three processes,
+    the middleware's too; where the system refuses it the nodes run on the normal scheduler
+    (and say so in their log and diagnostics)."""
+    stack, _ = realtime_stack
+    want = {"SCHED_FIFO 50"} if may_use_fifo(50) else {"SCHED_OTHER"}
+    for name, proc in stack.processes.items():
+        assert thread_policies(proc.pid) == want, name
 
 
 def _activate_and_levitate(probe) -> None:

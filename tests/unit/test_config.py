@@ -4,12 +4,15 @@ import yaml
 
 from maglev_bringup import graph
 from maglev_control import controller_node
+from maglev_description import ros_interface as ri
 from maglev_driver import driver_node
 from maglev_sim import plant_node
 
-NODES = {"plant": plant_node.PARAMETER_DEFAULTS,
-         "controller": controller_node.PARAMETER_DEFAULTS,
-         "driver": driver_node.PARAMETER_DEFAULTS}
+#: every node also declares realtime_priority (ros_interface.declare_realtime_priority)
+RT = {"realtime_priority": ri.REALTIME_PRIORITY}
+NODES = {"plant": {**plant_node.PARAMETER_DEFAULTS, **RT},
+         "controller": {**controller_node.PARAMETER_DEFAULTS, **RT},
+         "driver": {**driver_node.PARAMETER_DEFAULTS, **RT}}
 READ_ONLY = {"plant": set(plant_node.READ_ONLY), "controller": set(),
              "driver": {"coil_names"}}
 

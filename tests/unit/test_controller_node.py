@@ -206,7 +206,9 @@ def pose6(msg):
 def test_parameter_defaults_are_the_declared_parameters_with_their_values(rig):
     node = rig.node
     declared = set(node.list_parameters([], 0).names) - RCLPY_PARAMETERS
-    assert declared == set(cn.PARAMETER_DEFAULTS) | set(cn.READ_ONLY_PARAMETERS)
+    assert declared == (set(cn.PARAMETER_DEFAULTS) | set(cn.READ_ONLY_PARAMETERS)
+                        | {"realtime_priority"})
+    assert node.get_parameter("realtime_priority").value == ri.REALTIME_PRIORITY
     for name, default in cn.PARAMETER_DEFAULTS.items():
         assert node.get_parameter(name).value == default, name
         assert isinstance(default, int if name == "levitate_after_cycles" else float), name

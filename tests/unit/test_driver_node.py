@@ -197,7 +197,8 @@ def settle(rig, cmd, cycles=5):
 def test_parameter_defaults_are_exactly_the_declared_parameters(rig):
     d = rig.driver
     declared = set(d._parameters) - RCLPY_PARAMETERS
-    assert declared == set(PARAMETER_DEFAULTS)
+    assert declared == set(PARAMETER_DEFAULTS) | {"realtime_priority"}
+    assert d.get_parameter("realtime_priority").value == 50
     for name, default in PARAMETER_DEFAULTS.items():
         assert d.get_parameter(name).value == default, name
     assert PARAMETER_DEFAULTS["backend"] == "simulated"

@@ -15,6 +15,7 @@
     lockstep_stall_s: 0.5
     answer_timeout_s: 0.02
     lockstep_wait_subscribers: 0
+    realtime_priority: 50  # SCHED_FIFO priority of the node's process; 0: normal scheduler
 
 /**/controller:
   ros__parameters:
@@ -55,6 +56,7 @@
     gains.yaw.ki: 30510.0
     gains.yaw.kd: 15.32
     gains.yaw.tau: 0.001563
+    realtime_priority: 50  # SCHED_FIFO priority of the node's process; 0: normal scheduler
 
 /**/driver:
   ros__parameters:
@@ -67,3 +69,4 @@
     ramp_down_s: 0.1
     rate_hz: 1000.0
     command_reject_a: 10.0
+    realtime_priority: 50  # SCHED_FIFO priority of the node's process; 0: normal scheduler

@@ -206,6 +206,8 @@ class ControllerNode(Node):
         node_kwargs.setdefault("namespace", ri.NAMESPACE)
         super().__init__(NODE_NAME, **node_kwargs)
         self._declare_parameters()
+        self.realtime_priority = ri.declare_realtime_priority(
+            self, self.get_parameter("use_sim_time").value)
         p = {name: self.get_parameter(name).value for name in PARAMETER_DEFAULTS}
         gains = tuple(AxisGains(**{f: p[f"gains.{a}.{f}"] for f in GAIN_FIELDS})
                       for a in AXIS_NAMES)
@@ -693,7 +695,8 @@ class ControllerNode(Node):
         values.update({"last_invalid_reason": self._last_invalid_reason,
                        "last_limited_axes": " ".join(self._last_limited),
                        "setpoint": " ".join(f"{v:.6g}" for v in c.setpoint.tolist()),
-                       "stale_timeout_s": f"{self._stale_timeout_s:g}"})
+                       "stale_timeout_s": f"{self._stale_timeout_s:g}",
+                       "scheduling": self.scheduling})
         self._stats.reset()
         return ri.status(f"{self.get_fully_qualified_name()}: control loop", "maglev", level,
                          message, values)

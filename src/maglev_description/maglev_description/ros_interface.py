@@ -18,8 +18,11 @@ from typing import Callable, Dict, Iterable, Optional
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from maglev_description import scheduling
 
 NAMESPACE = "/maglev"
 FRAME_ID = "maglev_base"
@@ -356,6 +359,43 @@ def strip_event_handlers(node) -> int:
     return removed
 
 
+#: Default of every node's ``realtime_priority`` (SCHED_FIFO; ros2_control's default too).
+REALTIME_PRIORITY = 50
+
+
+def declare_realtime_priority(node, simulated_time: bool) -> int:
+    """Declare the node's read-only ``realtime_priority`` (see maglev_description.scheduling)
+    and return the priority ``run_node`` is to apply; ValueError naming the value and range.
+    On simulated time (lockstep: the plant's mode, use_sim_time for the others) it is 0: that
+    loop has no deadlines and runs as fast as it can, so a real-time priority would only take
+    the cores from every other process (and measured slower: 1120 against 1175 cycles/s)."""
+    node.declare_parameter(scheduling.PARAMETER, REALTIME_PRIORITY, ParameterDescriptor(
+        description=scheduling.DESCRIPTION + "; not applied on simulated time (lockstep)",
+        read_only=True,
+        additional_constraints=f"integer in [0, {scheduling.MAX_PRIORITY}]; start-up only",
+        integer_range=[IntegerRange(from_value=0, to_value=scheduling.MAX_PRIORITY, step=1)]))
+    priority = scheduling.check_priority(node.get_parameter(scheduling.PARAMETER).value)
+    node.scheduling = ("normal scheduler (realtime_priority 0)" if priority == 0 else
+                       "normal scheduler (realtime_priority is applied by the node's main)")
+    if simulated_time and priority:
+        node.scheduling = (f"normal scheduler: on simulated time (lockstep) realtime_priority "
+                           f"{priority} is not applied")
+        return 0
+    return priority
+
+
+def apply_realtime_priority(node, priority: int) -> str:
+    """Put the node's process on SCHED_FIFO ``priority`` (0: no change); logs what is in
+    effect (a warning naming the reason if the system refused) and keeps it in
+    ``node.scheduling`` for the diagnostics."""
+    ok = True
+    if priority:
+        ok, node.scheduling = scheduling.apply_priority(priority)
+    (node.get_logger().info if ok else node.get_logger().warning)(
+        f"scheduling: {node.scheduling}")
+    return node.scheduling
+
+
 def run_node(factory, args=None) -> int:
     """The Jazzy node skeleton: init, build the node, spin a SingleThreadedExecutor, and shut
     down quietly on Ctrl-C / SIGTERM (a callback racing the shutdown is not an error). A node
@@ -379,6 +419,7 @@ def run_node(factory, args=None) -> int:
                   file=sys.stderr)
             return 1
         strip_event_handlers(node)
+        apply_realtime_priority(node, node.realtime_priority)
         executor = LeanExecutor()
         executor.add_node(node)
         for callback, period_s in getattr(node, "periodic", ()):  # wall-clock loops of the node

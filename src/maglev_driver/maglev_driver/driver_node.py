@@ -107,7 +107,8 @@ _AMP = AmplifierConfig()
 _WD = WatchdogConfig()
 
 #: Every parameter of the node (flat name -> default); the node declares exactly these (plus
-#: rclpy's own ``use_sim_time`` and ``start_type_description_service``).
+#: ``realtime_priority``, see ros_interface.declare_realtime_priority, and rclpy's own
+#: ``use_sim_time`` and ``start_type_description_service``).
 PARAMETER_DEFAULTS: Dict[str, object] = {
     "backend": "simulated",
     "current_limit_a": float(_AMP.current_limit_a),
@@ -214,6 +215,8 @@ class DriverNode(LifecycleNode):
         for name, default in PARAMETER_DEFAULTS.items():
             self.declare_parameter(name, default, ParameterDescriptor(
                 description=PARAMETER_DESCRIPTIONS[name], read_only=name in READ_ONLY))
+        self.realtime_priority = ri.declare_realtime_priority(
+            self, self.get_parameter("use_sim_time").value)
         # Registered after declaring: declare_parameter runs the callbacks too.
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
@@ -635,6 +638,7 @@ class DriverNode(LifecycleNode):
                            "limited_channels": ""})
         values["watchdog_state"] = wd.state if wd is not None else ""
         values["watchdog_reason"] = wd.reason if wd is not None else ""
+        values["scheduling"] = self.scheduling
         if wd is not None and wd.tripped:
             if not self._trip_reported:
                 self._trip_reported = True

@@ -191,6 +191,7 @@ class PlantNode(Node):
             self.declare_parameter(name, value, ParameterDescriptor(
                 description=DESCRIPTIONS[name], read_only=name in READ_ONLY))
         p = {name: self.get_parameter(name).value for name in PARAMETER_DEFAULTS}
+        self.realtime_priority = ri.declare_realtime_priority(self, p["mode"] == "lockstep")
         if p["mode"] not in MODES:
             raise ValueError(f"mode = {p['mode']!r} is invalid: allowed {MODES}")
         for name in ("rate_hz", "current_reject_a", "lockstep_stall_s", "answer_timeout_s"):
@@ -438,7 +439,7 @@ class PlantNode(Node):
                   "rejected_messages": self.rejected, "republished_samples": self.republished,
                   "late_ticks": self.late_ticks, "forced_steps": self.forced_steps,
                   "max_abs_current_a": f"{float(np.abs(self.held).max()):.4f}",
-                  "z_um": f"{pose[2] * 1e6:.2f}"}
+                  "z_um": f"{pose[2] * 1e6:.2f}", "scheduling": self.scheduling}
         values.update(self.stats.values())
         values.update(self.timing.values())
         self.stats.reset()
