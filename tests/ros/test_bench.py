@@ -32,7 +32,9 @@ def test_quick_bench_prints_every_key_and_writes_the_markdown(tmp_path):
             assert key in res[run], (run, key)
         assert res[run]["samples"] > 0, run
         assert set(res[run]["peak_rss_mib"]) == {"plant", "controller", "driver"}
+        assert set(res[run]["scheduling"]) == {"plant", "controller", "driver"}
     assert res["lockstep"]["cycles_per_s"] > 0
+    assert set(res["lockstep"]["scheduling"].values()) == {"SCHED_OTHER"}  # simulated time
     assert "ratio_to_raw" in res["lockstep"]
     for key in ("realtime_factor", "speedup_vs_solve_ivp", "solve_ivp_rtol",
                 "max_deviation_closed_loop_vs_solve_ivp"):

@@ -49,6 +49,8 @@ from typing import Callable, Dict, List, Optional
 
 import numpy as np
 
+from maglev_description import scheduling
+
 GOALS = {
     "realtime_1khz.on_time_pct": (">=", 99.9),
     "realtime_1khz.latency_p99_us": ("<=", 1000.0),
@@ -369,6 +371,8 @@ def run_stack(rate_hz: float = 1000.0, seconds: float = 10.0, lockstep: bool = F
         cpu1 = {n: _proc_cpu_s(pid) for n, pid in pids.items()}
         wall = w1 - w0
         out["peak_rss_mib"] = {n: _peak_rss_mib(pid) for n, pid in pids.items()}
+        # the nodes' realtime_priority as applied (SCHED_FIFO 50, or the normal scheduler)
+        out["scheduling"] = {n: scheduling.describe(pid) for n, pid in pids.items()}
         out["cpu_pct"] = {n: (round(100.0 * (cpu1[n] - cpu0[n]) / wall, 1)
                               if cpu0[n] is not None and cpu1[n] is not None else None)
                           for n in pids}
@@ -744,8 +748,8 @@ def figures_markdown(r: dict) -> str:
                   "plant's per-sample timing):", "",
                   "| run | nominal Hz | achieved Hz | on time % | p50 µs | p99 µs | p99.9 µs | "
                   "max µs | unanswered | CPU % plant / ctrl / driver | machine busy % | "
-                  "peak RSS MiB plant / ctrl / driver | driver after |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "peak RSS MiB plant / ctrl / driver | scheduling | driver after |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for k, g in stacks:
             cpu, rss = g.get("cpu_pct", {}), g.get("peak_rss_mib", {})
             nodes = ("plant", "controller", "driver")
@@ -757,6 +761,7 @@ def figures_markdown(r: dict) -> str:
                 f"{g['unanswered']} | {' / '.join(_f(cpu.get(n), '{:.0f}') for n in nodes)} | "
                 f"{_f(g.get('machine_busy_pct'), '{:.0f}')} | "
                 f"{' / '.join(_f(rss.get(n), '{:.0f}') for n in nodes)} | "
+                f"{' / '.join(sorted(set(g.get('scheduling', {}).values()))) or '–'} | "
                 f"{g.get('driver_state_after', '–')} |")
         if "lockstep" in r:
             lines += ["", f"Lockstep: {_f(r['lockstep']['cycles_per_s'])} cycles/s, "
