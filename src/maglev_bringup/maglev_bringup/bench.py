@@ -379,8 +379,14 @@ def run_stack(rate_hz: float = 1000.0, seconds: float = 10.0, lockstep: bool = F
         busy = [b - a for a, b in zip(sys0, sys1)]
         total = sum(busy)
         idle = busy[3] + (busy[4] if len(busy) > 4 else 0)
-        out["machine_busy_pct"] = round(100.0 * (total - idle) / total * (os.cpu_count() or 1),
-                                        1) if total else None
+        busy_pct = (round(100.0 * (total - idle) / total * (os.cpu_count() or 1), 1)
+                    if total else None)
+        nodes_pct = sum(v for v in out["cpu_pct"].values() if v is not None)
+        # /proc/stat samples each CPU at the scheduler tick; a loop that phase-locks to the
+        # tick (SCHED_FIFO nodes at 1 kHz) is missed and the figure falls below the nodes' own
+        # (precise) CPU time: then it says nothing and is left out
+        out["machine_busy_pct"] = (busy_pct if busy_pct is not None
+                                   and busy_pct >= nodes_pct - 5.0 else None)
         out["levitated"] = levitated
         # "active" unless the watchdog tripped during the run (the figures are then suspect)
         out["driver_state_after"] = ros.client.lifecycle_state("driver", timeout_s=10.0)
@@ -730,7 +736,9 @@ def figures_markdown(r: dict) -> str:
         lines.append(f"| Fast DDS environment | `{m['fastdds_environment']}` |")
     lines += ["", "| goal | value | target | met |", "|---|---|---|---|"]
     for k, g in r.get("goals", {}).items():
-        lines.append(f"| `{k}` | {_f(g['value'], '{:.3f}' if isinstance(g['value'], float) and abs(g['value']) < 10 else '{:.1f}')} "
+        fmt = ("{:.2f}" if k.endswith("_pct") else "{:.3f}" if isinstance(g["value"], float)
+               and abs(g["value"]) < 10 else "{:.1f}")  # 99.96 % must not read 100.0
+        lines.append(f"| `{k}` | {_f(g['value'], fmt)} "
                      f"| {g['goal']} | {'yes' if g['met'] else ('no' if g['met'] is False else '–')} |")
     rings = [(k, r[k]) for k in ("ring", "ring_stock_executor") if k in r]
     if rings:
