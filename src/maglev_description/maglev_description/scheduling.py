@@ -8,8 +8,8 @@ three nodes at SCHED_FIFO 50 answered 99.94-99.97 % of the 1 kHz samples in time
 0.70-0.77 ms) against 99.3-99.7 % (p99 0.88-0.95 ms) with the normal scheduler: a sample no
 longer waits behind a batch job or a test process for its core. The kernel's real-time
 throttling (``/proc/sys/kernel/sched_rt_runtime_us``, 95 % by default) keeps a runaway node from
-locking the machine. Needs root, CAP_SYS_NICE or an ``rtprio`` limit (``ulimit -r``) of at
-least the priority.
+locking the machine. Needs CAP_SYS_NICE (root has it unless dropped) or an ``rtprio`` limit
+(``ulimit -r``, /etc/security/limits.conf) of at least the priority.
 """
 
 import os
@@ -62,7 +62,8 @@ def apply_priority(priority: int) -> Tuple[bool, str]:
             except OSError:
                 pass
         return False, (f"normal scheduler: SCHED_FIFO {priority} refused ({err.strerror or err}); "
-                       f"needs root, CAP_SYS_NICE or `ulimit -r` >= {priority}")
+                       f"needs CAP_SYS_NICE (root has it unless dropped) or an rtprio limit, "
+                       f"`ulimit -r` >= {priority}")
     return True, f"SCHED_FIFO {priority} ({len(done)} threads)"
 
 
