@@ -376,6 +376,24 @@ def test_one_cycle_per_hall_sample(rig):
     assert rig.node.counts["cycles"] == 5
 
 
+def test_a_sample_published_again_at_the_same_time_is_not_answered_twice(make_rig):
+    """The lockstep plant publishes an unanswered sample again after lockstep_stall_s; if the
+    first copy was only late, a second command would be taken as the answer to the next sample
+    and shift the loop by one for the rest of the run. Same bytes at a new time are a new
+    sample (a body at rest without noise)."""
+    rig = make_rig([Parameter("use_sim_time", value=True)])
+    rig.publish_clock(1_000_000_000)
+    rig.cycle()
+    rig.connected()
+    rig.publish_hall(REST)  # the same sample again, same simulated time
+    rig.spin_until(lambda: rig.node.counts["duplicate_samples"] == 1, "the duplicate counted")
+    rig.spin(10)
+    assert len(rig.commands) == 1 and rig.node.counts["cycles"] == 1
+    rig.publish_clock(1_001_000_000)
+    rig.cycle()  # the same voltages one step later: answered
+    assert len(rig.commands) == 2 and rig.node.counts["duplicate_samples"] == 1
+
+
 def test_without_a_command_subscriber_samples_are_dropped_and_counted(rig):
     rig.tester.destroy_subscription(rig.cmd_sub)
     rig.spin_until(lambda: rig.hall_pub.get_subscription_count() > 0

@@ -76,3 +76,26 @@ def _diagnostics(node):
     node.diag_pub.publish = out.append
     node.publish_diagnostics()
     return out[0].status[0].values
+
+
+def test_lockstep_time_starts_with_the_loop_no_forced_step_before_the_first_answer(context):
+    node = PlantNode(context=context, parameter_overrides=[Parameter("mode", value="lockstep")])
+    hall = []
+    try:
+        node.hall_pub.publish = hall.append
+        node.started = True
+        node._lockstep_publish()
+
+        def stall():  # lockstep_stall_s of wall time without an answer
+            node.last_publish_wall -= 2 * node.stall_s
+            node.on_lockstep_watch()
+        for _ in range(3):
+            stall()
+        assert (node.republished, node.forced_steps, node._shown.ns) == (3, 0, 0)
+        assert hall == [hall[0]] * 4  # the first sample, again and again
+        assert node.on_currents(ri.ArrayMessage("coil", 14).encode([0.0] * 14))
+        stall()
+        stall()  # once the loop has answered: published again once, then stepped
+        assert (node.republished, node.forced_steps, node._shown.ns) == (4, 1, 2_000_000)
+    finally:
+        node.destroy_node()

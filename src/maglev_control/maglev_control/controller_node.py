@@ -231,10 +231,13 @@ class ControllerNode(Node):
 
         # counters (totals; the diagnostics report them and their change per report)
         self.counts: Dict[str, int] = {
-            "cycles": 0, "samples_dropped_no_subscriber": 0, "rejected.hall_voltages": 0,
+            "cycles": 0, "samples_dropped_no_subscriber": 0, "duplicate_samples": 0,
+            "rejected.hall_voltages": 0,
             "rejected.setpoint": 0, "invalid_estimates": 0, "saturated_cycles": 0,
             "stale_aborts": 0, "driver_aborts": 0, "callback_errors": 0}
         self._reported = dict(self.counts)
+        self._answered = (None, None)  # the last sample answered: its bytes, its node time [ns]
+        self._now_ns = 0
         self._last_invalid_reason = ""
         self._last_limited: tuple = ()
         self._last_fault_logged = ""
@@ -386,15 +389,22 @@ class ControllerNode(Node):
                 self._reject("hall_voltages", f"{len(data)} values, expected {self._n_sensors} "
                              f"(one per sensor {self._sensor_names})")
                 return
+            if msg == self._answered[0] and self.get_clock().now().nanoseconds == self._answered[1]:
+                # the same sample at the same time: the lockstep plant published it again
+                # (no answer within lockstep_stall_s); one answer per sample keeps it one-to-one
+                self.counts["duplicate_samples"] += 1
+                return
             volts = np.array(data, dtype=np.float64)
             if self._cmd_pub.get_subscription_count() == 0:
                 self.counts["samples_dropped_no_subscriber"] += 1
                 return
-            self._cycle(volts, t0)
+            if self._cycle(volts, t0):
+                self._answered = (msg, self._now_ns)
         except Exception as exc:
             self._callback_failed("hall_voltages", exc)
 
-    def _cycle(self, volts, t0: float) -> None:
+    def _cycle(self, volts, t0: float) -> bool:
+        """One control cycle; True if it published a command."""
         if self._levitate_after and self.counts["cycles"] == self._levitate_after:
             try:  # scripted: at a cycle count, not a time, so lockstep runs repeat exactly
                 self.controller.levitate()
@@ -409,9 +419,9 @@ class ControllerNode(Node):
             # its efforts, and the stale check releases the coils if no usable sample comes.
             self.counts["invalid_estimates"] += 1
             self._last_invalid_reason = out.estimate.reason
-            return
+            return False
         self._cmd_pub.publish(self._cmd_enc.encode(out.currents_a.tolist()))
-        now_ns = self.get_clock().now().nanoseconds
+        now_ns = self._now_ns = self.get_clock().now().nanoseconds
         sec, nsec = divmod(now_ns, 1_000_000_000)
         est = out.estimate
         if est.ok:
@@ -432,6 +442,7 @@ class ControllerNode(Node):
             self._mode_changed(out)
         self._stats.tick(t0, time.perf_counter() - t0)
         self._diagnostics.cycle_done()
+        return True
 
     def _mode_changed(self, out) -> None:
         log = self.get_logger()

@@ -25,7 +25,8 @@ Modes (parameter ``mode``):
   A sample that gets no answer within ``lockstep_stall_s`` of wall time is published again (the
   same data); still unanswered after another ``lockstep_stall_s``, the plant steps with the
   currents held (the controller does not answer unusable samples; the driver's watchdog then
-  acts on simulated time).
+  acts on simulated time). Before the loop has answered once it only publishes again: time
+  starts with the loop.
 
 Loop timing (both modes): the plant knows when it published sample k and when the
 delivered-current message answering it arrived (the rmw's reception timestamp, so the figure does
@@ -215,6 +216,7 @@ class PlantNode(Node):
         self.rejected = 0
         self.divergences = 0
         self.republished = 0
+        self.answers = 0  # lockstep: answers taken (a forced step needs one first)
         self.stats = ri.LoopStats()
         self.answer_timeout_s = float(p["answer_timeout_s"])
         self.answered = True
@@ -370,6 +372,7 @@ class PlantNode(Node):
         self.timing.answered(time.time_ns())
         t0 = time.perf_counter()
         self.waiting = False
+        self.answers += 1
         self.held = currents  # for the step after the next: one sample of delay
         self._lockstep_publish()
         self.stats.tick(time.monotonic(), time.perf_counter() - t0)
@@ -410,8 +413,11 @@ class PlantNode(Node):
                 self.clock_pub.publish(self._shown.clock)
             return
         if self.waiting and time.monotonic() - self.last_publish_wall > self.stall_s:
-            if not self.resent:
-                # the same sample again (same noise draw), for a message lost at start-up
+            if not self.resent or self.answers == 0:
+                # the same sample again (same noise draw), for a message lost at start-up;
+                # until the loop has answered once, time does not start (a forced step there
+                # let the driver's timer, which answers silence on each simulated tick, drive
+                # the plant while the controller was still being discovered)
                 self.republished += 1
                 self.resent = True
                 self.clock_pub.publish(self._shown.clock)
