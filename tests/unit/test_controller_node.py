@@ -611,7 +611,9 @@ def test_main_spins_and_shuts_down_cleanly():
     result = {}
 
     def run():
-        result["rc"] = cn.main(["--ros-args", "-r", f"__ns:={ns}"])
+        # realtime_priority 0: main() here runs in the pytest process, which must not go
+        # SCHED_FIFO (its busy test loops would then starve the machine)
+        result["rc"] = cn.main(["--ros-args", "-r", f"__ns:={ns}", "-p", "realtime_priority:=0"])
 
     observer_context = rclpy.Context()
     rclpy.init(context=observer_context)
