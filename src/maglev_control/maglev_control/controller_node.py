@@ -237,7 +237,6 @@ class ControllerNode(Node):
             "stale_aborts": 0, "driver_aborts": 0, "callback_errors": 0}
         self._reported = dict(self.counts)
         self._answered = (None, None)  # the last sample answered: its bytes, its node time [ns]
-        self._now_ns = 0
         self._last_invalid_reason = ""
         self._last_limited: tuple = ()
         self._last_fault_logged = ""
@@ -398,13 +397,14 @@ class ControllerNode(Node):
             if self._cmd_pub.get_subscription_count() == 0:
                 self.counts["samples_dropped_no_subscriber"] += 1
                 return
-            if self._cycle(volts, t0):
-                self._answered = (msg, self._now_ns)
+            answered_ns = self._cycle(volts, t0)
+            if answered_ns is not None:
+                self._answered = (msg, answered_ns)
         except Exception as exc:
             self._callback_failed("hall_voltages", exc)
 
-    def _cycle(self, volts, t0: float) -> bool:
-        """One control cycle; True if it published a command."""
+    def _cycle(self, volts, t0: float) -> Optional[int]:
+        """One control cycle; the node time [ns] of the command it published (None: none)."""
         if self._levitate_after and self.counts["cycles"] == self._levitate_after:
             try:  # scripted: at a cycle count, not a time, so lockstep runs repeat exactly
                 self.controller.levitate()
@@ -419,9 +419,9 @@ class ControllerNode(Node):
             # its efforts, and the stale check releases the coils if no usable sample comes.
             self.counts["invalid_estimates"] += 1
             self._last_invalid_reason = out.estimate.reason
-            return False
+            return None
         self._cmd_pub.publish(self._cmd_enc.encode(out.currents_a.tolist()))
-        now_ns = self._now_ns = self.get_clock().now().nanoseconds
+        now_ns = self.get_clock().now().nanoseconds
         sec, nsec = divmod(now_ns, 1_000_000_000)
         est = out.estimate
         if est.ok:
@@ -442,7 +442,7 @@ class ControllerNode(Node):
             self._mode_changed(out)
         self._stats.tick(t0, time.perf_counter() - t0)
         self._diagnostics.cycle_done()
-        return True
+        return now_ns
 
     def _mode_changed(self, out) -> None:
         log = self.get_logger()

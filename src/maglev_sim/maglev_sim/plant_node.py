@@ -283,9 +283,9 @@ class PlantNode(Node):
     # --- stepping -------------------------------------------------------------------------
     def _publish_sample(self) -> None:
         # CDR bytes, not message objects (ros_interface, "CDR on the 1 kHz path")
-        self.last_hall = self._hall_msg.encode(self.plant.hall_voltages_list())
+        hall = self._hall_msg.encode(self.plant.hall_voltages_list())
         self.timing.published(time.time_ns())
-        self.hall_pub.publish(self.last_hall)
+        self.hall_pub.publish(hall)
         ns = self.sim_ns if self.mode == "lockstep" else self.get_clock().now().nanoseconds
         self.truth_pub.publish(self._truth.encode(self.plant.pose(), *divmod(ns, 1_000_000_000)))
 
@@ -378,7 +378,7 @@ class PlantNode(Node):
         self.stats.tick(time.monotonic(), time.perf_counter() - t0)
         return True
 
-    def _sense(self) -> "_Sample":
+    def _sense(self) -> _Sample:
         """Lockstep: the sample of the present state, as the bytes to publish."""
         pose = self.plant.pose()
         sec, nsec = divmod(self.sim_ns, 1_000_000_000)
@@ -392,7 +392,6 @@ class PlantNode(Node):
         self.resent = False
         shown = self._shown = self._next
         self.clock_pub.publish(shown.clock)
-        self.last_hall = shown.hall
         self.timing.published(time.time_ns())
         self.hall_pub.publish(shown.hall)
         self.truth_pub.publish(shown.truth)
@@ -421,7 +420,7 @@ class PlantNode(Node):
                 self.republished += 1
                 self.resent = True
                 self.clock_pub.publish(self._shown.clock)
-                self.hall_pub.publish(self.last_hall)
+                self.hall_pub.publish(self._shown.hall)
                 self.last_publish_wall = time.monotonic()
             else:
                 # still no answer (the controller does not answer unusable samples): time
