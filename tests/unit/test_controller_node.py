@@ -10,6 +10,7 @@ thresholds. tests/conftest.py isolates ROS_DOMAIN_ID and keeps discovery on loca
 import importlib.metadata
 import math
 import threading
+import time
 import uuid
 
 import numpy as np
@@ -392,6 +393,38 @@ def test_a_sample_published_again_at_the_same_time_is_not_answered_twice(make_ri
     rig.publish_clock(1_001_000_000)
     rig.cycle()  # the same voltages one step later: answered
     assert len(rig.commands) == 2 and rig.node.counts["duplicate_samples"] == 1
+
+
+def test_a_sample_that_overtook_its_clock_waits_for_it_is_stamped_with_it_and_answered(
+        make_rig, monkeypatch):
+    """Lockstep: /clock t_k and sample k come from different writers, so the sample can arrive
+    while the clock still reads t_(k-1). It waits for the clock (ClockCatchUp): stamped t_k, and
+    a sample with the bytes of the last one (a body at rest, no noise) is a new sample, not the
+    same one published again."""
+    monkeypatch.setattr(ri, "CLOCK_WAIT_S", 30.0)  # the test thread publishes the clock late
+    rig = make_rig([Parameter("use_sim_time", value=True)])
+    t1 = 1_000_000_000
+    rig.publish_clock(t1)
+    rig.cycle()
+    waiting = rig.node.clock_catch_up
+
+    def publish_the_clock_once_the_controller_waits():
+        for _ in range(30_000):
+            if waiting.waits:
+                break
+            time.sleep(0.001)
+        msg = Clock()
+        msg.clock = Time(sec=1, nanosec=1_000_000)
+        rig.clock_pub.publish(msg)
+    thread = threading.Thread(target=publish_the_clock_once_the_controller_waits, daemon=True)
+    thread.start()
+    rig.cycle()  # the same voltages, before their clock
+    thread.join()
+    assert (waiting.waits, waiting.timeouts) == (1, 0)
+    assert len(rig.commands) == 2 and rig.node.counts["duplicate_samples"] == 0
+    rig.spin_until(lambda: len(rig.refs) == 2, "the second reference")
+    stamp = rig.refs[-1].header.stamp
+    assert stamp.sec * 1_000_000_000 + stamp.nanosec == t1 + 1_000_000
 
 
 def test_without_a_command_subscriber_samples_are_dropped_and_counted(rig):

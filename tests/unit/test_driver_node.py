@@ -8,6 +8,8 @@ watchdog timing is deterministic. Deliberately no importorskip: a missing rclpy 
 
 import dataclasses
 import math
+import threading
+import time
 
 import numpy as np
 import pytest
@@ -21,6 +23,7 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
 from maglev_description.machine import COIL_NAMES
+from maglev_description import ros_interface as ri
 from maglev_description.ros_interface import COIL_COMMAND, COIL_CURRENTS, QOS, array_msg
 from maglev_driver import amplifier
 from maglev_driver.amplifier import SimulatedAmplifierBank, register
@@ -380,6 +383,42 @@ def test_a_clock_jumping_back_does_not_break_the_cycle(rig):
     for _ in range(30):
         assert currents(rig.cycle(good))[G] == pytest.approx(0.5, abs=1e-6)
     assert rig.driver.watchdog.state == "armed" and rig.driver.last_error == ""
+
+
+def test_a_command_that_overtook_its_clock_message_is_applied_at_the_clock_time(
+        context, monkeypatch, request):
+    """Lockstep: /clock t_k and the command answering sample k come from different writers, so
+    the command can arrive first; it waits for the clock (ClockCatchUp) and the amplifiers
+    advance by one period, not by 0 and then 2. Two coils ramped from 0 A the same way, one with
+    the clock first and one with every command first, follow the same currents."""
+    monkeypatch.setattr(ri, "CLOCK_WAIT_S", 30.0)  # the test thread publishes the clock late
+    rig = Rig(context)
+    request.addfinalizer(rig.close)
+    rig.activate()
+    rig.cycle(command())  # the first command after activate starts the amplifiers' time
+    clock_first = [currents(rig.cycle(command(G=0.5)))[G] for _ in range(4)]
+    waiting = rig.driver.clock_catch_up
+    command_first = []
+    for _ in range(4):
+        before, t_next = waiting.waits, rig.t_ns + MS
+
+        def publish_the_clock_once_the_driver_waits():
+            for _ in range(30_000):
+                if waiting.waits > before:
+                    break
+                time.sleep(0.001)
+            msg = Clock()
+            msg.clock.sec, msg.clock.nanosec = divmod(t_next, 1_000_000_000)
+            rig.clock_pub.publish(msg)
+        thread = threading.Thread(target=publish_the_clock_once_the_driver_waits, daemon=True)
+        thread.start()
+        command_first.append(currents(rig.send(command(G=0.5, A=0.5)))[0])
+        thread.join()
+        rig.t_ns = t_next
+        assert rig.driver.get_clock().now().nanoseconds == t_next
+    assert (waiting.waits, waiting.timeouts) == (4, 0)
+    np.testing.assert_allclose(command_first, clock_first, rtol=0, atol=1e-12)
+    assert 0.0 < clock_first[0] < 0.5  # one period on its way: the step length matters
 
 
 # --- a registered backend and its faults ---------------------------------------------------------

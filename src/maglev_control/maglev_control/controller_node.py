@@ -13,6 +13,10 @@ Topics (QoS ``ros_interface.QOS``; see INTERFACE.md)
       warning); NaN, inf and rail values are data, passed to the core, whose estimator flags them.
       Lockstep determinism: a cycle runs only while ``coil_currents/command`` has a matched
       subscription; without one the sample is dropped silently (counted in the diagnostics).
+      On simulated time a sample that arrives while the clock still reads the time of the last
+      sample answered waits for its /clock message (``ros_interface.ClockCatchUp``, at most
+      ``CLOCK_WAIT_S`` of wall time; ``clock_waits`` / ``clock_wait_timeouts``), so stamps and
+      the check for a sample published again do not depend on which message came first.
   sub ``setpoint`` (PoseStamped, frame ``maglev_base`` or empty): all six axes are stepped
       together (``Controller.set_setpoint``, atomic); a non-finite value, a non-unit quaternion,
       a foreign frame or a value beyond +-1 mm / +-1 deg is refused, counted, warned (throttled).
@@ -237,6 +241,7 @@ class ControllerNode(Node):
             "stale_aborts": 0, "driver_aborts": 0, "callback_errors": 0}
         self._reported = dict(self.counts)
         self._answered = (None, None)  # the last sample answered: its bytes, its node time [ns]
+        self.clock_catch_up = ri.ClockCatchUp(self)
         self._last_invalid_reason = ""
         self._last_limited: tuple = ()
         self._last_fault_logged = ""
@@ -388,7 +393,10 @@ class ControllerNode(Node):
                 self._reject("hall_voltages", f"{len(data)} values, expected {self._n_sensors} "
                              f"(one per sensor {self._sensor_names})")
                 return
-            if msg == self._answered[0] and self.get_clock().now().nanoseconds == self._answered[1]:
+            # the sample's time; on simulated time its /clock message may come after it
+            # (ClockCatchUp: lockstep samples each have a new time)
+            now_ns = self.clock_catch_up.now_after(self._answered[1])
+            if msg == self._answered[0] and now_ns == self._answered[1]:
                 # the same sample at the same time: the lockstep plant published it again
                 # (no answer within lockstep_stall_s); one answer per sample keeps it one-to-one
                 self.counts["duplicate_samples"] += 1
@@ -397,14 +405,15 @@ class ControllerNode(Node):
             if self._cmd_pub.get_subscription_count() == 0:
                 self.counts["samples_dropped_no_subscriber"] += 1
                 return
-            answered_ns = self._cycle(volts, t0)
+            answered_ns = self._cycle(volts, t0, now_ns)
             if answered_ns is not None:
                 self._answered = (msg, answered_ns)
         except Exception as exc:
             self._callback_failed("hall_voltages", exc)
 
-    def _cycle(self, volts, t0: float) -> Optional[int]:
-        """One control cycle; the node time [ns] of the command it published (None: none)."""
+    def _cycle(self, volts, t0: float, now_ns: Optional[int] = None) -> Optional[int]:
+        """One control cycle at node time ``now_ns`` (None: read the clock), which stamps the
+        pose and the reference; returns it if a command was published (None: none)."""
         if self._levitate_after and self.counts["cycles"] == self._levitate_after:
             try:  # scripted: at a cycle count, not a time, so lockstep runs repeat exactly
                 self.controller.levitate()
@@ -421,7 +430,8 @@ class ControllerNode(Node):
             self._last_invalid_reason = out.estimate.reason
             return None
         self._cmd_pub.publish(self._cmd_enc.encode(out.currents_a.tolist()))
-        now_ns = self.get_clock().now().nanoseconds
+        if now_ns is None:
+            now_ns = self.get_clock().now().nanoseconds
         sec, nsec = divmod(now_ns, 1_000_000_000)
         est = out.estimate
         if est.ok:
@@ -707,6 +717,8 @@ class ControllerNode(Node):
                        "last_limited_axes": " ".join(self._last_limited),
                        "setpoint": " ".join(f"{v:.6g}" for v in c.setpoint.tolist()),
                        "stale_timeout_s": f"{self._stale_timeout_s:g}",
+                       "clock_waits": self.clock_catch_up.waits,
+                       "clock_wait_timeouts": self.clock_catch_up.timeouts,
                        "scheduling": self.scheduling})
         self._stats.reset()
         return ri.status(f"{self.get_fully_qualified_name()}: control loop", "maglev", level,

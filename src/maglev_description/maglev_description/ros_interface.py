@@ -359,6 +359,89 @@ def strip_event_handlers(node) -> int:
     return removed
 
 
+#: Simulated time: the longest a sample or a command waits (wall time) for the /clock message
+#: of its time before it is used with the clock as it reads (``ClockCatchUp``) [s].
+CLOCK_WAIT_S = 0.1
+
+
+class SubscriptionWait:
+    """Block on one subscription outside the executor: ``wait(timeout_s)`` returns when a
+    message is ready or after ``timeout_s`` of wall time (a wait set of its own, made once)."""
+
+    def __init__(self, sub, context) -> None:
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+        self.subscription = sub
+        self._ws = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, context.handle)
+
+    def wait(self, timeout_s: float) -> None:
+        ws = self._ws
+        ws.clear_entities()
+        with self.subscription.handle:
+            ws.add_subscription(self.subscription.handle)
+        ws.wait(max(0, int(timeout_s * 1e9)))
+
+
+class ClockCatchUp:
+    """Simulated time: take the /clock message that a sample (or the command answering it)
+    overtook.
+
+    The lockstep plant publishes /clock t_k before sample k, but the two come from different
+    writers (the clock best effort, through rclpy's TimeSource), so on a loaded machine a node
+    can be handed sample k, or the controller's command for it, while its clock still reads
+    t_(k-1): the driver would advance its amplifiers by 0 and then 2 periods instead of 1 and 1,
+    and two runs with one seed would differ. ``now_after(last_ns)`` returns the node time [ns];
+    on simulated time, when that still equals ``last_ns`` (the time the node last acted at: in
+    lockstep every sample comes at a new time), it first takes /clock messages from the node's
+    TimeSource subscription, running its callback, until the time moves or ``timeout_s``
+    (default ``CLOCK_WAIT_S``) of wall time passed (a paused clock, or the same sample published again). ``waits`` and
+    ``timeouts`` count both outcomes for the diagnostics."""
+
+    def __init__(self, node, timeout_s: Optional[float] = None) -> None:
+        self._node = node
+        self._timeout_s = float(CLOCK_WAIT_S if timeout_s is None else timeout_s)
+        self._wait: Optional[SubscriptionWait] = None
+        self.waits = 0
+        self.timeouts = 0
+
+    def _clock_wait(self) -> Optional[SubscriptionWait]:
+        # looked up when needed: the TimeSource makes a new subscription when use_sim_time is
+        # set again (and /clock may be remapped)
+        name = self._node.resolve_topic_name("/clock")
+        sub = next((s for s in self._node.subscriptions if s.topic_name == name), None)
+        if sub is None:
+            return None
+        if self._wait is None or self._wait.subscription is not sub:
+            self._wait = SubscriptionWait(sub, self._node.context)
+        return self._wait
+
+    def now_after(self, last_ns: Optional[int]) -> int:
+        clock = self._node.get_clock()
+        now = clock.now().nanoseconds  # one reading (~12 us) on the usual path
+        if now != last_ns or not clock.ros_time_is_active:
+            return now
+        waiter = self._clock_wait()
+        if waiter is None:
+            return now
+        self.waits += 1
+        sub = waiter.subscription
+        deadline = time.monotonic() + self._timeout_s
+        while True:
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            if taken is not None:
+                sub.callback(taken[0])
+                now = clock.now().nanoseconds
+                if now != last_ns:
+                    return now
+                continue
+            left = deadline - time.monotonic()
+            if left <= 0 or not self._node.context.ok():
+                self.timeouts += 1
+                return now
+            waiter.wait(left)
+
+
 #: Default of every node's ``realtime_priority`` (SCHED_FIFO; ros2_control's default too).
 REALTIME_PRIORITY = 50
 

@@ -57,7 +57,12 @@ return, until the node is deactivated and activated again. A latched amplifier f
 and ``activate`` then needs the bank to accept ``clear_fault()`` (coils cooled).
 
 All times come from the node clock (``/clock`` when ``use_sim_time`` is set); a clock that jumps
-back is re-based so the times the watchdog sees stay monotonic. ``/diagnostics`` is published
+back is re-based so the times the watchdog sees stay monotonic. On simulated time a command that
+arrives while the clock still reads the time of the previous one waits for the /clock message of
+its sample (``ros_interface.ClockCatchUp``, at most ``CLOCK_WAIT_S`` of wall time): the lockstep
+plant publishes the clock first, but from another writer, so the clock can come second, and the
+amplifiers would be advanced by 0 and then 2 periods (runs with one seed would differ);
+``clock_waits`` / ``clock_wait_timeouts`` in the diagnostics count them. ``/diagnostics`` is published
 once per second of wall (steady) time, so it keeps coming when simulated time stalls, and at
 every lifecycle transition and watchdog trip.
 
@@ -237,6 +242,8 @@ class DriverNode(LifecycleNode):
         self._t_offset = 0.0
         self._t_advance: Optional[float] = None
         self._t_msg: Optional[float] = None  # last good command message
+        self._command_clock_ns: Optional[int] = None  # its raw node-clock time
+        self.clock_catch_up = ri.ClockCatchUp(self)
         self._deactivate_after_trip = False
 
         # Counters and health, for the diagnostics.
@@ -293,8 +300,11 @@ class DriverNode(LifecycleNode):
 
     # --- time --------------------------------------------------------------------------------
 
-    def _now(self) -> float:
-        t = self._ros_clock.now().nanoseconds * 1e-9 + self._t_offset
+    def _now(self, ns: Optional[int] = None) -> float:
+        """The node time [s] (``ns``: a raw node-clock reading to use), never going back."""
+        if ns is None:
+            ns = self._ros_clock.now().nanoseconds
+        t = ns * 1e-9 + self._t_offset
         if t < self._t_last:  # the clock jumped back (sim restart): continue from where we were
             self._t_offset += self._t_last - t
             t = self._t_last
@@ -306,8 +316,8 @@ class DriverNode(LifecycleNode):
     def _on_command(self, msg) -> None:
         """One command: its CDR bytes (the subscription is raw)."""
         c0 = time.perf_counter()
-        t = self._now()
         self.commands_received += 1
+        t = None
         try:
             try:
                 cmd = np.array(ri.read_raw_array(msg, _N, COIL_COMMAND, max_abs=self._reject_a))
@@ -316,6 +326,11 @@ class DriverNode(LifecycleNode):
                 # the lockstep plant steps once per answer, so junk must not clock the loop.
                 self._reject(str(e))
                 return
+            # simulated time: the /clock of this command's sample may arrive after it (junk
+            # above never waits for it)
+            ns = self.clock_catch_up.now_after(self._command_clock_ns)
+            self._command_clock_ns = ns
+            t = self._now(ns)
             self._t_msg = t  # the timer stays silent while good commands flow
             if self._active:
                 self._command = cmd
@@ -327,6 +342,7 @@ class DriverNode(LifecycleNode):
             self._publish(out)
             self._deactivate_if_tripped()
         except Exception as e:  # never let one message take the node down
+            t = self._now() if t is None else t
             self._internal_error(t, e)
         self._stats.tick(t, time.perf_counter() - c0)
         self._diagnostics.cycle_done()
@@ -662,6 +678,8 @@ class DriverNode(LifecycleNode):
             "time_since_command_s": f"{since:.4f}",
             "published": self.published_count,
             "timer_publishes": self.timer_publishes,
+            "clock_waits": self.clock_catch_up.waits,
+            "clock_wait_timeouts": self.clock_catch_up.timeouts,
             "nonfinite_outputs_zeroed": self._nonfinite_outputs,
             "delivered_max_a": f"{self._delivered_max:.4f}",
             "delivered_peak_a": f"{self._delivered_peak:.4f}",

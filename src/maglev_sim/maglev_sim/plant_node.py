@@ -224,7 +224,7 @@ class PlantNode(Node):
         self.late_ticks = 0
         self.resent = False
         self.forced_steps = 0
-        self._answer_wait_set = None
+        self._answer_wait = None
         self._timing_file = os.environ.get("MAGLEV_PLANT_TIMING_FILE") or None
         self.timing = AnswerTiming(self.dt, keep=self._timing_file is not None)
         self._hall_msg = ri.ArrayMessage("hall", len(DEFAULT.sensors))
@@ -312,19 +312,14 @@ class PlantNode(Node):
 
     def _wait_for_answer(self, deadline: float) -> None:
         """Block on the input subscription until the answer came or ``deadline`` (monotonic)."""
-        sub = self._polled
-        ws = self._answer_wait_set
-        if ws is None:
-            from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-            ws = self._answer_wait_set = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, self.context.handle)
+        waiter = self._answer_wait
+        if waiter is None:
+            waiter = self._answer_wait = ri.SubscriptionWait(self._polled, self.context)
         while not self.answered:
             left = deadline - time.monotonic()
             if left <= 0 or not self.context.ok():
                 return
-            ws.clear_entities()
-            with sub.handle:
-                ws.add_subscription(sub.handle)
-            ws.wait(int(left * 1e9))
+            waiter.wait(left)
             self._take_currents()
 
     def destroy_node(self):
