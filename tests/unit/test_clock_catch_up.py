@@ -108,13 +108,21 @@ def test_a_republished_clock_of_the_same_time_does_not_end_the_wait(rig):
     assert (catch_up.waits, catch_up.timeouts) == (1, 0)
 
 
-def test_on_the_system_clock_nothing_waits(context):
+def test_on_the_system_clock_it_reads_nothing_and_it_follows_use_sim_time(context):
     r = Rig(context, sim_time=False)
     try:
         catch_up = ri.ClockCatchUp(r.node, timeout_s=30.0)
-        now = catch_up.now_after(None)
-        assert now > 0
-        assert catch_up.now_after(now) >= now
+        assert catch_up.now_after(None) is None  # the caller reads the clock off the loop's path
         assert (catch_up.waits, catch_up.timeouts) == (0, 0)
+        assert r.node.set_parameters([Parameter("use_sim_time", value=True)])[0].successful
+        assert catch_up.simulated
+        for _ in range(400):
+            if r.pub.get_subscription_count() >= 1:
+                break
+            time.sleep(0.01)
+        thread = publish_when_waiting(r, catch_up, T0)
+        assert catch_up.now_after(0) == T0  # simulated time starts at 0 until a clock came
+        thread.join(5.0)
+        assert (catch_up.waits, catch_up.timeouts) == (1, 0)
     finally:
         r.close()

@@ -393,8 +393,8 @@ class ControllerNode(Node):
                 self._reject("hall_voltages", f"{len(data)} values, expected {self._n_sensors} "
                              f"(one per sensor {self._sensor_names})")
                 return
-            # the sample's time; on simulated time its /clock message may come after it
-            # (ClockCatchUp: lockstep samples each have a new time)
+            # simulated time: the sample's time (its /clock message may come after it, see
+            # ClockCatchUp); None on the system clock, read after the command is out
             now_ns = self.clock_catch_up.now_after(self._answered[1])
             if msg == self._answered[0] and now_ns == self._answered[1]:
                 # the same sample at the same time: the lockstep plant published it again

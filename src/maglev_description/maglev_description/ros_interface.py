@@ -390,19 +390,28 @@ class ClockCatchUp:
     writers (the clock best effort, through rclpy's TimeSource), so on a loaded machine a node
     can be handed sample k, or the controller's command for it, while its clock still reads
     t_(k-1): the driver would advance its amplifiers by 0 and then 2 periods instead of 1 and 1,
-    and two runs with one seed would differ. ``now_after(last_ns)`` returns the node time [ns];
-    on simulated time, when that still equals ``last_ns`` (the time the node last acted at: in
-    lockstep every sample comes at a new time), it first takes /clock messages from the node's
-    TimeSource subscription, running its callback, until the time moves or ``timeout_s``
-    (default ``CLOCK_WAIT_S``) of wall time passed (a paused clock, or the same sample published again). ``waits`` and
-    ``timeouts`` count both outcomes for the diagnostics."""
+    and two runs with one seed would differ. ``now_after(last_ns)`` returns the node time [ns]
+    on simulated time (``use_sim_time``, followed when it is set), None on the system clock
+    (nothing read: the caller reads the clock where it costs the loop nothing). When the time
+    still equals ``last_ns`` (the time the node last acted at: in lockstep every sample comes at
+    a new time), it first takes /clock messages from the node's TimeSource subscription, running
+    its callback, until the time moves or ``timeout_s`` (default ``CLOCK_WAIT_S``) of wall time
+    passed (a paused clock, or the same sample published again). ``waits`` and ``timeouts``
+    count both outcomes for the diagnostics."""
 
     def __init__(self, node, timeout_s: Optional[float] = None) -> None:
         self._node = node
         self._timeout_s = float(CLOCK_WAIT_S if timeout_s is None else timeout_s)
         self._wait: Optional[SubscriptionWait] = None
+        self.simulated = node.get_parameter("use_sim_time").value is True
+        node.add_post_set_parameters_callback(self._on_parameters)
         self.waits = 0
         self.timeouts = 0
+
+    def _on_parameters(self, params) -> None:
+        for p in params:
+            if p.name == "use_sim_time":
+                self.simulated = p.value is True
 
     def _clock_wait(self) -> Optional[SubscriptionWait]:
         # looked up when needed: the TimeSource makes a new subscription when use_sim_time is
@@ -415,10 +424,12 @@ class ClockCatchUp:
             self._wait = SubscriptionWait(sub, self._node.context)
         return self._wait
 
-    def now_after(self, last_ns: Optional[int]) -> int:
+    def now_after(self, last_ns: Optional[int]) -> Optional[int]:
+        if not self.simulated:
+            return None
         clock = self._node.get_clock()
-        now = clock.now().nanoseconds  # one reading (~12 us) on the usual path
-        if now != last_ns or not clock.ros_time_is_active:
+        now = clock.now().nanoseconds
+        if now != last_ns:
             return now
         waiter = self._clock_wait()
         if waiter is None:

@@ -328,7 +328,7 @@ class DriverNode(LifecycleNode):
                 return
             # simulated time: the /clock of this command's sample may arrive after it (junk
             # above never waits for it)
-            ns = self.clock_catch_up.now_after(self._command_clock_ns)
+            ns = self.clock_catch_up.now_after(self._command_clock_ns)  # None: system clock
             self._command_clock_ns = ns
             t = self._now(ns)
             self._t_msg = t  # the timer stays silent while good commands flow
