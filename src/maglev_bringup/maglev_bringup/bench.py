@@ -5,7 +5,9 @@ in one run on one machine, the stack against the best the middleware and the num
 
 - ``machine``: CPU model, cores, RAM, Python, rclpy / rmw versions, load before and after;
 - ``ring``: the baseline, three rclpy processes passing one 14-double Float64MultiArray around a
-  ring (``maglev_bringup.ring``): round trips per second, latency p50 / p99;
+  ring (``maglev_bringup.ring``) the leanest way rclpy allows, as CDR bytes (what the stack's
+  nodes do on the loop path): round trips per second, latency p50 / p99; for comparison
+  ``ring_messages`` (the same wait with message objects) and ``ring_stock_executor``;
 - ``realtime_1khz``, ``realtime_2khz``: the three-node stack in real time (plant, controller and
   driver ``rate_hz``), levitating: achieved sample rate, ``on_time_pct`` (share of Hall samples
   whose delivered-current answer arrived less than one period after the sample, i.e. before the
@@ -672,10 +674,12 @@ def run_all(quick: bool = False, seconds: Optional[float] = None, parts=None) ->
     t_start = time.monotonic()
     if "ring" in parts:
         from maglev_bringup import ring
-        _log("ring (baseline: three rclpy processes, one 14-double message)")
+        _log("ring (baseline: three rclpy processes, one 14-double message as CDR bytes)")
         results["ring"] = ring.run_ring(seconds=1.0 if quick else rt_s, warmup_s=0.3 if quick
                                         else 1.0)
         if not quick:
+            _log("ring with message objects")
+            results["ring_messages"] = ring.run_ring(seconds=min(rt_s, 5.0), executor="lean")
             _log("ring with rclpy's SingleThreadedExecutor")
             results["ring_stock_executor"] = ring.run_ring(seconds=min(rt_s, 5.0),
                                                            executor="stock")
@@ -740,14 +744,18 @@ def figures_markdown(r: dict) -> str:
                and abs(g["value"]) < 10 else "{:.1f}")  # 99.96 % must not read 100.0
         lines.append(f"| `{k}` | {_f(g['value'], fmt)} "
                      f"| {g['goal']} | {'yes' if g['met'] else ('no' if g['met'] is False else '–')} |")
-    rings = [(k, r[k]) for k in ("ring", "ring_stock_executor") if k in r]
+    rings = [(k, r[k]) for k in ("ring", "ring_messages", "ring_stock_executor") if k in r]
     if rings:
+        kinds = {"raw": "`ring`: lean wait, CDR bytes (the baseline)",
+                 "lean": "`ring_messages`: lean wait, message objects",
+                 "stock": "`ring_stock_executor`: SingleThreadedExecutor, message objects"}
         lines += ["", "Baseline ring (3 processes, 3 hops, one Float64MultiArray of 14 doubles, "
                   "reliable keep-last 10):", "",
-                  "| wait | round trips/s | p50 µs | p99 µs | max µs | lost |",
+                  "| ring | round trips/s | p50 µs | p99 µs | max µs | lost |",
                   "|---|---|---|---|---|---|"]
         for k, g in rings:
-            lines.append(f"| {g['executor']} | {_f(g['round_trips_per_s'], '{:.0f}')} | "
+            lines.append(f"| {kinds.get(g['executor'], g['executor'])} | "
+                         f"{_f(g['round_trips_per_s'], '{:.0f}')} | "
                          f"{_f(g['latency_p50_us'], '{:.0f}')} | {_f(g['latency_p99_us'], '{:.0f}')} | "
                          f"{_f(g['latency_max_us'], '{:.0f}')} | {g['lost']} |")
     stacks = [(k, r[k]) for k in ("realtime_1khz", "realtime_2khz", "lockstep") if k in r]

@@ -8,10 +8,15 @@ publishes again at once: one round trip = three publishes, three takes, three wa
 same as one control cycle of the stack (sample -> command -> delivered current) without the
 numerics and without the stack's extra topics.
 
-Two ways to wait (``--executor``):
-- ``lean`` (default): the leanest rclpy path, one ``WaitSet`` with one subscription, ``wait``,
-  ``take_message``, ``publish`` -- what ``maglev_description.lean_executor`` does per callback;
-- ``stock``: ``rclpy.executors.SingleThreadedExecutor.spin_once`` with a subscription callback.
+Three ways to pass it (``--executor``):
+- ``raw`` (default, the baseline): the leanest rclpy path, one ``WaitSet`` with one raw
+  subscription, ``wait``, ``take_message`` of the CDR bytes, ``publish`` of those bytes -- what
+  the stack's nodes do on the loop path (``maglev_description.lean_executor`` per callback,
+  ``ros_interface`` "CDR on the 1 kHz path");
+- ``lean``: the same wait, with message objects (rclpy deserializes each message it takes and
+  serializes each one it publishes);
+- ``stock``: ``rclpy.executors.SingleThreadedExecutor.spin_once`` with a subscription callback,
+  message objects.
 
 ``run_ring(seconds)`` starts the two relays and the origin as processes (in their own
 ROS_DOMAIN_ID, localhost discovery) and returns the origin's figures.
@@ -65,8 +70,9 @@ class _Waiter:
         self._got: List = []
         self.sub = node.create_subscription(
             Float64MultiArray, topic, self._got.append, ri.QOS,
-            event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
-        if executor == "lean":
+            event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False),
+            raw=executor == "raw")  # raw: take_message returns the CDR bytes
+        if executor in ("lean", "raw"):
             from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
             self.ws = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, context.handle)
         else:
@@ -76,7 +82,7 @@ class _Waiter:
 
     def take(self, timeout_s: float):
         """The next message, or None after ``timeout_s``."""
-        if self.kind == "lean":
+        if self.kind in ("lean", "raw"):
             sub = self.sub
             with sub.handle:
                 taken = sub.handle.take_message(sub.msg_type, sub.raw)
@@ -94,7 +100,7 @@ class _Waiter:
         return self._got.pop(0) if self._got else None
 
 
-def relay(index: int, executor: str = "lean") -> int:
+def relay(index: int, executor: str = "raw") -> int:
     """Relay ``index`` (1 or 2): take from ring(index-1), publish the same message on ring(index)."""
     import rclpy
     context = rclpy.Context()
@@ -114,7 +120,7 @@ def relay(index: int, executor: str = "lean") -> int:
     return 0
 
 
-def origin(seconds: float, warmup_s: float = 1.0, executor: str = "lean",
+def origin(seconds: float, warmup_s: float = 1.0, executor: str = "raw",
            timeout_s: float = 0.5) -> Dict[str, object]:
     """Publish on ring0, wait for ring2, again, for ``warmup_s`` + ``seconds``; the figures of
     the measured part. A round trip that does not come back within ``timeout_s`` (a message
@@ -127,6 +133,9 @@ def origin(seconds: float, warmup_s: float = 1.0, executor: str = "lean",
     pub = _publisher(node, TOPICS[0])
     waiter = _Waiter(node, TOPICS[2], executor, context)
     msg = ri.array_msg([0.768] * N_VALUES, "coil")
+    if executor == "raw":  # the bytes go round: what the relays take is what they publish
+        from rclpy.serialization import serialize_message
+        msg = serialize_message(msg)
     try:
         # connect: every hop matched (the relays' publishers and subscriptions)
         deadline = time.monotonic() + 60.0
@@ -191,7 +200,7 @@ def _peak_rss_kb(pid: int) -> Optional[int]:
     return None
 
 
-def run_ring(seconds: float = 5.0, warmup_s: float = 1.0, executor: str = "lean",
+def run_ring(seconds: float = 5.0, warmup_s: float = 1.0, executor: str = "raw",
              env: Optional[Dict[str, str]] = None,
              domain_id: Optional[int] = None) -> Dict[str, object]:
     """The baseline ring as three processes; the origin's figures (``origin``) plus the
@@ -230,14 +239,14 @@ def main(argv=None) -> int:
     sub = parser.add_subparsers(dest="role")
     r = sub.add_parser("relay")
     r.add_argument("index", type=int, choices=(1, 2))
-    r.add_argument("--executor", choices=("lean", "stock"), default="lean")
+    r.add_argument("--executor", choices=("raw", "lean", "stock"), default="raw")
     o = sub.add_parser("origin")
     o.add_argument("--seconds", type=float, default=5.0)
     o.add_argument("--warmup", type=float, default=1.0)
-    o.add_argument("--executor", choices=("lean", "stock"), default="lean")
+    o.add_argument("--executor", choices=("raw", "lean", "stock"), default="raw")
     b = sub.add_parser("run", help="all three processes (the default)")
     b.add_argument("--seconds", type=float, default=5.0)
-    b.add_argument("--executor", choices=("lean", "stock"), default="lean")
+    b.add_argument("--executor", choices=("raw", "lean", "stock"), default="raw")
     args = parser.parse_args(argv)
     if args.role == "relay":
         return relay(args.index, args.executor)
@@ -245,7 +254,7 @@ def main(argv=None) -> int:
         print(json.dumps(origin(args.seconds, args.warmup, args.executor)))
         return 0
     seconds = getattr(args, "seconds", 5.0)
-    executor = getattr(args, "executor", "lean")
+    executor = getattr(args, "executor", "raw")
     print(json.dumps(run_ring(seconds, executor=executor), indent=2))
     return 0
 
