@@ -62,6 +62,13 @@ def test_up_starts_the_stack_activates_the_driver_and_stops_it_on_ctrl_c(tmp_pat
                 break
         assert lines and lines[-1].startswith("driver active"), "".join(lines)
         assert f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']}" in lines[0]
+        # the nodes' output goes to their log files: the plant's first line (it logs its
+        # scheduling right after it is built, and the graph may see it built a moment before)
+        plant_log = tmp_path / "plant.log"
+        for _ in range(600):
+            if plant_log.is_file() and plant_log.read_text():
+                break
+            time.sleep(0.05)
     finally:
         proc.send_signal(signal.SIGINT)
         out, _ = proc.communicate(timeout=60)

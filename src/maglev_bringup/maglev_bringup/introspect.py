@@ -26,6 +26,9 @@ OBSERVER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
 
 #: Float64MultiArray label -> the node parameter listing the element names.
 NAMES_PARAMETER = {"hall": "sensor_names", "coil": "coil_names", "axis": "axis_names"}
+#: How long ``echo`` and ``hz`` wait for a topic to be discovered when given no time limit [s]
+#: (no daemon holds the graph: on a busy machine a publisher's endpoints take seconds to come).
+DISCOVERY_WAIT_S = 10.0
 
 
 class GraphError(Exception):
@@ -69,7 +72,7 @@ class Graph:
     def services(self) -> List[Tuple[str, List[str]]]:
         return sorted(self.node.get_service_names_and_types())
 
-    def topic_type(self, topic: str, wait_s: float = 3.0) -> str:
+    def topic_type(self, topic: str, wait_s: float = DISCOVERY_WAIT_S) -> str:
         """The type of a published topic (waits up to ``wait_s`` for discovery)."""
         deadline = time.monotonic() + wait_s
         while True:
@@ -121,8 +124,9 @@ class Graph:
         self._names[key] = (names, time.monotonic() + 10.0)
         return names
 
-    def observe(self, topic: str, raw: bool) -> "Observer":
-        type_name = self.topic_type(topic)
+    def observe(self, topic: str, raw: bool, wait_s: float = DISCOVERY_WAIT_S) -> "Observer":
+        """Subscribe to ``topic`` (its type from the graph: waits up to ``wait_s`` for it)."""
+        type_name = self.topic_type(topic, wait_s)
         try:
             cls = interfaces.message_type(type_name)
         except ValueError as err:
@@ -193,10 +197,12 @@ def format_message(msg, names: Optional[Sequence[str]] = None) -> str:
 def echo(graph: Graph, topic: str, write: Callable[[str], None], count: Optional[int] = None,
          timeout_s: Optional[float] = None, poll_s: float = 0.01) -> int:
     """Print ``count`` messages (all, if None) of ``topic``; returns how many were printed.
-    ``timeout_s`` ends the echo after that much wall time."""
-    obs = graph.observe(topic, raw=False)
-    printed = 0
+    ``timeout_s`` ends the echo after that much wall time, the wait for the topic to be
+    discovered included (without it, that wait is ``DISCOVERY_WAIT_S``)."""
     deadline = None if timeout_s is None else time.monotonic() + timeout_s
+    obs = graph.observe(topic, raw=False,
+                        wait_s=DISCOVERY_WAIT_S if timeout_s is None else timeout_s)
+    printed = 0
     try:
         while count is None or printed < count:
             for msg, _ in obs.take():
