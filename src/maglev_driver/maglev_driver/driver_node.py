@@ -62,9 +62,9 @@ arrives while the clock still reads the time of the previous one waits for the /
 its sample (``ros_interface.ClockCatchUp``, at most ``CLOCK_WAIT_S`` of wall time): the lockstep
 plant publishes the clock first, but from another writer, so the clock can come second, and the
 amplifiers would be advanced by 0 and then 2 periods (runs with one seed would differ);
-``clock_waits`` / ``clock_wait_timeouts`` in the diagnostics count them. ``/diagnostics`` is published
-once per second of wall (steady) time, so it keeps coming when simulated time stalls, and at
-every lifecycle transition and watchdog trip.
+``clock_waits`` / ``clock_wait_timeouts`` in the diagnostics count them. ``/diagnostics`` is
+published once per second of wall (steady) time, so it keeps coming when simulated time stalls,
+and at every lifecycle transition and watchdog trip.
 
 Parameters (:data:`PARAMETER_DEFAULTS`) are read at ``configure``. Changing one while the driver
 is active is refused with a reason; otherwise the new value is validated at once and takes effect
