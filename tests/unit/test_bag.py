@@ -469,7 +469,9 @@ def test_subscription_qos_matches_the_offers():
     latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     q = bag.subscription_qos([reliable, reliable])
     assert (q.reliability, q.durability, q.history, q.depth) == (
-        ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE, HistoryPolicy.KEEP_LAST, 1000)
+        ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE, HistoryPolicy.KEEP_LAST,
+        bag.DEFAULT_DEPTH)
+    assert bag.DEFAULT_DEPTH >= 10_000  # ten seconds of a 1 kHz topic may wait for the recorder
     assert bag.subscription_qos([reliable, best]).reliability == ReliabilityPolicy.BEST_EFFORT
     assert bag.subscription_qos([latched]).durability == DurabilityPolicy.TRANSIENT_LOCAL
     assert bag.subscription_qos([latched, reliable]).durability == DurabilityPolicy.VOLATILE

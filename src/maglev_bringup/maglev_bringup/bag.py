@@ -10,7 +10,10 @@ receive time, publish time = the source timestamp [ns since the Unix epoch, syst
 
 The recorder never spins an executor: one loop sleeps ``poll_period_s``, then takes every waiting
 message of every subscription directly (``take_message(raw=True)``) into the current MCAP chunk.
-Subscriptions keep ``depth`` (1000) messages, so a 1 kHz topic can wait up to a second. Every
+Subscriptions keep ``depth`` (10000) messages, so a 1 kHz topic can wait up to ten seconds (a
+recorder that shares the cores with a lockstep loop, which does not wait for it, falls behind in
+bursts; with 1000 a demo bag under two CPU hogs lost 100-300 messages of a topic; the queue
+costs memory only while it holds messages, ≈ 0.3 kB each). Every
 ``flush_period_s`` the chunk is finished and the file flushed, then ``metadata.yaml`` rewritten
 (atomically): a recorder killed hard loses at most that last second, and its bag still opens
 with :func:`info` and :func:`read` (the complete chunks). Ctrl-C closes the bag properly.
@@ -54,7 +57,7 @@ SCHEMA_ENCODING = "ros2msg"
 LIBRARY = f"maglev_bringup.bag; {LIBRARY_IDENTIFIER}"
 DEFINITION_DELIMITER = "=" * 80
 MCAP_MAGIC = b"\x89MCAP0\r\n"
-DEFAULT_DEPTH = 1000
+DEFAULT_DEPTH = 10000
 _DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)  # libyaml: ~6x faster than pure Python
 
 
