@@ -42,22 +42,13 @@ class Probe:
             PoseStamped, f"{namespace}/{ri.POSE_TRUTH}", lambda msg: None, OBSERVER_QOS)
         self._delivered_sub = None
 
-    @staticmethod
-    def _drain(sub):
-        while True:
-            with sub.handle:
-                taken = sub.handle.take_message(sub.msg_type, sub.raw)
-            if taken is None:
-                return
-            yield taken[0]
-
     def _take(self):
         """Take every truth pose and delivered current that arrived."""
-        for msg in self._drain(self._truth_sub):
+        for msg, _ in ri.take_all(self._truth_sub):
             self._truth.append(ri.read_pose(msg))
             self._stamps.append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
         if self._delivered_sub is not None:
-            for msg in self._drain(self._delivered_sub):
+            for msg, _ in ri.take_all(self._delivered_sub):
                 if msg.layout.dim and msg.layout.dim[0].label == "coil":  # not test junk
                     self._delivered.append(np.array(msg.data))
 

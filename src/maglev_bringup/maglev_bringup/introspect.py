@@ -19,6 +19,7 @@ import yaml
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from maglev_bringup import interfaces
+from maglev_description import ros_interface as ri
 
 #: Best effort, keep last 1000: compatible with every publisher, never back-pressures one.
 OBSERVER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
@@ -175,12 +176,8 @@ class Observer:
 
     def take(self) -> Iterator[Tuple[object, int]]:
         """Every message waiting now, with its receive time [ns]."""
-        while True:
-            with self.sub.handle:
-                taken = self.sub.handle.take_message(self.sub.msg_type, self.sub.raw)
-            if taken is None:
-                return
-            yield taken[0], int(taken[1].get("received_timestamp", time.time_ns()))
+        for msg, info in ri.take_all(self.sub):
+            yield msg, int(info.get("received_timestamp", time.time_ns()))
 
     def close(self) -> None:
         self.node.destroy_node()

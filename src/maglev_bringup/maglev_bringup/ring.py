@@ -73,8 +73,8 @@ class _Waiter:
             event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False),
             raw=executor == "raw")  # raw: take_message returns the CDR bytes
         if executor in ("lean", "raw"):
-            from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-            self.ws = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, context.handle)
+            self.wait = ri.SubscriptionWait(self.sub, context)
+            self._take = ri.take
         else:
             from rclpy.executors import SingleThreadedExecutor
             self.executor = SingleThreadedExecutor(context=context)
@@ -83,17 +83,10 @@ class _Waiter:
     def take(self, timeout_s: float):
         """The next message, or None after ``timeout_s``."""
         if self.kind in ("lean", "raw"):
-            sub = self.sub
-            with sub.handle:
-                taken = sub.handle.take_message(sub.msg_type, sub.raw)
-            if taken is not None:
-                return taken[0]
-            ws = self.ws
-            ws.clear_entities()
-            ws.add_subscription(sub.handle)
-            ws.wait(int(timeout_s * 1e9))
-            with sub.handle:
-                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            taken = self._take(self.sub)
+            if taken is None:
+                self.wait.wait(timeout_s)
+                taken = self._take(self.sub)
             return None if taken is None else taken[0]
         if not self._got:
             self.executor.spin_once(timeout_sec=timeout_s)

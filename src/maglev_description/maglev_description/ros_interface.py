@@ -364,6 +364,22 @@ def strip_event_handlers(node) -> int:
 CLOCK_WAIT_S = 0.1
 
 
+def take(sub):
+    """The next message waiting on subscription ``sub`` as (message, message info), or None;
+    taken directly, outside any executor (a raw subscription gives the CDR bytes)."""
+    with sub.handle:
+        return sub.handle.take_message(sub.msg_type, sub.raw)
+
+
+def take_all(sub):
+    """Every message waiting on ``sub`` now, oldest first, as (message, message info)."""
+    while True:
+        taken = take(sub)
+        if taken is None:
+            return
+        yield taken
+
+
 class SubscriptionWait:
     """Block on one subscription outside the executor: ``wait(timeout_s)`` returns when a
     message is ready or after ``timeout_s`` of wall time (a wait set of its own, made once)."""
@@ -438,14 +454,11 @@ class ClockCatchUp:
         sub = waiter.subscription
         deadline = time.monotonic() + self._timeout_s
         while True:
-            with sub.handle:
-                taken = sub.handle.take_message(sub.msg_type, sub.raw)
-            if taken is not None:
-                sub.callback(taken[0])
+            for msg, _ in take_all(sub):
+                sub.callback(msg)
                 now = clock.now().nanoseconds
                 if now != last_ns:
                     return now
-                continue
             left = deadline - time.monotonic()
             if left <= 0 or not self._node.context.ok():
                 self.timeouts += 1

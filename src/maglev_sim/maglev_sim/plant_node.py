@@ -301,14 +301,9 @@ class PlantNode(Node):
 
     def _take_currents(self) -> None:
         """Apply the newest of the delivered-current messages that arrived since the last tick."""
-        sub = self._polled
-        while True:
-            with sub.handle:
-                taken = sub.handle.take_message(sub.msg_type, sub.raw)
-            if taken is None:
-                return
-            if self.on_currents(taken[0]):
-                self.timing.answered(taken[1]["received_timestamp"])
+        for msg, info in ri.take_all(self._polled):
+            if self.on_currents(msg):
+                self.timing.answered(info["received_timestamp"])
 
     def _wait_for_answer(self, deadline: float) -> None:
         """Block on the input subscription until the answer came or ``deadline`` (monotonic)."""
