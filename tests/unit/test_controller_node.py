@@ -514,6 +514,24 @@ def test_levitate_is_refused_while_no_driver_is_active_with_the_hint(rig):
     assert rig.node.controller.mode is Mode.IDLE
 
 
+def test_levitate_refusal_says_why_the_driver_is_not_active_from_its_diagnostics(rig):
+    rig.cycle()
+    rig.fake_driver(State.PRIMARY_STATE_INACTIVE)
+    rig.spin_until(lambda: rig.node.driver_state == "inactive", "driver state polled")
+    pub = rig.tester.create_publisher(DiagnosticArray, ri.DIAGNOSTICS, ri.QOS)
+    rig.spin_until(lambda: pub.get_subscription_count() > 0, "/diagnostics matched")
+    why = "watchdog tripped: no valid command for 0.0213 s (timeout_s = 0.02 s) at t = 3.1 s"
+    others = ri.status(f"{rig.ns}/plant: plant", "maglev_sim", ri.OK, "running",
+                       {"driver": f"{rig.ns}/driver"})
+    pub.publish(ri.diagnostic_array(rig.tester.get_clock().now().to_msg(), [
+        others, ri.status(f"{rig.ns}/driver", "simulated", ri.ERROR, why, {})]))
+    pub.publish(ri.diagnostic_array(rig.tester.get_clock().now().to_msg(), [others]))
+    rig.spin_until(lambda: rig.node.driver_report() == why, "the driver's report kept")
+    res = rig.call(rig.levitate_client, Trigger.Request())
+    assert not res.success
+    assert res.message.startswith(f"driver is inactive (it reports: {why}): activate it first")
+
+
 def test_levitate_is_refused_without_a_valid_estimate(make_rig):
     rig = levitated_rig(make_rig)
     res = rig.call(rig.levitate_client, Trigger.Request())

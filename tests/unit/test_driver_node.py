@@ -366,6 +366,23 @@ def test_watchdog_ramps_to_zero_when_commands_stop_and_stays_latched(rig):
     assert level(st) == 0
 
 
+def test_a_gap_in_zero_commands_is_no_trip_and_the_driver_stays_active(rig):
+    rig.activate()
+    settle(rig, command())  # the controller streams zeros while the body rests on its stops
+    t_last = rig.t_ns
+    while rig.t_ns < t_last + 60 * MS:  # a 60 ms gap (start-up, a busy machine)
+        msg = rig.step_clock()
+        if msg is not None:
+            np.testing.assert_array_equal(currents(msg), np.zeros(N))
+    assert not rig.driver.watchdog.tripped and rig.driver.watchdog.zero_gaps == 1
+    st = rig.wait_diagnostics(lambda v: v["zero_command_gaps"] == "1", "the gap counted")
+    assert level(st) == 0 and "0 A" in values(st)["last_zero_command_gap"]
+    assert rig.state().label == "active"
+    good = command(G=0.5)  # the next commands pass at once: supervised again
+    assert settle(rig, good)[G] == pytest.approx(0.5, abs=1e-6)
+    assert rig.driver.watchdog.state == "armed"
+
+
 def test_active_without_any_command_publishes_zeros_from_the_timer(rig):
     rig.activate()
     for _ in range(30):

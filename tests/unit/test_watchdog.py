@@ -155,8 +155,42 @@ def test_zero_ramp_cuts_at_once():
 def test_trip_before_anything_passed_through_ramps_from_zero():
     w = CommandWatchdog()
     w.feed(0.0)
-    assert np.all(w.apply(HELD, 0.05) == 0.0)
+    w.trip(0.001, "amplifier fault: over-temperature")
+    assert np.all(w.apply(HELD, 0.002) == 0.0)
     assert w.tripped
+
+
+# --- a gap while nothing is energised (the body on its stops) -----------------------------------
+
+def test_a_gap_in_a_stream_of_zero_commands_is_not_a_trip_and_the_next_command_arms_again():
+    w = CommandWatchdog()
+    for k in range(5):  # the controller streams zeros while the body rests on its stops
+        w.feed(k * MS)
+        np.testing.assert_array_equal(w.apply(np.zeros(N), k * MS), np.zeros(N))
+    assert not w.check(0.004 + 0.050)  # a 50 ms gap (start-up, a busy machine)
+    assert w.state == "idle" and not w.tripped and w.reason == ""
+    assert w.zero_gaps == 1 and "0 A" in w.last_zero_gap and "0.0500 s" in w.last_zero_gap
+    np.testing.assert_array_equal(w.apply(HELD, 0.055), np.zeros(N))  # outputs stay at zero
+    w.feed(0.056)  # the stream comes back: supervised again, commands pass
+    np.testing.assert_array_equal(w.apply(HELD, 0.056), HELD)
+    assert w.state == "armed"
+    assert w.check(0.076) and "no valid command" in w.reason  # now a current flows: a trip
+
+
+def test_a_gap_before_anything_passed_through_is_not_a_trip():
+    w = CommandWatchdog()
+    w.feed(0.0)
+    assert np.all(w.apply(HELD, 0.05) == 0.0)
+    assert not w.tripped and w.state == "idle" and w.zero_gaps == 1
+
+
+def test_a_gap_while_any_current_flows_trips_even_if_the_others_are_zero():
+    w = CommandWatchdog()
+    w.feed(0.0)
+    one = np.zeros(N)
+    one[10] = 1e-6  # a microampere in one coil is energised
+    w.apply(one, 0.0)
+    assert w.check(0.020) and w.zero_gaps == 0
 
 
 def test_trip_stays_latched_when_feeding_resumes_until_rearm():

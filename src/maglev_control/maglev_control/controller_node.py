@@ -74,6 +74,7 @@ value and the allowed range); any error refuses the whole request and changes no
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import functools
 import math
@@ -274,6 +275,11 @@ class ControllerNode(Node):
             raw=True)  # CDR bytes: ros_interface, "CDR on the 1 kHz path"
         sub(PoseStamped, ri.SETPOINT, self._on_setpoint)
         sub(TransitionEvent, DRIVER_TRANSITION_EVENT, self._on_transition_event)
+        # the driver's last report (why it is not active), kept as bytes: parsed only for a
+        # refusal, so the 1 Hz reports of every node cost the loop a byte search each
+        self._driver_reports = collections.deque(maxlen=4)
+        self._driver_name_cdr = ri.cdr_string(self._driver_fqn())
+        sub(DiagnosticArray, ri.DIAGNOSTICS, self._on_diagnostics, raw=True)
         self.create_service(Trigger, "~/levitate", self._on_levitate)
         self.create_service(Trigger, "~/land", self._on_land)
 
@@ -482,12 +488,29 @@ class ControllerNode(Node):
         ns = self.get_namespace().rstrip("/")
         return f"{ns}/driver"
 
+    def _on_diagnostics(self, raw) -> None:
+        if self._driver_name_cdr in raw:  # the name as a whole string: a status of the driver,
+            self._driver_reports.append(raw)  # or rarely a value that names it
+
+    def driver_report(self) -> str:
+        """The message of the driver's last /diagnostics status ('' if none came)."""
+        from rclpy.serialization import deserialize_message
+        name = self._driver_fqn()
+        for raw in reversed(self._driver_reports):
+            msg = deserialize_message(raw, DiagnosticArray)
+            for st in msg.status:
+                if st.name == name:
+                    return st.message
+        return ""
+
     def _on_levitate(self, request, response):
         try:
             if self.driver_state != _ACTIVE:
                 response.success = False
-                response.message = (f"driver is {self.driver_state}: activate it first, e.g. "
-                                    f"`maglev up` or change_state on {self._driver_fqn()}")
+                report = self.driver_report()
+                why = f" (it reports: {report})" if report else ""
+                response.message = (f"driver is {self.driver_state}{why}: activate it first, "
+                                    f"e.g. `maglev up` or change_state on {self._driver_fqn()}")
                 return response
             age = self._sample_age_s()
             if age is None or age > self._stale_timeout_s:

@@ -76,8 +76,9 @@ def _pad(offset: int, align: int) -> int:
     return -(offset - 4) % align
 
 
-def _cdr_string(text: str) -> bytes:
-    """A CDR string (length with the NUL, bytes, NUL), to be placed at a 4-aligned offset."""
+def cdr_string(text: str) -> bytes:
+    """A little-endian CDR string (length with the NUL, bytes, NUL), as it appears at a 4-aligned
+    offset of a message."""
     data = text.encode() + b"\x00"
     return struct.pack("<I", len(data)) + data
 
@@ -89,7 +90,7 @@ class ArrayMessage:
     def __init__(self, label: str, size: int):
         self.size = size
         head = _CDR_LE + struct.pack("<I", 1)  # one dimension
-        head += _cdr_string(label)
+        head += cdr_string(label)
         head += b"\x00" * _pad(len(head), 4) + struct.pack("<III", size, size, 0)  # data_offset 0
         head += struct.pack("<I", size)
         head += b"\x00" * _pad(len(head), 8)
@@ -165,7 +166,7 @@ class PoseEncoder:
     stamp, for 1 kHz publishing."""
 
     def __init__(self, frame_id: str = FRAME_ID):
-        frame = _cdr_string(frame_id)  # at offset 12, after the stamp
+        frame = cdr_string(frame_id)  # at offset 12, after the stamp
         self._frame = frame + b"\x00" * _pad(12 + len(frame), 8)
         self._stamp = struct.Struct("<iI").pack
         self._pose = struct.Struct("<7d").pack

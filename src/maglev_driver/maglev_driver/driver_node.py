@@ -23,6 +23,10 @@ Lifecycle (only an active driver energises coils)::
   FAILURE, logs the reason and leaves the node unconfigured.
 - ``activate``: clears a latched amplifier fault if the bank allows it, enables the outputs and
   re-arms the watchdog (idle until the first good command).
+- A gap in the commands while every current passed through was zero (the controller streams
+  zeros while the body rests on its stops) is not a fault: the outputs stay at 0 A, the gap is
+  logged and counted (``zero_command_gaps``), and the driver stays active. A gap while any coil
+  is energised trips the watchdog.
 - ``deactivate``: outputs to 0 A at once. ``cleanup`` / ``shutdown``: close the bank.
 
 Unconfigured or inactive, the node answers every good command message with zeros; active, it follows
@@ -245,6 +249,7 @@ class DriverNode(LifecycleNode):
         self._command_clock_ns: Optional[int] = None  # its raw node-clock time
         self.clock_catch_up = ri.ClockCatchUp(self)
         self._deactivate_after_trip = False
+        self._zero_gaps_logged = 0
 
         # Counters and health, for the diagnostics.
         self.commands_received = 0
@@ -383,6 +388,10 @@ class DriverNode(LifecycleNode):
         currents."""
         wd = self._watchdog
         out = wd.apply(self._command, t)
+        if wd.zero_gaps != self._zero_gaps_logged:
+            self._zero_gaps_logged = wd.zero_gaps
+            self.get_logger().info(f"{wd.last_zero_gap}: not a fault (nothing energised); the "
+                                   "outputs stay at 0 A and the next command arms the watchdog")
         bank = self._bank
         if wd.tripped:
             if not self._trip_reported:
@@ -533,6 +542,7 @@ class DriverNode(LifecycleNode):
         self._settings = settings
         self._bank = bank
         self._watchdog = watchdog
+        self._zero_gaps_logged = 0
         self._limit = settings.current_limit_a
         self._reject_a = settings.command_reject_a
         self._silence_s = SILENCE_PERIODS / settings.rate_hz
@@ -654,6 +664,8 @@ class DriverNode(LifecycleNode):
                            "limited_channels": ""})
         values["watchdog_state"] = wd.state if wd is not None else ""
         values["watchdog_reason"] = wd.reason if wd is not None else ""
+        values["zero_command_gaps"] = wd.zero_gaps if wd is not None else 0
+        values["last_zero_command_gap"] = wd.last_zero_gap if wd is not None else ""
         values["scheduling"] = self.scheduling
         if wd is not None and wd.tripped:
             if not self._trip_reported:

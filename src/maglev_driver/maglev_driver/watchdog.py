@@ -7,17 +7,21 @@ monotonic (equal is fine); they are compared to 1 ns, the resolution of the ROS 
 States::
 
     idle --feed()--> armed --(no feed for timeout_s, or trip())--> tripped --rearm()--> idle
+                       |  ^
+                       |  +--feed()--+
+                       +-- (no feed for timeout_s, every current zero) --> idle
 
 - ``idle`` (new, or after ``rearm``): no valid command seen yet; ``apply`` returns zeros and
   nothing can time out. Supervision starts with the first ``feed``.
-- ``armed``: ``apply`` passes the commands through unchanged.
+- ``armed``: ``apply`` passes the commands through unchanged. No feed for ``timeout_s`` while
+  every current last passed through is zero (the body is not levitated: the controller streams
+  zeros) is not a fault: back to ``idle`` (outputs stay at zero, the next ``feed`` arms again),
+  counted in ``zero_gaps`` with ``last_zero_gap``. With any current non-zero it trips.
 - ``tripped``: latched. ``apply`` ramps linearly from the currents it last passed through to
   exactly 0 within ``ramp_down_s``, then returns zeros. Commands that come back (``feed``) do not
   clear the trip; only ``rearm`` does (the driver calls it on re-activation). ``tripped`` and
   ``reason`` report the error.
 
-Cost per cycle (``feed`` + ``apply``, which runs ``check``; 14 channels): ~8 us on the dev
-container.
 """
 
 from __future__ import annotations
@@ -79,6 +83,8 @@ class CommandWatchdog:
         self._trip_t: Optional[float] = None
         self._ramp_end_t = math.inf
         self._held: Optional[np.ndarray] = None  # the last commands passed through
+        self.zero_gaps = 0
+        self.last_zero_gap = ""
 
     # --- properties --------------------------------------------------------------------------
 
@@ -135,8 +141,16 @@ class CommandWatchdog:
         if self._state == ARMED:
             silent = t - self._last_feed_t
             if silent >= self._config.timeout_s - TIME_RESOLUTION_S:
-                self._latch(t, f"no valid command for {silent:.4f} s "
-                               f"(timeout_s = {self._config.timeout_s} s) at t = {t:.4f} s")
+                held = self._held
+                if held is None or not np.any(held):
+                    # nothing energised: a gap in a stream of zeros is no fault
+                    self._state = IDLE
+                    self.zero_gaps += 1
+                    self.last_zero_gap = (f"no valid command for {silent:.4f} s while every "
+                                          f"current was 0 A, at t = {t:.4f} s")
+                else:
+                    self._latch(t, f"no valid command for {silent:.4f} s "
+                                   f"(timeout_s = {self._config.timeout_s} s) at t = {t:.4f} s")
         return self._state == TRIPPED
 
     def trip(self, t_s: float, reason: str) -> None:
