@@ -15,7 +15,7 @@ VPY    := $(VENV)/bin/python
 STAMP  := $(VENV)/.stamp
 
 # Install order matters: later packages depend on earlier ones.
-PKGS := maglev_description maglev_sim maglev_control maglev_driver maglev_bringup
+PKGS := maglev_description maglev_ros maglev_sim maglev_control maglev_driver maglev_bringup maglev_tools
 PKG_FILES := $(foreach p,$(PKGS),src/$(p)/setup.py src/$(p)/setup.cfg src/$(p)/package.xml)
 
 # Build tools for the --no-build-isolation editable installs. The venv's own
@@ -34,7 +34,7 @@ help:
 	@echo '  make venv         create/update .venv (requirements + constraints, editable packages)'
 	@echo '  make test         run the test suite (.venv/bin/python -m pytest)'
 	@echo '  make demo         run .venv/bin/maglev demo (stack, steps, bag under bags/, plot)'
-	@echo '  make bench        run the benchmarks (python -m maglev_bringup.bench)'
+	@echo '  make bench        run the benchmarks (python benchmarks/bench.py)'
 	@echo '  make clean        remove .venv and caches'
 	@echo '  make constraints  regenerate constraints.txt from a fresh venv of requirements.txt'
 	@echo 'Extra pytest arguments: make test PYTEST_ARGS="-k name"'
@@ -59,7 +59,7 @@ demo: venv
 	$(VENV)/bin/maglev demo
 
 bench: venv
-	$(VPY) -m maglev_bringup.bench
+	$(VPY) benchmarks/bench.py
 
 # Rebuilds the transitive pins: a throwaway venv with requirements.txt only,
 # then its `pip freeze` minus the maglev packages.

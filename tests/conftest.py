@@ -7,9 +7,13 @@ unless the caller already chose one.
 """
 
 import os
+import tempfile
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
+# `maglev up` records its stack in $XDG_RUNTIME_DIR: the session's own, so that a stack of the
+# user's (or of another session) is never taken for one of the tests'
+os.environ['XDG_RUNTIME_DIR'] = tempfile.mkdtemp(prefix='maglev-tests-')
 
 
 import pytest  # noqa: E402  (after the environment is set)

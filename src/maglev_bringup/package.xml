@@ -3,7 +3,7 @@
 <package format="3">
   <name>maglev_bringup</name>
   <version>0.1.0</version>
-  <description>Launch, configuration and command-line entry points for the maglev stack.</description>
+  <description>Launch file, parameter file, Fast DDS profile and scenarios of the maglev stack.</description>
   <maintainer email="maglev@example.com">maglev team</maintainer>
   <license>Apache-2.0</license>
 
@@ -11,16 +11,10 @@
   <exec_depend>maglev_sim</exec_depend>
   <exec_depend>maglev_control</exec_depend>
   <exec_depend>maglev_driver</exec_depend>
-  <exec_depend>rclpy</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
-  <exec_depend>geometry_msgs</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>maglev_ros</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>lifecycle_msgs</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
-  <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-numba</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -15,16 +15,14 @@ setup(
     ],
     # rclpy and the message packages come from ROS (colcon) or from the
     # ros-jazzy-* wheels in requirements.txt; they are not pip requirements.
-    install_requires=['setuptools', 'numpy', 'numba'],
+    install_requires=['setuptools'],
     zip_safe=True,
     maintainer='maglev team',
     maintainer_email='maglev@example.com',
-    description='Launch, configuration and command-line entry points for the maglev stack.',
+    description='Launch file, parameter file, Fast DDS profile and scenarios of the maglev stack.',
     license='Apache-2.0',
     python_requires='>=3.10',
     entry_points={
-        'console_scripts': [
-            'maglev = maglev_bringup.cli:main',
-        ],
+        'console_scripts': [],
     },
 )

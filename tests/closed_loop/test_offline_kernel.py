@@ -5,7 +5,7 @@ over the cycles the twin does not cover."""
 import numpy as np
 import pytest
 
-from maglev_bringup.offline import ClosedLoop
+from maglev_sim.closed_loop import ClosedLoop
 from maglev_control.controller import AxisGains, Mode
 from maglev_sim.plant import PlantConfig
 

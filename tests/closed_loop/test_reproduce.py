@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from maglev_bringup import reproduce
+from maglev_sim import paper
 
 DESIGN_DEFAULT = {  # DESIGN.md section 3
     "x": (0.0992, -532.727, 0.5636), "y": (0.1488, -532.727, 0.5636),
@@ -20,7 +20,7 @@ PRINTED = {  # Eq. 53-58 as printed
 
 @pytest.fixture(scope="module")
 def doc():
-    return reproduce.collect()
+    return paper.collect()
 
 
 def test_actuator_constants_within_table3_bands(doc):
@@ -50,7 +50,7 @@ def test_free_oscillation_of_the_nonlinear_plant_matches_fig13_bands(doc):
 
 
 def test_reproduce_json_command_prints_the_interface_schema():
-    out = subprocess.run([sys.executable, "-m", "maglev_bringup.cli", "reproduce", "--json"],
+    out = subprocess.run([sys.executable, "-m", "maglev_tools.cli", "reproduce", "--json"],
                          capture_output=True, text=True, check=True, timeout=120).stdout
     doc = json.loads(out)
     assert set(doc["actuator"]) == {"K_iat", "K_at", "K_rl", "K_iac", "trim_current_a"}
@@ -65,6 +65,6 @@ def test_reproduce_json_command_prints_the_interface_schema():
 
 
 def test_reproduce_table_shows_the_papers_values_beside_ours():
-    out = subprocess.run([sys.executable, "-m", "maglev_bringup.cli", "reproduce"],
+    out = subprocess.run([sys.executable, "-m", "maglev_tools.cli", "reproduce"],
                          capture_output=True, text=True, check=True, timeout=120).stdout
     assert "0.705" in out and "5.20 Hz" in out and "-457.6720" in out

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from maglev_bringup.offline import ClosedLoop, step_metrics, step_response
+from maglev_sim.closed_loop import ClosedLoop, step_metrics, step_response
 from maglev_control.controller import ControllerConfig, Mode
 from maglev_control.tuning import pole_placement_gains
 from maglev_sim import linear_model, magnetics

@@ -10,8 +10,8 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
 
-from maglev_bringup import graph
-from maglev_description import ros_interface as ri
+from maglev_tools import process
+from maglev_ros import cdr, contract, rclpy_adapter
 
 #: The probe's recorders: reliable, keep-last 1000.
 OBSERVER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
@@ -31,7 +31,7 @@ class Probe:
     def __init__(self, namespace="/maglev"):
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
-        self.client = graph.Client("maglev_test", namespace=namespace, context=self.context)
+        self.client = process.Client("maglev_test", namespace=namespace, context=self.context)
         self.node = self.client.node
         self.ns = namespace
         self._truth, self._stamps, self._delivered = [], [], []
@@ -39,16 +39,16 @@ class Probe:
                                        context=self.context, use_global_arguments=False,
                                        start_parameter_services=False, enable_rosout=False)
         self._truth_sub = self._taps.create_subscription(
-            PoseStamped, f"{namespace}/{ri.POSE_TRUTH}", lambda msg: None, OBSERVER_QOS)
+            PoseStamped, f"{namespace}/{contract.POSE_TRUTH}", lambda msg: None, OBSERVER_QOS)
         self._delivered_sub = None
 
     def _take(self):
         """Take every truth pose and delivered current that arrived."""
-        for msg, _ in ri.take_all(self._truth_sub):
-            self._truth.append(ri.read_pose(msg))
+        for msg, _ in rclpy_adapter.take_all(self._truth_sub):
+            self._truth.append(cdr.read_pose(msg))
             self._stamps.append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
         if self._delivered_sub is not None:
-            for msg, _ in ri.take_all(self._delivered_sub):
+            for msg, _ in rclpy_adapter.take_all(self._delivered_sub):
                 if msg.layout.dim and msg.layout.dim[0].label == "coil":  # not test junk
                     self._delivered.append(np.array(msg.data))
 
@@ -74,7 +74,7 @@ class Probe:
         """Record the driver's delivered currents (a 1 kHz subscription: only while needed)."""
         if on and self._delivered_sub is None:
             self._delivered_sub = self._taps.create_subscription(
-                Float64MultiArray, f"{self.ns}/{ri.COIL_CURRENTS}", lambda msg: None,
+                Float64MultiArray, f"{self.ns}/{contract.COIL_CURRENTS}", lambda msg: None,
                 OBSERVER_QOS)
         elif not on and self._delivered_sub is not None:
             self._take()
@@ -95,7 +95,7 @@ class Probe:
 
 
 def start_stack(tmp_path_factory, name, **kwargs):
-    stack = graph.Stack(domain_id=int(os.environ["ROS_DOMAIN_ID"]),
+    stack = process.Stack(domain_id=int(os.environ["ROS_DOMAIN_ID"]),
                         log_dir=tmp_path_factory.mktemp(name), **kwargs)
     return stack
 

@@ -19,16 +19,18 @@ from mcap.reader import make_reader
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from maglev_bringup import bag, graph
-from maglev_description import ros_interface as ri
+from maglev_tools import bag
+
+from maglev_tools import process
+from maglev_ros import contract
 
 pytestmark = pytest.mark.timeout(120)
 
 NS = "/bagtest"
-LOOP = [f"{NS}/{t}" for t in (ri.HALL_VOLTAGES, ri.COIL_COMMAND, ri.COIL_CURRENTS,
-                             ri.POSE_TRUTH)]
+LOOP = [f"{NS}/{t}" for t in (contract.HALL_VOLTAGES, contract.COIL_COMMAND, contract.COIL_CURRENTS,
+                             contract.POSE_TRUTH)]
 RECORD_S = 4.0
-MAGLEV = [sys.executable, "-m", "maglev_bringup.cli"]
+MAGLEV = [sys.executable, "-m", "maglev_tools.cli"]
 
 
 @pytest.fixture(scope="module")
@@ -36,12 +38,12 @@ def recording(tmp_path_factory):
     """The lockstep stack in its own namespace, recorded with ``maglev bag record -a`` (its own
     process, as a user runs it, with maglev's transport profile) for RECORD_S of wall time;
     yields (bag path, {"messages": n, "topics": m} as the command reported them)."""
-    stack = graph.Stack(domain_id=int(os.environ["ROS_DOMAIN_ID"]), lockstep=True,
+    stack = process.Stack(domain_id=int(os.environ["ROS_DOMAIN_ID"]), lockstep=True,
                         namespace=NS, log_dir=tmp_path_factory.mktemp("bagstack"))
     stack.start(("controller", "driver"))
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
-    client = graph.Client("maglev_bag_test", namespace=NS, context=ctx)
+    client = process.Client("maglev_bag_test", namespace=NS, context=ctx)
     try:
         client.activate_driver(timeout_s=60.0)
         stack.start(("plant",))
@@ -70,8 +72,8 @@ def test_every_topic_of_the_stack_is_recorded(recording):
     info = bag.info(path)
     assert info["complete"]
     names = {t["name"] for t in info["topics"]}
-    for t in LOOP + [f"{NS}/{ri.POSE}", f"{NS}/{ri.REFERENCE}", f"{NS}/{ri.AXIS_EFFORTS}",
-                     ri.DIAGNOSTICS, "/clock"]:
+    for t in LOOP + [f"{NS}/{contract.POSE}", f"{NS}/{contract.REFERENCE}", f"{NS}/{contract.AXIS_EFFORTS}",
+                     contract.DIAGNOSTICS, "/clock"]:
         assert t in names, t
     counts = {t["name"]: t["count"] for t in info["topics"]}
     assert len(counts) == result["topics"] and sum(counts.values()) == result["messages"]

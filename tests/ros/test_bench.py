@@ -16,7 +16,7 @@ STACK_KEYS = ("achieved_rate_hz", "on_time_pct", "latency_p50_us", "latency_p99_
 
 def test_quick_bench_prints_every_key_and_writes_the_markdown(tmp_path):
     out_md = tmp_path / "BENCHMARKS.md"
-    r = subprocess.run([sys.executable, "-m", "maglev_bringup.bench", "--quick", "--json",
+    r = subprocess.run([sys.executable, "-m", "maglev_tools.cli", "bench", "--quick", "--json",
                         "--output", str(out_md)], capture_output=True, text=True, timeout=240)
     assert r.returncode == 0, r.stderr[-3000:]
     res = json.loads(r.stdout)

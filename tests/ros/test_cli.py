@@ -8,7 +8,7 @@ import time
 
 import rclpy
 
-MAGLEV = [sys.executable, "-m", "maglev_bringup.cli"]
+MAGLEV = [sys.executable, "-m", "maglev_tools.cli"]
 
 
 def test_run_starts_a_node_that_joins_the_graph_and_stops_cleanly_on_ctrl_c():

@@ -14,7 +14,7 @@ pytestmark = pytest.mark.timeout(600)
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
     out = tmp_path_factory.mktemp("demo")
-    r = subprocess.run([sys.executable, "-m", "maglev_bringup.cli", "demo", "--lockstep",
+    r = subprocess.run([sys.executable, "-m", "maglev_tools.cli", "demo", "--lockstep",
                         "--hold", "0.3", "-o", str(out)], capture_output=True, text=True,
                        timeout=500)
     assert r.returncode == 0, r.stdout + r.stderr

@@ -11,8 +11,8 @@ import pytest
 from geometry_msgs.msg import PoseStamped
 from std_msgs.msg import Float64MultiArray
 
-from maglev_description import ros_interface as ri
-from maglev_description import scheduling
+from maglev_ros import cdr, contract
+from maglev_ros import scheduling
 
 pytestmark = pytest.mark.timeout(600)
 
@@ -94,17 +94,17 @@ def test_out_of_range_setpoint_is_refused_with_a_reason_and_the_pose_is_unaffect
 def test_bad_messages_on_every_input_neither_crash_nor_exceed_limits(levitated):
     stack, probe = levitated
     node, ns = probe.node, probe.ns
-    pubs = [node.create_publisher(Float64MultiArray, f"{ns}/{t}", ri.QOS)
-            for t in (ri.HALL_VOLTAGES, ri.COIL_COMMAND, ri.COIL_CURRENTS)]
-    sp = node.create_publisher(PoseStamped, f"{ns}/{ri.SETPOINT}", ri.QOS)
+    pubs = [node.create_publisher(Float64MultiArray, f"{ns}/{t}", contract.QOS)
+            for t in (contract.HALL_VOLTAGES, contract.COIL_COMMAND, contract.COIL_CURRENTS)]
+    sp = node.create_publisher(PoseStamped, f"{ns}/{contract.SETPOINT}", contract.QOS)
     # right lengths with bad content, and wrong lengths; labelled "junk" so that the probe's
     # record of the driver's output ("coil") leaves them out (the nodes check content, not labels)
-    bad = [ri.array_msg(v, "junk") for v in ([math.nan] * 6, [math.inf] * 14, [1.0, 2.0],
+    bad = [cdr.array_msg(v, "junk") for v in ([math.nan] * 6, [math.inf] * 14, [1.0, 2.0],
                                              [1e6] * 14, [-1e6] * 6, [math.nan] * 14)]
     bad.append(Float64MultiArray())
     stamp = node.get_clock().now().to_msg()
-    bad_poses = [ri.pose_msg([0.0, 0.0, 0.02, 0.0, 0.0, 0.0], stamp),
-                 ri.pose_msg([math.nan] * 6, stamp)]
+    bad_poses = [cdr.pose_msg([0.0, 0.0, 0.02, 0.0, 0.0, 0.0], stamp),
+                 cdr.pose_msg([math.nan] * 6, stamp)]
     probe.watch_delivered()
     probe.samples(200)
     probe.delivered.clear()
@@ -134,7 +134,7 @@ def test_bad_messages_on_every_input_neither_crash_nor_exceed_limits(levitated):
 def maglev(*args):
     import subprocess
     import sys
-    return subprocess.run([sys.executable, "-m", "maglev_bringup.cli", *args],
+    return subprocess.run([sys.executable, "-m", "maglev_tools.cli", *args],
                           capture_output=True, text=True, timeout=120)
 
 
@@ -240,7 +240,7 @@ def test_bag_record_all_stopped_by_ctrl_c_leaves_a_closed_bag_rosbags_reads(levi
     import subprocess
     import sys
     out = tmp_path / "ctrl_c"
-    proc = subprocess.Popen([sys.executable, "-m", "maglev_bringup.cli", "bag", "record", "-a",
+    proc = subprocess.Popen([sys.executable, "-m", "maglev_tools.cli", "bag", "record", "-a",
                              "-o", str(out), "--namespace", "/maglev"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -253,7 +253,7 @@ def test_bag_record_all_stopped_by_ctrl_c_leaves_a_closed_bag_rosbags_reads(levi
         stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 0, stderr
     assert "Traceback" not in stderr
-    from maglev_bringup import bag
+    from maglev_tools import bag
     assert bag.info(out)["complete"]  # the MCAP summary and footer were written
     counts, decoded, total = cycle_counts(out)
     assert decoded == total and min(counts.values()) > 100

@@ -14,18 +14,18 @@ import pytest
 import rclpy
 from std_msgs.msg import Float64MultiArray
 
-from maglev_description import ros_interface as ri
-from maglev_description import scheduling
+from maglev_ros import contract
+from maglev_ros import scheduling
 
 pytestmark = pytest.mark.timeout(600)
 
 
 def test_realtime_rates_on_the_hall_and_command_topics_are_reported(realtime_stack, capsys):
     _, probe = realtime_stack
-    counts = {ri.HALL_VOLTAGES: 0, ri.COIL_COMMAND: 0}
+    counts = {contract.HALL_VOLTAGES: 0, contract.COIL_COMMAND: 0}
     subs = [probe.node.create_subscription(
         Float64MultiArray, f"{probe.ns}/{topic}",
-        lambda m, t=topic: counts.__setitem__(t, counts[t] + 1), ri.INPUT_QOS)
+        lambda m, t=topic: counts.__setitem__(t, counts[t] + 1), contract.INPUT_QOS)
         for topic in counts]
     probe.samples(300)  # subscriptions matched
     before, t0 = dict(counts), time.monotonic()
@@ -42,7 +42,7 @@ def test_realtime_rates_on_the_hall_and_command_topics_are_reported(realtime_sta
 
 def may_use_fifo(priority: int) -> bool:
     """Whether a process started like the nodes may take SCHED_FIFO ``priority`` here."""
-    out = subprocess.run([sys.executable, "-c", "from maglev_description import scheduling; "
+    out = subprocess.run([sys.executable, "-c", "from maglev_ros import scheduling; "
                           f"print(scheduling.apply_priority({priority})[0])"],
                          capture_output=True, text=True, timeout=60, check=True).stdout
     return out.strip() == "True"

@@ -5,7 +5,7 @@ stack of its own; /clock is global in a domain, so these never overlap another l
 import numpy as np
 import pytest
 
-from maglev_bringup import graph
+from maglev_tools import process
 
 pytestmark = pytest.mark.timeout(600)
 
@@ -28,4 +28,4 @@ def test_two_lockstep_runs_with_one_seed_give_identical_pose_sequences(run_scrip
 def test_the_whole_stack_runs_in_another_namespace(run_scripted):
     t, q = run_scripted("ns", seed=1, namespace="/other")
     assert np.abs(q[-200:, :3]).max() < 20e-6
-    assert graph.Stack(namespace="/other").args_for("plant")[2:4] == ["-r", "__ns:=/other"]
+    assert process.Stack(namespace="/other").args_for("plant")[2:4] == ["-r", "__ns:=/other"]

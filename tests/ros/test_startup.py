@@ -15,9 +15,9 @@ import time
 import numpy as np
 import rclpy
 
-from maglev_bringup import graph
+from maglev_tools import process
 
-MAGLEV = [sys.executable, "-m", "maglev_bringup.cli"]
+MAGLEV = [sys.executable, "-m", "maglev_tools.cli"]
 CYCLES = 5
 
 
@@ -40,9 +40,9 @@ def _z(client, ns, n=200):
     """The mean true z [m] over n truth poses."""
     from geometry_msgs.msg import PoseStamped
 
-    from maglev_description import ros_interface as ri
+    from maglev_ros import contract
     got = []
-    sub = client.node.create_subscription(PoseStamped, f"{ns}/{ri.POSE_TRUTH}",
+    sub = client.node.create_subscription(PoseStamped, f"{ns}/{contract.POSE_TRUTH}",
                                           lambda m: got.append(m.pose.position.z), 100)
     try:
         assert client.spin_until(lambda: len(got) >= n, 30.0), f"{len(got)} truth poses"
@@ -66,7 +66,7 @@ def _one_cycle(k, tmp_path):
             if line.startswith("driver active"):
                 break
         assert lines and lines[-1].startswith("driver active"), "".join(lines)
-        client = graph.Client("startup_test", namespace=ns, context=ctx)
+        client = process.Client("startup_test", namespace=ns, context=ctx)
         assert client.wait_for_nodes(("plant", "controller", "driver"), 60.0)
         client.spin_until(lambda: False, 1.0)  # idle for a second: zeros, possibly gaps
         _levitate(client)

@@ -1,9 +1,9 @@
-"""ros_interface.AfterCycle: a periodic report waits for the end of the next control cycle while
+"""diagnostics.AfterCycle: a periodic report waits for the end of the next control cycle while
 the loop runs (so it never delays a queued sample) and runs at its timer when the loop is idle."""
 
 import time
 
-from maglev_description.ros_interface import AfterCycle
+from maglev_ros.diagnostics import AfterCycle
 
 
 def test_a_report_due_while_the_loop_runs_waits_for_the_end_of_the_next_cycle():

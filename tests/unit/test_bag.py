@@ -1,4 +1,4 @@
-"""Tests of maglev_bringup.bag: rosbag2 (MCAP) bags written without rosbag2.
+"""Tests of maglev_tools.bag: rosbag2 (MCAP) bags written without rosbag2.
 
 A recorder (its own rclpy Context, a background thread) records an in-process publisher (another
 Context) of three message types; ``rosbags`` -- an independent implementation -- opens the bag
@@ -26,8 +26,8 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from std_msgs.msg import Float64MultiArray
 
-from maglev_bringup import bag
-from maglev_description import ros_interface as ri
+from maglev_tools import bag
+from maglev_ros import cdr, contract, diagnostics
 
 NS = "/bagunit"
 ARRAY, POSE, DIAG = f"{NS}/array", f"{NS}/pose", f"{NS}/diagnostics"
@@ -48,18 +48,18 @@ def wait_for(condition, timeout_s=20.0, period_s=0.01):
 def make_messages():
     arrays, poses, diags = [], [], []
     for i in range(N_ARRAY):
-        arrays.append(ri.array_msg([i, -0.5 * i, 1e-9 * i, float(i) ** 0.5], "coil"))
+        arrays.append(cdr.array_msg([i, -0.5 * i, 1e-9 * i, float(i) ** 0.5], "coil"))
     for i in range(N_POSE):
         m = PoseStamped()
         m.header.stamp.sec, m.header.stamp.nanosec = 100 + i // 1000, (i % 1000) * 1_000_000
-        m.header.frame_id = ri.FRAME_ID
+        m.header.frame_id = contract.FRAME_ID
         m.pose.position.x, m.pose.position.y, m.pose.position.z = 1e-6 * i, -2e-6 * i, 3e-6
         m.pose.orientation.x, m.pose.orientation.w = 0.6, 0.8
         poses.append(m)
     for i in range(N_DIAG):
-        st = ri.status(f"maglev/node{i % 3}", "maglev", i % 4, f"message {i}",
+        st = diagnostics.status(f"maglev/node{i % 3}", "maglev", i % 4, f"message {i}",
                        {"cycles": i, "rate_hz": f"{1000 - i}.0", "empty": ""})
-        diags.append(ri.diagnostic_array(poses[i].header.stamp, [st, st]))
+        diags.append(diagnostics.diagnostic_array(poses[i].header.stamp, [st, st]))
     return arrays, poses, diags
 
 
@@ -313,7 +313,7 @@ def write_many(path, n, chunk_size=4096):
     with bag.BagWriter(path, chunk_size=chunk_size) as w:
         t = w.add_topic("/a", "std_msgs/msg/Float64MultiArray")
         for i in range(n):
-            data = serialize_message(ri.array_msg([i, i + 0.25], "x"))
+            data = serialize_message(cdr.array_msg([i, i + 0.25], "x"))
             payloads.append(data)
             w.write(t, data, 1_000_000_000 + i * 1000, 1_000_000_000 + i * 1000, i)
     return payloads
@@ -358,15 +358,15 @@ def _chunk_messages(f, chunk_index):
 KILLED = textwrap.dedent("""
     import sys, time
     from rclpy.serialization import serialize_message
-    from maglev_bringup import bag
-    from maglev_description import ros_interface as ri
+    from maglev_tools import bag
+    from maglev_ros import cdr, contract, diagnostics
     w = bag.BagWriter(sys.argv[1], chunk_size=1 << 20)
     t = w.add_topic("/a", "std_msgs/msg/Float64MultiArray")
     for i in range(1500):
         if i == 1000:
             w.flush()
             print("flushed", flush=True)
-        w.write(t, serialize_message(ri.array_msg([i], "x")), 10**18 + i, 10**18 + i)
+        w.write(t, serialize_message(cdr.array_msg([i], "x")), 10**18 + i, 10**18 + i)
     time.sleep(60)
 """)
 
@@ -419,7 +419,7 @@ def test_all_topics_skips_a_type_that_cannot_be_imported_and_ctrl_c_closes_the_b
         try:
             wait_for(lambda: pub.pubs[ARRAY].get_subscription_count() > 0)
             while thread.is_alive():
-                pub.pubs[ARRAY].publish(ri.array_msg([1.0], "x"))
+                pub.pubs[ARRAY].publish(cdr.array_msg([1.0], "x"))
                 time.sleep(0.005)
         finally:
             thread.join()

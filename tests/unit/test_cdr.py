@@ -10,7 +10,7 @@ from builtin_interfaces.msg import Time
 from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from maglev_description import ros_interface as ri
+from maglev_ros import cdr
 
 
 def same_cdr(ours: bytes, msg) -> None:
@@ -25,21 +25,21 @@ def same_cdr(ours: bytes, msg) -> None:
                                       ("abc", 1), ("x" * 13, 2)])
 def test_array_encoding_is_what_serialize_message_writes(label, n):
     values = [0.1 * k - 0.3 for k in range(n)]
-    same_cdr(ri.ArrayMessage(label, n).encode(values), ri.array_msg(values, label))
+    same_cdr(cdr.ArrayMessage(label, n).encode(values), cdr.array_msg(values, label))
 
 
 @pytest.mark.parametrize("frame", ["maglev_base", "", "a", "abcdefgh"])
 def test_pose_encoding_is_what_serialize_message_writes(frame):
     pose = [1e-4, -2e-5, 3e-6, 1e-3, -2e-3, 5e-4]
-    same_cdr(ri.PoseEncoder(frame).encode(pose, 12, 345_000_000),
-             ri.pose_msg(pose, Time(sec=12, nanosec=345_000_000), frame))
+    same_cdr(cdr.PoseEncoder(frame).encode(pose, 12, 345_000_000),
+             cdr.pose_msg(pose, Time(sec=12, nanosec=345_000_000), frame))
 
 
 @pytest.mark.parametrize("ns", [0, 1, 999_999_999, 1_000_000_000, 12_345_678_901_234])
 def test_clock_encoding_is_what_serialize_message_writes(ns):
     from rosgraph_msgs.msg import Clock
 
-    same_cdr(ri.encode_clock(ns), Clock(clock=Time(sec=ns // 10**9, nanosec=ns % 10**9)))
+    same_cdr(cdr.encode_clock(ns), Clock(clock=Time(sec=ns // 10**9, nanosec=ns % 10**9)))
 
 
 def _msg(dims, data):
@@ -54,7 +54,7 @@ def _msg(dims, data):
     ([("hall", 6)], []), ([("z", 1)], [math.inf, math.nan]),
 ])
 def test_decode_reads_what_rclpy_writes(dims, data):
-    label, values = ri.decode_array(_msg(dims, data))
+    label, values = cdr.decode_array(_msg(dims, data))
     assert label == (dims[0][0] if dims else "")
     assert len(values) == len(data)
     assert all(a == b or (math.isnan(a) and math.isnan(b)) for a, b in zip(values, data))
@@ -64,7 +64,7 @@ def test_decode_reads_what_rclpy_writes(dims, data):
                                  _msg([("coil", 14)], [0.5] * 14)[:-9]])
 def test_decode_refuses_bytes_that_are_not_an_array(raw):
     with pytest.raises(ValueError):
-        ri.decode_array(raw)
+        cdr.decode_array(raw)
 
 
 @pytest.mark.parametrize("data, why", [
@@ -75,18 +75,18 @@ def test_decode_refuses_bytes_that_are_not_an_array(raw):
 def test_read_raw_array_checks_like_read_array(data, why):
     raw = _msg([("coil", len(data))], data)
     with pytest.raises(ValueError, match=why):
-        ri.read_raw_array(raw, 14, "cmd", max_abs=10.0)
+        cdr.read_raw_array(raw, 14, "cmd", max_abs=10.0)
     with pytest.raises(ValueError, match=why):
-        ri.read_array(ri.array_msg(data, "coil"), 14, "cmd", max_abs=10.0)
+        cdr.read_array(cdr.array_msg(data, "coil"), 14, "cmd", max_abs=10.0)
 
 
 def test_read_raw_array_returns_the_values():
     vals = [0.01 * k for k in range(14)]
-    assert ri.read_raw_array(_msg([("coil", 14)], vals), 14, "cmd", max_abs=10.0) == vals
+    assert cdr.read_raw_array(_msg([("coil", 14)], vals), 14, "cmd", max_abs=10.0) == vals
 
 
 def test_read_raw_array_refuses_inf_without_a_limit_too():
     with pytest.raises(ValueError, match="non-finite value at index 1"):
-        ri.read_raw_array(_msg([("coil", 2)], [0.0, math.inf]), 2, "x")
+        cdr.read_raw_array(_msg([("coil", 2)], [0.0, math.inf]), 2, "x")
     with pytest.raises(ValueError, match="non-finite value at index 0"):
-        ri.read_raw_array(_msg([("coil", 2)], [-math.inf, 0.0]), 2, "x")
+        cdr.read_raw_array(_msg([("coil", 2)], [-math.inf, 0.0]), 2, "x")

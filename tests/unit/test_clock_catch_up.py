@@ -1,4 +1,4 @@
-"""ros_interface.ClockCatchUp: on simulated time a sample (or a command) that overtook its /clock
+"""sim_time.ClockCatchUp: on simulated time a sample (or a command) that overtook its /clock
 message waits for it, so a node acts at the sample's time whichever message came first.
 
 The nodes are not spun: the catch-up takes the clock messages itself. /clock is remapped to a
@@ -13,7 +13,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
-from maglev_description import ros_interface as ri
+from maglev_ros import sim_time
 
 CLOCK_TOPIC = "/clock_catch_up_test"
 T0 = 5_000_000_000
@@ -42,7 +42,7 @@ class Rig:
 
     def set_clock(self, t_ns):
         """The node's clock reads t_ns (published, then taken by a catch-up from t_ns - 1)."""
-        catch_up = ri.ClockCatchUp(self.node, timeout_s=30.0)
+        catch_up = sim_time.ClockCatchUp(self.node, timeout_s=30.0)
         self.publish(t_ns)
         assert catch_up.now_after(self.node.get_clock().now().nanoseconds) == t_ns
 
@@ -71,7 +71,7 @@ def publish_when_waiting(rig, catch_up, t_ns):
 
 
 def test_a_sample_that_overtook_its_clock_waits_for_it_and_gets_its_time(rig):
-    catch_up = ri.ClockCatchUp(rig.node, timeout_s=30.0)
+    catch_up = sim_time.ClockCatchUp(rig.node, timeout_s=30.0)
     thread = publish_when_waiting(rig, catch_up, T0 + MS)
     assert catch_up.now_after(T0) == T0 + MS  # the clock read T0, the last sample's time
     thread.join(5.0)
@@ -80,7 +80,7 @@ def test_a_sample_that_overtook_its_clock_waits_for_it_and_gets_its_time(rig):
 
 
 def test_a_clock_that_already_moved_is_read_without_waiting(rig):
-    catch_up = ri.ClockCatchUp(rig.node, timeout_s=30.0)
+    catch_up = sim_time.ClockCatchUp(rig.node, timeout_s=30.0)
     assert catch_up.now_after(T0 - MS) == T0
     assert catch_up.now_after(None) == T0
     assert (catch_up.waits, catch_up.timeouts) == (0, 0)
@@ -88,13 +88,13 @@ def test_a_clock_that_already_moved_is_read_without_waiting(rig):
 
 def test_a_clock_that_does_not_move_gives_up_after_the_timeout(rig):
     """A paused simulation, or the lockstep plant publishing one sample again."""
-    catch_up = ri.ClockCatchUp(rig.node, timeout_s=0.05)
+    catch_up = sim_time.ClockCatchUp(rig.node, timeout_s=0.05)
     assert catch_up.now_after(T0) == T0
     assert (catch_up.waits, catch_up.timeouts) == (1, 1)
 
 
 def test_a_republished_clock_of_the_same_time_does_not_end_the_wait(rig):
-    catch_up = ri.ClockCatchUp(rig.node, timeout_s=30.0)
+    catch_up = sim_time.ClockCatchUp(rig.node, timeout_s=30.0)
 
     def run():
         while catch_up.waits == 0:
@@ -111,7 +111,7 @@ def test_a_republished_clock_of_the_same_time_does_not_end_the_wait(rig):
 def test_on_the_system_clock_it_reads_nothing_and_it_follows_use_sim_time(context):
     r = Rig(context, sim_time=False)
     try:
-        catch_up = ri.ClockCatchUp(r.node, timeout_s=30.0)
+        catch_up = sim_time.ClockCatchUp(r.node, timeout_s=30.0)
         assert catch_up.now_after(None) is None  # the caller reads the clock off the loop's path
         assert (catch_up.waits, catch_up.timeouts) == (0, 0)
         assert r.node.set_parameters([Parameter("use_sim_time", value=True)])[0].successful

@@ -18,12 +18,12 @@ import time
 
 import pytest
 
-from maglev_bringup import graph
+from maglev_tools import process
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
 SRC = REPO / "src"
-PACKAGES = ("maglev_description", "maglev_sim", "maglev_control", "maglev_driver",
-            "maglev_bringup")
+PACKAGES = ("maglev_description", "maglev_ros", "maglev_sim", "maglev_control", "maglev_driver",
+            "maglev_bringup", "maglev_tools")
 PYTHON_DIR = f"python{sys.version_info.major}.{sys.version_info.minor}"
 
 
@@ -87,10 +87,15 @@ def test_colcon_builds_every_package_as_ament_python(colcon_build):
         assert (share / pkg / "package.xml").is_file(), pkg
     # the run dependencies come from package.xml, i.e. colcon-ros read it (ament_python)
     deps = (install / "maglev_sim" / "share" / "colcon-core" / "packages" / "maglev_sim")
-    assert "maglev_description" in deps.read_text().split(":")
+    assert {"maglev_description", "maglev_ros"} <= set(deps.read_text().split(":"))
 
 
-@pytest.mark.parametrize("package,executable", graph.NODES)
+def test_the_maglev_command_is_installed_by_maglev_tools(colcon_build):
+    script = colcon_build["install"] / "maglev_tools" / "lib" / "maglev_tools" / "maglev"
+    assert script.is_file() and os.access(script, os.X_OK)
+
+
+@pytest.mark.parametrize("package,executable", process.NODES)
 def test_the_nodes_are_installed_where_ros2_run_finds_them(colcon_build, package, executable):
     install = colcon_build["install"]
     script = install / package / "lib" / package / executable
@@ -102,14 +107,14 @@ def test_the_nodes_are_installed_where_ros2_run_finds_them(colcon_build, package
         f"{package}-*.egg-info")
     entry_points = configparser.ConfigParser()
     entry_points.read(egg_info / "entry_points.txt")
-    assert entry_points["console_scripts"][executable] == graph.entry_point(
+    assert entry_points["console_scripts"][executable] == process.entry_point(
         package, executable).value
 
 
 def test_the_installed_node_modules_import_from_the_install_tree(colcon_build):
     install = colcon_build["install"]
     site = [str(install / p / "lib" / PYTHON_DIR / "site-packages") for p in PACKAGES]
-    modules = [graph.entry_point(p, e).module for p, e in graph.NODES]
+    modules = [process.entry_point(p, e).module for p, e in process.NODES]
     code = ("import importlib, sys\n"
             f"for m in {modules!r}:\n"
             "    print(importlib.import_module(m).__file__)\n")
@@ -126,7 +131,7 @@ def test_the_installed_node_modules_import_from_the_install_tree(colcon_build):
 
 def test_the_parameter_file_and_the_launch_file_are_installed(colcon_build):
     share = colcon_build["install"] / "maglev_bringup" / "share" / "maglev_bringup"
-    params = share / "config" / graph.config_path().name
+    params = share / "config" / process.config_path().name
     assert params.is_file()
     assert params.read_bytes() == (SRC / "maglev_bringup" / "config" / "maglev.yaml").read_bytes()
     launch = share / "launch" / "maglev.launch.py"

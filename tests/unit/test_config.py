@@ -2,14 +2,14 @@
 
 import yaml
 
-from maglev_bringup import graph
+from maglev_tools import process
 from maglev_control import controller_node
-from maglev_description import ros_interface as ri
+from maglev_ros import node_main
 from maglev_driver import driver_node
 from maglev_sim import plant_node
 
-#: every node also declares realtime_priority (ros_interface.declare_realtime_priority)
-RT = {"realtime_priority": ri.REALTIME_PRIORITY}
+#: every node also declares realtime_priority (node_main.declare_realtime_priority)
+RT = {"realtime_priority": node_main.REALTIME_PRIORITY}
 NODES = {"plant": {**plant_node.PARAMETER_DEFAULTS, **RT},
          "controller": {**controller_node.PARAMETER_DEFAULTS, **RT},
          "driver": {**driver_node.PARAMETER_DEFAULTS, **RT}}
@@ -18,7 +18,7 @@ READ_ONLY = {"plant": set(plant_node.READ_ONLY), "controller": set(),
 
 
 def test_yaml_values_equal_the_defaults_in_code_for_every_node():
-    doc = yaml.safe_load(graph.config_path().read_text())
+    doc = yaml.safe_load(process.config_path().read_text())
     assert set(doc) == {f"/**/{n}" for n in NODES}
     for node, defaults in NODES.items():
         params = doc[f"/**/{node}"]["ros__parameters"]
@@ -29,6 +29,6 @@ def test_yaml_values_equal_the_defaults_in_code_for_every_node():
 
 
 def test_the_yaml_has_no_read_only_names_to_override():
-    doc = yaml.safe_load(graph.config_path().read_text())
+    doc = yaml.safe_load(process.config_path().read_text())
     for node, names in READ_ONLY.items():
         assert not names & set(doc[f"/**/{node}"]["ros__parameters"])

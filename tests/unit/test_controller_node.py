@@ -31,7 +31,7 @@ from std_srvs.srv import Trigger
 
 from maglev_control import controller_node as cn
 from maglev_control.controller import DEFAULT_GAINS, GAIN_RANGES, ControllerConfig, Mode
-from maglev_description import ros_interface as ri
+from maglev_ros import cdr, contract, diagnostics, node_main, sim_time
 from maglev_description.machine import AXIS_NAMES, COIL_NAMES, DEFAULT
 from maglev_sim.plant import Plant, PlantConfig
 
@@ -60,17 +60,17 @@ class Rig:
         except BaseException:
             self.close()
             raise
-        self.hall_pub = t.create_publisher(Float64MultiArray, ri.HALL_VOLTAGES, ri.QOS)
-        self.setpoint_pub = t.create_publisher(PoseStamped, ri.SETPOINT, ri.QOS)
-        self.event_pub = t.create_publisher(TransitionEvent, "driver/transition_event", ri.QOS)
+        self.hall_pub = t.create_publisher(Float64MultiArray, contract.HALL_VOLTAGES, contract.QOS)
+        self.setpoint_pub = t.create_publisher(PoseStamped, contract.SETPOINT, contract.QOS)
+        self.event_pub = t.create_publisher(TransitionEvent, "driver/transition_event", contract.QOS)
         self.clock_pub = t.create_publisher(Clock, "/clock", 10)
         self.commands, self.poses, self.refs, self.efforts, self.diags = [], [], [], [], []
-        self.cmd_sub = t.create_subscription(Float64MultiArray, ri.COIL_COMMAND,
-                                             self.commands.append, ri.QOS)
-        t.create_subscription(PoseStamped, ri.POSE, self.poses.append, ri.QOS)
-        t.create_subscription(PoseStamped, ri.REFERENCE, self.refs.append, ri.QOS)
-        t.create_subscription(Float64MultiArray, ri.AXIS_EFFORTS, self.efforts.append, ri.QOS)
-        t.create_subscription(DiagnosticArray, ri.DIAGNOSTICS, self.diags.append, ri.QOS)
+        self.cmd_sub = t.create_subscription(Float64MultiArray, contract.COIL_COMMAND,
+                                             self.commands.append, contract.QOS)
+        t.create_subscription(PoseStamped, contract.POSE, self.poses.append, contract.QOS)
+        t.create_subscription(PoseStamped, contract.REFERENCE, self.refs.append, contract.QOS)
+        t.create_subscription(Float64MultiArray, contract.AXIS_EFFORTS, self.efforts.append, contract.QOS)
+        t.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self.diags.append, contract.QOS)
         self.set_params = t.create_client(SetParameters, "controller/set_parameters")
         self.set_atomic = t.create_client(SetParametersAtomically,
                                           "controller/set_parameters_atomically")
@@ -199,7 +199,7 @@ def levitated_rig(make_rig, *extra):
 
 def pose6(msg):
     p, o = msg.pose.position, msg.pose.orientation
-    return [p.x, p.y, p.z, *ri.rpy_from_quaternion(o.x, o.y, o.z, o.w)]
+    return [p.x, p.y, p.z, *cdr.rpy_from_quaternion(o.x, o.y, o.z, o.w)]
 
 
 # --- parameters ------------------------------------------------------------------------------
@@ -209,7 +209,7 @@ def test_parameter_defaults_are_the_declared_parameters_with_their_values(rig):
     declared = set(node.list_parameters([], 0).names) - RCLPY_PARAMETERS
     assert declared == (set(cn.PARAMETER_DEFAULTS) | set(cn.READ_ONLY_PARAMETERS)
                         | {"realtime_priority"})
-    assert node.get_parameter("realtime_priority").value == ri.REALTIME_PRIORITY
+    assert node.get_parameter("realtime_priority").value == node_main.REALTIME_PRIORITY
     for name, default in cn.PARAMETER_DEFAULTS.items():
         assert node.get_parameter(name).value == default, name
         assert isinstance(default, int if name == "levitate_after_cycles" else float), name
@@ -372,7 +372,7 @@ def test_one_cycle_per_hall_sample(rig):
     assert list(cmd.data) == [0.0] * 14  # idle: coils off
     assert rig.efforts[-1].layout.dim[0].label == "axis" and len(rig.efforts[-1].data) == 6
     pose = pose6(rig.poses[-1])
-    assert rig.poses[-1].header.frame_id == ri.FRAME_ID
+    assert rig.poses[-1].header.frame_id == contract.FRAME_ID
     assert pose[2] == pytest.approx(-1.52e-3, abs=2e-5)  # on the stops
     assert rig.node.counts["cycles"] == 5
 
@@ -401,7 +401,7 @@ def test_a_sample_that_overtook_its_clock_waits_for_it_is_stamped_with_it_and_an
     while the clock still reads t_(k-1). It waits for the clock (ClockCatchUp): stamped t_k, and
     a sample with the bytes of the last one (a body at rest, no noise) is a new sample, not the
     same one published again."""
-    monkeypatch.setattr(ri, "CLOCK_WAIT_S", 30.0)  # the test thread publishes the clock late
+    monkeypatch.setattr(sim_time, "CLOCK_WAIT_S", 30.0)  # the test thread publishes the clock late
     rig = make_rig([Parameter("use_sim_time", value=True)])
     t1 = 1_000_000_000
     rig.publish_clock(t1)
@@ -476,8 +476,8 @@ def test_an_exception_in_a_callback_is_logged_and_counted_not_fatal(rig, monkeyp
 
 
 def test_setpoint_topic_steps_all_axes_and_refuses_bad_ones(rig):
-    def send(pose=(0, 0, 2e-4, 0, 0, 1e-3), quat=None, frame=ri.FRAME_ID):
-        msg = ri.pose_msg(pose, Time(), frame)
+    def send(pose=(0, 0, 2e-4, 0, 0, 1e-3), quat=None, frame=contract.FRAME_ID):
+        msg = cdr.pose_msg(pose, Time(), frame)
         if quat is not None:
             o = msg.pose.orientation
             o.x, o.y, o.z, o.w = quat
@@ -518,14 +518,14 @@ def test_levitate_refusal_says_why_the_driver_is_not_active_from_its_diagnostics
     rig.cycle()
     rig.fake_driver(State.PRIMARY_STATE_INACTIVE)
     rig.spin_until(lambda: rig.node.driver_state == "inactive", "driver state polled")
-    pub = rig.tester.create_publisher(DiagnosticArray, ri.DIAGNOSTICS, ri.QOS)
+    pub = rig.tester.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.QOS)
     rig.spin_until(lambda: pub.get_subscription_count() > 0, "/diagnostics matched")
     why = "watchdog tripped: no valid command for 0.0213 s (timeout_s = 0.02 s) at t = 3.1 s"
-    others = ri.status(f"{rig.ns}/plant: plant", "maglev_sim", ri.OK, "running",
+    others = diagnostics.status(f"{rig.ns}/plant: plant", "maglev_sim", diagnostics.OK, "running",
                        {"driver": f"{rig.ns}/driver"})
-    pub.publish(ri.diagnostic_array(rig.tester.get_clock().now().to_msg(), [
-        others, ri.status(f"{rig.ns}/driver", "simulated", ri.ERROR, why, {})]))
-    pub.publish(ri.diagnostic_array(rig.tester.get_clock().now().to_msg(), [others]))
+    pub.publish(diagnostics.diagnostic_array(rig.tester.get_clock().now().to_msg(), [
+        others, diagnostics.status(f"{rig.ns}/driver", "simulated", diagnostics.ERROR, why, {})]))
+    pub.publish(diagnostics.diagnostic_array(rig.tester.get_clock().now().to_msg(), [others]))
     rig.spin_until(lambda: rig.node.driver_report() == why, "the driver's report kept")
     res = rig.call(rig.levitate_client, Trigger.Request())
     assert not res.success
@@ -643,7 +643,7 @@ def test_diagnostics_report_counters_mode_and_driver_state(rig):
     rig.spin_until(lambda: report() is not None, "a diagnostics report", max_spins=2000)
     st, values = report()
     level = st.level[0] if isinstance(st.level, bytes) else st.level
-    assert level == ri.WARN and "1 hall_voltages messages refused" in st.message
+    assert level == diagnostics.WARN and "1 hall_voltages messages refused" in st.message
     assert values["mode"] == "idle" and values["cycles"] == "1"
     assert values["driver_state"].startswith("not running")
     for key in ("samples_dropped_no_subscriber", "rejected.setpoint", "invalid_estimates",
@@ -674,9 +674,9 @@ def test_main_spins_and_shuts_down_cleanly():
         observer = Node("observer", context=observer_context)
         reports = []
         observer.create_subscription(
-            DiagnosticArray, ri.DIAGNOSTICS,
+            DiagnosticArray, contract.DIAGNOSTICS,
             lambda m: reports.extend(st.name for st in m.status
-                                     if st.name.startswith(f"{ns}/controller")), ri.QOS)
+                                     if st.name.startswith(f"{ns}/controller")), contract.QOS)
         executor = SingleThreadedExecutor(context=observer_context)
         executor.add_node(observer)
         for _ in range(MAX_SPINS):  # a diagnostics report: the node is built and spinning

@@ -23,8 +23,9 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
 from maglev_description.machine import COIL_NAMES
-from maglev_description import ros_interface as ri
-from maglev_description.ros_interface import COIL_COMMAND, COIL_CURRENTS, QOS, array_msg
+from maglev_ros.cdr import array_msg
+from maglev_ros.contract import COIL_COMMAND, COIL_CURRENTS, QOS
+from maglev_ros import sim_time
 from maglev_driver import amplifier
 from maglev_driver.amplifier import SimulatedAmplifierBank, register
 from maglev_driver.driver_node import PARAMETER_DEFAULTS, DriverNode
@@ -408,7 +409,7 @@ def test_a_command_that_overtook_its_clock_message_is_applied_at_the_clock_time(
     the command can arrive first; it waits for the clock (ClockCatchUp) and the amplifiers
     advance by one period, not by 0 and then 2. Two coils ramped from 0 A the same way, one with
     the clock first and one with every command first, follow the same currents."""
-    monkeypatch.setattr(ri, "CLOCK_WAIT_S", 30.0)  # the test thread publishes the clock late
+    monkeypatch.setattr(sim_time, "CLOCK_WAIT_S", 30.0)  # the test thread publishes the clock late
     rig = Rig(context)
     request.addfinalizer(rig.close)
     rig.activate()

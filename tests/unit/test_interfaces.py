@@ -6,8 +6,10 @@ from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.srv import SetParameters
 from std_msgs.msg import Float64MultiArray
 
-from maglev_bringup import interfaces, introspect
-from maglev_description import ros_interface as ri
+from maglev_tools import interfaces
+
+from maglev_tools import introspect
+from maglev_ros import cdr
 
 
 def test_type_names_resolve_by_importing_the_package():
@@ -48,7 +50,7 @@ def test_fill_refuses_unknown_fields_and_wrong_types_naming_the_field(data, why)
 
 
 def test_to_data_gives_plain_python_values_in_field_order():
-    data = interfaces.to_data(ri.array_msg([1.0, 2.0], "coil"))
+    data = interfaces.to_data(cdr.array_msg([1.0, 2.0], "coil"))
     assert data == {"layout": {"dim": [{"label": "coil", "size": 2, "stride": 2}],
                                "data_offset": 0}, "data": [1.0, 2.0]}
 
@@ -77,11 +79,11 @@ def test_rate_report_of_evenly_spaced_stamps_is_their_rate():
 
 
 def test_echo_format_names_the_elements_of_a_labelled_array():
-    text = introspect.format_message(ri.array_msg([0.5, 0.25], "coil"), ["A", "A'"])
+    text = introspect.format_message(cdr.array_msg([0.5, 0.25], "coil"), ["A", "A'"])
     assert "data:\n  A: 0.5\n  A': 0.25" in text
     assert "label: coil" in text
     # names of the wrong length are not applied
-    assert "- 0.5" in introspect.format_message(ri.array_msg([0.5, 0.25], "coil"), ["A"])
+    assert "- 0.5" in introspect.format_message(cdr.array_msg([0.5, 0.25], "coil"), ["A"])
 
 
 @pytest.mark.parametrize("cls, data, why", [

@@ -4,8 +4,8 @@ Why the file is not launched here: ``ros2 launch`` needs the ``launch`` and ``la
 packages, which have no wheels on PyPI (only ROS installs have them), and this suite runs from the
 pinned venv without ROS. So the file is read, not run:
 
-- its source (``ast``) names the same packages and executables as ``graph.NODES``, the parameter
-  file ``graph.config_path()`` finds, the lockstep parameters ``graph.Stack.args_for`` passes, a
+- its source (``ast``) names the same packages and executables as ``process.NODES``, the parameter
+  file ``process.config_path()`` finds, the lockstep parameters ``process.Stack.args_for`` passes, a
   launch_ros ``LifecycleNode`` for the lifecycle driver and the configure/activate ChangeState
   events;
 - its functions run against small stand-ins for the launch classes (they record their arguments),
@@ -15,6 +15,7 @@ pinned venv without ROS. So the file is read, not run:
 
 import ast
 import importlib.util
+import os
 import pathlib
 import sys
 import types
@@ -23,7 +24,7 @@ import pytest
 import yaml
 from rclpy.lifecycle import LifecycleNode as RclpyLifecycleNode
 
-from maglev_bringup import graph
+from maglev_tools import process
 from maglev_control import controller_node
 from maglev_driver import driver_node
 from maglev_sim import plant_node
@@ -59,8 +60,8 @@ def _kwarg(call, name):
 
 def _lockstep_overrides(name):
     """{parameter: value} that ``maglev up --lockstep`` adds to node ``name``'s command line."""
-    plain = graph.Stack(lockstep=False).args_for(name)
-    lockstep = graph.Stack(lockstep=True).args_for(name)
+    plain = process.Stack(lockstep=False).args_for(name)
+    lockstep = process.Stack(lockstep=True).args_for(name)
     assert lockstep[:len(plain)] == plain
     extra = lockstep[len(plain):]
     assert extra[::2] == ["-p"] * (len(extra) // 2)
@@ -74,12 +75,12 @@ def _lockstep_overrides(name):
 # --- the source --------------------------------------------------------------------------------
 
 def test_it_names_the_packages_and_executables_of_maglev_up(tree):
-    assert tuple(_constant(tree, "NODES")) == graph.NODES
+    assert tuple(_constant(tree, "NODES")) == process.NODES
 
 
 def test_it_names_the_parameter_file_of_maglev_up(tree):
     params_file = _constant(tree, "PARAMS_FILE")
-    found = graph.config_path()
+    found = process.config_path()
     assert params_file[-1] == found.name == "maglev.yaml"
     assert tuple(params_file) == ("config", found.name)
     assert found.parent.name == "config"
@@ -89,8 +90,8 @@ def test_it_names_the_parameter_file_of_maglev_up(tree):
 
 def test_its_lockstep_parameters_are_those_of_maglev_up(tree):
     lockstep = _constant(tree, "LOCKSTEP_PARAMETERS")
-    assert set(lockstep) == {name for _, name in graph.NODES}
-    for _, name in graph.NODES:
+    assert set(lockstep) == {name for _, name in process.NODES}
+    for _, name in process.NODES:
         assert lockstep[name] == _lockstep_overrides(name), name
     assert lockstep["plant"] == {"mode": "lockstep"}
 
@@ -142,7 +143,7 @@ class _Config(_Recorded):  # LaunchConfiguration
 
 @pytest.fixture
 def launch_module(monkeypatch):
-    share = graph.config_path().parent.parent  # what get_package_share_directory would give
+    share = process.config_path().parent.parent  # what get_package_share_directory would give
     stubs = {
         "launch": _stub_module("launch", "LaunchDescription"),
         "launch.actions": _stub_module("launch.actions", "DeclareLaunchArgument", "EmitEvent",
@@ -196,8 +197,8 @@ def test_the_nodes_get_the_command_line_of_maglev_up(launch_module, lockstep, na
         arguments["namespace"] = namespace
     actions = _node_actions(launch_module, **arguments)
     nodes = [a for a in actions if type(a).__name__ in ("Node", "LifecycleNode")]
-    assert [(n.kwargs["package"], n.kwargs["executable"]) for n in nodes] == list(graph.NODES)
-    stack = graph.Stack(lockstep=lockstep, namespace=namespace or "maglev")
+    assert [(n.kwargs["package"], n.kwargs["executable"]) for n in nodes] == list(process.NODES)
+    stack = process.Stack(lockstep=lockstep, namespace=namespace or "maglev")
     for node in nodes:
         name = node.kwargs["executable"]
         assert node.kwargs["name"] == name
@@ -240,11 +241,12 @@ def test_localhost_discovery_gets_the_loopback_udp_profile_as_with_maglev_up(
         monkeypatch.delenv(key, raising=False)
     nodes = [a for a in _node_actions(launch_module)
              if type(a).__name__ in ("Node", "LifecycleNode")]
-    expected = {k: v for k, v in graph.ros_environment(0).items()
+    expected = {k: v for k, v in process.ros_environment(0).items()
                 if k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE")}
+    lifeline = {"MAGLEV_PARENT_PID": str(os.getpid())}  # the nodes end with the launch
     for node in nodes:
         if discovery == "LOCALHOST":
-            assert node.kwargs["additional_env"] == expected
+            assert node.kwargs["additional_env"] == {**expected, **lifeline}
             assert expected["FASTRTPS_DEFAULT_PROFILES_FILE"].endswith("fastdds_localhost.xml")
         else:
-            assert "additional_env" not in node.kwargs
+            assert node.kwargs["additional_env"] == lifeline

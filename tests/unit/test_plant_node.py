@@ -7,7 +7,7 @@ import math
 import pytest
 from rclpy.parameter import Parameter
 
-from maglev_description import ros_interface as ri
+from maglev_ros import cdr
 from maglev_description.machine import DEFAULT
 from maglev_sim.plant_node import PlantNode, make_plant
 
@@ -26,9 +26,9 @@ def test_currents_the_model_refuses_put_the_body_back_instead_of_crashing(contex
         Parameter("mode", value="lockstep"), Parameter("current_reject_a", value=1e300)])
     try:
         node.waiting = True  # as if a sample were waiting for its answer
-        node.on_currents(ri.ArrayMessage("coil", 14).encode([1e299] * 14))
+        node.on_currents(cdr.ArrayMessage("coil", 14).encode([1e299] * 14))
         node.waiting = True
-        assert node.on_currents(ri.ArrayMessage("coil", 14).encode([0.0] * 14))
+        assert node.on_currents(cdr.ArrayMessage("coil", 14).encode([0.0] * 14))
         assert node.divergences == 1 and node.steps == 2
     finally:
         node.destroy_node()
@@ -50,17 +50,17 @@ def test_lockstep_look_ahead_publishes_what_stepping_on_each_answer_would(contex
         node._lockstep_publish()  # as on_lockstep_watch starts the loop
         answers = [[0.2 * math.sin(0.3 * k + c) for c in range(14)] for k in range(n)]
         for a in answers:
-            assert node.on_currents(ri.ArrayMessage("coil", 14).encode(a))
+            assert node.on_currents(cdr.ArrayMessage("coil", 14).encode(a))
         values = {s.key: s.value for s in _diagnostics(node)}
     finally:
         node.destroy_node()
 
     ref = make_plant("nonlinear", "coaxial", "voltage", True, seed)
-    hall, truth = ri.ArrayMessage("hall", len(DEFAULT.sensors)), ri.PoseEncoder()
+    hall, truth = cdr.ArrayMessage("hall", len(DEFAULT.sensors)), cdr.PoseEncoder()
     held = [0.0] * 14
     for k in range(n + 1):
         ns = k * 1_000_000
-        assert sent["clock"][k] == ri.encode_clock(ns), k
+        assert sent["clock"][k] == cdr.encode_clock(ns), k
         assert sent["hall"][k] == hall.encode(ref.hall_voltages_list()), k
         assert sent["truth"][k] == truth.encode(ref.pose(), *divmod(ns, 10**9)), k
         if k < n:
@@ -93,7 +93,7 @@ def test_lockstep_time_starts_with_the_loop_no_forced_step_before_the_first_answ
             stall()
         assert (node.republished, node.forced_steps, node._shown.ns) == (3, 0, 0)
         assert hall == [hall[0]] * 4  # the first sample, again and again
-        assert node.on_currents(ri.ArrayMessage("coil", 14).encode([0.0] * 14))
+        assert node.on_currents(cdr.ArrayMessage("coil", 14).encode([0.0] * 14))
         stall()
         stall()  # once the loop has answered: published again once, then stepped
         assert (node.republished, node.forced_steps, node._shown.ns) == (4, 1, 2_000_000)

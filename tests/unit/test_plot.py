@@ -9,8 +9,10 @@ from builtin_interfaces.msg import Time
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 
-from maglev_bringup import bag, plot
-from maglev_description import ros_interface as ri
+from maglev_tools import plot
+
+from maglev_tools import bag
+from maglev_ros import cdr, contract
 
 TAU_S = 0.02  # first-order lag of the synthetic truth: rise 2.2 tau, 2 % settling 3.9 tau
 
@@ -31,17 +33,17 @@ def synthetic_bag(path, lockstep=True):
     t0_ns = 1_700_000_000 * 10**9
     with bag.BagWriter(path) as w:
         topics = {name: w.add_topic(f"/maglev/{name}", "geometry_msgs/msg/PoseStamped")
-                  for name in (ri.POSE_TRUTH, ri.POSE, ri.REFERENCE)}
+                  for name in (contract.POSE_TRUTH, contract.POSE, contract.REFERENCE)}
         if lockstep:
             clock = w.add_topic("/clock", "rosgraph_msgs/msg/Clock")
         for k in range(n):
             log = t0_ns + k * 1_000_000 + 123_456  # receive times: the same 1 ms grid
             ns = k * 10**6 + (0 if lockstep else int(rng.integers(0, 300_000)))  # wall jitter
             stamp = Time(sec=ns // 10**9, nanosec=ns % 10**9)
-            for name, pose in ((ri.POSE_TRUTH, truth[k]), (ri.POSE, estimate[k]),
-                               (ri.REFERENCE, ref[k])):
-                w.write(topics[name], serialize_message(ri.pose_msg(pose, stamp)),
-                        log + (name != ri.POSE_TRUTH))
+            for name, pose in ((contract.POSE_TRUTH, truth[k]), (contract.POSE, estimate[k]),
+                               (contract.REFERENCE, ref[k])):
+                w.write(topics[name], serialize_message(cdr.pose_msg(pose, stamp)),
+                        log + (name != contract.POSE_TRUTH))
             if lockstep:
                 w.write(clock, serialize_message(Clock(clock=stamp)), log)
     return t, ref, truth

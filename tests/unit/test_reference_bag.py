@@ -7,7 +7,7 @@ import pathlib
 
 import pytest
 
-from maglev_bringup import plot
+from maglev_tools import plot
 
 BAG = pathlib.Path(__file__).resolve().parents[2] / "bags" / "reference_demo"
 

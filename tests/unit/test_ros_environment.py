@@ -1,22 +1,23 @@
 """The isolation environment of the processes maglev starts: its own domain, discovery on this
 host only, carried by maglev's loopback-UDP Fast DDS profile instead of the shared-memory
-transport (graph.localhost_transport)."""
+transport (process.localhost_transport)."""
 
 import xml.etree.ElementTree as ET
 
-from maglev_bringup import graph
+from maglev_bringup import environment
+from maglev_tools import process
 
 NS = {"p": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
 
 
 def test_localhost_discovery_is_carried_by_the_loopback_udp_profile():
-    env = graph.localhost_transport({"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+    env = process.localhost_transport({"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
     assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"  # so rmw applies the profile
-    assert env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(graph.config_path(graph.FASTDDS_PROFILE))
+    assert env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(process.config_path(process.FASTDDS_PROFILE))
 
 
 def test_the_profile_uses_udp_on_127_0_0_1_only_and_no_builtin_transports():
-    root = ET.parse(graph.config_path(graph.FASTDDS_PROFILE)).getroot()
+    root = ET.parse(process.config_path(process.FASTDDS_PROFILE)).getroot()
     transports = root.findall("p:transport_descriptors/p:transport_descriptor", NS)
     assert [t.findtext("p:type", namespaces=NS) for t in transports] == ["UDPv4"]
     assert [a.text for a in transports[0].findall("p:interfaceWhiteList/p:address", NS)] == [
@@ -43,27 +44,27 @@ def test_a_users_own_profile_range_or_rmw_is_left_alone():
                  "RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"},
                 {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_STATIC_PEERS": "10.0.0.2"},
                 {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_LOCALHOST_ONLY": "1"}):
-        assert graph.localhost_transport(dict(env)) == env
+        assert process.localhost_transport(dict(env)) == env
 
 
 def test_without_a_readable_profile_localhost_discovery_stays_as_it_was(monkeypatch, tmp_path):
     broken = tmp_path / "fastdds_localhost.xml"
     broken.write_text("<profiles><participant")
-    monkeypatch.setattr(graph, "config_path", lambda name="maglev.yaml": broken)
+    monkeypatch.setattr(environment, "config_path", lambda name="maglev.yaml": broken)
     env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    assert graph.localhost_transport(dict(env)) == env  # never a fall back to the whole LAN
+    assert process.localhost_transport(dict(env)) == env  # never a fall back to the whole LAN
 
     def missing(name="maglev.yaml"):
         raise FileNotFoundError(name)
-    monkeypatch.setattr(graph, "config_path", missing)
-    assert graph.localhost_transport(dict(env)) == env
+    monkeypatch.setattr(environment, "config_path", missing)
+    assert process.localhost_transport(dict(env)) == env
 
 
 def test_ros_environment_isolates_by_default(monkeypatch):
     for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE",
                 "FASTDDS_DEFAULT_PROFILES_FILE", "RMW_IMPLEMENTATION"):
         monkeypatch.delenv(key, raising=False)
-    env = graph.ros_environment(42)
+    env = process.ros_environment(42)
     assert env["ROS_DOMAIN_ID"] == "42"
     assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"
     assert env["FASTRTPS_DEFAULT_PROFILES_FILE"].endswith("fastdds_localhost.xml")

@@ -10,7 +10,7 @@ import textwrap
 import pytest
 from rclpy.parameter import Parameter
 
-from maglev_description import scheduling
+from maglev_ros import scheduling
 from maglev_sim.plant_node import PlantNode
 
 
@@ -53,7 +53,7 @@ def test_a_priority_moves_every_thread_of_the_process_or_none():
     them end on SCHED_FIFO 10, or the system refused and all are as they were."""
     code = textwrap.dedent("""
         import os, threading
-        from maglev_description import scheduling
+        from maglev_ros import scheduling
         stop = threading.Event()
         threads = [threading.Thread(target=stop.wait) for _ in range(3)]
         for t in threads:

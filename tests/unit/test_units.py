@@ -1,10 +1,10 @@
-"""Command-line quantities: maglev_bringup.units."""
+"""Command-line quantities: maglev_tools.units."""
 
 import math
 
 import pytest
 
-from maglev_bringup import units
+from maglev_tools import units
 
 
 @pytest.mark.parametrize("text,kind,si", [

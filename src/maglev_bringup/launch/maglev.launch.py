@@ -11,14 +11,15 @@ The driver is configured once it has started and activated once configuring has 
 driver that deactivates itself after a watchdog trip stays inactive until someone activates it
 again, as with ``maglev up``.
 
-Unlike ``maglev up`` this does not choose a ROS_DOMAIN_ID or limit discovery to localhost: the
+Each node exits when the launch process ends, however it ends (``MAGLEV_PARENT_PID``, see
+maglev_ros.lifeline). Unlike ``maglev up`` this does not choose a ROS_DOMAIN_ID or limit discovery to localhost: the
 launching shell's ROS environment applies. Where that environment asks for LOCALHOST discovery,
 the nodes get it as ``maglev up``'s do, on maglev's loopback-UDP Fast DDS profile
-(``maglev_bringup.graph.localhost_transport``: without the shared-memory transport, whose ~333 ms
+(``maglev_bringup.environment.localhost_transport``: without the shared-memory transport, whose ~333 ms
 stalls when another participant appears would trip the driver's watchdog).
 
 tests/unit/test_launch_file.py checks (without launching: the ``launch`` packages are not on
-PyPI) that NODES, PARAMS_FILE and LOCKSTEP_PARAMETERS agree with ``maglev_bringup.graph``.
+PyPI) that NODES, PARAMS_FILE and LOCKSTEP_PARAMETERS agree with ``maglev_tools.process``.
 """
 
 import os
@@ -72,18 +73,21 @@ def _configure_and_activate(node, name):
 
 
 def _transport_env():
-    """The variables ``graph.localhost_transport`` changes in this environment ({} if none)."""
-    from maglev_bringup import graph
+    """The variables ``environment.localhost_transport`` changes in this environment ({} if
+    none)."""
+    from maglev_bringup import environment
 
     env = dict(os.environ)
-    return {k: v for k, v in graph.localhost_transport(dict(env)).items() if env.get(k) != v}
+    return {k: v for k, v in environment.localhost_transport(dict(env)).items()
+            if env.get(k) != v}
 
 
 def _nodes(context):
     namespace = '/' + LaunchConfiguration('namespace').perform(context).strip('/')
     lockstep = _is_true(LaunchConfiguration('lockstep').perform(context))
     params_file = os.path.join(get_package_share_directory('maglev_bringup'), *PARAMS_FILE)
-    transport_env = _transport_env()
+    # the nodes end with the launch process, however it ends (maglev_ros.lifeline)
+    node_env = {**_transport_env(), 'MAGLEV_PARENT_PID': str(os.getpid())}
     actions = []
     for package, executable in NODES:
         parameters = [params_file]  # launch_ros passes it as --params-file
@@ -92,8 +96,7 @@ def _nodes(context):
         kwargs = dict(package=package, executable=executable, name=executable,
                       namespace=namespace, parameters=parameters, output='screen',
                       emulate_tty=True)
-        if transport_env:
-            kwargs['additional_env'] = transport_env
+        kwargs['additional_env'] = node_env
         if executable in LIFECYCLE_NODES:
             actions += _configure_and_activate(LifecycleNode(**kwargs), executable)
         else:

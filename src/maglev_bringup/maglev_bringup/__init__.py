@@ -1,1 +1,2 @@
-"""Launch, configuration and command-line entry points for the maglev stack."""
+"""Launch file, parameter file, Fast DDS profile and scenarios of the maglev stack (data), and
+how the stack's processes are configured (``environment``)."""

@@ -4,7 +4,7 @@ Node ``controller`` in namespace ``/maglev`` (``--ros-args -r __ns:=/other`` mov
 name below is relative or private). No control math here: every callback hands its data to the
 core and publishes what the core returns.
 
-Topics (QoS ``ros_interface.QOS``; see INTERFACE.md)
+Topics (QoS ``contract.QOS``; see INTERFACE.md)
   sub ``hall_voltages`` (Float64MultiArray, one value per sensor of ``sensor_names``): one sample
       = one control cycle, ``Controller.update(volts, 1 / rate_hz)``, then publish
       ``coil_currents/command`` (14 currents [A], label "coil"), ``pose`` (the estimate; not
@@ -14,7 +14,7 @@ Topics (QoS ``ros_interface.QOS``; see INTERFACE.md)
       Lockstep determinism: a cycle runs only while ``coil_currents/command`` has a matched
       subscription; without one the sample is dropped silently (counted in the diagnostics).
       On simulated time a sample that arrives while the clock still reads the time of the last
-      sample answered waits for its /clock message (``ros_interface.ClockCatchUp``, at most
+      sample answered waits for its /clock message (``sim_time.ClockCatchUp``, at most
       ``CLOCK_WAIT_S`` of wall time; ``clock_waits`` / ``clock_wait_timeouts``), so stamps and
       the check for a sample published again do not depend on which message came first.
   sub ``setpoint`` (PoseStamped, frame ``maglev_base`` or empty): all six axes are stepped
@@ -98,7 +98,7 @@ from std_srvs.srv import Trigger
 
 from maglev_control.controller import (DEFAULT_GAINS, GAIN_RANGES, AxisGains, Controller,
                                        ControllerConfig, ControllerStateError, Mode)
-from maglev_description import ros_interface as ri
+from maglev_ros import cdr, contract, diagnostics, node_main, sim_time
 from maglev_description.machine import AXIS_NAMES, COIL_NAMES, DEFAULT
 
 NODE_NAME = "controller"
@@ -208,10 +208,10 @@ class ControllerNode(Node):
     parameter_overrides, cli_args, namespace ...)."""
 
     def __init__(self, **node_kwargs) -> None:
-        node_kwargs.setdefault("namespace", ri.NAMESPACE)
+        node_kwargs.setdefault("namespace", contract.NAMESPACE)
         super().__init__(NODE_NAME, **node_kwargs)
         self._declare_parameters()
-        self.realtime_priority = ri.declare_realtime_priority(
+        self.realtime_priority = node_main.declare_realtime_priority(
             self, self.get_parameter("use_sim_time").value)
         p = {name: self.get_parameter(name).value for name in PARAMETER_DEFAULTS}
         gains = tuple(AxisGains(**{f: p[f"gains.{a}.{f}"] for f in GAIN_FIELDS})
@@ -242,44 +242,44 @@ class ControllerNode(Node):
             "stale_aborts": 0, "driver_aborts": 0, "callback_errors": 0}
         self._reported = dict(self.counts)
         self._answered = (None, None)  # the last sample answered: its bytes, its node time [ns]
-        self.clock_catch_up = ri.ClockCatchUp(self)
+        self.clock_catch_up = sim_time.ClockCatchUp(self)
         self._last_invalid_reason = ""
         self._last_limited: tuple = ()
         self._last_fault_logged = ""
         self._last_mode = self.controller.mode
         self._last_sample_ns: Optional[int] = None
-        self._throttles: Dict[str, ri.Throttle] = {}
-        self._stats = ri.LoopStats()
+        self._throttles: Dict[str, diagnostics.Throttle] = {}
+        self._stats = diagnostics.LoopStats()
 
         # Publishers. No QoS event handlers (rclpy's default incompatible-QoS/-type loggers): each is a
         # waitable the executor rebuilds into its wait set at every wake-up, ~20 us apiece at
         # 1 kHz; a mismatched peer shows in the diagnostics (no cycles, dropped samples).
-        pub = functools.partial(self.create_publisher, qos_profile=ri.QOS,
+        pub = functools.partial(self.create_publisher, qos_profile=contract.QOS,
                                 event_callbacks=PublisherEventCallbacks(
                                     use_default_callbacks=False))
-        self._cmd_pub = pub(Float64MultiArray, ri.COIL_COMMAND)
-        self._pose_pub = pub(PoseStamped, ri.POSE)
-        self._ref_pub = pub(PoseStamped, ri.REFERENCE)
-        self._eff_pub = pub(Float64MultiArray, ri.AXIS_EFFORTS)
-        self._diag_pub = pub(DiagnosticArray, ri.DIAGNOSTICS)
-        # The 1 kHz messages leave as CDR bytes (ros_interface, "CDR on the 1 kHz path"): a
+        self._cmd_pub = pub(Float64MultiArray, contract.COIL_COMMAND)
+        self._pose_pub = pub(PoseStamped, contract.POSE)
+        self._ref_pub = pub(PoseStamped, contract.REFERENCE)
+        self._eff_pub = pub(Float64MultiArray, contract.AXIS_EFFORTS)
+        self._diag_pub = pub(DiagnosticArray, contract.DIAGNOSTICS)
+        # The 1 kHz messages leave as CDR bytes (maglev_ros.cdr): a
         # PoseStamped object filled and published per cycle costs ~30 us in Python, ~10 us so.
-        self._cmd_enc = ri.ArrayMessage("coil", len(COIL_NAMES))
-        self._eff_enc = ri.ArrayMessage("axis", len(AXIS_NAMES))
-        self._pose_enc = ri.PoseEncoder()
+        self._cmd_enc = cdr.ArrayMessage("coil", len(COIL_NAMES))
+        self._eff_enc = cdr.ArrayMessage("axis", len(AXIS_NAMES))
+        self._pose_enc = cdr.PoseEncoder()
 
-        sub = functools.partial(self.create_subscription, qos_profile=ri.QOS,
+        sub = functools.partial(self.create_subscription, qos_profile=contract.QOS,
                                 event_callbacks=SubscriptionEventCallbacks(
                                     use_default_callbacks=False))
-        sub(Float64MultiArray, ri.HALL_VOLTAGES, self._on_hall, qos_profile=ri.INPUT_QOS,
-            raw=True)  # CDR bytes: ros_interface, "CDR on the 1 kHz path"
-        sub(PoseStamped, ri.SETPOINT, self._on_setpoint)
+        sub(Float64MultiArray, contract.HALL_VOLTAGES, self._on_hall, qos_profile=contract.INPUT_QOS,
+            raw=True)  # CDR bytes: maglev_ros.cdr
+        sub(PoseStamped, contract.SETPOINT, self._on_setpoint)
         sub(TransitionEvent, DRIVER_TRANSITION_EVENT, self._on_transition_event)
         # the driver's last report (why it is not active), kept as bytes: parsed only for a
         # refusal, so the 1 Hz reports of every node cost the loop a byte search each
         self._driver_reports = collections.deque(maxlen=4)
-        self._driver_name_cdr = ri.cdr_string(self._driver_fqn())
-        sub(DiagnosticArray, ri.DIAGNOSTICS, self._on_diagnostics, raw=True)
+        self._driver_name_cdr = cdr.cdr_string(self._driver_fqn())
+        sub(DiagnosticArray, contract.DIAGNOSTICS, self._on_diagnostics, raw=True)
         self.create_service(Trigger, "~/levitate", self._on_levitate)
         self.create_service(Trigger, "~/land", self._on_land)
 
@@ -292,7 +292,7 @@ class ControllerNode(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         # one steady housekeeping timer: driver poll every tick, diagnostics every 4th
         self._ticks = 0
-        self._diagnostics = ri.AfterCycle(self._publish_diagnostics)
+        self._diagnostics = diagnostics.AfterCycle(self._publish_diagnostics)
         self.create_timer(DRIVER_POLL_PERIOD_S, self._housekeeping, clock=steady)
         # stale stream watch (runs only while not idle) and the release fade without samples
         # (created only while needed), both on the node clock
@@ -391,7 +391,7 @@ class ControllerNode(Node):
         try:
             t0 = time.perf_counter()
             try:
-                data = ri.decode_array(msg)[1]
+                data = cdr.decode_array(msg)[1]
             except ValueError as err:
                 self._reject("hall_voltages", str(err))
                 return
@@ -472,11 +472,11 @@ class ControllerNode(Node):
     def _on_setpoint(self, msg: PoseStamped) -> None:
         try:
             frame = msg.header.frame_id
-            if frame not in ("", ri.FRAME_ID):
-                self._reject("setpoint", f"frame_id {frame!r}: allowed {ri.FRAME_ID!r} (or empty)")
+            if frame not in ("", contract.FRAME_ID):
+                self._reject("setpoint", f"frame_id {frame!r}: allowed {contract.FRAME_ID!r} (or empty)")
                 return
             try:
-                pose = ri.read_pose(msg)
+                pose = cdr.read_pose(msg)
                 self.controller.set_setpoint(dict(zip(AXIS_NAMES, pose.tolist())))
             except ValueError as err:
                 self._reject("setpoint", str(err))
@@ -520,9 +520,9 @@ class ControllerNode(Node):
                 response.message = (
                     "no usable Hall sample " + ("received yet" if age is None else
                                                 f"for {age * 1e3:.0f} ms") + why
-                    + f" on {self.resolve_topic_name(ri.HALL_VOLTAGES)}: start the plant or "
+                    + f" on {self.resolve_topic_name(contract.HALL_VOLTAGES)}: start the plant or "
                     "the sensor stream (and the driver, which must subscribe to "
-                    f"{self.resolve_topic_name(ri.COIL_COMMAND)}) first")
+                    f"{self.resolve_topic_name(contract.COIL_COMMAND)}) first")
                 return response
             before = self.controller.mode
             self.controller.levitate()
@@ -681,7 +681,7 @@ class ControllerNode(Node):
     def _throttle(self, key: str) -> bool:
         t = self._throttles.get(key)
         if t is None:
-            t = self._throttles[key] = ri.Throttle(1.0)
+            t = self._throttles[key] = diagnostics.Throttle(1.0)
         return t()
 
     def _callback_failed(self, where: str, exc: BaseException) -> None:
@@ -694,7 +694,7 @@ class ControllerNode(Node):
 
     def _publish_diagnostics(self) -> None:
         try:
-            self._diag_pub.publish(ri.diagnostic_array(self.get_clock().now().to_msg(),
+            self._diag_pub.publish(diagnostics.diagnostic_array(self.get_clock().now().to_msg(),
                                                        [self.diagnostic_status()]))
         except Exception as exc:
             self._callback_failed("diagnostics", exc)
@@ -705,12 +705,12 @@ class ControllerNode(Node):
         delta = {k: v - self._reported.get(k, 0) for k, v in self.counts.items()}
         self._reported = dict(self.counts)
         mode = c.mode
-        level, problems = ri.OK, []
+        level, problems = diagnostics.OK, []
         if c.fault:
-            level = ri.ERROR
+            level = diagnostics.ERROR
             problems.append(f"fault: {c.fault}")
         if delta["callback_errors"]:
-            level = ri.ERROR
+            level = diagnostics.ERROR
             problems.append(f"{delta['callback_errors']} callback errors")
         warn = []
         if mode is not Mode.IDLE and self.driver_state != _ACTIVE:
@@ -728,8 +728,8 @@ class ControllerNode(Node):
         loop = self._stats.values()
         if float(loop["compute_mean_us"]) * 1e-6 > 0.5 * self._dt:
             warn.append("mean compute time above half the period")
-        if warn and level == ri.OK:
-            level = ri.WARN
+        if warn and level == diagnostics.OK:
+            level = diagnostics.WARN
         problems += warn
         message = "; ".join(problems) if problems else f"{mode.value}, ok"
         values: Dict[str, object] = {"mode": mode.value, "fault": c.fault,
@@ -744,12 +744,12 @@ class ControllerNode(Node):
                        "clock_wait_timeouts": self.clock_catch_up.timeouts,
                        "scheduling": self.scheduling})
         self._stats.reset()
-        return ri.status(f"{self.get_fully_qualified_name()}: control loop", "maglev", level,
+        return diagnostics.status(f"{self.get_fully_qualified_name()}: control loop", "maglev", level,
                          message, values)
 
 
 def main(args=None) -> int:
-    return ri.run_node(ControllerNode, args)
+    return node_main.run_node(ControllerNode, args)
 
 
 if __name__ == "__main__":

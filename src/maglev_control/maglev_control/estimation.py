@@ -412,7 +412,7 @@ class PoseEstimator:
         tol2 = self._tol * self._tol
         # Six sensors: Newton's quadratic bound certifies the error; more: the step itself.
         plan.thr = max(tol2, self._tol / plan.kappa) if square else tol2
-        # the solver's constants as arrays, for a compiled twin (maglev_bringup.offline_kernel)
+        # the solver's constants as arrays, for a compiled twin (maglev_sim.offline_kernel)
         plan.arrays = {"m_pinv": m_pinv, "s_pinv": s_pinv, "t_eq": t_eq, "e": e, "f": f, "c": c,
                        "square": square}
         plan.source, plan.solve, plan.linear = _compile_solver(

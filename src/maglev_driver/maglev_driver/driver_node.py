@@ -63,7 +63,7 @@ and ``activate`` then needs the bank to accept ``clear_fault()`` (coils cooled).
 All times come from the node clock (``/clock`` when ``use_sim_time`` is set); a clock that jumps
 back is re-based so the times the watchdog sees stay monotonic. On simulated time a command that
 arrives while the clock still reads the time of the previous one waits for the /clock message of
-its sample (``ros_interface.ClockCatchUp``, at most ``CLOCK_WAIT_S`` of wall time): the lockstep
+its sample (``sim_time.ClockCatchUp``, at most ``CLOCK_WAIT_S`` of wall time): the lockstep
 plant publishes the clock first, but from another writer, so the clock can come second, and the
 amplifiers would be advanced by 0 and then 2 periods (runs with one seed would differ);
 ``clock_waits`` / ``clock_wait_timeouts`` in the diagnostics count them. ``/diagnostics`` is
@@ -76,7 +76,7 @@ at the next ``configure`` (from inactive: ``cleanup``, then ``configure``). ``co
 only (the topic order, INTERFACE.md).
 
 Cost of one command message, active (dev container, wall clock): the command arrives and the
-delivered currents leave as CDR bytes (``ros_interface``, "CDR on the 1 kHz path": take ~6 us,
+delivered currents leave as CDR bytes (``maglev_ros.cdr``: take ~6 us,
 check ~2 us, publish ~15 us instead of ~30, ~12 and ~27 us as message objects), the simulated
 bank ~22-30 us, the watchdog ~9 us and reading the clock ~6 us; diagnostics ~100 us once a
 second.
@@ -101,11 +101,10 @@ from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from std_msgs.msg import Float64MultiArray
 
-from maglev_description import ros_interface as ri
+from maglev_ros import cdr, contract, diagnostics, node_main, sim_time
 from maglev_description.machine import COIL_NAMES
-from maglev_description.ros_interface import (COIL_COMMAND, COIL_CURRENTS, DIAGNOSTICS, ERROR,
-                                              NAMESPACE, OK, QOS, WARN, LoopStats, Throttle,
-                                              diagnostic_array, status)
+from maglev_ros.contract import COIL_COMMAND, COIL_CURRENTS, DIAGNOSTICS, NAMESPACE, QOS
+from maglev_ros.diagnostics import ERROR, OK, WARN, LoopStats, Throttle, diagnostic_array, status
 from maglev_driver.amplifier import (AmplifierBank, AmplifierConfig, backends, create,
                                      register)
 from maglev_driver.watchdog import CommandWatchdog, WatchdogConfig
@@ -116,7 +115,7 @@ _AMP = AmplifierConfig()
 _WD = WatchdogConfig()
 
 #: Every parameter of the node (flat name -> default); the node declares exactly these (plus
-#: ``realtime_priority``, see ros_interface.declare_realtime_priority, and rclpy's own
+#: ``realtime_priority``, see node_main.declare_realtime_priority, and rclpy's own
 #: ``use_sim_time`` and ``start_type_description_service``).
 PARAMETER_DEFAULTS: Dict[str, object] = {
     "backend": "simulated",
@@ -224,7 +223,7 @@ class DriverNode(LifecycleNode):
         for name, default in PARAMETER_DEFAULTS.items():
             self.declare_parameter(name, default, ParameterDescriptor(
                 description=PARAMETER_DESCRIPTIONS[name], read_only=name in READ_ONLY))
-        self.realtime_priority = ri.declare_realtime_priority(
+        self.realtime_priority = node_main.declare_realtime_priority(
             self, self.get_parameter("use_sim_time").value)
         # Registered after declaring: declare_parameter runs the callbacks too.
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -247,7 +246,7 @@ class DriverNode(LifecycleNode):
         self._t_advance: Optional[float] = None
         self._t_msg: Optional[float] = None  # last good command message
         self._command_clock_ns: Optional[int] = None  # its raw node-clock time
-        self.clock_catch_up = ri.ClockCatchUp(self)
+        self.clock_catch_up = sim_time.ClockCatchUp(self)
         self._deactivate_after_trip = False
         self._zero_gaps_logged = 0
 
@@ -269,15 +268,15 @@ class DriverNode(LifecycleNode):
         self._warn_throttle = Throttle(1.0)
         self._error_throttle = Throttle(1.0)
 
-        # CDR bytes in and out on the 1 kHz path (ros_interface, "CDR on the 1 kHz path")
-        self._enc = ri.ArrayMessage("coil", _N)
+        # CDR bytes in and out on the 1 kHz path (maglev_ros.cdr)
+        self._enc = cdr.ArrayMessage("coil", _N)
         self._zero_bytes = self._enc.encode([0.0] * _N)
         self._pub = self.create_publisher(Float64MultiArray, COIL_CURRENTS, QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, QOS)
-        self.create_subscription(Float64MultiArray, COIL_COMMAND, self._on_command, ri.INPUT_QOS,
+        self.create_subscription(Float64MultiArray, COIL_COMMAND, self._on_command, contract.INPUT_QOS,
                                  raw=True)
-        # after the next answered command while commands flow (ros_interface.AfterCycle)
-        self._diagnostics = ri.AfterCycle(self._publish_diagnostics)
+        # after the next answered command while commands flow (diagnostics.AfterCycle)
+        self._diagnostics = diagnostics.AfterCycle(self._publish_diagnostics)
         self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._diagnostics.timer,
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
@@ -325,7 +324,7 @@ class DriverNode(LifecycleNode):
         t = None
         try:
             try:
-                cmd = np.array(ri.read_raw_array(msg, _N, COIL_COMMAND, max_abs=self._reject_a))
+                cmd = np.array(cdr.read_raw_array(msg, _N, COIL_COMMAND, max_abs=self._reject_a))
             except ValueError as e:
                 # Dropped without an answer: a delivered-current message answers a command, and
                 # the lockstep plant steps once per answer, so junk must not clock the loop.
@@ -704,7 +703,7 @@ class DriverNode(LifecycleNode):
 
 
 def main(args=None) -> int:
-    return ri.run_node(DriverNode, args)
+    return node_main.run_node(DriverNode, args)
 
 
 if __name__ == "__main__":

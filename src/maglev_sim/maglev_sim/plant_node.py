@@ -53,7 +53,6 @@ from typing import NamedTuple
 
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-import rclpy
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -61,7 +60,7 @@ from std_msgs.msg import Float64MultiArray
 from geometry_msgs.msg import PoseStamped
 from diagnostic_msgs.msg import DiagnosticArray
 
-from maglev_description import ros_interface as ri
+from maglev_ros import cdr, contract, diagnostics, node_main, rclpy_adapter
 from maglev_description.machine import DEFAULT, COIL_NAMES
 from maglev_sim.linear_plant import LinearPlant
 from maglev_sim.plant import DivergenceError, Plant, PlantConfig
@@ -187,12 +186,12 @@ class _Sample(NamedTuple):
 
 class PlantNode(Node):
     def __init__(self, **kwargs):
-        super().__init__("plant", namespace=ri.NAMESPACE, **kwargs)
+        super().__init__("plant", namespace=contract.NAMESPACE, **kwargs)
         for name, value in PARAMETER_DEFAULTS.items():
             self.declare_parameter(name, value, ParameterDescriptor(
                 description=DESCRIPTIONS[name], read_only=name in READ_ONLY))
         p = {name: self.get_parameter(name).value for name in PARAMETER_DEFAULTS}
-        self.realtime_priority = ri.declare_realtime_priority(self, p["mode"] == "lockstep")
+        self.realtime_priority = node_main.declare_realtime_priority(self, p["mode"] == "lockstep")
         if p["mode"] not in MODES:
             raise ValueError(f"mode = {p['mode']!r} is invalid: allowed {MODES}")
         for name in ("rate_hz", "current_reject_a", "lockstep_stall_s", "answer_timeout_s"):
@@ -217,7 +216,7 @@ class PlantNode(Node):
         self.divergences = 0
         self.republished = 0
         self.answers = 0  # lockstep: answers taken (a forced step needs one first)
-        self.stats = ri.LoopStats()
+        self.stats = diagnostics.LoopStats()
         self.answer_timeout_s = float(p["answer_timeout_s"])
         self.answered = True
         self.last_sample_wall = 0.0
@@ -227,36 +226,24 @@ class PlantNode(Node):
         self._answer_wait = None
         self._timing_file = os.environ.get("MAGLEV_PLANT_TIMING_FILE") or None
         self.timing = AnswerTiming(self.dt, keep=self._timing_file is not None)
-        self._hall_msg = ri.ArrayMessage("hall", len(DEFAULT.sensors))
-        self._truth = ri.PoseEncoder()
-        self.warn_throttle = ri.Throttle(1.0)
+        self._hall_msg = cdr.ArrayMessage("hall", len(DEFAULT.sensors))
+        self._truth = cdr.PoseEncoder()
+        self.warn_throttle = diagnostics.Throttle(1.0)
 
         quiet = PublisherEventCallbacks(use_default_callbacks=False)  # no QoS-event waitables
-        self.hall_pub = self.create_publisher(Float64MultiArray, ri.HALL_VOLTAGES, ri.QOS,
+        self.hall_pub = self.create_publisher(Float64MultiArray, contract.HALL_VOLTAGES, contract.QOS,
                                               event_callbacks=quiet)
-        self.truth_pub = self.create_publisher(PoseStamped, ri.POSE_TRUTH, ri.QOS,
+        self.truth_pub = self.create_publisher(PoseStamped, contract.POSE_TRUTH, contract.QOS,
                                                event_callbacks=quiet)
-        self.diag_pub = self.create_publisher(DiagnosticArray, ri.DIAGNOSTICS, 10)
-        if self.mode == "realtime":
-            # Read at the tick instead of waking the executor for every message: each wake-up
-            # costs ~0.3 ms of CPU here, and three 1 kHz nodes share two cores. The subscription
-            # lives on a helper node that is not spun (``<name>_input``), and is taken from.
-            # The helper ignores the command line (a ``__node`` remap would give it the plant's
-            # name) and subscribes to the topic name as the plant node resolves it (remaps kept).
-            self._input_node = rclpy.create_node(self.get_name() + "_input",
-                                                 namespace=self.get_namespace(),
-                                                 context=self.context,
-                                                 use_global_arguments=False,
-                                                 start_parameter_services=False,
-                                                 enable_rosout=False)
-            self._polled = self._input_node.create_subscription(
-                Float64MultiArray, self.resolve_topic_name(ri.COIL_CURRENTS), lambda msg: None,
-                ri.INPUT_QOS, raw=True,
-                event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
-        else:
-            self._input_node = None
-            self.create_subscription(Float64MultiArray, ri.COIL_CURRENTS, self.on_currents,
-                                     ri.INPUT_QOS, raw=True)
+        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
+        # Realtime: the delivered currents are taken at the tick (``polled``: the executor
+        # leaves the subscription to the node) instead of a wake-up per message; an executor
+        # that serves it anyway (rclpy's stock one) calls on_currents for each, the same work.
+        # Lockstep: each answer steps the plant, from the callback.
+        self._polled = self.create_subscription(
+            Float64MultiArray, contract.COIL_CURRENTS, self.on_currents, contract.INPUT_QOS,
+            raw=True, event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+        self.polled = [self._polled] if self.mode == "realtime" else []
         self.add_on_set_parameters_callback(self._refuse_parameter_changes)
         self.create_timer(1.0, self.publish_diagnostics)
         if self.mode == "realtime":
@@ -282,7 +269,7 @@ class PlantNode(Node):
 
     # --- stepping -------------------------------------------------------------------------
     def _publish_sample(self) -> None:
-        # CDR bytes, not message objects (ros_interface, "CDR on the 1 kHz path")
+        # CDR bytes, not message objects (maglev_ros.cdr)
         hall = self._hall_msg.encode(self.plant.hall_voltages_list())
         self.timing.published(time.time_ns())
         self.hall_pub.publish(hall)
@@ -300,16 +287,15 @@ class PlantNode(Node):
         self.sim_ns += int(round(self.dt * 1e9))
 
     def _take_currents(self) -> None:
-        """Apply the newest of the delivered-current messages that arrived since the last tick."""
-        for msg, info in ri.take_all(self._polled):
-            if self.on_currents(msg):
-                self.timing.answered(info["received_timestamp"])
+        """Apply the delivered-current messages that arrived since the last tick."""
+        for msg, info in rclpy_adapter.take_all(self._polled):
+            self.on_currents(msg, info)
 
     def _wait_for_answer(self, deadline: float) -> None:
         """Block on the input subscription until the answer came or ``deadline`` (monotonic)."""
         waiter = self._answer_wait
         if waiter is None:
-            waiter = self._answer_wait = ri.SubscriptionWait(self._polled, self.context)
+            waiter = self._answer_wait = rclpy_adapter.SubscriptionWait(self._polled, self.context)
         while not self.answered:
             left = deadline - time.monotonic()
             if left <= 0 or not self.context.ok():
@@ -323,8 +309,6 @@ class PlantNode(Node):
                 self.timing.save(self._timing_file)
             except OSError as err:
                 self.get_logger().error(f"timing file {self._timing_file}: {err}")
-        if self._input_node is not None:
-            self._input_node.destroy_node()
         return super().destroy_node()
 
     def on_tick(self) -> None:
@@ -341,11 +325,11 @@ class PlantNode(Node):
         self.last_sample_wall = now
         self.stats.tick(now, time.perf_counter() - t0)
 
-    def on_currents(self, msg) -> bool:
-        """Apply a delivered-current message (its CDR bytes: the subscription is raw); True if
-        it was used (realtime: held)."""
+    def on_currents(self, msg, info=None) -> bool:
+        """Apply a delivered-current message (its CDR bytes: the subscription is raw; ``info``
+        its rmw message info); True if it was used (realtime: held)."""
         try:
-            currents = ri.read_raw_array(msg, self.n_coils, "coil_currents",
+            currents = cdr.read_raw_array(msg, self.n_coils, "coil_currents",
                                          max_abs=self.reject_a)
         except ValueError as err:
             self.rejected += 1
@@ -356,6 +340,8 @@ class PlantNode(Node):
         if self.mode == "realtime":
             self.held = currents
             self.answered = True
+            if info is not None:
+                self.timing.answered(info["received_timestamp"])
             return True
         if not self.waiting:
             return False  # not an answer to a sample: keep the currents of the last answer
@@ -372,7 +358,7 @@ class PlantNode(Node):
         """Lockstep: the sample of the present state, as the bytes to publish."""
         pose = self.plant.pose()
         sec, nsec = divmod(self.sim_ns, 1_000_000_000)
-        return _Sample(self.sim_ns, ri.encode_clock(self.sim_ns),
+        return _Sample(self.sim_ns, cdr.encode_clock(self.sim_ns),
                        self._hall_msg.encode(self.plant.hall_voltages_list()),
                        self._truth.encode(pose, sec, nsec), pose)
 
@@ -394,7 +380,7 @@ class PlantNode(Node):
         """Start once the loop is connected; publish an unanswered sample again."""
         if not self.started:
             if (self.hall_pub.get_subscription_count() > 0
-                    and self.count_publishers(self.resolve_topic_name(ri.COIL_CURRENTS)) > 0
+                    and self.count_publishers(self.resolve_topic_name(contract.COIL_CURRENTS)) > 0
                     and self.truth_pub.get_subscription_count() >= self.wait_subscribers):
                 self.started = True
                 self._lockstep_publish()
@@ -425,11 +411,11 @@ class PlantNode(Node):
         ahead = self.mode == "lockstep"
         pose = self._shown.pose if ahead else self.plant.pose()
         steps, sim_ns = (self.steps - 1, self._shown.ns) if ahead else (self.steps, self.sim_ns)
-        level, msg = ri.OK, "running"
+        level, msg = diagnostics.OK, "running"
         if self.divergences:
-            level, msg = ri.ERROR, f"diverged {self.divergences} times"
+            level, msg = diagnostics.ERROR, f"diverged {self.divergences} times"
         elif self.rejected:
-            level, msg = ri.WARN, f"{self.rejected} delivered-current messages dropped"
+            level, msg = diagnostics.WARN, f"{self.rejected} delivered-current messages dropped"
         values = {"mode": self.mode, "steps": steps, "sim_time_s": f"{sim_ns * 1e-9:.3f}",
                   "rejected_messages": self.rejected, "republished_samples": self.republished,
                   "late_ticks": self.late_ticks, "forced_steps": self.forced_steps,
@@ -438,13 +424,13 @@ class PlantNode(Node):
         values.update(self.stats.values())
         values.update(self.timing.values())
         self.stats.reset()
-        self.diag_pub.publish(ri.diagnostic_array(self.get_clock().now().to_msg(), [
-            ri.status(f"{self.get_fully_qualified_name()}: plant", "maglev_sim", level, msg,
+        self.diag_pub.publish(diagnostics.diagnostic_array(self.get_clock().now().to_msg(), [
+            diagnostics.status(f"{self.get_fully_qualified_name()}: plant", "maglev_sim", level, msg,
                       values)]))
 
 
 def main(args=None) -> int:
-    return ri.run_node(PlantNode, args)  # run_node's LeanExecutor runs node.periodic
+    return node_main.run_node(PlantNode, args)  # run_node's LeanExecutor runs node.periodic
 
 
 if __name__ == "__main__":

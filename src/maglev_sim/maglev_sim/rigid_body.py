@@ -9,7 +9,7 @@ frame [rad/s]. The paper's Euler angles (Eq. 14-15; Z-Y-X, Craig) are an output 
 symplectic for position-dependent forces, one force evaluation per step; the rotation drift is
 exact for a constant body rate. Velocity-dependent forces (back-EMF, contact damping) are
 taken at the current velocity at each kick. The hot path works on Python floats: for 3-vectors
-that is several times faster than numpy (see ``maglev_bringup.bench``).
+that is several times faster than numpy (see ``bench``).
 """
 
 from __future__ import annotations

@@ -16,8 +16,10 @@ from typing import Dict, List, Optional
 
 import numpy as np
 
-from maglev_bringup import bag, offline
-from maglev_description import ros_interface as ri
+from maglev_sim import closed_loop
+
+from maglev_tools import bag
+from maglev_ros import cdr, contract
 
 AXES = ("x", "y", "z", "roll", "pitch", "yaw")
 #: Display unit per axis: (label, factor from SI).
@@ -55,11 +57,11 @@ def _hold(t_src, values, t_dst) -> np.ndarray:
 
 
 def _stack_namespace(topics: List[str]) -> str:
-    truth = [t for t in topics if t.endswith("/" + ri.POSE_TRUTH)]
+    truth = [t for t in topics if t.endswith("/" + contract.POSE_TRUTH)]
     if not truth:
         raise ValueError("the bag has no pose/truth topic (record the plant's topics)")
-    names = sorted(truth, key=lambda t: (t != f"{ri.NAMESPACE}/{ri.POSE_TRUTH}", t))
-    return names[0][: -len("/" + ri.POSE_TRUTH)]
+    names = sorted(truth, key=lambda t: (t != f"{contract.NAMESPACE}/{contract.POSE_TRUTH}", t))
+    return names[0][: -len("/" + contract.POSE_TRUTH)]
 
 
 def load(path, period_s: float = 1e-3) -> Responses:
@@ -68,14 +70,14 @@ def load(path, period_s: float = 1e-3) -> Responses:
     meta = bag.info(path)
     topics = [t["name"] for t in meta["topics"]]
     ns = _stack_namespace(topics)
-    names = {f"{ns}/{ri.POSE_TRUTH}": "truth", f"{ns}/{ri.POSE}": "estimate",
-             f"{ns}/{ri.REFERENCE}": "reference"}
+    names = {f"{ns}/{contract.POSE_TRUTH}": "truth", f"{ns}/{contract.POSE}": "estimate",
+             f"{ns}/{contract.REFERENCE}": "reference"}
     series: Dict[str, List] = {v: [] for v in names.values()}
     stamps, logs = [], {v: [] for v in names.values()}
     for topic, _, log_ns, msg in bag.read(path, topics=list(names)):
         key = names[topic]
         try:
-            pose = ri.read_pose(msg)
+            pose = cdr.read_pose(msg)
         except ValueError:
             continue
         series[key].append(pose)
@@ -112,7 +114,7 @@ class Step:
 
 def find_steps(r: Responses, min_step: Optional[Dict[str, float]] = None) -> List[Step]:
     """The set-point steps of the reference stream, per axis (at least half the demo's step)."""
-    min_step = min_step or {a: 0.5 * offline.STEP_SIZES[a] for a in AXES}
+    min_step = min_step or {a: 0.5 * closed_loop.STEP_SIZES[a] for a in AXES}
     steps: List[Step] = []
     ref = r.reference
     if len(ref) < 2:
@@ -141,13 +143,13 @@ def find_steps(r: Responses, min_step: Optional[Dict[str, float]] = None) -> Lis
 
 
 def step_table(r: Responses, hold_s: float = 0.5) -> List[Dict[str, float]]:
-    """Rise, 2 % settling, overshoot and precision (offline.step_metrics) of every step."""
+    """Rise, 2 % settling, overshoot and precision (closed_loop.step_metrics) of every step."""
     rows = []
     estimate = r.estimate_on_truth()
     for s in find_steps(r):
         k = AXES.index(s.axis)
         hold = min(hold_s, s.hold_s)
-        m = offline.step_metrics(r.t, r.truth[:, k], s.before, s.after, s.t_s,
+        m = closed_loop.step_metrics(r.t, r.truth[:, k], s.before, s.after, s.t_s,
                                  measured=estimate[:, k], hold_s=hold,
                                  window_s=min(0.2, 0.4 * hold))
         unit, f = PRECISION_UNITS[s.axis]

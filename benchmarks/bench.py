@@ -1,11 +1,11 @@
 """Benchmarks (not tests): speed is measured here, reported, never asserted.
 
-``maglev bench [--json] [--quick]`` (``python -m maglev_bringup.bench``, ``make bench``) measures,
+``maglev bench [--json] [--quick]`` (``python benchmarks/bench.py``, ``make bench``) measures,
 in one run on one machine, the stack against the best the middleware and the numerics can do:
 
 - ``machine``: CPU model, cores, RAM, Python, rclpy / rmw versions, load before and after;
 - ``ring``: the baseline, three rclpy processes passing one 14-double Float64MultiArray around a
-  ring (``maglev_bringup.ring``) the leanest way rclpy allows, as CDR bytes (what the stack's
+  ring (``ring``) the leanest way rclpy allows, as CDR bytes (what the stack's
   nodes do on the loop path): round trips per second, latency p50 / p99; for comparison
   ``ring_messages`` (the same wait with message objects) and ``ring_stock_executor``;
 - ``realtime_1khz``, ``realtime_2khz``: the three-node stack in real time (plant, controller and
@@ -18,7 +18,7 @@ in one run on one machine, the stack against the best the middleware and the num
   process steals CPU;
 - ``lockstep``: cycles per second of the three-node stack in lockstep mode and ``ratio_to_raw``
   against the ring;
-- ``offline``: ``maglev_bringup.offline.ClosedLoop`` (nonlinear plant, 1 kHz, through its
+- ``offline``: ``maglev_sim.closed_loop.ClosedLoop`` (nonlinear plant, 1 kHz, through its
   compiled twin ``offline_kernel``) ``realtime_factor`` and ``speedup_vs_solve_ivp`` against
   scipy's solve_ivp integrating the same closed loop (continuous plant between samples on the
   same compiled force code, zero-order-hold controller, the rest compiled too) to the same
@@ -51,7 +51,7 @@ from typing import Callable, Dict, List, Optional
 
 import numpy as np
 
-from maglev_description import scheduling
+from maglev_ros import scheduling
 
 GOALS = {
     "realtime_1khz.on_time_pct": (">=", 99.9),
@@ -105,8 +105,8 @@ def plant_step(calls: int, batches: int) -> Dict[str, float]:
 
 def plant_step_compiled(calls: int, batches: int) -> Dict[str, float]:
     """The same plant step compiled (``offline_kernel``), 100 steps per call from Python."""
-    from maglev_bringup import offline_kernel as K
-    from maglev_bringup.offline import ClosedLoop
+    from maglev_sim import offline_kernel as K
+    from maglev_sim.closed_loop import ClosedLoop
 
     loop = ClosedLoop()
     loop.plant.reset(np.zeros(6))
@@ -137,7 +137,7 @@ def hall_measure_and_invert(calls: int, batches: int) -> Dict[str, float]:
 
 def controller_update(calls: int, batches: int) -> Dict[str, float]:
     """One cycle of the control core (Hall volts -> pose -> six I-PD -> 14 currents), holding."""
-    from maglev_bringup.offline import ClosedLoop
+    from maglev_sim.closed_loop import ClosedLoop
 
     loop = ClosedLoop()
     loop.levitate(settle_s=0.1)
@@ -148,7 +148,7 @@ def controller_update(calls: int, batches: int) -> Dict[str, float]:
 
 def closed_loop_cycle(calls: int, batches: int) -> Dict[str, float]:
     """One 1 ms cycle of the offline closed loop (plant, Hall, controller, amplifiers, record)."""
-    from maglev_bringup.offline import ClosedLoop
+    from maglev_sim.closed_loop import ClosedLoop
 
     loop = ClosedLoop()
     loop.levitate(settle_s=0.1)
@@ -158,7 +158,7 @@ def closed_loop_cycle(calls: int, batches: int) -> Dict[str, float]:
 def closed_loop_cycle_compiled(calls: int, batches: int) -> Dict[str, float]:
     """One cycle of the same loop through its compiled twin (``ClosedLoop.run``, 100 cycles per
     call, the figure per cycle)."""
-    from maglev_bringup.offline import ClosedLoop
+    from maglev_sim.closed_loop import ClosedLoop
 
     loop = ClosedLoop()
     loop.levitate(settle_s=0.1)
@@ -225,8 +225,8 @@ def machine() -> Dict[str, object]:
     info["fastdds"] = _dist_version("ros-fastrtps")
     info["numpy"] = np.__version__
     info["scipy"] = _dist_version("scipy")
-    from maglev_bringup import graph
-    stack_env = graph.ros_environment(0)  # what the stacks and the ring run with
+    from maglev_tools import process
+    stack_env = process.ros_environment(0)  # what the stacks and the ring run with
     fastdds_env = {k: v for k, v in stack_env.items()
                    if k.startswith(("FASTDDS_", "FASTRTPS_", "RMW_FASTRTPS_"))
                    or k == "ROS_AUTOMATIC_DISCOVERY_RANGE"}
@@ -275,19 +275,19 @@ class _Rclpy:
 
     def __init__(self, domain_id: int, namespace: str):
         import rclpy
-        from maglev_bringup import graph
+        from maglev_tools import process
         os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        graph.localhost_transport(os.environ)  # as the stack's processes (graph.ros_environment)
+        process.localhost_transport(os.environ)  # as the stack's processes (process.ros_environment)
         self.rclpy = rclpy
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
-        self.client = graph.Client("maglev_bench", namespace=namespace, context=self.context)
+        self.client = process.Client("maglev_bench", namespace=namespace, context=self.context)
 
     def wait_for_steps(self, topic: str, timeout_s: float = 60.0) -> bool:
         """Spin until a message of ``topic`` arrives (best effort, polled): the plant steps.
         A node is in the graph as soon as it is created; its model takes a moment to build,
         and the loop to connect."""
-        from maglev_bringup import introspect
+        from maglev_tools import introspect
         graph_ = introspect.Graph(self.client)
         deadline = time.monotonic() + timeout_s
         obs = None
@@ -314,9 +314,9 @@ def run_stack(rate_hz: float = 1000.0, seconds: float = 10.0, lockstep: bool = F
     """Start plant, controller and driver (own domain, namespace /bench), activate the driver,
     levitate, let it settle, measure for ``seconds`` of wall time, stop; the plant's timing file
     and /proc give the figures."""
-    from maglev_bringup import graph
+    from maglev_tools import process
 
-    domain = graph.fresh_domain_id()
+    domain = process.fresh_domain_id()
     tmp = pathlib.Path(tempfile.mkdtemp(prefix="maglev-bench-"))
     timing_file = tmp / "plant_timing.npy"
     params = {"plant": {"rate_hz": float(rate_hz)},
@@ -326,7 +326,7 @@ def run_stack(rate_hz: float = 1000.0, seconds: float = 10.0, lockstep: bool = F
               "driver": {"rate_hz": float(rate_hz), "command_timeout_s": 0.1}}
     if lockstep and levitate:
         params["controller"]["levitate_after_cycles"] = 50
-    stack = graph.Stack(domain_id=domain, lockstep=lockstep, namespace="/bench", params=params,
+    stack = process.Stack(domain_id=domain, lockstep=lockstep, namespace="/bench", params=params,
                         log_dir=log_dir or tmp)
     saved = os.environ.get("MAGLEV_PLANT_TIMING_FILE")
     os.environ["MAGLEV_PLANT_TIMING_FILE"] = str(timing_file)
@@ -494,7 +494,7 @@ def _ivp_run_compiled(loop, seconds: float, method: str, rtol: float, atol):
     Returns (true pose per cycle, wall s, solve_ivp statistics)."""
     from scipy.integrate import solve_ivp
 
-    from maglev_bringup import offline_kernel as K
+    from maglev_sim import offline_kernel as K
     from maglev_sim.rigid_body import DivergenceError
 
     if not loop._twin_ready():
@@ -559,7 +559,7 @@ def run_offline(seconds: float = 1.0, quick: bool = False) -> Dict[str, object]:
     against a reference solve_ivp run (DOP853, rtol 1e-10): the DKD loop's max deviation from it
     is the accuracy to match; solve_ivp (RK45) runs at the loosest tolerance of 1e-3, 1e-4, ...
     whose deviation is no larger, and is timed there."""
-    from maglev_bringup.offline import ClosedLoop, Record
+    from maglev_sim.closed_loop import ClosedLoop, Record
 
     base = ClosedLoop()
     base.levitate(settle_s=0.2)
@@ -673,7 +673,7 @@ def run_all(quick: bool = False, seconds: Optional[float] = None, parts=None) ->
     results: Dict[str, object] = {"quick": quick, "machine": machine()}
     t_start = time.monotonic()
     if "ring" in parts:
-        from maglev_bringup import ring
+        import ring
         _log("ring (baseline: three rclpy processes, one 14-double message as CDR bytes)")
         results["ring"] = ring.run_ring(seconds=1.0 if quick else rt_s, warmup_s=0.3 if quick
                                         else 1.0)

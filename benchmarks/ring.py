@@ -2,7 +2,7 @@
 
 Three processes pass the same 14-double ``std_msgs/Float64MultiArray`` (label "coil", as the
 stack's messages) around a ring ``ring0 -> relay 1 -> ring1 -> relay 2 -> ring2 -> origin``
-with the stack's QoS (``ros_interface.QOS``: reliable, keep-last 10). The origin publishes,
+with the stack's QoS (``contract.QOS``: reliable, keep-last 10). The origin publishes,
 waits for the message to come back, records the round trip (``time.perf_counter_ns``) and
 publishes again at once: one round trip = three publishes, three takes, three wake-ups, the
 same as one control cycle of the stack (sample -> command -> delivered current) without the
@@ -11,8 +11,8 @@ numerics and without the stack's extra topics.
 Three ways to pass it (``--executor``):
 - ``raw`` (default, the baseline): the leanest rclpy path, one ``WaitSet`` with one raw
   subscription, ``wait``, ``take_message`` of the CDR bytes, ``publish`` of those bytes -- what
-  the stack's nodes do on the loop path (``maglev_description.lean_executor`` per callback,
-  ``ros_interface`` "CDR on the 1 kHz path");
+  the stack's nodes do on the loop path (``maglev_ros.rclpy_adapter`` per callback,
+  ``maglev_ros.cdr``);
 - ``lean``: the same wait, with message objects (rclpy deserializes each message it takes and
   serializes each one it publishes);
 - ``stock``: ``rclpy.executors.SingleThreadedExecutor.spin_once`` with a subscription callback,
@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import time
@@ -52,8 +53,8 @@ def _publisher(node, topic: str):
     from rclpy.event_handler import PublisherEventCallbacks
     from std_msgs.msg import Float64MultiArray
 
-    from maglev_description import ros_interface as ri
-    return node.create_publisher(Float64MultiArray, topic, ri.QOS, event_callbacks=(
+    from maglev_ros import contract
+    return node.create_publisher(Float64MultiArray, topic, contract.QOS, event_callbacks=(
         PublisherEventCallbacks(use_default_callbacks=False)))
 
 
@@ -64,17 +65,17 @@ class _Waiter:
         from rclpy.event_handler import SubscriptionEventCallbacks
         from std_msgs.msg import Float64MultiArray
 
-        from maglev_description import ros_interface as ri
+        from maglev_ros import contract, rclpy_adapter
         self.kind = executor
         self.context = context
         self._got: List = []
         self.sub = node.create_subscription(
-            Float64MultiArray, topic, self._got.append, ri.QOS,
+            Float64MultiArray, topic, self._got.append, contract.QOS,
             event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False),
             raw=executor == "raw")  # raw: take_message returns the CDR bytes
         if executor in ("lean", "raw"):
-            self.wait = ri.SubscriptionWait(self.sub, context)
-            self._take = ri.take
+            self.wait = rclpy_adapter.SubscriptionWait(self.sub, context)
+            self._take = rclpy_adapter.take
         else:
             from rclpy.executors import SingleThreadedExecutor
             self.executor = SingleThreadedExecutor(context=context)
@@ -119,13 +120,13 @@ def origin(seconds: float, warmup_s: float = 1.0, executor: str = "raw",
     the measured part. A round trip that does not come back within ``timeout_s`` (a message
     lost while the ring connects) is counted and the message is sent again."""
     import rclpy
-    from maglev_description import ros_interface as ri
+    from maglev_ros import cdr, contract, rclpy_adapter
     context = rclpy.Context()
     rclpy.init(context=context)
     node = _node("ring_origin", context)
     pub = _publisher(node, TOPICS[0])
     waiter = _Waiter(node, TOPICS[2], executor, context)
-    msg = ri.array_msg([0.768] * N_VALUES, "coil")
+    msg = cdr.array_msg([0.768] * N_VALUES, "coil")
     if executor == "raw":  # the bytes go round: what the relays take is what they publish
         from rclpy.serialization import serialize_message
         msg = serialize_message(msg)
@@ -179,7 +180,7 @@ def origin(seconds: float, warmup_s: float = 1.0, executor: str = "raw",
 
 
 def _command(role: str, *args: str) -> List[str]:
-    return [sys.executable, "-m", "maglev_bringup.ring", role, *args]
+    return [sys.executable, os.path.abspath(__file__), role, *args]
 
 
 def _peak_rss_kb(pid: int) -> Optional[int]:
@@ -198,10 +199,12 @@ def run_ring(seconds: float = 5.0, warmup_s: float = 1.0, executor: str = "raw",
              domain_id: Optional[int] = None) -> Dict[str, object]:
     """The baseline ring as three processes; the origin's figures (``origin``) plus the
     environment it ran with."""
-    from maglev_bringup import graph
+    from maglev_ros import lifeline
+    from maglev_tools import process
     if env is None:
-        env = graph.ros_environment(domain_id if domain_id is not None
-                                    else graph.fresh_domain_id())
+        env = process.ros_environment(domain_id if domain_id is not None
+                                      else process.fresh_domain_id())
+    env = {**env, **lifeline.environment()}  # the relays end with this process
     relays = [subprocess.Popen(_command("relay", str(i), "--executor", executor), env=env,
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                start_new_session=True) for i in (1, 2)]
@@ -241,6 +244,8 @@ def main(argv=None) -> int:
     b.add_argument("--seconds", type=float, default=5.0)
     b.add_argument("--executor", choices=("raw", "lean", "stock"), default="raw")
     args = parser.parse_args(argv)
+    from maglev_ros import lifeline
+    lifeline.watch()
     if args.role == "relay":
         return relay(args.index, args.executor)
     if args.role == "origin":

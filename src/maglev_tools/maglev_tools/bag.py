@@ -42,7 +42,7 @@ from typing import Callable, Dict, Iterable, Iterator, List, NamedTuple, Optiona
 
 import yaml
 
-from maglev_bringup.interfaces import message_type, split_type  # noqa: F401 (API)
+from maglev_tools.interfaces import message_type, split_type  # noqa: F401 (API)
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, SeekingReader
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
@@ -54,7 +54,7 @@ METADATA_VERSION = 9  #: rosbag2 metadata version of Jazzy
 STORAGE_ID = "mcap"
 SERIALIZATION = "cdr"
 SCHEMA_ENCODING = "ros2msg"
-LIBRARY = f"maglev_bringup.bag; {LIBRARY_IDENTIFIER}"
+LIBRARY = f"maglev_tools.bag; {LIBRARY_IDENTIFIER}"
 DEFINITION_DELIMITER = "=" * 80
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 DEFAULT_DEPTH = 10000
@@ -616,7 +616,7 @@ def record(output: PathLike, topics: Sequence[str] = (), *, all_topics: bool = F
     """Record ``topics`` (or ``all_topics``) into the new bag directory ``output`` until
     ``duration_s`` [s] of wall time, ``stop`` is set, or Ctrl-C; the bag is closed properly in
     every case. ``context``: an initialised rclpy Context; None makes (and shuts down) one of its
-    own, in the ROS environment of this process (``graph.apply_ros_environment`` first).
+    own, in the ROS environment of this process (``process.apply_ros_environment`` first).
     ``options``: the keyword arguments of :class:`Recorder` (``namespace``, ``on_progress``...)."""
     import rclpy
 

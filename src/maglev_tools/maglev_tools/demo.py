@@ -19,15 +19,21 @@ import threading
 import time
 from typing import Callable, Dict, Optional
 
-from maglev_bringup import bag, graph, offline, plot
-from maglev_description import ros_interface as ri
+from maglev_sim import closed_loop
+
+from maglev_tools import plot
+
+from maglev_tools import bag
+
+from maglev_tools import process
+from maglev_ros import contract
 
 AXES = plot.AXES
 #: The real-time demo's driver watchdog timeout [s] (the node's default is 0.02 s).
 REALTIME_COMMAND_TIMEOUT_S = 0.1
 #: Topics the demo needs in the bag (relative to the namespace).
-REQUIRED = (ri.HALL_VOLTAGES, ri.COIL_COMMAND, ri.COIL_CURRENTS, ri.POSE, ri.POSE_TRUTH,
-            ri.REFERENCE, ri.AXIS_EFFORTS)
+REQUIRED = (contract.HALL_VOLTAGES, contract.COIL_COMMAND, contract.COIL_CURRENTS, contract.POSE, contract.POSE_TRUTH,
+            contract.REFERENCE, contract.AXIS_EFFORTS)
 
 
 class DemoError(Exception):
@@ -46,8 +52,8 @@ class _Run:
         self.write = write
         self.t0 = time.monotonic()
         self.ns = namespace
-        domain = graph.fresh_domain_id()
-        graph.apply_ros_environment(domain)
+        domain = process.fresh_domain_id()
+        process.apply_ros_environment(domain)
         # lockstep: the plant's first step waits for the recorder, so the bag has every step.
         # Real time: the driver's watchdog at 100 ms instead of the default 20 ms, as in the
         # real-time integration tests: the demo's recorder shares the two cores with the loop,
@@ -55,12 +61,12 @@ class _Run:
         # reliable publishers (README, "Interface notes").
         params = ({"plant": {"lockstep_wait_subscribers": 1}} if lockstep
                   else {"driver": {"command_timeout_s": REALTIME_COMMAND_TIMEOUT_S}})
-        self.stack = graph.Stack(domain_id=domain, lockstep=lockstep, namespace=namespace,
+        self.stack = process.Stack(domain_id=domain, lockstep=lockstep, namespace=namespace,
                                  log_dir=log_dir, params=params)
         self.out = out
         self.client = self.recorder = self.thread = None
         self.record_error: Optional[BaseException] = None
-        self.truth_topic = f"{namespace}/{ri.POSE_TRUTH}"
+        self.truth_topic = f"{namespace}/{contract.POSE_TRUTH}"
 
     def say(self, text: str) -> None:
         self.write(f"[{time.monotonic() - self.t0:5.1f} s] {text}")
@@ -81,7 +87,7 @@ class _Run:
         # no rclpy signal handlers: Ctrl-C / SIGTERM raise KeyboardInterrupt (cli) and the
         # demo stops the stack and closes the bag itself
         rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-        self.client = graph.Client("maglev_demo", namespace=self.ns)
+        self.client = process.Client("maglev_demo", namespace=self.ns)
         self.recorder = bag.Recorder(self.out, all_topics=True, namespace=self.ns,
                                      log=self.say)
         self.thread = threading.Thread(target=self._record, name="recorder", daemon=True)
@@ -171,7 +177,7 @@ class _Run:
 
 
 def run(out_dir="bags", lockstep: bool = False, hold_s: float = 0.5,
-        namespace: str = ri.NAMESPACE, log_dir=None, name: Optional[str] = None,
+        namespace: str = contract.NAMESPACE, log_dir=None, name: Optional[str] = None,
         write: Callable[[str], None] = lambda s: print(s, flush=True)) -> Dict[str, object]:
     """The demo; returns {bag, png, steps (plot.step_table rows), counts, rates_hz}; the bag is
     ``out_dir/name`` (default ``demo_<time>``). DemoError if a step of it fails (the stack is
@@ -190,7 +196,7 @@ def run(out_dir="bags", lockstep: bool = False, hold_s: float = 0.5,
         demo.plant_steps(1000)
         demo.check_levitating("lift-off")
         for axis in AXES:
-            size = offline.STEP_SIZES[axis]
+            size = closed_loop.STEP_SIZES[axis]
             unit, f = plot.UNITS[axis]
             demo.say(f"step {axis} {size * f:+.0f} {unit}, hold {hold_s:g} s, and back")
             demo.setpoint(axis, size)

@@ -19,7 +19,9 @@ import time
 from dataclasses import dataclass, field
 from importlib import metadata
 from typing import Dict, List, Optional, Sequence
-from xml.etree import ElementTree
+
+from maglev_bringup.environment import FASTDDS_PROFILE, config_path, localhost_transport
+from maglev_ros import lifeline
 
 NODES = (("maglev_sim", "plant"), ("maglev_control", "controller"), ("maglev_driver", "driver"))
 
@@ -32,18 +34,38 @@ def state_file() -> pathlib.Path:
     return pathlib.Path(base) / "maglev-up.json"
 
 
-def running_stack() -> Optional[dict]:
-    """The domain and namespace of a live ``maglev up`` (None if there is none)."""
+def recorded_stack() -> Optional[dict]:
+    """What ``maglev up`` recorded (pid, domain_id, namespace) with ``alive``: whether that
+    ``maglev up`` still runs (its nodes end with it). None if nothing is recorded."""
     try:
         info = json.loads(state_file().read_text())
-        os.kill(int(info["pid"]), 0)
-        return info
-    except (OSError, ValueError, KeyError):
+        pid = int(info["pid"])
+    except (OSError, ValueError, KeyError, TypeError):
         return None
+    try:
+        os.kill(pid, 0)
+        info["alive"] = True
+    except ProcessLookupError:
+        info["alive"] = False
+    except OSError:  # another user's process: it exists
+        info["alive"] = True
+    return info
 
 
-#: The Fast DDS participant profile that carries LOCALHOST discovery (config/, see there)
-FASTDDS_PROFILE = "fastdds_localhost.xml"
+def forget_stack() -> None:
+    """Remove the record of ``maglev up`` (its stack is gone)."""
+    try:
+        state_file().unlink()
+    except OSError:
+        pass
+
+
+def running_stack() -> Optional[dict]:
+    """The domain and namespace of a live ``maglev up`` (None if there is none)."""
+    info = recorded_stack()
+    return info if info is not None and info["alive"] else None
+
+
 #: The variables ``apply_ros_environment`` sets in this process
 ISOLATION_VARIABLES = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
                        "FASTRTPS_DEFAULT_PROFILES_FILE")
@@ -64,34 +86,6 @@ def ros_environment(domain_id: Optional[int] = None) -> Dict[str, str]:
     env.setdefault("PYTHONUNBUFFERED", "1")
     return env
 
-
-def localhost_transport(env: Dict[str, str]) -> Dict[str, str]:
-    """LOCALHOST discovery (the user's, or maglev's default) carried out by maglev's Fast DDS
-    profile ``config/fastdds_localhost.xml``: UDP on 127.0.0.1 only, no shared memory, and
-    ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT so that rmw_fastrtps_cpp applies the profile
-    instead of installing its own transports. The shared-memory transport lets any new
-    participant on the machine block the stack's publishers for ~333 ms (eProsima/Fast-DDS#6535;
-    measured in the profile's comment). Left alone: another discovery range, static peers
-    (ROS_STATIC_PEERS: rmw adds them only under LOCALHOST or SUBNET), ROS_LOCALHOST_ONLY=1 (rcl
-    then forces LOCALHOST whatever the range says), a profile of the user's
-    (FASTRTPS_DEFAULT_PROFILES_FILE / FASTDDS_DEFAULT_PROFILES_FILE), another RMW, and a
-    profile file that is missing or does not parse (Fast DDS would then fall back to its
-    defaults, multicast discovery on every interface: LOCALHOST stays as it was)."""
-    if not (env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "LOCALHOST"
-            and not env.get("ROS_STATIC_PEERS", "").strip()
-            and env.get("ROS_LOCALHOST_ONLY", "") != "1"
-            and not env.get("FASTRTPS_DEFAULT_PROFILES_FILE")
-            and not env.get("FASTDDS_DEFAULT_PROFILES_FILE")
-            and env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") == "rmw_fastrtps_cpp"):
-        return env
-    try:
-        profile = config_path(FASTDDS_PROFILE)
-        ElementTree.parse(profile)
-    except (OSError, ElementTree.ParseError):
-        return env
-    env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SYSTEM_DEFAULT"
-    return env
 
 
 def apply_ros_environment(domain_id: Optional[int] = None) -> Dict[str, str]:
@@ -128,22 +122,6 @@ def fresh_domain_id() -> int:
     return 1 + (os.getpid() % 100)
 
 
-def config_path(name: str = "maglev.yaml") -> pathlib.Path:
-    """maglev_bringup/config/<name> (the parameter file by default): the installed share
-    directory on a ROS install, else the copy beside the package source (editable installs)."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        p = pathlib.Path(get_package_share_directory("maglev_bringup")) / "config" / name
-        if p.is_file():
-            return p
-    except Exception:  # no ament index in a plain venv
-        pass
-    for p in (pathlib.Path(sys.prefix) / "share" / "maglev_bringup" / "config" / name,
-              pathlib.Path(__file__).resolve().parent.parent / "config" / name):
-        if p.is_file():
-            return p
-    raise FileNotFoundError(f"maglev_bringup/config/{name} not found")
-
 
 # --- executables -----------------------------------------------------------------------------
 
@@ -163,8 +141,10 @@ def entry_point(package: str, executable: str) -> metadata.EntryPoint:
 
 def node_command(package: str, executable: str, ros_args: Sequence[str] = ()) -> List[str]:
     ep = entry_point(package, executable)
-    # a Ctrl-C that arrives while the node is still importing ends it quietly too
-    code = (f"import sys\ntry:\n    from {ep.module} import {ep.attr}\n"
+    # the starter is watched before the node's imports (seconds on a cold cache); a Ctrl-C
+    # that arrives while the node is still importing ends it quietly too
+    code = (f"import sys\ntry:\n    from maglev_ros import lifeline\n    lifeline.watch()\n"
+            f"    from {ep.module} import {ep.attr}\n"
             f"    sys.exit({ep.attr}())\nexcept KeyboardInterrupt:\n    sys.exit(0)")
     return [sys.executable, "-c", code, *(["--ros-args", *ros_args] if ros_args else [])]
 
@@ -198,7 +178,9 @@ class Stack:
         return args
 
     def start(self, which: Sequence[str] = ("plant", "controller", "driver")) -> None:
-        env = ros_environment(self.domain_id)
+        """Start the nodes of ``which``; each ends when this process ends, however it ends
+        (maglev_ros.lifeline)."""
+        env = {**ros_environment(self.domain_id), **lifeline.environment()}
         for package, name in NODES:
             if name not in which:
                 continue

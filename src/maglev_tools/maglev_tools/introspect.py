@@ -18,8 +18,8 @@ from typing import Callable, Dict, Iterator, List, Optional, Sequence, Tuple
 import yaml
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from maglev_bringup import interfaces
-from maglev_description import ros_interface as ri
+from maglev_tools import interfaces
+from maglev_ros import rclpy_adapter
 
 #: Best effort, keep last 1000: compatible with every publisher, never back-pressures one.
 OBSERVER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
@@ -44,7 +44,7 @@ def resolve(name: str, namespace: str) -> str:
 
 
 class Graph:
-    """Queries and observers on a ``graph.Client``'s node (rclpy initialised)."""
+    """Queries and observers on a ``process.Client``'s node (rclpy initialised)."""
 
     def __init__(self, client):
         self.client = client
@@ -176,7 +176,7 @@ class Observer:
 
     def take(self) -> Iterator[Tuple[object, int]]:
         """Every message waiting now, with its receive time [ns]."""
-        for msg, info in ri.take_all(self.sub):
+        for msg, info in rclpy_adapter.take_all(self.sub):
             yield msg, int(info.get("received_timestamp", time.time_ns()))
 
     def close(self) -> None:

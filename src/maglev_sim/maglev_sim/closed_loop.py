@@ -20,7 +20,7 @@ from typing import Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
-from maglev_bringup import offline_kernel as kernel
+from maglev_sim import offline_kernel as kernel
 from maglev_control.controller import Controller, ControllerConfig, Mode
 from maglev_control.estimation import PoseEstimate
 from maglev_description.machine import AXIS_NAMES, DEFAULT, Machine

@@ -1,5 +1,5 @@
 """The ``maglev`` command: everyday ROS verbs for the stack without a ROS install (the wheels
-ship no ros2cli, rosbag2 or launch). Each verb is thin and calls a module of maglev_bringup."""
+ship no ros2cli, rosbag2 or launch). Each verb is thin and calls a module of maglev_tools."""
 
 from __future__ import annotations
 
@@ -16,35 +16,38 @@ class CliError(Exception):
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from maglev_bringup import reproduce  # lazily: keeps `maglev --help` fast
+    from maglev_sim import paper
 
-    return reproduce.main(json_output=args.json)
+    return paper.main(json_output=args.json)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from maglev_bringup import graph
+    from maglev_ros import lifeline
+    from maglev_tools import process
 
     try:
-        cmd = graph.node_command(args.package, args.executable)
+        cmd = process.node_command(args.package, args.executable)
     except LookupError as err:
         raise CliError(str(err)) from None
-    env = graph.ros_environment()
-    os.execve(cmd[0], cmd + args.rest, env)  # replaces this process, as `ros2 run` does
+    # the node replaces this process, as `ros2 run` does; it ends with the process that
+    # started this command (maglev_ros.lifeline)
+    env = {**process.ros_environment(), **lifeline.environment(os.getppid())}
+    os.execve(cmd[0], cmd + args.rest, env)
     return 0  # not reached
 
 
 def _cmd_up(args: argparse.Namespace) -> int:
     import json
 
-    from maglev_bringup import graph
-    from maglev_description import ros_interface as ri
+    from maglev_tools import process
+    from maglev_ros import contract
 
-    domain = graph.fresh_domain_id()
-    graph.apply_ros_environment(domain)
-    stack = graph.Stack(domain_id=domain, lockstep=args.lockstep, namespace=args.namespace,
+    domain = process.fresh_domain_id()
+    process.apply_ros_environment(domain)
+    stack = process.Stack(domain_id=domain, lockstep=args.lockstep, namespace=args.namespace,
                         log_dir=args.log_dir)
     ns = stack.namespace or "/maglev"
-    state = graph.state_file()
+    state = process.state_file()
     # Ctrl-C, SIGTERM and SIGHUP stop the stack, also while it is starting
     _stop_on_signals()
     import rclpy
@@ -52,14 +55,14 @@ def _cmd_up(args: argparse.Namespace) -> int:
     try:
         stack.start()
         rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-        client = graph.Client(namespace=ns)
+        client = process.Client(namespace=ns)
         print(f"maglev up: plant, controller, driver in {ns} "
               f"({'lockstep' if args.lockstep else 'real time'}), ROS_DOMAIN_ID={domain}, "
               "localhost only", flush=True)
         client.activate_driver()
         if not client.wait_for_nodes(("plant", "controller", "driver"), timeout_s=60.0):
             raise CliError("the nodes did not all join the graph within 60 s (see --log-dir)")
-        if not client.wait_for_publishers((ri.HALL_VOLTAGES, ri.COIL_COMMAND, ri.COIL_CURRENTS),
+        if not client.wait_for_publishers((contract.HALL_VOLTAGES, contract.COIL_COMMAND, contract.COIL_CURRENTS),
                                           timeout_s=60.0):  # built, not just named
             raise CliError("the nodes did not all start publishing within 60 s (see --log-dir)")
         state.parent.mkdir(parents=True, exist_ok=True)
@@ -82,7 +85,7 @@ def _cmd_up(args: argparse.Namespace) -> int:
         rclpy.try_shutdown()
         codes = stack.stop()
         try:
-            if graph.running_stack() and graph.running_stack()["pid"] == os.getpid():
+            if process.running_stack() and process.running_stack()["pid"] == os.getpid():
                 state.unlink()
         except OSError:
             pass
@@ -106,18 +109,35 @@ def _ignore_stop_signals() -> None:
         signal.signal(sig, signal.SIG_IGN)
 
 
+def _check_recorded_stack() -> None:
+    """CliError if the stack ``maglev up`` recorded is gone (its ``maglev up`` was killed):
+    said at once instead of waiting for nodes that will not answer. The record is removed,
+    so the next verb looks for a stack afresh."""
+    from maglev_tools import process
+
+    info = process.recorded_stack()
+    if info is not None and not info["alive"]:
+        process.forget_stack()
+        raise CliError(f"the stack `maglev up` started (pid {info['pid']}, namespace "
+                       f"{info.get('namespace')}, ROS_DOMAIN_ID {info.get('domain_id')}) is no "
+                       "longer running: start it again with `maglev up`, or name a stack with "
+                       "--namespace")
+
+
 @contextlib.contextmanager
 def _client(namespace):
     """An rclpy client node in the stack's domain (the user's, or a running `maglev up`'s), shut
     down afterwards; a TimeoutError (no such node or service) becomes a CliError."""
-    from maglev_bringup import graph
+    from maglev_tools import process
 
-    graph.apply_ros_environment()
-    info = graph.running_stack()
+    if namespace is None:
+        _check_recorded_stack()
+    process.apply_ros_environment()
+    info = process.running_stack()
     ns = namespace or (info["namespace"] if info else "/maglev")
     import rclpy
     rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)  # ours stop it
-    client = graph.Client(namespace=ns)
+    client = process.Client(namespace=ns)
     try:
         yield client
     except TimeoutError as err:
@@ -136,7 +156,7 @@ def _set_parameter(namespace, node: str, name: str, value) -> str:
 
 
 def _cmd_step(args: argparse.Namespace) -> int:
-    from maglev_bringup import units
+    from maglev_tools import units
 
     try:
         value = units.parse(args.value, units.kind_of(args.axis))
@@ -191,7 +211,7 @@ def _cmd_param(args: argparse.Namespace) -> int:
 
 def _with_graph(namespace, body):
     """Run ``body(graph, ns)`` with an introspect.Graph on a client node; errors as CliError."""
-    from maglev_bringup import introspect
+    from maglev_tools import introspect
 
     with _client(namespace) as client:
         try:
@@ -206,7 +226,7 @@ def _print_names(pairs, show_types: bool) -> None:
 
 
 def _cmd_topic(args: argparse.Namespace) -> int:
-    from maglev_bringup import introspect
+    from maglev_tools import introspect
 
     def body(g, ns):
         if args.verb == "list":
@@ -234,7 +254,8 @@ def _cmd_topic(args: argparse.Namespace) -> int:
 
 
 def _cmd_service(args: argparse.Namespace) -> int:
-    from maglev_bringup import interfaces, introspect
+    from maglev_tools import interfaces
+    from maglev_tools import introspect
 
     def body(g, ns):
         if args.verb == "list":
@@ -256,7 +277,9 @@ def _cmd_service(args: argparse.Namespace) -> int:
 def _cmd_bag(args: argparse.Namespace) -> int:
     import pathlib
 
-    from maglev_bringup import bag, graph
+    from maglev_tools import bag
+
+    from maglev_tools import process
 
     if args.verb == "info":
         try:
@@ -269,8 +292,10 @@ def _cmd_bag(args: argparse.Namespace) -> int:
         raise CliError("bag record needs TOPIC... or -a")
     if args.paths and args.all:
         raise CliError("bag record takes TOPIC... or -a, not both")
-    graph.apply_ros_environment()
-    info = graph.running_stack()
+    if args.namespace is None:
+        _check_recorded_stack()
+    process.apply_ros_environment()
+    info = process.running_stack()
     ns = args.namespace or (info["namespace"] if info else "/maglev")
     out = pathlib.Path(args.output) if args.output else bag.default_bag_path()
     tty = sys.stdout.isatty()
@@ -294,7 +319,7 @@ def _cmd_bag(args: argparse.Namespace) -> int:
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
-    from maglev_bringup import plot
+    from maglev_tools import plot
 
     try:
         if not args.rate_hz > 0:
@@ -307,7 +332,7 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from maglev_bringup import demo
+    from maglev_tools import demo
 
     _stop_on_signals()
     try:
@@ -317,6 +342,21 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         raise CliError(str(err)) from None
     print(demo.format_report(report), flush=True)
     return 0
+
+
+def _bench(argv) -> int:
+    """``maglev bench``: the harness in the repository's benchmarks/ (measuring code, not part
+    of the installed product)."""
+    import pathlib
+
+    import maglev_tools
+    script = pathlib.Path(maglev_tools.__file__).resolve().parents[3] / "benchmarks" / "bench.py"
+    if not script.is_file():
+        print("maglev bench: the benchmarks live in the source repository (benchmarks/bench.py),"
+              " which this installation does not have", file=sys.stderr)
+        return 1
+    os.execv(sys.executable, [sys.executable, str(script), *argv])
+    return 0  # not reached
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -439,15 +479,14 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["bench"]:  # its own parser: argparse's REMAINDER drops a leading --option
-        from maglev_bringup import bench
-        return bench.main(argv[1:])
+        return _bench(argv[1:])
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        from maglev_bringup import graph
-        graph.check_domain_id()
+        from maglev_tools import process
+        process.check_domain_id()
         return args.func(args)
-    except (CliError, graph.RosEnvironmentError) as err:
+    except (CliError, process.RosEnvironmentError) as err:
         print(f"maglev {args.command}: {err}", file=sys.stderr)
         return 1
     except BrokenPipeError:  # `maglev ... | head`

@@ -1,0 +1,32 @@
+"""The stack's ROS contract (docs/interface.md): node namespace, frame, topic names and QoS.
+
+Topic and service names are relative, so ``--ros-args -r __ns:=/other`` moves the whole stack;
+the default namespace is ``/maglev``. Arrays travel as std_msgs/Float64MultiArray with
+``layout.dim[0].label`` naming the element kind ("hall", "coil", "axis"), as ros2_control's
+forward_command_controller does; the element names are read-only node parameters.
+"""
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+NAMESPACE = "/maglev"
+FRAME_ID = "maglev_base"
+
+HALL_VOLTAGES = "hall_voltages"
+COIL_COMMAND = "coil_currents/command"
+COIL_CURRENTS = "coil_currents"
+POSE = "pose"
+POSE_TRUTH = "pose/truth"
+REFERENCE = "reference"
+SETPOINT = "setpoint"
+AXIS_EFFORTS = "axis_efforts"
+DIAGNOSTICS = "/diagnostics"
+
+#: Reliable, volatile, keep-last 10: every cycle's message is delivered in order (REP 2003's
+#: reliable default; a lost sample would cost a control cycle).
+QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                 reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+#: For the loop's inputs: a deep queue, so that a burst of junk on a topic cannot push the
+#: stack's own samples out of it before the callback runs.
+INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)

@@ -1,0 +1,109 @@
+"""/diagnostics for the three nodes: status records, loop statistics, throttled warnings and
+the report that runs after a control cycle."""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Callable, Dict, Iterable, Optional
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+class LoopStats:
+    """Period and compute-time statistics of a periodic callback, reset at every report."""
+
+    def __init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        self._last: Optional[float] = None
+        self.count = 0
+        self._p_sum = self._p_sq = 0.0
+        self.period_max = 0.0
+        self._c_sum = 0.0
+        self.compute_max = 0.0
+
+    def tick(self, now_s: float, compute_s: float) -> None:
+        if self._last is not None:
+            p = now_s - self._last
+            self._p_sum += p
+            self._p_sq += p * p
+            self.period_max = max(self.period_max, p)
+        self._last = now_s
+        self.count += 1
+        self._c_sum += compute_s
+        self.compute_max = max(self.compute_max, compute_s)
+
+    def values(self) -> Dict[str, str]:
+        n = max(self.count - 1, 1)
+        mean = self._p_sum / n
+        std = math.sqrt(max(self._p_sq / n - mean * mean, 0.0))
+        return {"cycles": str(self.count),
+                "rate_hz": f"{(1.0 / mean) if mean > 0 else 0.0:.1f}",
+                "period_mean_ms": f"{mean * 1e3:.3f}", "period_std_ms": f"{std * 1e3:.3f}",
+                "period_max_ms": f"{self.period_max * 1e3:.3f}",
+                "compute_mean_us": f"{self._c_sum / max(self.count, 1) * 1e6:.1f}",
+                "compute_max_us": f"{self.compute_max * 1e6:.1f}"}
+
+
+class Throttle:
+    """True at most once per ``period_s`` of wall time (for throttled warnings)."""
+
+    def __init__(self, period_s: float = 1.0) -> None:
+        self.period_s = period_s
+        self._next = 0.0
+
+    def __call__(self) -> bool:
+        now = time.monotonic()
+        if now >= self._next:
+            self._next = now + self.period_s
+            return True
+        return False
+
+
+class AfterCycle:
+    """A periodic report (diagnostics) run right after a control cycle instead of when its timer
+    fires: ``timer()`` (the timer's callback) only marks it due while the loop runs, and the
+    node calls ``cycle_done()`` after a cycle's publish, in the idle time before the next
+    sample. Its ~0.2-0.5 ms of Python then no longer delays a sample that arrives meanwhile
+    (measured: a third of the late answers at 1 kHz fell on the nodes' 1 Hz diagnostics). With
+    no cycle for ``idle_s``, the timer runs the report itself."""
+
+    def __init__(self, report: Callable[[], None], idle_s: float = 0.05) -> None:
+        self.report = report
+        self.idle_s = idle_s
+        self.due = False
+        self._last_cycle = -math.inf
+
+    def timer(self) -> None:
+        if self.due or time.monotonic() - self._last_cycle > self.idle_s:
+            # idle, or still due from the last tick (no cycle ended since): report now
+            self.due = False
+            self.report()
+        else:
+            self.due = True
+
+    def cycle_done(self) -> None:
+        self._last_cycle = time.monotonic()
+        if self.due:
+            self.due = False
+            self.report()
+
+
+def status(name: str, hardware_id: str, level: int, message: str,
+           values: Dict[str, object]) -> DiagnosticStatus:
+    st = DiagnosticStatus()
+    st.name, st.hardware_id, st.message = name, hardware_id, message
+    st.level = bytes([level]) if isinstance(st.level, bytes) else level
+    st.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
+    return st
+
+
+def diagnostic_array(stamp, statuses: Iterable[DiagnosticStatus]) -> DiagnosticArray:
+    msg = DiagnosticArray()
+    msg.header.stamp = stamp
+    msg.status = list(statuses)
+    return msg
+
+
+OK, WARN, ERROR, STALE = 0, 1, 2, 3

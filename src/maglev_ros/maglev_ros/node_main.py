@@ -1,0 +1,101 @@
+"""The node skeleton every maglev node runs (the Jazzy demos' ``main``): watch the process that
+started it, build the node (a refused start-up parameter ends it with the reason), put it on its
+real-time priority, spin the executor, shut down quietly on Ctrl-C / SIGTERM."""
+
+from __future__ import annotations
+
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+
+from maglev_ros import scheduling
+
+#: Default of every node's ``realtime_priority`` (SCHED_FIFO; ros2_control's default too).
+REALTIME_PRIORITY = 50
+
+
+def declare_realtime_priority(node, simulated_time: bool) -> int:
+    """Declare the node's read-only ``realtime_priority`` (see maglev_ros.scheduling) and return
+    the priority ``run_node`` is to apply; ValueError naming the value and range. On simulated
+    time (lockstep: the plant's mode, use_sim_time for the others) it is 0: that loop has no
+    deadlines and runs as fast as it can, so a real-time priority would only take the cores
+    from every other process."""
+    node.declare_parameter(scheduling.PARAMETER, REALTIME_PRIORITY, ParameterDescriptor(
+        description=scheduling.DESCRIPTION + "; not applied on simulated time (lockstep)",
+        read_only=True,
+        additional_constraints=f"integer in [0, {scheduling.MAX_PRIORITY}]; start-up only",
+        integer_range=[IntegerRange(from_value=0, to_value=scheduling.MAX_PRIORITY, step=1)]))
+    priority = scheduling.check_priority(node.get_parameter(scheduling.PARAMETER).value)
+    node.scheduling = ("normal scheduler (realtime_priority 0)" if priority == 0 else
+                       "normal scheduler (realtime_priority is applied by the node's main)")
+    if simulated_time and priority:
+        node.scheduling = (f"normal scheduler: on simulated time (lockstep) realtime_priority "
+                           f"{priority} is not applied")
+        return 0
+    return priority
+
+
+def apply_realtime_priority(node, priority: int) -> str:
+    """Put the node's process on SCHED_FIFO ``priority`` (0: no change); logs what is in
+    effect (a warning naming the reason if the system refused) and keeps it in
+    ``node.scheduling`` for the diagnostics."""
+    ok = True
+    if priority:
+        ok, node.scheduling = scheduling.apply_priority(priority)
+    (node.get_logger().info if ok else node.get_logger().warning)(
+        f"scheduling: {node.scheduling}")
+    return node.scheduling
+
+
+def run_node(factory, args=None) -> int:
+    """Run the node ``factory()`` builds until Ctrl-C, SIGTERM or the end of its starter.
+
+    The node may list ``periodic`` [(callback, period_s)] (wall-clock loops) and ``polled``
+    [subscription] (messages it takes itself). Returns 0, or 1 when the node refuses its
+    start-up parameters (ValueError, printed with the reason)."""
+    import gc
+    import sys
+
+    import rclpy
+    from rclpy.exceptions import ParameterException
+    from rclpy.executors import ExternalShutdownException
+
+    from maglev_ros import lifeline, rclpy_adapter
+
+    try:
+        lifeline.watch()
+    except ValueError as err:
+        print(f"{getattr(factory, '__name__', 'node')}: {err}", file=sys.stderr)
+        return 1
+    rclpy.init(args=args)
+    node = None
+    try:
+        try:
+            node = factory()
+        except (ValueError, ParameterException) as err:  # a refused start-up parameter
+            print(f"{getattr(factory, '__name__', 'node')}: invalid parameter: {err}",
+                  file=sys.stderr)
+            return 1
+        apply_realtime_priority(node, node.realtime_priority)
+        executor, kind = rclpy_adapter.make_executor()
+        node.executor_kind = kind
+        executor.add_node(node)
+        for callback, period_s in getattr(node, "periodic", ()):
+            executor.add_periodic(node, callback, period_s)
+        for sub in getattr(node, "polled", ()):
+            executor.poll_only(sub)
+        if kind != "lean executor":
+            node.get_logger().warning(f"executor: {kind}")
+        # Everything built so far (modules, node, tables) lives as long as the process: out of
+        # the collector's sight, so that a full collection during the loop does not walk it
+        gc.collect()
+        gc.freeze()
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception:
+        if rclpy.ok():
+            raise  # a real error; after shutdown began it is only the race
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,80 @@
+"""Simulated time (lockstep): a sample or a command that overtook its /clock message waits
+for it."""
+
+from __future__ import annotations
+
+import time
+from typing import Optional
+
+from maglev_ros.rclpy_adapter import SubscriptionWait, take_all
+
+#: Simulated time: the longest a sample or a command waits (wall time) for the /clock message
+#: of its time before it is used with the clock as it reads (``ClockCatchUp``) [s].
+CLOCK_WAIT_S = 0.1
+
+class ClockCatchUp:
+    """Simulated time: take the /clock message that a sample (or the command answering it)
+    overtook.
+
+    The lockstep plant publishes /clock t_k before sample k, but the two come from different
+    writers (the clock best effort, through rclpy's TimeSource), so on a loaded machine a node
+    can be handed sample k, or the controller's command for it, while its clock still reads
+    t_(k-1): the driver would advance its amplifiers by 0 and then 2 periods instead of 1 and 1,
+    and two runs with one seed would differ. ``now_after(last_ns)`` returns the node time [ns]
+    on simulated time (``use_sim_time``, followed when it is set), None on the system clock
+    (nothing read: the caller reads the clock where it costs the loop nothing). When the time
+    still equals ``last_ns`` (the time the node last acted at: in lockstep every sample comes at
+    a new time), it first takes /clock messages from the node's TimeSource subscription, running
+    its callback, until the time moves or ``timeout_s`` (default ``CLOCK_WAIT_S``) of wall time
+    passed (a paused clock, or the same sample published again). ``waits`` and ``timeouts``
+    count both outcomes for the diagnostics."""
+
+    def __init__(self, node, timeout_s: Optional[float] = None) -> None:
+        self._node = node
+        self._timeout_s = float(CLOCK_WAIT_S if timeout_s is None else timeout_s)
+        self._wait: Optional[SubscriptionWait] = None
+        self.simulated = node.get_parameter("use_sim_time").value is True
+        node.add_post_set_parameters_callback(self._on_parameters)
+        self.waits = 0
+        self.timeouts = 0
+
+    def _on_parameters(self, params) -> None:
+        for p in params:
+            if p.name == "use_sim_time":
+                self.simulated = p.value is True
+
+    def _clock_wait(self) -> Optional[SubscriptionWait]:
+        # looked up when needed: the TimeSource makes a new subscription when use_sim_time is
+        # set again (and /clock may be remapped)
+        name = self._node.resolve_topic_name("/clock")
+        sub = next((s for s in self._node.subscriptions if s.topic_name == name), None)
+        if sub is None:
+            return None
+        if self._wait is None or self._wait.subscription is not sub:
+            self._wait = SubscriptionWait(sub, self._node.context)
+        return self._wait
+
+    def now_after(self, last_ns: Optional[int]) -> Optional[int]:
+        if not self.simulated:
+            return None
+        clock = self._node.get_clock()
+        now = clock.now().nanoseconds
+        if now != last_ns:
+            return now
+        waiter = self._clock_wait()
+        if waiter is None:
+            return now
+        self.waits += 1
+        sub = waiter.subscription
+        deadline = time.monotonic() + self._timeout_s
+        while True:
+            for msg, _ in take_all(sub):
+                sub.callback(msg)
+                now = clock.now().nanoseconds
+                if now != last_ns:
+                    return now
+            left = deadline - time.monotonic()
+            if left <= 0 or not self._node.context.ok():
+                self.timeouts += 1
+                return now
+            waiter.wait(left)
