@@ -48,6 +48,8 @@ $(STAMP): requirements.txt constraints.txt $(PKG_FILES) | $(VPY)
 	$(VPY) -m pip install $(PIP_OPTS) --no-deps --no-build-isolation \
 	    $(foreach p,$(PKGS),-e src/$(p))
 	@test -x $(VENV)/bin/maglev || { echo 'error: $(VENV)/bin/maglev was not installed' >&2; exit 1; }
+	# compile the loop's numerics into numba's cache once, so that nodes load them
+	$(VPY) -m maglev_sim.closed_loop
 	touch $@
 
 venv: $(STAMP)

@@ -18,13 +18,13 @@ in one run on one machine, the stack against the best the middleware and the num
   process steals CPU;
 - ``lockstep``: cycles per second of the three-node stack in lockstep mode and ``ratio_to_raw``
   against the ring;
-- ``offline``: ``maglev_sim.closed_loop.ClosedLoop`` (nonlinear plant, 1 kHz, through its
-  compiled twin ``offline_kernel``) ``realtime_factor`` and ``speedup_vs_solve_ivp`` against
-  scipy's solve_ivp integrating the same closed loop (continuous plant between samples on the
-  same compiled force code, zero-order-hold controller, the rest compiled too) to the same
-  accuracy; under ``python``, the same two loops as the Python reference code;
-- ``micro``: the micro benchmarks of the Python code and the compiled cycle (median per call
-  over batches);
+- ``offline``: ``maglev_sim.closed_loop.ClosedLoop`` (nonlinear plant, 1 kHz, its compiled
+  driver) ``realtime_factor`` and ``speedup_vs_solve_ivp`` against scipy's solve_ivp
+  integrating the same closed loop (continuous plant between samples on the same compiled force
+  code, ``maglev_sim.plant.derivatives``, zero-order-hold controller) to the same accuracy;
+  under ``cycle_by_cycle``, the loop driven from Python one cycle at a time;
+- ``micro``: the plant step, the Hall chain, the controller's cycle and the offline cycle,
+  through their Python methods and as the compiled functions (median per call over batches);
 - ``goals``: each figure beside its goal.
 
 The figures go to ``BENCHMARKS.md`` (between its ``bench:begin`` / ``bench:end`` markers; the
@@ -104,23 +104,26 @@ def plant_step(calls: int, batches: int) -> Dict[str, float]:
 
 
 def plant_step_compiled(calls: int, batches: int) -> Dict[str, float]:
-    """The same plant step compiled (``offline_kernel``), 100 steps per call from Python."""
-    from maglev_sim import offline_kernel as K
-    from maglev_sim.closed_loop import ClosedLoop
+    """The same step as the compiled function itself (``maglev_sim.plant.step`` on the plant's
+    arrays, what ``Plant.step`` calls after checking its input), per call from Python."""
+    from maglev_sim import plant as physics
+    from maglev_sim.plant import Plant
 
-    loop = ClosedLoop()
-    loop.plant.reset(np.zeros(6))
-    loop._twin_ready()
-    tw = loop._twin
-    h = tw.handover(loop, 1)
+    plant = Plant()
+    plant.reset(np.zeros(6))
+    x0 = plant.x.copy()
     rng = np.random.default_rng(0)
-    trim = loop.plant.trim_currents()
-    currents = np.array([trim + 1e-3 * rng.standard_normal(14) for _ in range(16)])
-    wr, per = np.empty(6), 100
+    trim = plant.trim_currents()
+    currents = [trim + 1e-3 * rng.standard_normal(14) for _ in range(16)]
+    w, pk, k = plant.work, plant.consts, [0]
 
-    def steps():
-        K.plant_steps(per, h.x, tw.pk, currents, h.rot, h.geo, h.offsets, h.currents, wr)
-    return _per_call_us(steps, max(1, calls // per), batches, per)
+    def step():
+        k[0] = (k[0] + 1) % 16
+        if k[0] == 0:
+            plant.x[:] = x0
+        physics.step(plant.x, pk, currents[k[0]], 1, 1e-3, w.rot, w.geo, w.offsets, w.currents,
+                     w.wrench)
+    return _per_call_us(step, calls, batches)
 
 
 def hall_measure_and_invert(calls: int, batches: int) -> Dict[str, float]:
@@ -136,7 +139,8 @@ def hall_measure_and_invert(calls: int, batches: int) -> Dict[str, float]:
 
 
 def controller_update(calls: int, batches: int) -> Dict[str, float]:
-    """One cycle of the control core (Hall volts -> pose -> six I-PD -> 14 currents), holding."""
+    """One cycle of the control core with its output objects (``Controller.update``: Hall
+    volts -> pose -> six I-PD -> 14 currents), holding."""
     from maglev_sim.closed_loop import ClosedLoop
 
     loop = ClosedLoop()
@@ -146,8 +150,20 @@ def controller_update(calls: int, batches: int) -> Dict[str, float]:
     return _per_call_us(lambda: ctrl.update(volts, 1e-3), calls, batches)
 
 
+def controller_cycle(calls: int, batches: int) -> Dict[str, float]:
+    """The controller node's cycle: the same in one compiled call (``Controller.cycle``)."""
+    from maglev_sim.closed_loop import ClosedLoop
+
+    loop = ClosedLoop()
+    loop.levitate(settle_s=0.1)
+    volts = loop.plant.hall_voltages()
+    ctrl = loop.controller
+    return _per_call_us(lambda: ctrl.cycle(volts, 1e-3), calls, batches)
+
+
 def closed_loop_cycle(calls: int, batches: int) -> Dict[str, float]:
-    """One 1 ms cycle of the offline closed loop (plant, Hall, controller, amplifiers, record)."""
+    """One 1 ms cycle of the offline closed loop, cycle by cycle (``ClosedLoop.cycle``: the
+    plant, Hall, controller and amplifier functions called from Python, with the record)."""
     from maglev_sim.closed_loop import ClosedLoop
 
     loop = ClosedLoop()
@@ -156,7 +172,7 @@ def closed_loop_cycle(calls: int, batches: int) -> Dict[str, float]:
 
 
 def closed_loop_cycle_compiled(calls: int, batches: int) -> Dict[str, float]:
-    """One cycle of the same loop through its compiled twin (``ClosedLoop.run``, 100 cycles per
+    """One cycle of the same loop in its compiled driver (``ClosedLoop.run``, 100 cycles per
     call, the figure per cycle)."""
     from maglev_sim.closed_loop import ClosedLoop
 
@@ -168,7 +184,8 @@ def closed_loop_cycle_compiled(calls: int, batches: int) -> Dict[str, float]:
 
 BENCHMARKS = {"plant_step_1ms": plant_step, "plant_step_1ms_compiled": plant_step_compiled,
               "hall_measure_invert": hall_measure_and_invert,
-              "controller_update": controller_update, "closed_loop_cycle": closed_loop_cycle,
+              "controller_update": controller_update, "controller_cycle": controller_cycle,
+              "closed_loop_cycle": closed_loop_cycle,
               "closed_loop_cycle_compiled": closed_loop_cycle_compiled}
 
 
@@ -437,122 +454,61 @@ def _round(v, nd: int = 1):
 
 # --- offline: ClosedLoop against solve_ivp -----------------------------------------------------
 
-def _ivp_step_factory(plant, method: str, rtol: float, atol):
-    """A replacement for ``plant.step``: the 6-DOF equations of motion (the same wrench code as
-    the DKD step) integrated by scipy's solve_ivp over the held-current interval."""
-    from scipy.integrate import solve_ivp
-
-    from maglev_sim.rigid_body import RigidBodyState
-
-    mass = plant._mass
-    ix, iy, iz = plant._inertia
-    stats = {"calls": 0, "nfev": 0, "seconds": 0.0}
-
-    def rhs(_t, y):
-        qw, qx, qy, qz = y[3:7]
-        n = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-        st = RigidBodyState([y[0], y[1], y[2]], [qw * n, qx * n, qy * n, qz * n],
-                            [y[7], y[8], y[9]], [y[10], y[11], y[12]])
-        plant._refresh(st)
-        (fx, fy, fz), (tx, ty, tz) = plant._wrench(st)
-        wx, wy, wz = y[10], y[11], y[12]
-        return [y[7], y[8], y[9],
-                0.5 * (-qx * wx - qy * wy - qz * wz), 0.5 * (qw * wx + qy * wz - qz * wy),
-                0.5 * (qw * wy - qx * wz + qz * wx), 0.5 * (qw * wz + qx * wy - qy * wx),
-                fx / mass, fy / mass, fz / mass,
-                (tx - (iz - iy) * wy * wz) / ix, (ty - (ix - iz) * wz * wx) / iy,
-                (tz - (iy - ix) * wx * wy) / iz]
-
-    def step(currents_a, dt_s):
-        t0 = time.perf_counter()
-        plant._cmd = tuple(float(v) for v in currents_a)
-        s = plant.state
-        y0 = [*s.position_m, *s.quaternion, *s.velocity_m_s, *s.omega_body_rad_s]
-        sol = solve_ivp(rhs, (0.0, dt_s), y0, method=method, rtol=rtol, atol=atol)
-        y = sol.y[:, -1].tolist()
-        n = 1.0 / math.sqrt(sum(c * c for c in y[3:7]))
-        plant.state = RigidBodyState(y[0:3], [c * n for c in y[3:7]], y[7:10], y[10:13])
-        plant._refresh(plant.state)
-        plant._check()
-        plant.time_s += dt_s
-        stats["calls"] += 1
-        stats["nfev"] += sol.nfev
-        stats["seconds"] += time.perf_counter() - t0
-
-    return step, stats
-
-
 #: atol per state component at tol = 1: position [m], quaternion, velocity [m/s], rate [rad/s]
 _ATOL_SCALE = np.array([1e-3] * 3 + [1.0] * 4 + [1e-2] * 3 + [1.0] * 3)
 
 
-def _ivp_run_compiled(loop, seconds: float, method: str, rtol: float, atol):
-    """The closed loop with solve_ivp for the plant, everything else compiled: per cycle the
-    kernel's ``sense`` (Hall voltages, amplifiers), solve_ivp over the period with the kernel's
-    ``rhs`` (the DKD step's force code) and the delivered currents held, then the kernel's
-    ``estimate`` and ``control``; the same state, noise and order as ``ClosedLoop.cycle``.
+def _ivp_run(loop, seconds: float, method: str, rtol: float, atol):
+    """The closed loop with scipy's solve_ivp integrating the plant: per cycle, in the order of
+    ``ClosedLoop.cycle``, the plant's sensing, the amplifiers, solve_ivp over the period on
+    ``maglev_sim.plant.derivatives`` (the DKD step's own force code, f(x, u)) with the delivered
+    currents held, then the controller's compiled cycle; the same state and noise stream.
     Returns (true pose per cycle, wall s, solve_ivp statistics)."""
     from scipy.integrate import solve_ivp
 
-    from maglev_sim import offline_kernel as K
-    from maglev_sim.rigid_body import DivergenceError
+    from maglev_sim import plant as physics
 
-    if not loop._twin_ready():
-        raise RuntimeError("the compiled twin does not cover this loop")
-    tw, dt = loop._twin, loop.dt_s
+    plant, ctrl, bank, dt = loop.plant, loop.controller, loop.amplifiers, loop.dt_s
     n = int(round(seconds / dt))
-    h = tw.handover(loop, n)
-    pk = tw.pk
-    rot_f, geo, offs = np.empty(9), h.geo.copy(), h.offsets.copy()
-    cur, wr = np.empty(len(h.pending)), np.empty(6)
-    rot, volts, gaps, pose = np.empty(9), np.empty(6), np.empty(6), np.empty(6)
-    applied, currents = np.empty(6), np.empty(len(h.pending))
+    pk, w = plant.consts, plant.work
+    rot, geo, offs = np.empty(9), np.empty_like(w.geo), np.empty_like(w.offsets)
+    cur, wr = np.empty_like(w.currents), np.empty(6)
     traj = np.empty((n, 6))
     stats = {"calls": 0, "nfev": 0, "seconds": 0.0}
-    cmd = h.current  # the delivered currents, held over the period
+    pending = np.array(loop._pending, dtype=float)
+    delivered = np.zeros_like(pending)
 
     def fun(_t, y):
         dy = np.empty(13)
-        if not K.rhs(y, pk, cmd, rot_f, geo, offs, cur, wr, dy):
-            raise DivergenceError("a magnet left its coil's force table")
+        if not physics.derivatives(y, pk, delivered, rot, geo, offs, cur, wr, dy):
+            raise physics.DivergenceError("a magnet left its coil's force table")
         return dy
 
     t0 = time.perf_counter()
     for c in range(n):
-        if K.sense(h.x, pk, tw.hk, h.mk, h.noise[c], h.pending, h.written, h.command,
-                   h.current, h.rise, rot, volts) != K.DONE:
-            raise RuntimeError("amplifier over-temperature")
+        volts = plant.hall_voltages()
+        bank.write(pending)
+        bank.advance(dt)
+        delivered[:] = bank.read()
         ts = time.perf_counter()
-        sol = solve_ivp(fun, (0.0, dt), h.x.copy(), method=method, rtol=rtol, atol=atol)
-        y = sol.y[:, -1].tolist()
-        nq = 1.0 / math.sqrt(sum(v * v for v in y[3:7]))
-        h.x[:] = y[0:3] + [v * nq for v in y[3:7]] + y[7:13]
+        sol = solve_ivp(fun, (0.0, dt), plant.x.copy(), method=method, rtol=rtol, atol=atol)
+        y = sol.y[:, -1]
+        y[3:7] /= math.sqrt(float(y[3:7] @ y[3:7]))
+        plant.x[:] = y
         stats["calls"] += 1
         stats["nfev"] += sol.nfev
         stats["seconds"] += time.perf_counter() - ts
-        if K.estimate(tw.hk_inverse, tw.ek, volts, gaps, pose, h.cs) != K.DONE:
-            raise RuntimeError("invalid pose estimate")
-        K.control(h.ck, tw.ak, h.cs, h.pid_st, h.reference, h.efforts, h.release_from, pose,
-                  dt, applied, currents)
-        h.pending[:] = currents
-        K.body_pose(h.x, rot, traj[c])
+        if physics.diverged(plant.x, pk):
+            raise plant.divergence(physics.DIVERGED)
+        ctrl.cycle(volts, dt)
+        pending[:] = ctrl.state.currents
+        traj[c] = plant.pose()
     return traj, time.perf_counter() - t0, stats
 
 
-def _ivp_run_python(loop, seconds: float, method: str, rtol: float, atol):
-    """The Python ClosedLoop (``compiled=False``) with ``plant.step`` replaced by solve_ivp on
-    the Python force code."""
-    loop.compiled = False
-    step, stats = _ivp_step_factory(loop.plant, method, rtol, atol)
-    loop.plant.step = step
-    t = time.perf_counter()
-    loop.run(seconds)
-    return np.array(loop.record.truth), time.perf_counter() - t, stats
-
-
 def run_offline(seconds: float = 1.0, quick: bool = False) -> Dict[str, object]:
-    """ClosedLoop (DKD plant step, 1 kHz, compiled) against the same loop with solve_ivp for
-    the plant (the rest compiled too), and both as the Python reference code.
+    """ClosedLoop (DKD plant step, 1 kHz, its compiled driver) against the same loop with
+    solve_ivp for the plant, and the loop driven cycle by cycle from Python.
 
     All start from one levitated state (a deep copy: the same controller state, amplifier
     state and Hall-noise stream), step z by 100 um and hold for ``seconds``. Accuracy is judged
@@ -569,10 +525,8 @@ def run_offline(seconds: float = 1.0, quick: bool = False) -> Dict[str, object]:
     def prepare():
         loop = copy.deepcopy(base)
         loop.controller.set_setpoint({"z": 100e-6})
-        loop._twin_ready()  # the copy's twin (~2 ms to build) before the clock starts
         return loop
 
-    # the loop as it is (compiled), and the Python reference code it mirrors
     loop = prepare()
     t0 = time.perf_counter()
     loop.run(seconds)
@@ -585,9 +539,8 @@ def run_offline(seconds: float = 1.0, quick: bool = False) -> Dict[str, object]:
     wall_py = time.perf_counter() - t0
     traj_py = np.array(loop_py.record.truth)
 
-    def ivp_run(method, rtol, atol_scale=1.0, python=False):
-        run = _ivp_run_python if python else _ivp_run_compiled
-        return run(prepare(), seconds, method, rtol, rtol * atol_scale * _ATOL_SCALE)
+    def ivp_run(method, rtol, atol_scale=1.0):
+        return _ivp_run(prepare(), seconds, method, rtol, rtol * atol_scale * _ATOL_SCALE)
 
     ref_tol = 1e-8 if quick else 1e-10
     traj_ref, _, _ = ivp_run("DOP853", ref_tol, 1e-3)
@@ -608,7 +561,6 @@ def run_offline(seconds: float = 1.0, quick: bool = False) -> Dict[str, object]:
         if dev[0] <= dev_dkd[0] and dev[1] <= dev_dkd[1]:
             break
     tol, traj_ivp, wall_ivp, stats, dev_ivp = chosen
-    traj_ivp_py, wall_ivp_py, stats_py = ivp_run("RK45", tol, python=True)
     sim_s = len(traj_dkd) * base.dt_s
     between = np.abs(traj_dkd - traj_ivp)
     z_final = float(traj_dkd[-1, k_z])
@@ -633,16 +585,10 @@ def run_offline(seconds: float = 1.0, quick: bool = False) -> Dict[str, object]:
                                                    "rad": float(between[:, 3:].max())},
         "z_final_um": round(z_final * 1e6, 3),
         "solve_ivp_tolerances_tried": tried,
-        "python": {
+        "cycle_by_cycle": {
             "closed_loop_wall_s": round(wall_py, 4),
             "realtime_factor": round(sim_s / wall_py, 2),
-            "max_deviation_from_compiled_m": float(np.abs(traj_py - traj_dkd)[:, :3].max()),
-            "solve_ivp_wall_s": round(wall_ivp_py, 4),
-            "solve_ivp_plant_integration_us": round(
-                stats_py["seconds"] / stats_py["calls"] * 1e6, 1),
-            "speedup_vs_solve_ivp": round(wall_ivp_py / wall_py, 2),
-            "solve_ivp_max_deviation_from_compiled_m": float(
-                np.abs(traj_ivp_py - traj_ivp)[:, :3].max())},
+            "max_deviation_from_compiled_driver_m": float(np.abs(traj_py - traj_dkd).max())},
     }
 
 
@@ -800,19 +746,13 @@ def figures_markdown(r: dict) -> str:
                   f"Speed-up {o['speedup_vs_solve_ivp']}×; reference {o['reference']}; the two "
                   f"trajectories differ by at most {b['m']:.2e} m / {b['rad']:.2e} rad "
                   f"(final z {o['z_final_um']} µm for the 100 µm step)."]
-        py = o.get("python")
-        if py:
-            lines += ["", "The same two loops as the Python reference code (`compiled=False`; "
-                      "the plant step replaced by solve_ivp on the Python force code):", "",
-                      "| loop | wall s | real-time factor | max dev. from the compiled loop m |",
-                      "|---|---|---|---|",
-                      f"| ClosedLoop, Python | {py['closed_loop_wall_s']} | "
-                      f"{py['realtime_factor']} | {py['max_deviation_from_compiled_m']:.2e} |",
-                      f"| solve_ivp, Python ({_f(py['solve_ivp_plant_integration_us'])} µs "
-                      f"per plant interval) | {py['solve_ivp_wall_s']} | "
-                      f"{round(o['sim_seconds'] / py['solve_ivp_wall_s'], 3)} | "
-                      f"{py['solve_ivp_max_deviation_from_compiled_m']:.2e} |", "",
-                      f"Speed-up between the Python loops {py['speedup_vs_solve_ivp']}×."]
+        cb = o.get("cycle_by_cycle")
+        if cb:
+            lines += ["", f"The same loop driven cycle by cycle from Python (`compiled=False`: "
+                      f"the same compiled functions, one call each per cycle): "
+                      f"{cb['closed_loop_wall_s']} s, {cb['realtime_factor']}× real time, "
+                      f"max difference from the compiled driver "
+                      f"{cb['max_deviation_from_compiled_driver_m']:.2e}."]
     if "micro" in r:
         lines += ["", "| micro benchmark | median µs | min µs | max µs |", "|---|---|---|---|"]
         for k, g in r["micro"].items():

@@ -12,7 +12,7 @@ setup(
     ],
     # rclpy and the message packages come from ROS (colcon) or from the
     # ros-jazzy-* wheels in requirements.txt; they are not pip requirements.
-    install_requires=['setuptools', 'numpy'],
+    install_requires=['setuptools', 'numpy', 'numba'],
     zip_safe=True,
     maintainer='maglev team',
     maintainer_email='maglev@example.com',

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from maglev_control.allocation import Allocator
-from maglev_description.machine import COIL_NAMES, DEFAULT, distribution_matrix, effort_matrix
+from maglev_description.machine import COIL_NAMES, DEFAULT
+from maglev_description.matrices import distribution_matrix, effort_matrix
 from maglev_sim.plant import Plant
 
 

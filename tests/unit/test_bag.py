@@ -254,22 +254,43 @@ def test_mcap_has_the_ros2_profile_schemas_and_channel_metadata(recorded):
     assert yaml.safe_load(rosbag2.metadata["serialized_metadata"])["message_count"] == 660
 
 
-def test_schema_text_holds_every_dependent_definition():
+def rosidl_hash(name):
+    """The RIHS01 hash rosidl generated for ``pkg/msg/Type`` (its ``<Type>.json`` in the venv's
+    share directory): the one the middleware announces."""
+    import json
+    pkg, _, typ = name.split("/")
+    data = json.loads((Path(sys.prefix) / "share" / pkg / "msg" / f"{typ}.json").read_text())
+    return next(h["hash_string"] for h in data["type_hashes"] if h["type_name"] == name)
+
+
+@pytest.mark.parametrize("name", ["geometry_msgs/msg/PoseStamped",
+                                  "diagnostic_msgs/msg/DiagnosticArray",
+                                  "std_msgs/msg/Float64MultiArray", "rcl_interfaces/msg/Log"])
+def test_schema_text_defines_the_type_completely_with_rosidls_hash(name):
+    """The schema text alone (a fresh, empty typestore) rebuilds the type, and hashes to the
+    RIHS01 that rosidl generated and bag.type_hash gives."""
+    text = bag.message_definition(name)
+    store = get_typestore(Stores.EMPTY)
+    store.register(get_types_from_msg(text, name))
+    assert store.hash_rihs01(name) == bag.type_hash(name) == rosidl_hash(name)
+
+
+def test_schema_text_lists_every_dependency_once_after_the_type():
     text = bag.message_definition("geometry_msgs/msg/PoseStamped")
     sections = text.split("\n" + "=" * 80 + "\n")
-    assert sections[0] == (bag.share_directory("geometry_msgs") / "msg"
-                           / "PoseStamped.msg").read_text()
+    assert sections[0] == "std_msgs/Header header\ngeometry_msgs/Pose pose"
     names = [s.split("\n", 1)[0] for s in sections[1:]]
-    assert names == ["MSG: geometry_msgs/Pose", "MSG: geometry_msgs/Point",
-                     "MSG: geometry_msgs/Quaternion", "MSG: std_msgs/Header",
-                     "MSG: builtin_interfaces/Time"]
+    assert sorted(names) == ["MSG: builtin_interfaces/Time", "MSG: geometry_msgs/Point",
+                             "MSG: geometry_msgs/Pose", "MSG: geometry_msgs/Quaternion",
+                             "MSG: std_msgs/Header"]
     diag = bag.message_definition("diagnostic_msgs/msg/DiagnosticArray")
     for dep in ("diagnostic_msgs/DiagnosticStatus", "diagnostic_msgs/KeyValue",
                 "std_msgs/Header", "builtin_interfaces/Time"):
         assert diag.count(f"MSG: {dep}\n") == 1
-    arr = bag.message_definition("std_msgs/msg/Float64MultiArray")
-    assert "MSG: std_msgs/MultiArrayLayout\n" in arr
-    assert "MSG: std_msgs/MultiArrayDimension\n" in arr
+    assert "byte OK=0" in diag  # constants are part of the definition
+    with pytest.raises(ValueError, match="typestore does not know"):
+        bag.message_definition("no_such_pkg/msg/Thing")
+    assert bag.type_hash("no_such_pkg/msg/Thing") == ""
 
 
 def test_read_yields_the_sent_messages_in_log_time_order(recorded):

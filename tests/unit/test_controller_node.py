@@ -458,16 +458,16 @@ def test_wrong_length_and_nan_hall_messages_do_not_crash_and_are_counted(rig):
 
 
 def test_an_exception_in_a_callback_is_logged_and_counted_not_fatal(rig, monkeypatch):
-    update = rig.node.controller.update
+    cycle = rig.node.controller.cycle  # the node's cycle
     calls = []
 
     def broken(*a, **k):
         calls.append(1)
         if len(calls) == 1:
             raise RuntimeError("boom")
-        return update(*a, **k)
+        return cycle(*a, **k)
 
-    monkeypatch.setattr(rig.node.controller, "update", broken)
+    monkeypatch.setattr(rig.node.controller, "cycle", broken)
     rig.connected()
     rig.publish_hall(REST)
     rig.spin_until(lambda: rig.node.counts["callback_errors"] == 1, "the error counted")

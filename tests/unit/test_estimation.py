@@ -11,11 +11,10 @@ import sys
 import numpy as np
 import pytest
 
-from maglev_control.estimation import PoseEstimate, PoseEstimator, rotation_from_rpy
+from maglev_control.estimation import PoseEstimate, PoseEstimator, solve
 from maglev_description.hall import gap_map
 from maglev_description.machine import AXIS_NAMES, DEFAULT, HallSensor
 from maglev_sim.plant import Plant, PlantConfig
-from maglev_sim.rigid_body import rotation_from_rpy as sim_rotation_from_rpy
 
 MM = 1e-3
 DEG = math.radians(1.0)
@@ -67,6 +66,13 @@ def random_poses(seed, count, translation_m=1 * MM, rotation_rad=DEG, estimator=
     return out
 
 
+def _solve(est, gaps):
+    """The compiled solve of the full layout, fed gaps directly (no chain inverse)."""
+    pose = np.empty(6)
+    iterations, converged = solve(est.plan, np.asarray(gaps, dtype=float), pose)
+    return pose, iterations, converged
+
+
 def axis_pose(axis, value):
     q = np.zeros(6)
     q[AXIS_NAMES.index(axis)] = value
@@ -74,13 +80,6 @@ def axis_pose(axis, value):
 
 
 # --- kinematics and the forward model ------------------------------------------------------------
-
-def test_rotation_is_the_simulators_z_y_x_euler_rotation():
-    rng = np.random.default_rng(0)
-    for _ in range(20):
-        angles = rng.uniform(-0.5, 0.5, 3)
-        np.testing.assert_array_equal(rotation_from_rpy(*angles), sim_rotation_from_rpy(*angles))
-
 
 def test_gaps_and_voltages_from_pose_equal_the_plants(est, plant):
     for q in random_poses(1, 20) + [np.zeros(6), plant.resting_pose()]:
@@ -325,10 +324,9 @@ def test_gauss_newton_early_exit_is_certified(est):
     """The early exit uses Newton's quadratic error bound: wherever it stops, the error from
     exact gaps is below tolerance_m; over +-1 mm / +-1 deg it needs at most 2 iterations, at
     the stops 3."""
-    solve = est._full.solve  # the generated solver, fed exact gaps (no chain inverse)
     for box, most in (((1 * MM, DEG), 2), ((1.5 * MM, 1.5 * DEG), 3)):
         for q in random_poses(8, 300, *box):
-            pose, iterations, converged = solve(est.gaps_from_pose(q).tolist())
+            pose, iterations, converged = _solve(est, est.gaps_from_pose(q))
             assert converged and iterations <= most
             assert np.max(np.abs(np.array(pose) - q)) <= 1e-13
 
@@ -367,7 +365,7 @@ def test_arbitrary_in_range_samples_never_raise(est, est7):
 
 def test_solver_gives_up_on_impossible_gaps_without_raising(est):
     for g in ([1.0, -1.0, 0.5, 3.0, -2.0, 1.0], [0.003] * 5 + [1e3], [1e300, 0, 0, 0, 0, -1e300]):
-        pose, iterations, converged = est._full.solve(g)
+        pose, iterations, converged = _solve(est, g)
         assert not converged and iterations <= 4
 
 

@@ -365,22 +365,3 @@ def test_custom_sensor_tuple_works_with_fewer_sensors():
     arr = HallArray(one, HallChain(), seed=0, noise=False)
     assert arr.measure([D0])[0] == pytest.approx(0.0, abs=1e-12)
 
-
-def test_scalar_paths_equal_the_array_paths():
-    """volts_list / gap_list / measure_list (the 1 kHz hot path) equal voltage / gap / measure."""
-    import math as _m
-    from maglev_description.hall import HallArray, HallChainModel
-    from maglev_description.machine import DEFAULT as _D
-    model = HallChainModel(_D.hall)
-    gaps = np.linspace(model.gap_min_m, model.gap_max_m, 997)
-    np.testing.assert_allclose(model.volts_list(gaps.tolist()), model.voltage(gaps), rtol=0,
-                               atol=1e-12)
-    volts = np.concatenate([model.voltage(gaps), [np.nan, np.inf, -np.inf, 17.99999, -16.0]])
-    d_arr, ok_arr = model.gap(volts)
-    d_list, ok_list = model.gap_list(volts.tolist())
-    np.testing.assert_array_equal(ok_list, ok_arr)
-    np.testing.assert_allclose(np.array(d_list)[ok_arr], d_arr[ok_arr], rtol=0, atol=1e-15)
-    assert all(_m.isnan(d) for d, ok in zip(d_list, ok_list) if not ok)
-    a, b = HallArray(_D.sensors, _D.hall, seed=5), HallArray(_D.sensors, _D.hall, seed=5)
-    g6 = [3e-3, 3.1e-3, 2.9e-3, 3e-3, 3.2e-3, 2.8e-3]
-    np.testing.assert_allclose(a.measure_list(g6), b.measure(np.array(g6)), rtol=0, atol=1e-12)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from maglev_description.machine import distribution_matrix
+from maglev_description.matrices import distribution_matrix
 from maglev_sim.linear_plant import LinearPlant
 
 

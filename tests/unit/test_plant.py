@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from maglev_description.machine import AXIS_NAMES, DEFAULT, distribution_matrix
+from maglev_description.machine import AXIS_NAMES, DEFAULT
+from maglev_description.matrices import distribution_matrix
 from maglev_sim import linear_model, magnetics
 from maglev_sim.plant import DivergenceError, Plant, PlantConfig
 
@@ -72,8 +73,7 @@ def test_undamped_free_motion_conserves_energy():
     for _ in range(150):
         plant.step(trim, 1e-3)
         energies.append(plant.energy_j())
-        kinetic.append(plant.state.kinetic_energy_j(DEFAULT.body.mass_kg,
-                                                    DEFAULT.body.inertia_diag))
+        kinetic.append(plant.kinetic_energy_j())
     swing = max(kinetic)
     assert swing > 1e-9
     assert max(abs(e - e0) for e in energies) < 1e-3 * swing
@@ -195,15 +195,3 @@ def test_hall_noise_is_seeded():
     np.testing.assert_array_equal(sample(3), sample(3))
     assert not np.array_equal(sample(3), sample(4))
     assert 1e-3 < np.std(sample(3)) < 1e-2
-
-
-def test_hall_voltage_list_path_equals_the_array_path():
-    a, b = Plant(config=PlantConfig(seed=9)), Plant(config=PlantConfig(seed=9))
-    for p in (a, b):
-        p.reset([3e-4, -2e-4, 5e-4, 0.01, -0.005, 0.008])
-    np.testing.assert_allclose(a.hall_voltages_list(), hall_from_gaps(b), rtol=0, atol=1e-12)
-
-
-def hall_from_gaps(p):
-    from maglev_sim.plant import hall_voltages
-    return hall_voltages(p.hall, p.sensor_gaps_m())

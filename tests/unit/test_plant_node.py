@@ -61,7 +61,7 @@ def test_lockstep_look_ahead_publishes_what_stepping_on_each_answer_would(contex
     for k in range(n + 1):
         ns = k * 1_000_000
         assert sent["clock"][k] == cdr.encode_clock(ns), k
-        assert sent["hall"][k] == hall.encode(ref.hall_voltages_list()), k
+        assert sent["hall"][k] == hall.encode(ref.hall_voltages().tolist()), k
         assert sent["truth"][k] == truth.encode(ref.pose(), *divmod(ns, 10**9)), k
         if k < n:
             ref.step(held, 1e-3)  # the answer to sample k is applied one step later

@@ -3,6 +3,7 @@ every thread of the process or, refused by the system, none (all or nothing) wit
 on simulated time (lockstep) it is not applied."""
 
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -48,30 +49,101 @@ def test_a_refusal_part_way_puts_the_threads_moved_so_far_back(monkeypatch):
                      (101, os.SCHED_OTHER, 0)]  # 101 back, 103 never touched
 
 
-def test_a_priority_moves_every_thread_of_the_process_or_none():
-    """In a child process with helper threads (the middleware's stand-ins): either all of
-    them end on SCHED_FIFO 10, or the system refused and all are as they were."""
-    code = textwrap.dedent("""
-        import os, threading
-        from maglev_ros import scheduling
-        stop = threading.Event()
-        threads = [threading.Thread(target=stop.wait) for _ in range(3)]
-        for t in threads:
-            t.start()
-        ok, text = scheduling.apply_priority(10)
-        tids = [int(t) for t in os.listdir("/proc/self/task")]
-        policies = {scheduling.describe(t) for t in tids}
-        stop.set()
-        print(ok, len(tids), sorted(policies), text, sep="|")
-    """)
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=60, check=True).stdout.strip()
-    ok, n, policies, text = out.split("|")
+CAP_SYS_NICE = 23  # linux/capability.h
+
+
+def fifo_allowed(priority: int, status: str, rtprio_soft: int, rt_runtime_us=None) -> bool:
+    """Whether the kernel lets a process take SCHED_FIFO ``priority``, decided from the facts
+    of the system and not from the product: CAP_SYS_NICE in its effective capability set
+    (``status``: its /proc/<pid>/status), or an RLIMIT_RTPRIO soft limit >= priority
+    (sched_setscheduler(2)); either is void when its cpu cgroup has no real-time budget
+    (cgroup v1 cpu.rt_runtime_us = 0 under CONFIG_RT_GROUP_SCHED refuses even root)."""
+    cap_eff = next(int(line.split()[1], 16) for line in status.splitlines()
+                   if line.startswith("CapEff:"))
+    if rt_runtime_us == 0:
+        return False
+    unlimited = rtprio_soft < 0 or rtprio_soft >= 2 ** 63  # RLIM_INFINITY
+    return bool(cap_eff >> CAP_SYS_NICE & 1) or unlimited or rtprio_soft >= priority
+
+
+def test_fifo_allowed_reads_the_capability_bit_and_the_rlimit():
+    with_nice = "Name:\tx\nCapEff:\t000001fffeffffff\n"
+    without = "Name:\tx\nCapEff:\t000001fffe7fffff\n"  # bit 23 cleared
+    assert fifo_allowed(10, with_nice, 0) and not fifo_allowed(10, without, 0)
+    assert fifo_allowed(10, without, 10) and not fifo_allowed(10, without, 9)
+    assert fifo_allowed(99, without, -1) and fifo_allowed(99, without, 2 ** 64 - 1)
+    assert not fifo_allowed(10, with_nice, 99, rt_runtime_us=0)
+
+
+_CHILD = textwrap.dedent("""
+    import os, resource, threading
+    from maglev_ros import scheduling
+
+    def rt_runtime_us():  # the real-time budget of this process's cgroup v1 cpu controller
+        with open("/proc/self/cgroup") as fh:
+            lines = fh.read().splitlines()
+        for line in lines:
+            _, controllers, path = line.split(":", 2)
+            if "cpu" in controllers.split(","):
+                for mount in ("cpu", "cpu,cpuacct", "cpuacct,cpu"):
+                    try:
+                        with open(f"/sys/fs/cgroup/{mount}{path}/cpu.rt_runtime_us") as fh:
+                            return int(fh.read())
+                    except (OSError, ValueError):
+                        pass
+        return None
+
+    stop = threading.Event()
+    threads = [threading.Thread(target=stop.wait) for _ in range(3)]
+    for t in threads:
+        t.start()
+    tids = [int(t) for t in os.listdir("/proc/self/task")]
+    before = sorted({scheduling.describe(t) for t in tids})
+    with open("/proc/self/status") as fh:
+        cap = next(line for line in fh if line.startswith("CapEff:")).strip()
+    rtprio = resource.getrlimit(resource.RLIMIT_RTPRIO)[0]
+    ok, text = scheduling.apply_priority(10)
+    policies = sorted({scheduling.describe(t) for t in tids})
+    stop.set()
+    print(ok, len(tids), before, policies, text, cap, rtprio, rt_runtime_us(), sep="|")
+""")
+
+
+#: How the child is started: as this process is, and (where setpriv can drop it) without
+#: CAP_SYS_NICE, so that both the applied and the refused branch run on a privileged host.
+LAUNCHERS = [
+    pytest.param([], id="as-started"),
+    pytest.param(["setpriv", "--inh-caps", "-sys_nice", "--bounding-set", "-sys_nice", "--"],
+                 id="without-CAP_SYS_NICE"),
+]
+
+
+@pytest.mark.parametrize("launcher", LAUNCHERS)
+def test_a_priority_moves_every_thread_of_the_process_or_none(launcher):
+    """In a child process with helper threads (the middleware's stand-ins): where the system
+    allows SCHED_FIFO 10 (decided from the child's capabilities and rtprio limit, not from
+    apply_priority's answer) all of them end on it; elsewhere the system refuses, all stay as
+    they were, and the refusal names CAP_SYS_NICE and the rlimit."""
+    if launcher and shutil.which(launcher[0]) is None:
+        pytest.skip(f"{launcher[0]} not installed")
+    run = subprocess.run([*launcher, sys.executable, "-c", _CHILD], capture_output=True,
+                         text=True, timeout=60)
+    if launcher and run.returncode != 0:
+        pytest.skip(f"cannot drop CAP_SYS_NICE here: {run.stderr.strip()}")
+    assert run.returncode == 0, run.stderr
+    out = run.stdout.strip()
+    ok, n, before, policies, text, cap, rtprio, budget = out.split("|")
+    if launcher:  # the launcher did drop it (else this case would test nothing new)
+        assert not int(cap.split()[1], 16) >> CAP_SYS_NICE & 1, out
     assert int(n) == 4
-    if ok == "True":
-        assert policies == "['SCHED_FIFO 10']" and text == "SCHED_FIFO 10 (4 threads)"
+    allowed = fifo_allowed(10, cap, int(rtprio), None if budget == "None" else int(budget))
+    if allowed:
+        assert (ok, policies, text) == ("True", "['SCHED_FIFO 10']",
+                                        "SCHED_FIFO 10 (4 threads)"), out
     else:
-        assert policies == "['SCHED_OTHER']" and "refused" in text, out
+        assert ok == "False" and policies == before, out
+        assert "SCHED_FIFO 10 refused" in text and "CAP_SYS_NICE" in text, out
+        assert "rtprio" in text and "ulimit -r` >= 10" in text, out
 
 
 def test_describe_names_this_process_policy():

@@ -12,15 +12,66 @@ within the limit. The direction of the tilt effort is kept, so roll and pitch st
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from dataclasses import dataclass
 from typing import Tuple
 
 import numpy as np
+from numba import njit
 
-from maglev_description.machine import AXIS_NAMES, COIL_NAMES, distribution_matrix, \
-    effort_matrix
+from maglev_description.machine import AXIS_NAMES, COIL_NAMES
+from maglev_description.matrices import distribution_matrix, effort_matrix
 
 X, Y, Z, ROLL, PITCH, YAW = range(6)
+
+#: The allocation's constants (``Allocator.consts``): D (14 x 6), the largest |effort| of each
+#: axis on its own, the coil current limit, the levitating coils' indices and the roll and
+#: pitch signs of each (i = (u_z + sr u_roll + sp u_pitch) / 4).
+AllocK = namedtuple("AllocK", ("d", "effort_limits", "current_limit", "lev", "sr", "sp"))
+
+
+@njit(cache=True)
+def _sparse_dot(row, vals):
+    """Sum of row[j] vals[j] over the nonzero entries of row, left to right."""
+    acc = 0.0
+    for j in range(row.shape[0]):
+        if row[j] != 0.0:
+            acc += row[j] * vals[j]
+    return acc
+
+
+@njit(cache=True)
+def allocate(ak, efforts, u, currents, limited):
+    """The saturation policy of the module docstring, then i = D u: the efforts applied (into
+    u), the coil currents (into currents, clipped for rounding only) and which axes the policy
+    reduced (into limited); returns the tilt scale factor."""
+    for ax in range(6):
+        u[ax] = efforts[ax]
+        limited[ax] = False
+    for ax in (X, Y, YAW, Z):
+        lim = ak.effort_limits[ax]
+        if abs(u[ax]) > lim:
+            u[ax] = math.copysign(lim, u[ax])
+            limited[ax] = True
+    scale = 1.0
+    lim = ak.current_limit
+    cz = u[Z] / 4.0
+    for n in range(ak.sr.shape[0]):
+        d = (ak.sr[n] * u[ROLL] + ak.sp[n] * u[PITCH]) / 4.0
+        if d > 0 and cz + d > lim:
+            scale = min(scale, (lim - cz) / d)
+        elif d < 0 and cz + d < -lim:
+            scale = min(scale, (-lim - cz) / d)
+    if scale < 1.0:
+        scale = max(scale, 0.0)
+        for ax in (ROLL, PITCH):
+            if u[ax] != 0.0:
+                u[ax] *= scale
+                limited[ax] = True
+    for k in range(ak.d.shape[0]):
+        v = _sparse_dot(ak.d[k], u)
+        currents[k] = lim if v > lim else (-lim if v < -lim else v)
+    return scale
 
 
 @dataclass(frozen=True)
@@ -41,6 +92,16 @@ class Allocation:
         return tuple(a for a, f in zip(AXIS_NAMES, self.limited) if f)
 
 
+def constants(current_limit_a: float) -> AllocK:
+    """The allocation's constants for a per-coil current limit [A]."""
+    d = distribution_matrix()
+    lev = np.array([COIL_NAMES.index(c) for c in ("G", "H", "I", "J")], dtype=np.int64)
+    lim = float(current_limit_a)
+    # the largest |effort| of each single-group axis: 4 coils x lim / (1/4), or 2 x lim
+    limits = np.array((4 * lim, 4 * lim, 4 * lim, 4 * lim, 4 * lim, 2 * lim))
+    return AllocK(d, limits, lim, lev, 4.0 * d[lev, ROLL], 4.0 * d[lev, PITCH])
+
+
 class Allocator:
     """i = D u with the saturation policy of the module docstring; ``current_limit_a`` per coil."""
 
@@ -51,53 +112,24 @@ class Allocator:
         self.current_limit_a = float(current_limit_a)
         self.A = effort_matrix()
         self.D = distribution_matrix()
-        lev = [COIL_NAMES.index(c) for c in ("G", "H", "I", "J")]
-        self._lev = lev
-        # roll/pitch signs of each levitating coil (i = (u_z + sr u_roll + sp u_pitch) / 4)
-        self._sr = [4.0 * self.D[k, ROLL] for k in lev]
-        self._sp = [4.0 * self.D[k, PITCH] for k in lev]
-        lim = self.current_limit_a
-        # the largest |effort| of each single-group axis: 4 coils x lim / (1/4), or 2 x lim
-        self.effort_limits_a = (4 * lim, 4 * lim, 4 * lim, 4 * lim, 4 * lim, 2 * lim)
-        # i = D u as one generated expression over the non-zero entries of D (Eq. 65-71: one to
-        # three terms per coil): ~3 us a cycle instead of ~30 us for a loop over sparse rows
-        terms = ["+".join(f"{float(c)!r}*u[{a}]" for a, c in enumerate(row) if c != 0.0)
-                 or "0.0" for row in self.D]
-        self._distribute = eval("lambda u: (" + ", ".join(terms) + ",)")  # noqa: S307 (ours)
+        self.consts = constants(self.current_limit_a)
+        self.effort_limits_a = tuple(self.consts.effort_limits.tolist())
 
     def allocate(self, efforts_a) -> Allocation:
-        """Coil currents for the 6 efforts [A]; ValueError for a wrong length or non-finite.
-        Plain float arithmetic on the sparse D (it runs every control cycle)."""
+        """Coil currents for the 6 efforts [A]; ValueError for a wrong length or non-finite."""
         try:
-            u = [float(v) for v in efforts_a]
+            e = np.array(efforts_a, dtype=float)
         except (TypeError, ValueError):
             raise ValueError(f"efforts_a = {efforts_a!r} is invalid: must be 6 finite numbers "
                              "[A]") from None
-        if len(u) != 6:
-            raise ValueError(f"efforts_a has {len(u)} values: must have 6")
-        if not math.isfinite(math.fsum(u)):
-            raise ValueError(f"efforts_a = {u} is invalid: must be finite")
-        limited = [False] * 6
-        for ax in (X, Y, YAW, Z):
-            lim = self.effort_limits_a[ax]
-            if abs(u[ax]) > lim:
-                u[ax] = math.copysign(lim, u[ax])
-                limited[ax] = True
-        scale = 1.0
-        lim = self.current_limit_a
-        cz = u[Z] / 4.0
-        for sr, sp in zip(self._sr, self._sp):
-            d = (sr * u[ROLL] + sp * u[PITCH]) / 4.0
-            if d > 0 and cz + d > lim:
-                scale = min(scale, (lim - cz) / d)
-            elif d < 0 and cz + d < -lim:
-                scale = min(scale, (-lim - cz) / d)
-        if scale < 1.0:
-            scale = max(scale, 0.0)
-            for ax in (ROLL, PITCH):
-                if u[ax] != 0.0:
-                    u[ax] *= scale
-                    limited[ax] = True
-        # i = D u; the clip is for rounding only
-        i = [lim if v > lim else (-lim if v < -lim else v) for v in self._distribute(u)]
-        return Allocation(np.array(i), np.array(u), tuple(limited), scale)
+        if e.ndim != 1:
+            raise ValueError(f"efforts_a = {efforts_a!r} is invalid: must be 6 finite numbers "
+                             "[A]")
+        if e.shape != (6,):
+            raise ValueError(f"efforts_a has {e.size} values: must have 6")
+        if not math.isfinite(e.sum()):
+            raise ValueError(f"efforts_a = {e.tolist()} is invalid: must be finite")
+        u, currents = np.empty(6), np.empty(len(COIL_NAMES))
+        limited = np.zeros(6, dtype=np.bool_)
+        scale = allocate(self.consts, e, u, currents, limited)
+        return Allocation(currents, u, tuple(limited.tolist()), float(scale))

@@ -11,6 +11,12 @@ steps) -> ``land()`` -> ``landing`` (the reference descends onto the stops) -> `
 efforts fade to zero) -> ``idle``. The loops start bumplessly: at lift-off the integral terms are
 set so that the first output equals the feed-forward.
 
+The cycle is compiled (``update``, and ``cycle`` with the pose estimate in the same call) over
+the controller's state record (``ControllerState``: arrays, the six loops' parameter and state
+rows among them); the ``Controller`` object owns the record and runs the sequences' events
+(levitate, land, abort, set-point steps, retuning) on it. The controller node, the offline
+closed loop and the benchmark run the same functions.
+
 No rclpy: the controller node wraps this. SI units; axes in REP-103 order.
 """
 
@@ -19,15 +25,18 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
+from collections import namedtuple
 from dataclasses import dataclass
 from typing import Mapping, Optional, Tuple
 
 import numpy as np
+from numba import njit
 
+from maglev_control import allocation, estimation, pid
 from maglev_control.allocation import Allocation, Allocator
 from maglev_control.estimation import PoseEstimate, PoseEstimator
 from maglev_control.pid import AntiWindup, Pid, PidConfig
-from maglev_description.machine import AXIS_NAMES, DEFAULT, Machine
+from maglev_description.machine import AXIS_NAMES, COIL_NAMES, DEFAULT, Machine
 
 #: Allowed ranges of the gains (refused outside, with the range in the message).
 GAIN_RANGES = {"kp": (0.0, 1e6), "ki": (0.0, 1e8), "kd": (0.0, 1e4), "tau": (0.0, 1.0)}
@@ -43,6 +52,109 @@ class Mode(str, enum.Enum):
     HOLDING = "holding"
     LANDING = "landing"
     RELEASING = "releasing"
+
+
+#: Mode codes in the state record (``Mode`` in this order).
+IDLE, LEVITATING, HOLDING, LANDING, RELEASING = range(5)
+MODES = (Mode.IDLE, Mode.LEVITATING, Mode.HOLDING, Mode.LANDING, Mode.RELEASING)
+#: Fault codes: none, or the release after too many unusable estimates (the Python side holds
+#: the text of every fault).
+NO_FAULT, NO_VALID_POSE = 0, 1
+#: Indices into ``ControllerState.scalars``.
+MODE, SEQ_T, INVALID, ITERATIONS, LEVITATE_S, LAND_S, RELEASE_S, MAX_INVALID, FAULT, \
+    LAST_OK = range(10)
+
+#: The controller's state record: ``scalars`` (mode, sequence time, consecutive unusable
+#: estimates, iterations of the last solve, the three sequence durations, the unusable
+#: estimates bridged, the fault code, whether the last estimate was usable); per axis the
+#: gravity feed-forward, set-point, reference, sequence start and end, efforts, the efforts a
+#: release fades from, the efforts applied after the saturation policy, the axes it limited;
+#: the 14 coil currents; the loops' parameter and state rows (6 x 10 each); the last estimate's
+#: gaps, sensor validity and pose.
+ControllerState = namedtuple("ControllerState", (
+    "scalars", "ff", "setpoint", "reference", "seq_from", "seq_to", "efforts", "release_from",
+    "applied", "limited", "currents", "pid_par", "pid_st", "gaps", "valid", "pose"))
+
+
+@njit(cache=True)
+def _smoothstep(s):
+    """Quintic 0 -> 1 with zero velocity and acceleration at both ends."""
+    s = min(max(s, 0.0), 1.0)
+    return s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
+
+
+@njit(cache=True)
+def release(cs):
+    """Start fading the efforts to zero (mode releasing)."""
+    cs.scalars[MODE] = RELEASING
+    cs.scalars[SEQ_T] = 0.0
+    cs.release_from[:] = cs.efforts
+
+
+@njit(cache=True)
+def _advance_reference(cs, dt):
+    mode = int(cs.scalars[MODE])
+    if mode != LEVITATING and mode != LANDING:
+        return
+    dur = cs.scalars[LEVITATE_S] if mode == LEVITATING else cs.scalars[LAND_S]
+    cs.scalars[SEQ_T] += dt
+    s = _smoothstep(cs.scalars[SEQ_T] / dur)
+    for k in range(6):
+        cs.reference[k] = cs.seq_from[k] + (cs.seq_to[k] - cs.seq_from[k]) * s
+    if cs.scalars[SEQ_T] >= dur:
+        if mode == LEVITATING:
+            cs.scalars[MODE] = HOLDING
+            cs.reference[:] = cs.setpoint
+        else:
+            release(cs)
+
+
+@njit(cache=True)
+def update(cs, ak, usable, dt):
+    """One control cycle after the estimate (``cs.pose``; ``usable``: it is) over dt [s]: the
+    modes, the six I-PD loops with the feed-forward, the allocation (into cs.applied,
+    cs.currents, cs.limited). An unusable estimate holds the efforts; more than MAX_INVALID in a
+    row release the coils (fault NO_VALID_POSE)."""
+    mode = int(cs.scalars[MODE])
+    cs.scalars[LAST_OK] = 1.0 if usable else 0.0
+    if mode == IDLE:
+        cs.efforts[:] = 0.0
+        cs.applied[:] = 0.0
+        cs.currents[:] = 0.0
+        cs.limited[:] = False
+        return
+    if mode == RELEASING:
+        cs.scalars[SEQ_T] += dt
+        s = 1.0 - min(cs.scalars[SEQ_T] / cs.scalars[RELEASE_S], 1.0)
+        for k in range(6):
+            cs.efforts[k] = cs.release_from[k] * s
+        if s <= 0.0:
+            cs.scalars[MODE] = IDLE
+            for k in range(6):
+                pid.reset(cs.pid_st[k], 0.0)
+    elif not usable:
+        cs.scalars[INVALID] += 1.0
+        if cs.scalars[INVALID] > cs.scalars[MAX_INVALID]:
+            cs.scalars[FAULT] = NO_VALID_POSE
+            release(cs)
+    else:
+        cs.scalars[INVALID] = 0.0
+        _advance_reference(cs, dt)
+        for k in range(6):
+            cs.efforts[k] = cs.ff[k] + pid.update(cs.pid_par[k], cs.pid_st[k], cs.reference[k],
+                                                  cs.pose[k], dt, 0.0)
+    allocation.allocate(ak, cs.efforts, cs.applied, cs.currents, cs.limited)
+
+
+@njit(cache=True)
+def cycle(cs, ak, hk, plan, linear_only, volts, dt):
+    """The whole cycle from the Hall voltages [V] of the full layout: the estimate (into
+    cs.gaps, cs.valid, cs.pose), then ``update``. Returns the estimate's code
+    (estimation.OK, INVALID_SAMPLE, NOT_CONVERGED)."""
+    code, it = estimation.estimate(hk, plan, linear_only, volts, cs.gaps, cs.valid, cs.pose)
+    cs.scalars[ITERATIONS] = it
+    update(cs, ak, code == estimation.OK, dt)
+    return code
 
 
 @dataclass(frozen=True)
@@ -133,54 +245,57 @@ class ControlOutput:
     fault: str = ""
 
 
-def _smoothstep(s: float) -> float:
-    """Quintic 0 -> 1 with zero velocity and acceleration at both ends."""
-    s = min(max(s, 0.0), 1.0)
-    return s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
-
-
 class Controller:
-    """Six I-PD loops with allocation and the levitate/land sequences; see the module docstring."""
+    """Six I-PD loops with allocation and the levitate/land sequences; see the module docstring.
+    ``state`` is the record the compiled cycle takes; ``pids`` the loops' views of their rows."""
 
     def __init__(self, config: ControllerConfig = ControllerConfig(),
                  machine: Machine = DEFAULT, estimator: Optional[PoseEstimator] = None):
         self.config = config
         self.estimator = estimator or PoseEstimator(machine.sensors, machine.hall)
         self.allocator = Allocator(config.current_limit_a)
-        self._ff = np.zeros(6)
-        self._ff[2] = 4.0 * config.trim_current_a
-        self._ff_list = self._ff.tolist()
+        n = len(self.estimator.sensor_names)
+        z6 = lambda: np.zeros(6)  # noqa: E731
+        self.state = cs = ControllerState(
+            np.zeros(10), z6(), z6(), z6(), z6(), z6(), z6(), z6(), z6(),
+            np.zeros(6, dtype=np.bool_), np.zeros(len(COIL_NAMES)),
+            np.zeros((6, len(pid.PID_PARAMETERS))), np.zeros((6, len(pid.PID_STATE))),
+            np.zeros(n), np.zeros(n, dtype=np.bool_), z6())
+        cs.ff[2] = 4.0 * config.trim_current_a
+        self._write_timing()
         lim = self.allocator.effort_limits_a
-        self._pids = [Pid(self._pid_config(k, g, lim)) for k, g in enumerate(config.gains)]
-        self._setpoint = np.zeros(6)
-        self._reference = np.zeros(6)
-        self._mode = Mode.IDLE
-        self._seq_t = 0.0
-        self._seq_from = np.zeros(6)
-        self._seq_to = np.zeros(6)
-        self._efforts = np.zeros(6)
-        self._release_from = np.zeros(6)
-        self._invalid = 0
+        self._pids = [Pid(self._pid_config(k, g, lim), cs.pid_par[k], cs.pid_st[k])
+                      for k, g in enumerate(config.gains)]
         self._last_estimate: Optional[PoseEstimate] = None
+        self._last_reason = "no Hall sample received"
+        #: the compiled cycle applies: six sensors (no redundant subsets to solve)
+        self.compiled_cycle = n == 6
         self.fault = ""
 
+    def _write_timing(self) -> None:
+        c, sc = self.config, self.state.scalars
+        sc[LEVITATE_S], sc[LAND_S], sc[RELEASE_S] = (c.levitate_duration_s, c.land_duration_s,
+                                                     c.release_duration_s)
+        sc[MAX_INVALID] = c.max_invalid_samples
+
     def _pid_config(self, k: int, g: AxisGains, lim) -> PidConfig:
+        ff = self.state.ff[k]
         return PidConfig(kp=g.kp, ki=g.ki, kd=g.kd, tau_s=g.tau, setpoint_weight_p=0.0,
-                         setpoint_weight_d=0.0, output_min=-lim[k] - self._ff[k],
-                         output_max=lim[k] - self._ff[k], antiwindup=self.config.antiwindup)
+                         setpoint_weight_d=0.0, output_min=-lim[k] - ff,
+                         output_max=lim[k] - ff, antiwindup=self.config.antiwindup)
 
     # --- state ----------------------------------------------------------------------------
     @property
     def mode(self) -> Mode:
-        return self._mode
+        return MODES[int(self.state.scalars[MODE])]
 
     @property
     def setpoint(self) -> np.ndarray:
-        return self._setpoint.copy()
+        return self.state.setpoint.copy()
 
     @property
     def reference(self) -> np.ndarray:
-        return self._reference.copy()
+        return self.state.reference.copy()
 
     def gains(self, axis: str) -> AxisGains:
         return self.config.gains[_axis_index(axis)]
@@ -189,10 +304,20 @@ class Controller:
     def pids(self) -> Tuple[Pid, ...]:
         return tuple(self._pids)
 
+    @property
+    def invalid_samples(self) -> int:
+        """Consecutive unusable estimates so far."""
+        return int(self.state.scalars[INVALID])
+
+    def set_timing(self, **durations: float) -> None:
+        """Change ``levitate_duration_s`` / ``land_duration_s`` (ValueError as the config)."""
+        self.config = dataclasses.replace(self.config, **durations)
+        self._write_timing()
+
     # --- set-points and gains -------------------------------------------------------------
     def check_setpoint(self, values: Mapping[str, float]) -> np.ndarray:
         """The set-point with ``values`` applied; ValueError (value and range) if any is bad."""
-        new = self._setpoint.copy()
+        new = self.state.setpoint.copy()
         limits = self.config.setpoint_limits()
         for axis, v in values.items():
             k = _axis_index(axis)
@@ -207,11 +332,12 @@ class Controller:
     def set_setpoint(self, values: Mapping[str, float]) -> None:
         """Step the set-point of one or several axes at once (atomic: all or nothing)."""
         new = self.check_setpoint(values)
-        self._setpoint = new
-        if self._mode == Mode.LEVITATING:
-            self._seq_to = new.copy()
-        elif self._mode == Mode.HOLDING:
-            self._reference = new.copy()
+        cs = self.state
+        cs.setpoint[:] = new
+        if self.mode == Mode.LEVITATING:
+            cs.seq_to[:] = new
+        elif self.mode == Mode.HOLDING:
+            cs.reference[:] = new
 
     def set_gains(self, axis: str, gains: AxisGains) -> None:
         """Retune one axis, bumplessly (the integral is stored as the term)."""
@@ -226,47 +352,49 @@ class Controller:
     # --- sequences ------------------------------------------------------------------------
     def levitate(self) -> None:
         """Lift off from the present pose to the set-point along a smooth reference."""
-        if self._mode in (Mode.LEVITATING, Mode.HOLDING):
+        if self.mode in (Mode.LEVITATING, Mode.HOLDING):
             return
-        if self._mode != Mode.IDLE:
-            raise ControllerStateError(f"cannot levitate while {self._mode.value}: wait for idle")
-        est = self._last_estimate
-        if est is None or not est.ok:
-            raise ControllerStateError("cannot levitate: no valid pose estimate yet "
-                                       f"({est.reason if est else 'no Hall sample received'})")
+        if self.mode != Mode.IDLE:
+            raise ControllerStateError(f"cannot levitate while {self.mode.value}: wait for idle")
+        cs = self.state
+        if not cs.scalars[LAST_OK]:
+            raise ControllerStateError(f"cannot levitate: no valid pose estimate yet "
+                                       f"({self._last_reason})")
         self.fault = ""
-        start = est.pose.copy()
-        for k, pid in enumerate(self._pids):
+        cs.scalars[FAULT] = NO_FAULT
+        start = cs.pose.copy()
+        for k, p in enumerate(self._pids):
             # bumpless start: u = -kp y + I + D = 0 (the feed-forward alone) at the first sample
-            pid.reset(integral=self.config.gains[k].kp * start[k])
-        self._begin(Mode.LEVITATING, start, self._setpoint)
+            p.reset(integral=self.config.gains[k].kp * start[k])
+        self._begin(Mode.LEVITATING, start, cs.setpoint)
 
     def land(self) -> None:
         """Descend onto the stops, then release the coils."""
-        if self._mode in (Mode.IDLE, Mode.LANDING, Mode.RELEASING):
+        if self.mode in (Mode.IDLE, Mode.LANDING, Mode.RELEASING):
             return
         target = np.zeros(6)
         target[2] = self.config.rest_height_m - self.config.land_press_m
-        self._begin(Mode.LANDING, self._reference, target)
+        self._begin(Mode.LANDING, self.state.reference, target)
 
     def abort(self, reason: str) -> None:
         """Release the coils now (stale sensors, lost driver): fade the efforts to zero."""
-        if self._mode in (Mode.IDLE, Mode.RELEASING):
+        if self.mode in (Mode.IDLE, Mode.RELEASING):
             return
         self.fault = reason
-        self._release()
+        release(self.state)
 
     def _begin(self, mode: Mode, start, target) -> None:
-        self._mode = mode
-        self._seq_t = 0.0
-        self._seq_from = np.array(start, dtype=float)
-        self._seq_to = np.array(target, dtype=float)
-        self._reference = self._seq_from.copy()
+        cs = self.state
+        cs.scalars[MODE] = MODES.index(mode)
+        cs.scalars[SEQ_T] = 0.0
+        cs.seq_from[:] = start
+        cs.seq_to[:] = target
+        cs.reference[:] = cs.seq_from
 
-    def _release(self) -> None:
-        self._mode = Mode.RELEASING
-        self._seq_t = 0.0
-        self._release_from = self._efforts.copy()
+    def _note_fault(self) -> None:
+        """The text of a fault the compiled cycle raised."""
+        if self.state.scalars[FAULT] == NO_VALID_POSE and not self.fault:
+            self.fault = f"no valid pose for {self.invalid_samples} samples: {self._last_reason}"
 
     # --- the cycle ------------------------------------------------------------------------
     def update(self, voltages_v, dt_s: Optional[float] = None) -> ControlOutput:
@@ -279,54 +407,55 @@ class Controller:
         est = (self._no_sample() if voltages_v is None
                else self.estimator.estimate(voltages_v))
         self._last_estimate = est
-        alloc = None
-        mode = self._mode
-        if mode == Mode.IDLE:
-            self._efforts = np.zeros(6)
-            return ControlOutput(np.zeros(14), self._efforts.copy(), self._reference.copy(), est,
-                                 mode, None, self.fault)
-        if mode == Mode.RELEASING:
-            self._seq_t += dt
-            s = 1.0 - min(self._seq_t / self.config.release_duration_s, 1.0)
-            self._efforts = self._release_from * s
-            if s <= 0.0:
-                self._mode = Mode.IDLE
-                for pid in self._pids:
-                    pid.reset()
-        elif not est.ok:
-            self._invalid += 1
-            if self._invalid > self.config.max_invalid_samples:
-                self.abort(f"no valid pose for {self._invalid} samples: {est.reason}")
+        cs = self.state
+        if est.ok:
+            cs.pose[:] = est.pose
         else:
-            self._invalid = 0
-            self._advance_reference(dt)
-            ff = self._ff_list
-            pose, ref = est.pose.tolist(), self._reference.tolist()  # floats: cheaper in Pid
-            self._efforts = np.array([ff[k] + pid.update(ref[k], pose[k], dt)
-                                      for k, pid in enumerate(self._pids)])
-        alloc = self.allocator.allocate(self._efforts)
-        return ControlOutput(alloc.currents_a, alloc.efforts_a, self._reference.copy(), est,
-                             self._mode, alloc, self.fault)
+            self._last_reason = est.reason
+        mode = self.mode
+        update(cs, self.allocator.consts, est.ok, float(dt))
+        self._note_fault()
+        if mode == Mode.IDLE:
+            return ControlOutput(np.zeros(14), cs.efforts.copy(), cs.reference.copy(), est,
+                                 mode, None, self.fault)
+        alloc = Allocation(cs.currents.copy(), cs.applied.copy(),
+                           tuple(cs.limited.tolist()), 1.0)
+        return ControlOutput(alloc.currents_a, alloc.efforts_a, cs.reference.copy(), est,
+                             self.mode, alloc, self.fault)
+
+    def cycle(self, voltages_v: np.ndarray, dt_s: float) -> int:
+        """The node's cycle: ``update`` in one compiled call, its results in ``state`` (no
+        output objects). ``voltages_v``: a float64 array of the n sensors; dt_s > 0. Returns
+        the estimate's code (estimation.OK, INVALID_SAMPLE, NOT_CONVERGED); ``last_reason``
+        says why a sample gave no pose. Six sensors; a redundant layout takes ``update``."""
+        if not self.compiled_cycle:
+            est = self.update(voltages_v, dt_s).estimate
+            return estimation.OK if est.ok else estimation.INVALID_SAMPLE
+        est = self.estimator
+        code = cycle(self.state, self.allocator.consts, est.chain_model.consts, est.plan,
+                     est.method == "linear", voltages_v, dt_s)
+        self._last_estimate = None
+        if code != estimation.OK:
+            self.note_unusable(code, voltages_v)
+        return code
+
+    def note_unusable(self, code: int, voltages_v) -> None:
+        """A compiled cycle found the sample ``voltages_v`` unusable (``code``): keep why, and
+        the text of a fault it raised."""
+        est = self.estimator
+        self._last_reason = (est.invalid_reason(voltages_v) if code == estimation.INVALID_SAMPLE
+                             else est.not_converged_reason())
+        self._note_fault()
+
+    @property
+    def last_reason(self) -> str:
+        """Why the last unusable sample gave no pose."""
+        return self._last_reason
 
     def _no_sample(self) -> PoseEstimate:
         n = len(self.estimator.sensor_names)
         return PoseEstimate(np.full(6, np.nan), np.full(n, np.nan), np.zeros(n, bool), False,
                             "no Hall sample")
-
-    def _advance_reference(self, dt: float) -> None:
-        if self._mode not in (Mode.LEVITATING, Mode.LANDING):
-            return
-        dur = (self.config.levitate_duration_s if self._mode == Mode.LEVITATING
-               else self.config.land_duration_s)
-        self._seq_t += dt
-        s = _smoothstep(self._seq_t / dur)
-        self._reference = self._seq_from + (self._seq_to - self._seq_from) * s
-        if self._seq_t >= dur:
-            if self._mode == Mode.LEVITATING:
-                self._mode = Mode.HOLDING
-                self._reference = self._setpoint.copy()
-            else:
-                self._release()
 
 
 def _axis_index(axis: str) -> int:
@@ -334,3 +463,13 @@ def _axis_index(axis: str) -> int:
         return AXIS_NAMES.index(axis)
     except ValueError:
         raise ValueError(f"axis = {axis!r} is invalid: allowed {AXIS_NAMES}") from None
+
+
+def warm() -> None:
+    """Compile (or load from numba's cache) what the controller node calls, before it joins
+    the graph: the estimate, the compiled cycle and the per-call loop."""
+    c = Controller()
+    v = c.estimator.voltages_from_pose(np.zeros(6))
+    c.cycle(v, c.config.period_s)
+    c.update(v, c.config.period_s)
+    c.estimator.estimate(v)

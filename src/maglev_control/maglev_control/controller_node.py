@@ -96,8 +96,10 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
+from maglev_control import estimation
 from maglev_control.controller import (DEFAULT_GAINS, GAIN_RANGES, AxisGains, Controller,
                                        ControllerConfig, ControllerStateError, Mode)
+from maglev_control import controller as controller_core
 from maglev_ros import cdr, contract, diagnostics, node_main, sim_time
 from maglev_description.machine import AXIS_NAMES, COIL_NAMES, DEFAULT
 
@@ -336,7 +338,7 @@ class ControllerNode(Node):
         for axis, g in gains.items():
             c.set_gains(axis, g)
         if config_changes:
-            c.config = dataclasses.replace(c.config, **config_changes)
+            c.set_timing(**config_changes)
         if stale is not None:
             self._stale_timeout_s = stale
         names = ", ".join(p.name for p in params)
@@ -427,46 +429,50 @@ class ControllerNode(Node):
                                        "(levitate_after_cycles)")
             except ControllerStateError as err:
                 self.get_logger().error(f"levitate_after_cycles: {err}")
-        out = self.controller.update(volts, self._dt)
-        if volts is not None and not out.estimate.ok and out.mode is not Mode.RELEASING:
+        c = self.controller
+        if volts is None:  # a cycle without a sample (the release fade of a stale stream)
+            c.update(None, self._dt)
+            usable = False
+        else:  # one compiled call: estimate, loops, allocation (results in c.state)
+            usable = c.cycle(volts, self._dt) == estimation.OK
+        cs, mode = c.state, c.mode
+        if volts is not None and not usable and mode is not Mode.RELEASING:
             # An unusable sample is not answered: one command per usable sample keeps the
             # lockstep loop one-to-one whatever else is published on the topic; the core holds
             # its efforts, and the stale check releases the coils if no usable sample comes.
             self.counts["invalid_estimates"] += 1
-            self._last_invalid_reason = out.estimate.reason
+            self._last_invalid_reason = c.last_reason
             return None
-        self._cmd_pub.publish(self._cmd_enc.encode(out.currents_a.tolist()))
+        self._cmd_pub.publish(self._cmd_enc.encode(cs.currents.tolist()))
         if now_ns is None:
             now_ns = self.get_clock().now().nanoseconds
         sec, nsec = divmod(now_ns, 1_000_000_000)
-        est = out.estimate
-        if est.ok:
-            self._pose_pub.publish(self._pose_enc.encode(est.pose.tolist(), sec, nsec))
+        if usable:
+            self._pose_pub.publish(self._pose_enc.encode(cs.pose.tolist(), sec, nsec))
         elif volts is not None:
             self.counts["invalid_estimates"] += 1
-            self._last_invalid_reason = est.reason
-        self._ref_pub.publish(self._pose_enc.encode(out.reference.tolist(), sec, nsec))
-        self._eff_pub.publish(self._eff_enc.encode(out.efforts_a.tolist()))
-        alloc = out.allocation
-        if alloc is not None and alloc.saturated:
+            self._last_invalid_reason = c.last_reason
+        self._ref_pub.publish(self._pose_enc.encode(cs.reference.tolist(), sec, nsec))
+        self._eff_pub.publish(self._eff_enc.encode(cs.applied.tolist()))
+        if cs.limited.any():
             self.counts["saturated_cycles"] += 1
-            self._last_limited = alloc.limited_axes()
-        if volts is not None and out.estimate.ok:
+            self._last_limited = tuple(a for a, f in zip(AXIS_NAMES, cs.limited) if f)
+        if usable:
             self._last_sample_ns = now_ns  # the stale check counts usable samples only
         self.counts["cycles"] += 1
-        if out.mode is not self._last_mode:
-            self._mode_changed(out)
+        if mode is not self._last_mode:
+            self._mode_changed(mode, c.fault)
         self._stats.tick(t0, time.perf_counter() - t0)
         self._diagnostics.cycle_done()
         return now_ns
 
-    def _mode_changed(self, out) -> None:
+    def _mode_changed(self, mode: Mode, fault: str) -> None:
         log = self.get_logger()
-        if out.fault and out.fault != self._last_fault_logged:
-            log.error(f"controller fault: {out.fault}; releasing the coils")
-            self._last_fault_logged = out.fault
-        log.info(f"mode: {self._last_mode.value} -> {out.mode.value}")
-        self._last_mode = out.mode
+        if fault and fault != self._last_fault_logged:
+            log.error(f"controller fault: {fault}; releasing the coils")
+            self._last_fault_logged = fault
+        log.info(f"mode: {self._last_mode.value} -> {mode.value}")
+        self._last_mode = mode
 
     # --- set-point topic ------------------------------------------------------------------
     def _on_setpoint(self, msg: PoseStamped) -> None:
@@ -749,7 +755,7 @@ class ControllerNode(Node):
 
 
 def main(args=None) -> int:
-    return node_main.run_node(ControllerNode, args)
+    return node_main.run_node(ControllerNode, args, warm=controller_core.warm)
 
 
 if __name__ == "__main__":

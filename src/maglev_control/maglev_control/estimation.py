@@ -38,10 +38,10 @@ q = [x, y, z, roll, pitch, yaw] [m, rad] relative to nominal, in two stages:
    an orthonormal basis of the complement of range(S), so |T x| = |(I - S S^+) x| and this is
    Gauss-Newton for the full nonlinear least-squares problem (3 x 3 normal equations).
 
-   Each set of sensors in use gets a solver generated as straight-line Python with the
-   constants inlined and exact zeros left out (``_compile_solver``): numpy's per-call overhead
-   (~1-2 us per operation) would cost more than the arithmetic, so per call the only numpy work
-   is the chain inverse; the default 3-2-1 layout leaves one nonzero coefficient per equation.
+   The solve is one compiled function (``solve``) over the constants of the set of sensors in
+   use (``PlanK``), which skips the structural zeros (the default 3-2-1 layout leaves one
+   nonzero coefficient per equation); ``estimate`` runs the chain inverse and the solve in one
+   compiled call, the controller's cycle runs it inside its own.
 
    Early exit, six sensors: Newton's error after a step delta is bounded by kappa |delta|^2,
    kappa = 2 (3 sqrt(3)/2) ||E|| / sigma_min(J_0) (1 + sqrt(6) ||S^+ K||) with E = T K, J_0 the
@@ -59,22 +59,27 @@ more, the invalid rows are dropped if the remaining map still has rank 6 and a c
 <= ``max_condition``; else the estimate is invalid. The reduced solvers are built once per set
 of valid sensors and cached.
 
-Cost (1 kHz hot path): see ``PoseEstimator.estimate``. No rclpy, no maglev_sim: the controller
-runs on hardware without the simulator, so the Z-Y-X rotation is copied here.
+No rclpy, no maglev_sim: the controller runs on hardware without the simulator; the
+kinematics and the forward sensor model are maglev_description's.
 """
 
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from dataclasses import dataclass
-from typing import Dict, List, Sequence, Tuple
+from typing import Dict, Sequence, Tuple
 
 import numpy as np
+from numba import njit
 
+from maglev_description import hall as hall_chain
+from maglev_description import kinematics
 from maglev_description.hall import HallChainModel, gap_map
 from maglev_description.machine import DEFAULT, HallChain, HallSensor
 
-__all__ = ["METHODS", "PoseEstimate", "PoseEstimator", "rotation_from_rpy"]
+__all__ = ["METHODS", "PoseEstimate", "PoseEstimator", "PlanK", "solve", "estimate",
+           "OK", "INVALID_SAMPLE", "NOT_CONVERGED"]
 
 #: Allowed values of ``PoseEstimator(method=...)``.
 METHODS: Tuple[str, ...] = ("nonlinear", "linear")
@@ -82,155 +87,166 @@ METHODS: Tuple[str, ...] = ("nonlinear", "linear")
 _BOUND_SAFETY = 2.0
 #: Largest number of cached solvers for subsets of valid sensors (more redundant layouts).
 _CACHE_LIMIT = 256
-#: Gap floor of the noise-free forward chain [m], as in ``Plant.hall_voltages``.
-_MIN_GAP_M = 1e-4
+#: What ``estimate`` found.
+OK, INVALID_SAMPLE, NOT_CONVERGED = 0, 1, 2
 
 
 def _fail(name: str, value: object, allowed: str) -> None:
     raise ValueError(f"{name} = {value!r} is invalid: {allowed}")
 
 
-# --- kinematics (copied from maglev_sim.rigid_body: the controller must not import the sim) ------
+# --- the solve (compiled) ------------------------------------------------------------------------
 
-def _rotation_and_derivatives(roll: float, pitch: float, yaw: float):
-    """R = Rz(yaw) Ry(pitch) Rx(roll) and dR/droll, dR/dpitch, dR/dyaw, each row-major (9,)."""
-    cr, sr = math.cos(roll), math.sin(roll)
-    cp, sp = math.cos(pitch), math.sin(pitch)
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    r = (cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr,
-         sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr,
-         -sp, cp * sr, cp * cr)
-    d_roll = (0.0, r[2], -r[1], 0.0, r[5], -r[4], 0.0, r[8], -r[7])
-    d_pitch = (-cy * sp, cy * cp * sr, cy * cp * cr,
-               -sy * sp, sy * cp * sr, sy * cp * cr,
-               -cp, -sp * sr, -sp * cr)
-    d_yaw = (-r[3], -r[4], -r[5], r[0], r[1], r[2], 0.0, 0.0, 0.0)
-    return r, d_roll, d_pitch, d_yaw
+#: The constants of the solve for one set of sensors in use (``PoseEstimator`` builds them):
+#: ``index`` the sensors used (rows of the layout); the linear estimate M^+ (g - d0) as
+#: ``m_pinv`` (6 x m) and ``lin0`` = M^+ d0; the angle equations rho = a - E vec R(theta) with
+#: a = T (c - g): ``t_eq`` (T), ``uc`` = T c, ``e`` (E = T K); the translation
+#: t = S^+ (c - g) - F vec R(theta): ``s_pinv``, ``pc`` = S^+ c, ``f`` (F = S^+ K); the stop
+#: threshold on |delta|^2, the iteration limit, and whether the angle system is square (six
+#: sensors: Newton by Cramer's rule) or Gauss-Newton (normal equations).
+PlanK = namedtuple("PlanK", ("index", "m_pinv", "lin0", "t_eq", "uc", "e", "s_pinv", "pc", "f",
+                             "thr", "max_iterations", "square"))
 
 
-def rotation_from_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """R = Rz(yaw) Ry(pitch) Rx(roll), 3 x 3 (Z-Y-X Euler angles; same as maglev_sim's)."""
-    return np.array(_rotation_and_derivatives(roll, pitch, yaw)[0]).reshape(3, 3)
+@njit(cache=True)
+def _dot(row, g, index):
+    """Sum of row[j] g[index[j]] over the nonzero entries of row, left to right."""
+    acc = 0.0
+    for j in range(row.shape[0]):
+        if row[j] != 0.0:
+            acc += row[j] * g[index[j]]
+    return acc
 
 
-# --- the generated Gauss-Newton solver ------------------------------------------------------------
-#
-# Per set of sensors in use the solver is generated as straight-line Python with the constants
-# inlined and exact zeros left out (the default 3-2-1 layout has 3 of the 27 coefficients of E
-# nonzero): at a 1 kHz cycle the interpreter's per-operation cost is what counts.
-
-_R_ENTRIES = ("r00 = cy * cp", "r01 = cy * spr - sy * cr", "r02 = cy * spc + sy * sr",
-              "r10 = sy * cp", "r11 = sy * spr + cy * cr", "r12 = sy * spc - cy * sr",
-              "r20 = -sp", "r21 = cp * sr", "r22 = cp * cr")
-#: dR/dpitch entries (row-major) in terms of the R entries above.
-_PITCH = ("-cy * sp", "cy * r21", "cy * r22", "-sy * sp", "sy * r21", "sy * r22",
-          "-cp", "-spr", "-spc")
+@njit(cache=True)
+def _dot9(row, r):
+    acc = 0.0
+    for j in range(9):
+        if row[j] != 0.0:
+            acc += row[j] * r[j]
+    return acc
 
 
-def _lin(terms: List[Tuple[float, str]]) -> str:
-    """Source of sum(c * x) for nonzero c, "0.0" if empty."""
-    out = [f"{c!r} * {x}" for c, x in terms if c != 0.0]
-    return " + ".join(out) if out else "0.0"
+@njit(cache=True)
+def linear(plan, g, pose):
+    """The small-angle estimate M^+ (g - d0) of the gaps g (all sensors) into pose."""
+    for i in range(6):
+        pose[i] = -plan.lin0[i] + _dot(plan.m_pinv[i], g, plan.index)
 
 
-def _rotation_lines(indent: str) -> List[str]:
-    return [indent + "cr = cos(t0); sr = sin(t0); cp = cos(t1); sp = sin(t1)",
-            indent + "cy = cos(t2); sy = sin(t2); spr = sp * sr; spc = sp * cr",
-            *(indent + line for line in _R_ENTRIES)]
-
-
-def _affine(const: float, row: np.ndarray, index: np.ndarray, sign: str = "+") -> str:
-    """Source of const + sign * sum(row_j g[index_j]) over the nonzero row entries."""
-    terms = _lin([(c, f"g[{i}]") for c, i in zip(row.tolist(), index.tolist())])
-    return f"{float(const)!r} {sign} ({terms})"
-
-
-def _compile_solver(index: np.ndarray, m_pinv: np.ndarray, s_pinv: np.ndarray,
-                    t_eq: np.ndarray, e: np.ndarray, f: np.ndarray, c: np.ndarray, d0: float,
-                    thr: float, max_iterations: int, square: bool):
-    """Source and functions ``solve(g) -> ((x, y, z, roll, pitch, yaw), iterations,
-    converged)`` and ``linear(g) -> (x, y, z, roll, pitch, yaw)``; g: the gaps of all sensors
-    as a list of floats, of which those at ``index`` are used.
-
-    Linear estimate M^+ (g - d0); equations rho_k(theta) = a_k - E_k . vec R(theta) = 0 with
-    a = T (c - g), E = T K; Jacobian -j, j_k = E_k . [vec dR/droll, vec dR/dpitch, vec dR/dyaw];
-    step j delta = rho (square) or (j^T j) delta = j^T rho (Gauss-Newton); stop when
-    |delta|^2 <= thr (converged) or give up on a singular system or a step >= 1 rad (the
-    iterate stays finite, so the cos/sin never see inf); then
-    t = S^+ (c - g) - (S^+ K) vec R(theta).
-    """
-    m = e.shape[0]
-    ind = " " * 8
-    lin0 = m_pinv @ np.full(len(index), d0)
-    uc, pc = t_eq @ c, s_pinv @ c
-    src = ["def linear(g):"]
-    src += [f"    q{i} = {_affine(-lin0[i], m_pinv[i], index)}" for i in range(6)]
-    src += ["    return (q0, q1, q2, q3, q4, q5)", "", "def solve(g):"]
-    src += [f"    t{i} = {_affine(-lin0[3 + i], m_pinv[3 + i], index)}" for i in range(3)]
-    src += [f"    a{k} = {_affine(uc[k], t_eq[k], index, '-')}" for k in range(m)]
-    used_pitch = sorted({i for i in range(9) for k in range(m) if e[k, i] != 0.0})
-    src += ["    converged = False", f"    for it in range(1, {max_iterations + 1}):"]
-    src += _rotation_lines(ind)
-    src += [f"{ind}p{i // 3}{i % 3} = {_PITCH[i]}" for i in used_pitch]
+@njit(cache=True)
+def solve(plan, g, pose):
+    """The exact pose (module docstring, stage 2) from the gaps g [m] of all sensors (those of
+    ``plan.index`` are used), from the linear estimate; into pose. Returns (iterations,
+    converged): it stops when |delta|^2 <= thr, and gives up on a singular system or a step of a
+    radian or more (the iterate stays finite, so cos and sin never see inf)."""
+    m = plan.e.shape[0]
+    t0 = -plan.lin0[3] + _dot(plan.m_pinv[3], g, plan.index)
+    t1 = -plan.lin0[4] + _dot(plan.m_pinv[4], g, plan.index)
+    t2 = -plan.lin0[5] + _dot(plan.m_pinv[5], g, plan.index)
+    a = np.empty(m)
     for k in range(m):
-        fr, jr, jp, jy = [], [], [], []
-        for i, ci in enumerate(e[k].tolist()):
-            row, col = divmod(i, 3)
-            fr.append((ci, f"r{row}{col}"))
-            jp.append((ci, f"p{row}{col}"))
-            if col == 1:
-                jr.append((ci, f"r{row}2"))
-            elif col == 2:
-                jr.append((-ci, f"r{row}1"))
-            if row == 0:
-                jy.append((-ci, f"r1{col}"))
-            elif row == 1:
-                jy.append((ci, f"r0{col}"))
-        src += [f"{ind}h{k} = a{k} - ({_lin(fr)})", f"{ind}jr{k} = {_lin(jr)}",
-                f"{ind}jp{k} = {_lin(jp)}", f"{ind}jy{k} = {_lin(jy)}"]
-    if square:  # j delta = h by Cramer's rule (j ~ -I: T holds the map's angle rows)
-        src += [f"{ind}c00 = jp1 * jy2 - jy1 * jp2; c01 = jy1 * jr2 - jr1 * jy2",
-                f"{ind}c02 = jr1 * jp2 - jp1 * jr2",
-                f"{ind}det = jr0 * c00 + jp0 * c01 + jy0 * c02",
-                f"{ind}if not (det > 0.0 or det < 0.0):", f"{ind}    break",
-                f"{ind}b0 = (c00 * h0 + (jy0 * jp2 - jp0 * jy2) * h1 "
-                f"+ (jp0 * jy1 - jy0 * jp1) * h2) / det",
-                f"{ind}b1 = (c01 * h0 + (jr0 * jy2 - jy0 * jr2) * h1 "
-                f"+ (jy0 * jr1 - jr0 * jy1) * h2) / det",
-                f"{ind}b2 = (c02 * h0 + (jp0 * jr2 - jr0 * jp2) * h1 "
-                f"+ (jr0 * jp1 - jp0 * jr1) * h2) / det"]
-    else:  # normal equations of Gauss-Newton
-        def dot(u: str, w: str) -> str:
-            return " + ".join(f"{u}{k} * {w}{k}" for k in range(m))
-        src += [f"{ind}g00 = {dot('jr', 'jr')}", f"{ind}g01 = {dot('jr', 'jp')}",
-                f"{ind}g02 = {dot('jr', 'jy')}", f"{ind}g11 = {dot('jp', 'jp')}",
-                f"{ind}g12 = {dot('jp', 'jy')}", f"{ind}g22 = {dot('jy', 'jy')}",
-                f"{ind}v0 = {dot('jr', 'h')}", f"{ind}v1 = {dot('jp', 'h')}",
-                f"{ind}v2 = {dot('jy', 'h')}",
-                f"{ind}c00 = g11 * g22 - g12 * g12; c01 = g02 * g12 - g01 * g22",
-                f"{ind}c02 = g01 * g12 - g02 * g11",
-                f"{ind}det = g00 * c00 + g01 * c01 + g02 * c02",
-                f"{ind}if not det > 0.0:", f"{ind}    break",
-                f"{ind}c11 = g00 * g22 - g02 * g02; c12 = g01 * g02 - g00 * g12",
-                f"{ind}c22 = g00 * g11 - g01 * g01",
-                f"{ind}b0 = (c00 * v0 + c01 * v1 + c02 * v2) / det",
-                f"{ind}b1 = (c01 * v0 + c11 * v1 + c12 * v2) / det",
-                f"{ind}b2 = (c02 * v0 + c12 * v1 + c22 * v2) / det"]
-    src += [f"{ind}d2 = b0 * b0 + b1 * b1 + b2 * b2",
-            f"{ind}if not d2 < 1.0:",  # a step of a radian (or NaN): no physical pose
-            f"{ind}    break",
-            f"{ind}t0 += b0; t1 += b1; t2 += b2",
-            f"{ind}if d2 <= {float(thr)!r}:",
-            f"{ind}    converged = True", f"{ind}    break"]
-    src += _rotation_lines("    ")
+        a[k] = plan.uc[k] - _dot(plan.t_eq[k], g, plan.index)
+    r = np.empty(9)
+    dp = np.empty(9)
+    h = np.empty(m)
+    jr = np.empty(m)
+    jp = np.empty(m)
+    jy = np.empty(m)
+    converged = False
+    it = 0
+    for it in range(1, plan.max_iterations + 1):
+        cp, sp, cy, sy, spr, spc = kinematics.rotation_from_rpy(t0, t1, t2, r)
+        dp[0], dp[1], dp[2] = -cy * sp, cy * r[7], cy * r[8]  # dR/dpitch
+        dp[3], dp[4], dp[5] = -sy * sp, sy * r[7], sy * r[8]
+        dp[6], dp[7], dp[8] = -cp, -spr, -spc
+        for k in range(m):  # residual and Jacobian (-j) row of each angle equation
+            fr = 0.0
+            vr = 0.0
+            vp = 0.0
+            vy = 0.0
+            for i in range(9):
+                ci = plan.e[k, i]
+                if ci == 0.0:
+                    continue
+                row, col = i // 3, i % 3
+                fr += ci * r[i]
+                vp += ci * dp[i]
+                if col == 1:
+                    vr += ci * r[3 * row + 2]
+                elif col == 2:
+                    vr += -ci * r[3 * row + 1]
+                if row == 0:
+                    vy += -ci * r[3 + col]
+                elif row == 1:
+                    vy += ci * r[col]
+            h[k] = a[k] - fr
+            jr[k], jp[k], jy[k] = vr, vp, vy
+        if plan.square:  # j delta = h by Cramer's rule (j ~ -I: T holds the map's angle rows)
+            c00 = jp[1] * jy[2] - jy[1] * jp[2]
+            c01 = jy[1] * jr[2] - jr[1] * jy[2]
+            c02 = jr[1] * jp[2] - jp[1] * jr[2]
+            det = jr[0] * c00 + jp[0] * c01 + jy[0] * c02
+            if not (det > 0.0 or det < 0.0):
+                break
+            b0 = (c00 * h[0] + (jy[0] * jp[2] - jp[0] * jy[2]) * h[1]
+                  + (jp[0] * jy[1] - jy[0] * jp[1]) * h[2]) / det
+            b1 = (c01 * h[0] + (jr[0] * jy[2] - jy[0] * jr[2]) * h[1]
+                  + (jy[0] * jr[1] - jr[0] * jy[1]) * h[2]) / det
+            b2 = (c02 * h[0] + (jp[0] * jr[2] - jr[0] * jp[2]) * h[1]
+                  + (jr[0] * jp[1] - jp[0] * jr[1]) * h[2]) / det
+        else:  # the normal equations of Gauss-Newton
+            g00 = g01 = g02 = g11 = g12 = g22 = v0 = v1 = v2 = 0.0
+            for k in range(m):
+                g00 += jr[k] * jr[k]
+                g01 += jr[k] * jp[k]
+                g02 += jr[k] * jy[k]
+                g11 += jp[k] * jp[k]
+                g12 += jp[k] * jy[k]
+                g22 += jy[k] * jy[k]
+                v0 += jr[k] * h[k]
+                v1 += jp[k] * h[k]
+                v2 += jy[k] * h[k]
+            c00 = g11 * g22 - g12 * g12
+            c01 = g02 * g12 - g01 * g22
+            c02 = g01 * g12 - g02 * g11
+            det = g00 * c00 + g01 * c01 + g02 * c02
+            if not det > 0.0:
+                break
+            c11 = g00 * g22 - g02 * g02
+            c12 = g01 * g02 - g00 * g12
+            c22 = g00 * g11 - g01 * g01
+            b0 = (c00 * v0 + c01 * v1 + c02 * v2) / det
+            b1 = (c01 * v0 + c11 * v1 + c12 * v2) / det
+            b2 = (c02 * v0 + c12 * v1 + c22 * v2) / det
+        d2 = b0 * b0 + b1 * b1 + b2 * b2
+        if not d2 < 1.0:  # a step of a radian (or NaN): no physical pose
+            break
+        t0 += b0
+        t1 += b1
+        t2 += b2
+        if d2 <= plan.thr:
+            converged = True
+            break
+    kinematics.rotation_from_rpy(t0, t1, t2, r)
     for i in range(3):
-        terms = [(ci, f"r{j // 3}{j % 3}") for j, ci in enumerate(f[i].tolist())]
-        src.append(f"    x{i} = {_affine(pc[i], s_pinv[i], index, '-')} - ({_lin(terms)})")
-    src.append("    return (x0, x1, x2, t0, t1, t2), it, converged")
-    source = "\n".join(src) + "\n"
-    namespace = {"cos": math.cos, "sin": math.sin}
-    exec(compile(source, "<maglev_control.estimation solver>", "exec"), namespace)  # noqa: S102
-    return source, namespace["solve"], namespace["linear"]
+        pose[i] = plan.pc[i] - _dot(plan.s_pinv[i], g, plan.index) - _dot9(plan.f[i], r)
+    pose[3], pose[4], pose[5] = t0, t1, t2
+    return it, converged
+
+
+@njit(cache=True)
+def estimate(hk, plan, linear_only, volts, gaps, valid, pose):
+    """The pose from the published voltages ``volts`` [V] of every sensor of ``plan`` (the full
+    layout): the chain inverse (into gaps, valid), then the solve (into pose). Returns (code,
+    iterations): OK, INVALID_SAMPLE (some sample unusable; pose untouched) or NOT_CONVERGED."""
+    if not hall_chain.invert(hk, volts, gaps, valid):
+        return INVALID_SAMPLE, 0
+    if linear_only:
+        linear(plan, gaps, pose)
+        return OK, 0
+    it, ok = solve(plan, gaps, pose)
+    return (OK if ok else NOT_CONVERGED), it
 
 
 def _clean(a: np.ndarray) -> np.ndarray:
@@ -264,8 +280,7 @@ class PoseEstimate:
 class _Plan:
     """Precomputed solver for one set of valid sensors (rows ``index`` of the layout)."""
 
-    __slots__ = ("index", "usable", "why", "cond", "thr", "sigma0", "kappa", "solve", "linear",
-                 "source", "arrays")
+    __slots__ = ("index", "usable", "why", "cond", "thr", "sigma0", "kappa", "consts")
 
     def __init__(self, index: np.ndarray, usable: bool, why: str, cond: float) -> None:
         self.index, self.usable, self.why, self.cond = index, usable, why, cond
@@ -404,20 +419,20 @@ class PoseEstimator:
             t_eq = q[:, 3:].T
         e = _clean(t_eq @ k)  # (m, 9)
         f = _clean(s_pinv @ k)  # (3, 9)
-        _, d_roll, d_pitch, d_yaw = _rotation_and_derivatives(0.0, 0.0, 0.0)
-        j0 = e @ np.array((d_roll, d_pitch, d_yaw)).T  # reduced Jacobian at q = 0
+        r0, d = np.empty(9), [np.empty(9) for _ in range(3)]
+        kinematics.rotation_derivatives(r0, *kinematics.rotation_from_rpy(0.0, 0.0, 0.0, r0), *d)
+        j0 = e @ np.array(d).T  # reduced Jacobian at q = 0
         plan.sigma0 = float(np.linalg.svd(j0, compute_uv=False)[-1])
         plan.kappa = (_BOUND_SAFETY * 1.5 * math.sqrt(3.0) * float(np.linalg.norm(e, 2))
                       / plan.sigma0 * (1.0 + math.sqrt(6.0) * float(np.linalg.norm(f, 2))))
         tol2 = self._tol * self._tol
         # Six sensors: Newton's quadratic bound certifies the error; more: the step itself.
         plan.thr = max(tol2, self._tol / plan.kappa) if square else tol2
-        # the solver's constants as arrays, for a compiled twin (maglev_sim.offline_kernel)
-        plan.arrays = {"m_pinv": m_pinv, "s_pinv": s_pinv, "t_eq": t_eq, "e": e, "f": f, "c": c,
-                       "square": square}
-        plan.source, plan.solve, plan.linear = _compile_solver(
-            index, m_pinv, s_pinv, t_eq, e, f, c, self._d0, plan.thr, self._max_iterations,
-            square)
+        ro = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731
+        plan.consts = PlanK(np.ascontiguousarray(index, dtype=np.int64), ro(m_pinv),
+                            ro(m_pinv @ np.full(n, self._d0)), ro(t_eq), ro(t_eq @ c), ro(e),
+                            ro(s_pinv), ro(s_pinv @ c), ro(f), float(plan.thr),
+                            int(self._max_iterations), bool(square))
         return plan
 
     def _plan_for(self, valid: np.ndarray) -> _Plan:
@@ -442,16 +457,23 @@ class PoseEstimator:
 
     def gaps_from_pose(self, pose) -> np.ndarray:
         """Gaps [m], shape (n,), at pose [x, y, z, roll, pitch, yaw] [m, rad]: the plant's model
-        g_i = d0 - s_i . (t + R b_i - b_i) (``Plant.sensor_gaps_m``)."""
+        g_i = d0 - s_i . (t + R b_i - b_i) (``maglev_description.hall.sensor_gaps``)."""
         q = self._pose_array(pose)
-        rot = rotation_from_rpy(q[3], q[4], q[5])
-        disp = self._b @ rot.T + q[:3] - self._b
-        return self._d0 - np.einsum("ij,ij->i", disp, self._s)
+        rot = np.empty(9)
+        kinematics.rotation_from_rpy(q[3], q[4], q[5], rot)
+        out = np.empty(self._n)
+        hall_chain.sensor_gaps(q[0], q[1], q[2], rot, self._b, self._s, self._d0, out)
+        return out
 
     def voltages_from_pose(self, pose) -> np.ndarray:
-        """Noise-free published voltages [V], shape (n,), at pose; gaps below 0.1 mm read as
-        0.1 mm, as in ``Plant.hall_voltages`` (the output is on its rail there anyway)."""
-        return self._model.voltage(np.maximum(self.gaps_from_pose(pose), _MIN_GAP_M))
+        """Noise-free published voltages [V], shape (n,), at pose; gaps below
+        ``hall.MIN_GAP_M`` read as it, as the plant's sensors do."""
+        return self._model.voltage(np.maximum(self.gaps_from_pose(pose), hall_chain.MIN_GAP_M))
+
+    @property
+    def plan(self) -> PlanK:
+        """The solve's constants for the full layout (what the controller's cycle uses)."""
+        return self._full.consts
 
     # -- the hot path --
 
@@ -475,44 +497,47 @@ class PoseEstimator:
 
         A wrong length or non-numeric input raises ValueError (naming voltages_v); NaN, inf and
         saturated samples are data: flagged in ``valid`` and ``reason``, never raised or used.
-        Cost with the default six sensors, measured on the 2-vCPU development machine (numpy
-        ~1-2 us per operation there): about 61 us per call at the nominal pose (1 iteration),
-        64 us for a combined motion (2 iterations), 55 us for ``method="linear"``; about 43 us
-        of each is ``HallChainModel.gap``, the Gauss-Newton solve itself about 5-8 us.
         """
-        v = self._input(voltages_v)
-        gap_list, valid_list = self._model.gap_list(v.tolist())  # the scalar path: cheaper
-        gaps, valid = np.array(gap_list), np.array(valid_list)
-        gaps.setflags(write=False)
-        valid.setflags(write=False)
-        self._iterations = 0
-        if all(valid_list):
-            plan = self._full
-        else:
+        v = np.ascontiguousarray(self._input(voltages_v))
+        gaps, valid, pose = np.empty(self._n), np.empty(self._n, dtype=np.bool_), np.empty(6)
+        code, self._iterations = estimate(self._model.consts, self._full.consts, self._linear,
+                                          v, gaps, valid, pose)
+        if code == INVALID_SAMPLE:
             why = self._invalid_reason(v, valid)
-            if self._n == 6:
-                return self._invalid(gaps, valid, why)
-            plan = self._plan_for(valid)
-            if not plan.usable:
-                return self._invalid(gaps, valid, f"{why}; {plan.why}")
-        if self._linear:
-            pose = np.array(plan.linear(gap_list))
-        else:
-            pose, self._iterations, converged = plan.solve(gap_list)
-            if not converged:
-                return self._invalid(gaps, valid, f"pose solve did not converge in "
-                                     f"max_iterations = {self._max_iterations} Gauss-Newton "
-                                     f"steps")
-            pose = np.array(pose)
-        pose.setflags(write=False)
+            plan = None if self._n == 6 else self._plan_for(valid)
+            if plan is None or not plan.usable:
+                return self._invalid(gaps, valid, why if plan is None else f"{why}; {plan.why}")
+            if self._linear:
+                linear(plan.consts, gaps, pose)
+            else:
+                self._iterations, converged = solve(plan.consts, gaps, pose)
+                code = OK if converged else NOT_CONVERGED
+        if code == NOT_CONVERGED:
+            return self._invalid(gaps, valid, self.not_converged_reason())
+        return self._result(pose, gaps, valid)
+
+    def not_converged_reason(self) -> str:
+        return (f"pose solve did not converge in max_iterations = {self._max_iterations} "
+                "Gauss-Newton steps")
+
+    @staticmethod
+    def _result(pose, gaps, valid) -> PoseEstimate:
+        for a in (pose, gaps, valid):
+            a.setflags(write=False)
         return PoseEstimate(pose, gaps, valid, True, "")
 
     # -- invalid samples --
 
     def _invalid(self, gaps: np.ndarray, valid: np.ndarray, why: str) -> PoseEstimate:
         pose = np.full(6, np.nan)
-        pose.setflags(write=False)
+        for a in (pose, gaps, valid):
+            a.setflags(write=False)
         return PoseEstimate(pose, gaps, valid, False, why)
+
+    def invalid_reason(self, voltages_v) -> str:
+        """Why the samples ``voltages_v`` [V] give no pose ('' if each is usable)."""
+        v = self._input(voltages_v)
+        return self._invalid_reason(v, self._model.valid(v))
 
     def _invalid_reason(self, v: np.ndarray, valid: np.ndarray) -> str:
         parts = []

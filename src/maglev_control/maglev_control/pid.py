@@ -1,8 +1,10 @@
 """A discrete PID with set-point weighting, a filtered derivative and anti-windup.
 
-This is only the algorithm object, modelled on control_toolbox's ``Pid``. Reading parameters and
-topics is the controller node's job. The file uses no rclpy and no numpy: ``update`` runs six
-times per 1 kHz cycle, and plain float arithmetic is the cheapest way to do that in Python.
+This is only the algorithm, modelled on control_toolbox's ``Pid``: ``update`` is a compiled
+function over a loop's parameter row (``parameters``) and state row (``PID_STATE``), which the
+controller keeps for its six loops in two 6 x 10 arrays and runs in its compiled cycle; the
+``Pid`` object is a loop's view of its two rows. Reading parameters and topics is the
+controller node's job.
 
 Control law at sample k, with r the set-point, y the measurement, f the feedforward and dt the
 time since the previous update (Astrom & Hagglund, *Advanced PID Control*, ch. 3):
@@ -55,9 +57,25 @@ import enum
 import math
 from dataclasses import dataclass
 from numbers import Real
-from typing import Tuple
+from typing import Optional, Tuple
 
-__all__ = ["AntiWindup", "PidConfig", "Pid"]
+import numpy as np
+from numba import njit
+
+__all__ = ["AntiWindup", "PidConfig", "Pid", "update", "parameters", "reset", "PID_STATE",
+           "PID_PARAMETERS"]
+
+#: A loop's parameter row: gains, filter, set-point weights, output limits, the anti-windup
+#: code and 1/Tt of back-calculation.
+PID_PARAMETERS = ("kp", "ki", "kd", "tau", "beta", "gamma", "output_min", "output_max",
+                  "antiwindup", "inv_tt")
+#: A loop's state row: the integral term, the derivative filter state, the previous set-point
+#: and measurement, fresh (no update since the last reset), the last output, saturated, and the
+#: last P, I (the I_k used), D.
+PID_STATE = ("i", "v", "r_prev", "y_prev", "fresh", "u", "saturated", "p_last", "i_last",
+             "d_last")
+KP, KI, KD, TAU, BETA, GAMMA, UMIN, UMAX, AW, INV_TT = range(10)
+I, V, R_PREV, Y_PREV, FRESH, U, SATURATED, P_LAST, I_LAST, D_LAST = range(10)
 
 
 class AntiWindup(str, enum.Enum):
@@ -72,6 +90,68 @@ class AntiWindup(str, enum.Enum):
 
 
 _AW_CODE = {AntiWindup.NONE: 0, AntiWindup.CLAMP: 1, AntiWindup.BACK_CALCULATION: 2}
+
+
+@njit(cache=True)
+def update(par, st, r, y, dt, ff):
+    """One update of the loop with parameters ``par`` and state ``st`` (module docstring) at
+    set-point r, measurement y, dt > 0 [s] and feed-forward ff: returns the clamped output and
+    advances the state. The inputs are finite (the callers check)."""
+    if st[FRESH] != 0.0:  # the first update: no derivative kick
+        st[FRESH] = 0.0
+        v = st[V]
+    else:
+        v = (par[TAU] * st[V] + par[GAMMA] * (r - st[R_PREV]) - (y - st[Y_PREV])) / (par[TAU] + dt)
+        st[V] = v
+    st[R_PREV] = r
+    st[Y_PREV] = y
+    p = par[KP] * (par[BETA] * r - y)
+    i = st[I]
+    d = par[KD] * v
+    u_unsat = p + i + d + ff
+    if u_unsat > par[UMAX]:
+        u = par[UMAX]
+        saturated = True
+    elif u_unsat < par[UMIN]:
+        u = par[UMIN]
+        saturated = True
+    else:
+        u = u_unsat
+        saturated = False
+    # the integral for the next sample (forward Euler) with anti-windup
+    e = r - y
+    aw = par[AW]
+    if aw == 1.0:  # CLAMP: freeze while pushing further into the active limit
+        if not saturated or (e < 0.0 if u_unsat > u else e > 0.0):
+            st[I] = i + par[KI] * e * dt
+    elif aw == 2.0:  # BACK_CALCULATION
+        g = dt * par[INV_TT]
+        st[I] = i + par[KI] * e * dt + (g if g < 1.0 else 1.0) * (u - u_unsat)
+    else:  # NONE
+        st[I] = i + par[KI] * e * dt
+    st[U] = u
+    st[SATURATED] = 1.0 if saturated else 0.0
+    st[P_LAST], st[I_LAST], st[D_LAST] = p, i, d
+    return u
+
+
+@njit(cache=True)
+def reset(st, integral):
+    """Clear the derivative memory, the last output and the terms; set the integral term."""
+    st[:] = 0.0
+    st[I] = integral
+    st[FRESH] = 1.0
+
+
+def parameters(config: "PidConfig", out: Optional[np.ndarray] = None) -> np.ndarray:
+    """The parameter row of ``config`` (into ``out`` if given)."""
+    out = np.empty(len(PID_PARAMETERS)) if out is None else out
+    tt = config.effective_tracking_time_s
+    out[:] = (config.kp, config.ki, config.kd, config.tau_s, config.setpoint_weight_p,
+              config.setpoint_weight_d, config.output_min, config.output_max,
+              float(_AW_CODE[config.antiwindup]),
+              math.inf if tt == 0.0 else 1.0 / tt)  # 1/inf = 0: no tracking
+    return out
 
 
 def _fmt(x: float) -> str:
@@ -163,13 +243,15 @@ class PidConfig:
 
 
 class Pid:
-    """The discrete PID of the module docstring. One instance per loop; not thread-safe."""
+    """One loop of the module docstring: its ``config`` and the views ``par`` / ``st`` of its
+    parameter and state rows (its own, or rows of the controller's arrays). Not thread-safe."""
 
-    __slots__ = ("_config", "_kp", "_ki", "_kd", "_tau", "_beta", "_gamma", "_umin", "_umax",
-                 "_aw", "_inv_tt", "_i", "_v", "_r_prev", "_y_prev", "_fresh", "_u",
-                 "_saturated", "_p_last", "_i_last", "_d_last")
+    __slots__ = ("_config", "par", "st")
 
-    def __init__(self, config: PidConfig) -> None:
+    def __init__(self, config: PidConfig, par: Optional[np.ndarray] = None,
+                 st: Optional[np.ndarray] = None) -> None:
+        self.par = np.zeros(len(PID_PARAMETERS)) if par is None else par
+        self.st = np.zeros(len(PID_STATE)) if st is None else st
         self._apply(config)
         self.reset()
 
@@ -177,17 +259,7 @@ class Pid:
         if not isinstance(config, PidConfig):
             raise TypeError(f"config must be a PidConfig, got {type(config).__name__}")
         self._config = config
-        self._kp = config.kp
-        self._ki = config.ki
-        self._kd = config.kd
-        self._tau = config.tau_s
-        self._beta = config.setpoint_weight_p
-        self._gamma = config.setpoint_weight_d
-        self._umin = config.output_min
-        self._umax = config.output_max
-        self._aw = _AW_CODE[config.antiwindup]
-        tt = config.effective_tracking_time_s
-        self._inv_tt = math.inf if tt == 0.0 else 1.0 / tt  # 1/inf = 0: no tracking
+        parameters(config, self.par)
 
     @property
     def config(self) -> PidConfig:
@@ -208,14 +280,7 @@ class Pid:
         if isinstance(integral, bool) or not isinstance(integral, Real) \
                 or not math.isfinite(integral):
             raise ValueError(f"integral = {integral!r} is invalid: allowed a finite number")
-        self._i = float(integral)
-        self._v = 0.0
-        self._r_prev = 0.0
-        self._y_prev = 0.0
-        self._fresh = True
-        self._u = 0.0
-        self._saturated = False
-        self._p_last = self._i_last = self._d_last = 0.0
+        reset(self.st, float(integral))
 
     def update(self, setpoint: float, measurement: float, dt_s: float,
                feedforward: float = 0.0) -> float:
@@ -225,67 +290,25 @@ class Pid:
             _bad_input(setpoint, measurement, dt_s, feedforward)
         if dt_s <= 0.0:
             if dt_s == 0.0:
-                return self._u
+                return float(self.st[U])
             raise ValueError(f"dt_s = {dt_s!r} is invalid: allowed (0, inf)")
-
-        # Derivative: backward-Euler filtered rate of w = gamma r - y (no kick on the first call).
-        if self._fresh:
-            self._fresh = False
-            v = self._v
-        else:
-            v = (self._tau * self._v + self._gamma * (setpoint - self._r_prev)
-                 - (measurement - self._y_prev)) / (self._tau + dt_s)
-            self._v = v
-        self._r_prev = setpoint
-        self._y_prev = measurement
-
-        p = self._kp * (self._beta * setpoint - measurement)
-        i = self._i
-        d = self._kd * v
-        u_unsat = p + i + d + feedforward
-        if u_unsat > self._umax:
-            u = self._umax
-            saturated = True
-        elif u_unsat < self._umin:
-            u = self._umin
-            saturated = True
-        else:
-            u = u_unsat
-            saturated = False
-
-        # Integral for the next sample (forward Euler) with anti-windup.
-        e = setpoint - measurement
-        aw = self._aw
-        if aw == 1:  # CLAMP: freeze while pushing further into the active limit
-            if not saturated or (e < 0.0 if u_unsat > u else e > 0.0):
-                self._i = i + self._ki * e * dt_s
-        elif aw == 2:  # BACK_CALCULATION
-            g = dt_s * self._inv_tt
-            self._i = i + self._ki * e * dt_s + (g if g < 1.0 else 1.0) * (u - u_unsat)
-        else:  # NONE
-            self._i = i + self._ki * e * dt_s
-
-        self._u = u
-        self._saturated = saturated
-        self._p_last = p
-        self._i_last = i
-        self._d_last = d
-        return u
+        return update(self.par, self.st, float(setpoint), float(measurement), float(dt_s),
+                      float(feedforward))
 
     @property
     def integral(self) -> float:
         """The integral term [output unit] that the next update will use (I_{k+1})."""
-        return self._i
+        return float(self.st[I])
 
     @property
     def last_output(self) -> float:
         """The last returned (clamped) output; 0.0 before the first update and after reset."""
-        return self._u
+        return float(self.st[U])
 
     @property
     def saturated(self) -> bool:
         """Whether the last output was clamped to output_min or output_max."""
-        return self._saturated
+        return bool(self.st[SATURATED])
 
     @property
     def terms(self) -> Tuple[float, float, float]:
@@ -293,7 +316,7 @@ class Pid:
 
         P + I + D + feedforward is the unclamped output.
         """
-        return (self._p_last, self._i_last, self._d_last)
+        return (float(self.st[P_LAST]), float(self.st[I_LAST]), float(self.st[D_LAST]))
 
 
 def _bad_input(setpoint: float, measurement: float, dt_s: float, feedforward: float) -> None:

@@ -27,17 +27,19 @@ condition number 35 in SI units (1.9 with the angle columns scaled by 50 mm); th
 (z = -1.5 mm) gives 4.5 mm gaps and reads about -8.8 V on the three bottom (s = +z) sensors.
 A sensor sees only the gap along its own axis (no lateral cross-talk; DESIGN.md section 5).
 
-Everything is numpy, SI units, vectorised over sensors; no rclpy.
+The chain's formulas are compiled functions over its constants (``HallK``): the plant, the
+controller, the offline loop and the benchmark all call them. SI units; no rclpy.
 """
 
 from __future__ import annotations
 
-import bisect
 import math
+from collections import namedtuple
 from dataclasses import dataclass, field
 from typing import Optional, Sequence, Tuple
 
 import numpy as np
+from numba import njit
 
 from maglev_description.machine import HallChain, HallSensor
 
@@ -98,27 +100,139 @@ def _check_sensors(sensors: object, name: str = "sensors") -> Tuple[HallSensor, 
     return tuple(sensors)
 
 
+# --- the chain's formulas (compiled) ----------------------------------------------------------
+
+#: The chain's constants as the compiled functions take them (``HallChainModel.consts``): the
+#: nominal gap d0, r2 = R^2 of the position magnet, its length, k = G S Br / 2, off = G (null - u(d0)),
+#: kr2 = k R^2; the amplified raw-output limits raw_lo, raw_hi and the output rail; the valid
+#: voltages [v_min, v_max] and gaps [gap_min, gap_max]; Newton steps of the inverse; the table
+#: of the curve (voltages increasing, and their gaps) for its initial guess.
+HallK = namedtuple("HallK", ("d0", "r2", "length", "k", "off", "kr2", "raw_lo", "raw_hi",
+                             "rail", "v_min", "v_max", "gap_min", "gap_max", "n_newton",
+                             "v_nodes", "d_nodes"))
+
+
+@njit(cache=True)
+def _one_minus_cos(x, r2):
+    """1 - x/sqrt(R^2 + x^2), written without cancellation for x > 0: R^2/(s (s + x))."""
+    s = math.sqrt(r2 + x * x)
+    return r2 / (s * (s + x))
+
+
+@njit(cache=True)
+def unclipped_voltage(k, off, r2, length, d):
+    """The published voltage before any clip at gap d > 0 [m]: off + k [c(d) - c(d + L)]."""
+    return off + k * (_one_minus_cos(d, r2) - _one_minus_cos(d + length, r2))
+
+
+@njit(cache=True)
+def voltage(hk, d, noise):
+    """The published voltage [V] at gap d > 0 [m]: the raw Hall output's supply clip, the
+    amplifier, ``noise`` [V] added, then the output rails."""
+    v = unclipped_voltage(hk.k, hk.off, hk.r2, hk.length, d)
+    v = min(max(v, hk.raw_lo), hk.raw_hi)
+    v += noise
+    return min(max(v, -hk.rail), hk.rail)
+
+
+@njit(cache=True)
+def gap(hk, v, n_newton):
+    """The exact inverse for a valid voltage (v_min <= v <= v_max) [V] -> gap [m]: the table's
+    linear interpolation, then ``n_newton`` Newton steps on the curve, each clamped to
+    [gap_min, gap_max]. The Newton step in a form with few operations, a = (off - v)/(k R^2):
+    (v_s - v)/v_s' = (a + c(d)/R^2 - c(d + L)/R^2) s0^3 s1^3 / (s0^3 - s1^3)."""
+    vn, dn = hk.v_nodes, hk.d_nodes
+    j = min(max(np.searchsorted(vn, v, side="right") - 1, 0), vn.shape[0] - 2)
+    v0, v1 = vn[j], vn[j + 1]
+    d = dn[j] + (dn[j + 1] - dn[j]) * ((v - v0) / (v1 - v0) if v1 != v0 else 0.0)
+    r2, length = hk.r2, hk.length
+    a = (hk.off - v) / hk.kr2
+    for _ in range(n_newton):
+        e = d + length
+        q0 = d * d + r2
+        q1 = e * e + r2
+        s0 = math.sqrt(q0)
+        s1 = math.sqrt(q1)
+        c0 = s0 * (s0 + d)  # R^2 / c(d)
+        c1 = s1 * (s1 + e)
+        q0 *= s0  # s0^3
+        q1 *= s1  # s1^3
+        d = min(max(d - (a + (c1 - c0) / (c0 * c1)) * (q0 * q1) / (q0 - q1), hk.gap_min),
+                hk.gap_max)
+    return d
+
+
+@njit(cache=True)
+def invert(hk, volts, gaps, valid):
+    """Gaps [m] and validity of the voltages ``volts`` [V] (into ``gaps`` and ``valid``; NaN
+    where invalid: non-finite, at or beyond a saturation level, beyond the largest gap);
+    returns whether all are valid."""
+    ok = True
+    for n in range(volts.shape[0]):
+        v = volts[n]
+        if hk.v_min <= v <= hk.v_max:  # NaN compares False
+            gaps[n] = gap(hk, v, hk.n_newton)
+            valid[n] = True
+        else:
+            gaps[n] = np.nan
+            valid[n] = False
+            ok = False
+    return ok
+
+
+@njit(cache=True)
+def _unclipped_voltages(k, off, r2, length, d, out):
+    for n in range(d.shape[0]):
+        out[n] = unclipped_voltage(k, off, r2, length, d[n])
+
+
+@njit(cache=True)
+def _voltages(hk, d, noise, out):
+    for n in range(d.shape[0]):
+        out[n] = voltage(hk, d[n], noise[n])
+
+
+@njit(cache=True)
+def _gaps_n(hk, n_newton, v, out):
+    for n in range(v.shape[0]):
+        out[n] = gap(hk, v[n], n_newton)
+
+
+@njit(cache=True)
+def _field(br, r2, length, d, out):
+    for n in range(d.shape[0]):
+        out[n] = 0.5 * br * (_one_minus_cos(d[n], r2) - _one_minus_cos(d[n] + length, r2))
+
+
+@njit(cache=True)
+def _field_gradient(br, r2, length, d, out):
+    for n in range(d.shape[0]):
+        s0 = math.sqrt(r2 + d[n] * d[n])
+        e = d[n] + length
+        s1 = math.sqrt(r2 + e * e)
+        out[n] = 0.5 * br * r2 * (1.0 / s1 ** 3 - 1.0 / s0 ** 3)
+
+
+def _elementwise(fn, x: np.ndarray, *args) -> np.ndarray:
+    """``fn(*args, x.ravel(), out)`` over any shape, as an array of x's shape (a 0-d one for a
+    scalar: the caller's ``[()]`` makes it a float)."""
+    flat = np.ascontiguousarray(x, dtype=float).ravel()
+    out = np.empty(flat.shape)
+    fn(*args, flat, out)
+    return out.reshape(np.shape(x))
+
+
 # --- the position magnet's field ---------------------------------------------------------------
 
-def _one_minus_cos(x: np.ndarray, r2: float) -> Tuple[np.ndarray, np.ndarray]:
-    """1 - x/sqrt(R^2 + x^2) written without cancellation for x > 0, and sqrt(R^2 + x^2)."""
-    s = np.sqrt(r2 + x * x)
-    return r2 / (s * (s + x)), s
-
-
 def field_t(gap_m, chain: HallChain):
-    """On-axis field B [T] of the position magnet at gap d [m] > 0 from its face (DESIGN.md s. 5).
-
-    B(d) = (Br/2) [(d + L)/sqrt(R^2 + (d + L)^2) - d/sqrt(R^2 + d^2)], evaluated as
-    (Br/2) [c(d) - c(d + L)] with c(x) = 1 - x/sqrt(R^2 + x^2) = R^2/(s (s + x)) (no cancellation
-    at large gaps). Default chain: 43.54 mT at d0 = 3 mm. Elementwise over arrays.
-    """
+    """On-axis field B [T] of the position magnet at gap d [m] > 0 from its face (docs/physics.md
+    section 5): B(d) = (Br/2) [(d + L)/sqrt(R^2 + (d + L)^2) - d/sqrt(R^2 + d^2)], evaluated as
+    (Br/2) [c(d) - c(d + L)] with c(x) = 1 - x/sqrt(R^2 + x^2) (no cancellation at large gaps).
+    Default chain: 43.54 mT at d0 = 3 mm. Elementwise over arrays."""
     chain = _check_chain(chain)
     d = _positive_gaps(gap_m, "gap_m")
-    r2 = (chain.magnet_diameter_m / 2.0) ** 2
-    c0, _ = _one_minus_cos(d, r2)
-    c1, _ = _one_minus_cos(d + chain.magnet_length_m, r2)
-    return (0.5 * chain.magnet_remanence_t * (c0 - c1))[()]
+    return _elementwise(_field, d, chain.magnet_remanence_t, (chain.magnet_diameter_m / 2) ** 2,
+                        chain.magnet_length_m)[()]
 
 
 def field_gradient_t_per_m(gap_m, chain: HallChain):
@@ -126,17 +240,16 @@ def field_gradient_t_per_m(gap_m, chain: HallChain):
     sqrt(R^2 + x^2). Default chain: -28.82 T/m at d0 = 3 mm. Elementwise over arrays."""
     chain = _check_chain(chain)
     d = _positive_gaps(gap_m, "gap_m")
-    r2 = (chain.magnet_diameter_m / 2.0) ** 2
-    s0 = np.sqrt(r2 + d * d)
-    s1 = np.sqrt(r2 + (d + chain.magnet_length_m) ** 2)
-    return (0.5 * chain.magnet_remanence_t * r2 * (1.0 / s1 ** 3 - 1.0 / s0 ** 3))[()]
+    return _elementwise(_field_gradient, d, chain.magnet_remanence_t,
+                        (chain.magnet_diameter_m / 2) ** 2, chain.magnet_length_m)[()]
 
 
 # --- the chain: magnet + Hall sensor + amplifier -----------------------------------------------
 
 @dataclass(frozen=True)
 class HallChainModel:
-    """Noise-free gap -> voltage curve of one sensor chain and its exact inverse (DESIGN.md s. 5).
+    """Noise-free gap -> voltage curve of one sensor chain and its exact inverse (docs/physics.md
+    section 5).
 
     Raw Hall output u(d) = clip(null + S B(d), 0, supply) [V]; published voltage
     v(d) = clip(G (u(d) - u(d0)), -rail, +rail) [V], 0 V at d0 with slope G S B'(d0)
@@ -145,10 +258,11 @@ class HallChainModel:
     The inverse ``gap`` covers the voltages strictly inside the saturation levels (the output
     rails, or the amplified raw-output limits if those bind first) by ``rail_margin_v``, and no
     farther than ``max_gap_m`` (default 5 d0 = 15 mm: a reading beyond that means the magnet is
-    missing, and the curve is too flat there to give a useful gap). Construction precomputes a
-    table of the curve (``table_size`` nodes uniform in gap) for the initial guess and verifies
-    the round-trip error of a fixed count of vectorised Newton steps on a grid of worst-case
-    voltages (midpoints between nodes); the count is the smallest one reaching 1e-13 m.
+    missing, and the curve is too flat there to give a useful gap). Construction tabulates the
+    curve (``table_size`` nodes uniform in gap) for the initial guess and verifies the round-trip
+    error of a fixed count of Newton steps on a grid of worst-case voltages (midpoints between
+    nodes); the count is the smallest one reaching 1e-13 m. ``consts`` holds what the compiled
+    functions (``voltage``, ``gap``, ``invert``) take.
     """
 
     chain: HallChain = field(default_factory=HallChain)
@@ -163,10 +277,7 @@ class HallChainModel:
     gap_min_m: float = field(init=False, repr=False, compare=False)
     gap_max_m: float = field(init=False, repr=False, compare=False)
     newton_iterations: int = field(init=False, repr=False, compare=False)
-    _v_nodes: np.ndarray = field(init=False, repr=False, compare=False)
-    _d_nodes: np.ndarray = field(init=False, repr=False, compare=False)
-    _consts: Tuple[float, ...] = field(init=False, repr=False, compare=False)
-    _raw_limits: Tuple[float, float] = field(init=False, repr=False, compare=False)
+    consts: HallK = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         c = _check_chain(self.chain, "chain")
@@ -185,164 +296,74 @@ class HallChainModel:
 
         r2 = (c.magnet_diameter_m / 2.0) ** 2
         length = c.magnet_length_m
-        raw_unclipped = c.null_v + c.sensitivity_v_per_t * float(field_t(d0, c))
-        if not 0.0 < raw_unclipped < c.supply_v:
-            _fail("chain", c, f"raw Hall output at the nominal gap ({raw_unclipped:.4g} V) must "
+        raw0 = c.null_v + c.sensitivity_v_per_t * float(field_t(d0, c))
+        if not 0.0 < raw0 < c.supply_v:
+            _fail("chain", c, f"raw Hall output at the nominal gap ({raw0:.4g} V) must "
                   f"lie inside (0, supply_v = {c.supply_v}) V")
-        raw0 = raw_unclipped
         gain = c.amplifier_gain
-        # v_s(d) = off + k [c(d) - c(d + L)], v_s'(d) = k R^2 [s(d+L)^-3 - s(d)^-3] (unclipped).
         k = gain * c.sensitivity_v_per_t * 0.5 * c.magnet_remanence_t
         off = gain * (c.null_v - raw0)
-        put("_consts", (r2, length, k, off, k * r2))
+        raw_lo, raw_hi = gain * (0.0 - raw0), gain * (c.supply_v - raw0)
         put("nominal_raw_v", raw0)
-        put("_raw_limits", (gain * (0.0 - raw0), gain * (c.supply_v - raw0)))
 
-        top = min(c.rail_v, gain * (c.supply_v - raw0))  # upper saturation of the output
-        bottom = max(-c.rail_v, gain * (0.0 - raw0))  # lower saturation (raw output at 0 V)
+        def curve(d):
+            return _elementwise(_unclipped_voltages, np.asarray(d, dtype=float), k, off, r2,
+                                length)
+
+        top = min(c.rail_v, raw_hi)  # upper saturation of the output
+        bottom = max(-c.rail_v, raw_lo)  # lower saturation (raw output at 0 V)
         # Valid iff v_min <= v <= v_max: a sample at or beyond (saturation -+ margin) is not.
         v_max = math.nextafter(top - self.rail_margin_v, -math.inf)
         v_min = max(math.nextafter(bottom + self.rail_margin_v, math.inf),
-                    float(self._v_smooth(np.array(max_gap))))
-        # Lower end of the gap range: where v_s crosses v_max, or (if the curve never saturates
-        # near contact) a tiny gap. The curve's limit at d -> 0+ is off + k (1 - c(L)).
+                    float(curve(max_gap)))
+        # Lower end of the gap range: where the curve crosses v_max, or (if it never saturates
+        # near contact) a tiny gap. Its limit at d -> 0+ is off + k (1 - c(L)).
         d_tiny = 1e-6 * d0
-        if off + k * (1.0 - float(_one_minus_cos(np.array(length), r2)[0])) < v_max:
-            v_max = float(self._v_smooth(np.array(d_tiny)))
+        if off + k * (1.0 - float(_one_minus_cos(length, r2))) < v_max:
+            v_max = float(curve(d_tiny))
         if not v_min < 0.0 < v_max:
             _fail("chain", c, f"no usable output range around the nominal gap "
                   f"(v_min = {v_min:.4g} V, v_max = {v_max:.4g} V)")
-        d_lo = float(self._bisect(np.array([v_max]), d_tiny, d0)[0])
-        d_hi = float(self._bisect(np.array([v_min]), d0, max_gap)[0])
+        d_lo = float(_bisect(curve, np.array([v_max]), d_tiny, d0)[0])
+        d_hi = float(_bisect(curve, np.array([v_min]), d0, max_gap)[0])
         put("v_max", v_max)
         put("v_min", v_min)
         put("gap_min_m", d_lo)
         put("gap_max_m", d_hi)
 
         d_nodes = np.linspace(d_lo, d_hi, self.table_size)
-        v_nodes = self._v_smooth(d_nodes)
-        # np.interp needs increasing abscissae; v decreases with d.
+        v_nodes = curve(d_nodes)
+        # increasing abscissae for the search; v decreases with d
         v_inc, d_inc = v_nodes[::-1].copy(), d_nodes[::-1].copy()
         v_inc[0], v_inc[-1] = v_min, v_max  # exact ends (rounding) so clipping stays in-table
-        for a in (v_inc, d_inc):
-            a.setflags(write=False)
-        put("_v_nodes", v_inc)
-        put("_d_nodes", d_inc)
-        put("_v_list", v_inc.tolist())  # the same table as floats, for the scalar path
-        put("_d_list", d_inc.tolist())
+
+        def consts(n):
+            return HallK(d0, r2, length, k, off, k * r2, raw_lo, raw_hi, float(c.rail_v), v_min,
+                         v_max, d_lo, d_hi, n, v_inc, d_inc)
 
         # Choose the Newton count on the worst case: voltages half-way and a quarter of the way
         # between nodes, plus the ends; reference gaps by bisection to float resolution.
         dv = np.diff(v_inc)
         v_chk = np.concatenate([v_inc[:-1] + 0.5 * dv, v_inc[:-1] + 0.25 * dv,
                                 v_inc[:-1] + 0.75 * dv, [v_min, v_max]])
-        d_ref = self._bisect(v_chk, d_lo, d_hi)
+        d_ref = _bisect(curve, v_chk, d_lo, d_hi)
         for n in range(0, _MAX_NEWTON + 1):
-            put("newton_iterations", n)
-            if np.max(np.abs(self._solve(v_chk) - d_ref)) <= INVERSE_TOL_M:
+            hk = consts(n)
+            if np.max(np.abs(_elementwise(_gaps_n, v_chk, hk, n) - d_ref)) <= INVERSE_TOL_M:
                 break
         else:
             _fail("chain", c, f"the inverse did not converge to {INVERSE_TOL_M} m in "
                   f"{_MAX_NEWTON} Newton steps (increase table_size)")
+        put("newton_iterations", n)
+        put("consts", hk)
 
-    # -- internals (no validation; d > 0) --
-
-    def _v_smooth(self, d: np.ndarray) -> np.ndarray:
-        r2, length, k, off, _ = self._consts
-        c0, _ = _one_minus_cos(d, r2)
-        c1, _ = _one_minus_cos(d + length, r2)
-        return off + k * (c0 - c1)
-
-    def _bisect(self, v: np.ndarray, lo: float, hi: float) -> np.ndarray:
-        """Gaps where the unclipped curve equals v (decreasing curve), to float resolution."""
-        a = np.full(v.shape, lo)
-        b = np.full(v.shape, hi)
-        for _ in range(200):
-            m = 0.5 * (a + b)
-            if np.all((m == a) | (m == b)):  # a, b adjacent floats everywhere
-                break
-            above = self._v_smooth(m) > v  # root lies to the right of m
-            a = np.where(above, m, a)
-            b = np.where(above, b, m)
-        return 0.5 * (a + b)
-
-    def _solve(self, v: np.ndarray) -> np.ndarray:
-        """Inverse for in-range v: table guess (linear interpolation), then
-        ``newton_iterations`` Newton steps on v_s(d) - v, clamped to [gap_min_m, gap_max_m]
-        (the safeguard). Newton step in a form with few array operations, a = (off - v)/(k R^2):
-        (v_s - v)/v_s' = (a + c(d)/R^2 - c(d + L)/R^2) s0^3 s1^3 / (s0^3 - s1^3).
-        Non-finite or out-of-range v give a clamped or NaN d; the caller masks them."""
-        r2, length, k, off, kr2 = self._consts
-        d = np.interp(v, self._v_nodes, self._d_nodes)
-        a = (off - v) / kr2
-        lo, hi = self.gap_min_m, self.gap_max_m
-        for _ in range(self.newton_iterations):
-            e = d + length
-            q0 = d * d + r2
-            q1 = e * e + r2
-            s0 = np.sqrt(q0)
-            s1 = np.sqrt(q1)
-            c0 = s0 * (s0 + d)  # R^2 / c(d)
-            c1 = s1 * (s1 + e)
-            q0 *= s0  # s0^3
-            q1 *= s1  # s1^3
-            step = (a + (c1 - c0) / (c0 * c1)) * (q0 * q1) / (q0 - q1)
-            d = np.minimum(np.maximum(d - step, lo), hi)
-        return d
-
-    # -- scalar paths: the same formulas on Python floats (6 values per 1 kHz cycle are several
-    #    times cheaper this way than through numpy's per-call overhead); tests check that they
-    #    equal the array paths --
-
-    def volts_list(self, gaps_m, noise=None) -> list:
-        """``_volts`` for a short sequence of validated gaps (> 0) [m], as a list [V]."""
-        r2, length, k, off, _ = self._consts
-        lo, hi = self._raw_limits
-        rail = self.chain.rail_v
-        out = []
-        for j, d in enumerate(gaps_m):
-            s0 = math.sqrt(r2 + d * d)
-            e = d + length
-            s1 = math.sqrt(r2 + e * e)
-            v = off + k * (r2 / (s0 * (s0 + d)) - r2 / (s1 * (s1 + e)))
-            v = min(max(v, lo), hi)
-            if noise is not None:
-                v += noise[j]
-            out.append(min(max(v, -rail), rail))
-        return out
-
-    def gap_list(self, voltages_v) -> Tuple[list, list]:
-        """``gap`` for a short sequence of voltages [V]: (gaps [m] with NaN where invalid,
-        valid flags); never raises on sample values."""
-        r2, length, k, off, kr2 = self._consts
-        vn, dn = self._v_list, self._d_list
-        vmin, vmax = self.v_min, self.v_max
-        lo, hi = self.gap_min_m, self.gap_max_m
-        n_newton = self.newton_iterations
-        gaps, valid = [], []
-        for v in voltages_v:
-            if not vmin <= v <= vmax:  # NaN compares False
-                gaps.append(math.nan)
-                valid.append(False)
-                continue
-            j = min(max(bisect.bisect_right(vn, v) - 1, 0), len(vn) - 2)
-            v0, v1 = vn[j], vn[j + 1]
-            d = dn[j] + (dn[j + 1] - dn[j]) * ((v - v0) / (v1 - v0) if v1 != v0 else 0.0)
-            a = (off - v) / kr2
-            for _ in range(n_newton):
-                e = d + length
-                q0 = d * d + r2
-                q1 = e * e + r2
-                s0 = math.sqrt(q0)
-                s1 = math.sqrt(q1)
-                c0 = s0 * (s0 + d)
-                c1 = s1 * (s1 + e)
-                q0 *= s0
-                q1 *= s1
-                d = min(max(d - (a + (c1 - c0) / (c0 * c1)) * (q0 * q1) / (q0 - q1), lo), hi)
-            gaps.append(d)
-            valid.append(True)
-        return gaps, valid
+    @property
+    def _d_nodes(self) -> np.ndarray:
+        """The table's gaps (a read-only view; the compiled functions take ``consts``, whose
+        arrays stay writable so that a copy of the model compiles to the same code)."""
+        view = self.consts.d_nodes.view()
+        view.setflags(write=False)
+        return view
 
     # -- public --
 
@@ -350,17 +371,7 @@ class HallChainModel:
         """Noise-free published voltage [V] at gap d [m] (> 0), with the raw-output clip and
         the output rails. Elementwise over arrays."""
         d = _positive_gaps(gap_m, "gap_m")
-        return self._volts(d, None)[()]
-
-    def _volts(self, d: np.ndarray, noise) -> np.ndarray:
-        """Published voltage for validated gaps: G (clip(u, 0, supply) - u0) + noise, clipped to
-        the rails; the raw clip is applied as clip(v_s, G (0 - u0), G (supply - u0))."""
-        c = self.chain
-        raw_lo, raw_hi = self._raw_limits
-        amp = np.minimum(np.maximum(self._v_smooth(d), raw_lo), raw_hi)
-        if noise is not None:
-            amp += noise
-        return np.minimum(np.maximum(amp, -c.rail_v), c.rail_v)
+        return _elementwise(_voltages_noise_free, d, self.consts)[()]
 
     def voltage_slope_v_per_m(self, gap_m):
         """dv/dd [V/m] of the noise-free curve at gap d [m] (> 0): G S dB/dd, or 0 where the raw
@@ -388,9 +399,31 @@ class HallChainModel:
         gap within 1e-13 m over [gap_min_m, gap_max_m] (verified at construction).
         """
         v = np.asarray(voltage_v, dtype=float)
-        ok = (v >= self.v_min) & (v <= self.v_max)  # NaN compares False; +-inf is out
-        d = np.where(ok, self._solve(v), np.nan)  # invalid samples are solved, then masked
-        return d[()], ok[()]
+        flat = np.ascontiguousarray(v).ravel()
+        g = np.empty(flat.shape)
+        ok = np.empty(flat.shape, dtype=np.bool_)
+        invert(self.consts, flat, g, ok)
+        return g.reshape(v.shape)[()], ok.reshape(v.shape)[()]
+
+
+@njit(cache=True)
+def _voltages_noise_free(hk, d, out):
+    for n in range(d.shape[0]):
+        out[n] = voltage(hk, d[n], 0.0)
+
+
+def _bisect(curve, v: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """Gaps where the unclipped (decreasing) curve equals v, to float resolution."""
+    a = np.full(v.shape, lo)
+    b = np.full(v.shape, hi)
+    for _ in range(200):
+        m = 0.5 * (a + b)
+        if np.all((m == a) | (m == b)):  # a, b adjacent floats everywhere
+            break
+        above = curve(m) > v  # root lies to the right of m
+        a = np.where(above, m, a)
+        b = np.where(above, b, m)
+    return 0.5 * (a + b)
 
 
 # --- the six sensors -----------------------------------------------------------------------------
@@ -448,27 +481,36 @@ class HallArray:
     def noise(self) -> bool:
         return self._noise
 
+    def noise_v(self) -> np.ndarray:
+        """The next noise draw [V] for the n sensors (zeros when the noise is off): one row of
+        the seeded stream, the one ``measure`` adds."""
+        n = len(self._sensors)
+        if self._noise and self._chain.noise_sigma_v > 0.0:
+            return self._rng.normal(0.0, self._chain.noise_sigma_v, n)
+        return np.zeros(n)
+
+    def noise_rows(self, rows: int) -> np.ndarray:
+        """The next ``rows`` noise draws, (rows, n): the same stream as ``rows`` calls of
+        ``noise_v`` (the generator fills the array row after row)."""
+        n = len(self._sensors)
+        if self._noise and self._chain.noise_sigma_v > 0.0:
+            return self._rng.normal(0.0, self._chain.noise_sigma_v, (rows, n))
+        return np.zeros((rows, n))
+
+    @property
+    def generator(self) -> np.random.Generator:
+        """The seeded generator of the noise stream."""
+        return self._rng
+
     def measure(self, gaps_m) -> np.ndarray:
         """Published voltages [V], shape (n,), for the n sensors' gaps [m], shape (n,), > 0."""
         n = len(self._sensors)
         g = _positive_gaps(gaps_m, "gaps_m")
         if g.shape != (n,):
             _fail("gaps_m", gaps_m, f"must be a real array of shape ({n},)")
-        if self._noise and self._chain.noise_sigma_v > 0.0:
-            eps = self._rng.normal(0.0, self._chain.noise_sigma_v, n)
-        else:
-            eps = None
-        return self._model._volts(g, eps)
-
-    def measure_list(self, gaps_m) -> list:
-        """``measure`` for gaps already known to be n finite values > 0 (the simulator's own),
-        on Python floats; the same noise stream as ``measure``."""
-        n = len(self._sensors)
-        if self._noise and self._chain.noise_sigma_v > 0.0:
-            eps = self._rng.normal(0.0, self._chain.noise_sigma_v, n).tolist()
-        else:
-            eps = None
-        return self._model.volts_list(gaps_m, eps)
+        out = np.empty(n)
+        _voltages(self._model.consts, np.ascontiguousarray(g), self.noise_v(), out)
+        return out
 
     def gaps(self, voltages_v) -> Tuple[np.ndarray, np.ndarray]:
         """(gaps [m], valid) from published voltages [V]; see ``HallChainModel.gap``."""
@@ -476,6 +518,36 @@ class HallArray:
 
 
 # --- geometry: pose -> gaps ------------------------------------------------------------------
+
+@njit(cache=True)
+def sensor_gaps(px, py, pz, rot, body, directions, d0, out):
+    """Gap of each sensor [m] (into out) for the body at position (px, py, pz) with rotation
+    ``rot`` (row major, body -> base): g = d0 - s . (p + R b - b), b the sensor magnet on the
+    body at q = 0 (``body``, (n, 3)), s the unit vector magnet -> sensor (``directions``)."""
+    for j in range(body.shape[0]):
+        bx, by, bz = body[j, 0], body[j, 1], body[j, 2]
+        ax = rot[0] * bx + rot[1] * by + rot[2] * bz
+        ay = rot[3] * bx + rot[4] * by + rot[5] * bz
+        az = rot[6] * bx + rot[7] * by + rot[8] * bz
+        dx, dy, dz = ax + px - bx, ay + py - by, az + pz - bz
+        out[j] = d0 - (directions[j, 0] * dx + directions[j, 1] * dy + directions[j, 2] * dz)
+
+
+#: A gap closed to below this (only possible far beyond the operating range, in the corners of
+#: the stops) reads as this gap: the output is on its rail there anyway [m].
+MIN_GAP_M = 1e-4
+
+
+@njit(cache=True)
+def sense(px, py, pz, rot, body, directions, hk, noise, gaps, volts):
+    """What the sensors publish for the body at (px, py, pz) with rotation ``rot``: the gaps
+    (``sensor_gaps``, at least MIN_GAP_M; into ``gaps``) through the chain ``hk`` with the noise
+    row ``noise`` [V] added (into ``volts``)."""
+    sensor_gaps(px, py, pz, rot, body, directions, hk.d0, gaps)
+    for j in range(gaps.shape[0]):
+        gaps[j] = max(gaps[j], MIN_GAP_M)
+        volts[j] = voltage(hk, gaps[j], noise[j])
+
 
 def gap_map(sensors: Sequence[HallSensor]) -> np.ndarray:
     """Small-motion map M, shape (n, 6): dg [m] = M q, q = [x, y, z, roll, pitch, yaw] [m, rad].

@@ -34,19 +34,21 @@ The simulation (:class:`SimulatedAmplifierBank`), per channel k:
    fault: all outputs drop to 0 A at once and stay there until :meth:`clear_fault`, which is
    refused until every coil is below ``max_temperature_c - cooldown_hysteresis_k``.
 
-Cost (14 channels, numpy 2.4, dev container where one 1 ms plant step takes ~68 us): one
-``write()`` + ``advance(1e-3)`` + ``read()`` ~22 us at steady state, ~45 us while channels are
-slewing; ``health()`` ~10 us. The 1 kHz cycle has 1000 us.
+The model is three compiled functions over the bank's constants (``AmpK``) and state arrays
+(``clamp``, ``step_currents``, ``heat``, joined in ``advance_bank``): the driver node, the
+offline closed loop and the benchmark call them.
 """
 
 from __future__ import annotations
 
 import abc
 import math
+from collections import namedtuple
 from dataclasses import dataclass
 from typing import Callable, Dict, Optional, Sequence, Tuple
 
 import numpy as np
+from numba import njit
 
 from maglev_description.validation import check, finite_positive, is_number
 from maglev_description.machine import COIL_NAMES, DEFAULT, Machine
@@ -297,32 +299,105 @@ class AmplifierBank(abc.ABC):
         self.close()
 
 
+#: The simulated bank's constants: per channel the current limit, omega = 2 pi f of the
+#: current loop, the slew rate, the error below which the loop is linear (slew / omega), the
+#: thermal time constant, R R_th per channel, and the temperature rise that faults.
+AmpK = namedtuple("AmpK", ("limit", "omega", "slew", "linear_error", "thermal_tau", "r_rth",
+                           "max_rise"))
+
+
+@njit(cache=True)
+def clamp(mk, commands, command, limited):
+    """The accepted command: ``commands`` [A] clamped to each channel's limit (into command);
+    which were clamped (into limited)."""
+    for k in range(commands.shape[0]):
+        c = min(max(commands[k], -mk.limit[k]), mk.limit[k])
+        command[k] = c
+        limited[k] = c != commands[k]
+
+
+@njit(cache=True)
+def step_currents(mk, command, current, dt):
+    """The exact solution of di/dt = clip(omega (command - i), -S, S) over dt [s], the command
+    held (into current): linear where every error is below slew / omega, else a ramp at S then
+    the exponential tail. The current never leaves [i_old, command], within the limit."""
+    n = current.shape[0]
+    linear = True
+    for k in range(n):
+        if abs(command[k] - current[k]) > mk.linear_error:
+            linear = False
+    decay = math.exp(-mk.omega * dt)
+    for k in range(n):
+        e = command[k] - current[k]
+        if linear:
+            current[k] = command[k] - e * decay
+        else:
+            ae = abs(e)
+            s = np.sign(e)
+            t_ramp = max(ae - mk.linear_error, 0.0) / mk.slew  # time spent on the slew ramp
+            if dt < t_ramp:
+                current[k] = current[k] + s * (mk.slew * dt)
+            else:
+                current[k] = command[k] - s * min(ae, mk.linear_error) * math.exp(
+                    -mk.omega * max(dt - t_ramp, 0.0))
+        current[k] = max(min(current[k], mk.limit[k]), -mk.limit[k])
+
+
+@njit(cache=True)
+def heat(mk, current, rise, dt):
+    """Coil heating over dt [s], exact for the end-of-step current: rise' = rise e^(-dt/tau) +
+    i^2 R R_th (1 - e^(-dt/tau)). Returns the first channel beyond the allowed rise, or -1."""
+    decay = math.exp(-dt / mk.thermal_tau)
+    hot = -1
+    worst = mk.max_rise
+    for k in range(current.shape[0]):
+        rise[k] = rise[k] * decay + current[k] * current[k] * (mk.r_rth[k] * (1.0 - decay))
+        if rise[k] > worst:
+            worst = rise[k]
+            hot = k
+    return hot
+
+
+@njit(cache=True)
+def advance_bank(mk, driving, command, current, rise, dt):
+    """dt [s] of the bank: the current loop while ``driving`` (outputs enabled, no fault; off,
+    the current is zero and stays so), then the heating. Returns the channel that faulted on
+    over-temperature (its current and every other then 0 A), or -1."""
+    if driving:
+        step_currents(mk, command, current, dt)
+    hot = heat(mk, current, rise, dt)
+    if hot >= 0:
+        current[:] = 0.0
+    return hot
+
+
+def amplifier_constants(config: AmplifierConfig) -> AmpK:
+    return AmpK(np.array(config.channel_limit_a, dtype=float), 2.0 * math.pi * config.bandwidth_hz,
+                float(config.slew_rate_a_per_s),
+                float(config.slew_rate_a_per_s) / (2.0 * math.pi * config.bandwidth_hz),
+                float(config.thermal_time_constant_s),
+                np.array(config.resistance_ohm, dtype=float) * config.thermal_resistance_k_per_w,
+                float(config.max_temperature_c - config.ambient_temperature_c))
+
+
 class SimulatedAmplifierBank(AmplifierBank):
     """The model of the module docstring: clamp, rate-limited first-order current loop, coil
-    heating with a latched over-temperature fault."""
+    heating with a latched over-temperature fault. ``consts`` and the state arrays
+    ``command``, ``current``, ``rise`` (T - T_amb per coil), ``limited`` are what the compiled
+    functions take."""
 
     def __init__(self, config: Optional[AmplifierConfig] = None) -> None:
         super().__init__(config)
-        c = self._config
-        n = c.n_channels
+        n = self._config.n_channels
         self._state = CLOSED
         self._fault = ""
-        self._limit = np.array(c.channel_limit_a, dtype=float)
-        self._neg_limit = -self._limit
-        self._omega = 2.0 * math.pi * c.bandwidth_hz
-        self._slew = float(c.slew_rate_a_per_s)
-        self._linear_error = self._slew / self._omega  # |error| below which the loop is linear
-        self._r_rth = np.array(c.resistance_ohm, dtype=float) * c.thermal_resistance_k_per_w
-        self._max_rise_k = c.max_temperature_c - c.ambient_temperature_c
-        self._command = np.zeros(n)  # the accepted (clamped) command
-        self._limited = np.zeros(n, dtype=bool)
-        self._current = np.zeros(n)
-        self._rise_k = np.zeros(n)  # T - T_amb per coil
-        self._sq = np.zeros(n)
-        self._dt_cached = -1.0
-        self._decay = 0.0
-        self._thermal_decay = 1.0
-        self._thermal_gain = np.zeros(n)
+        self.consts = amplifier_constants(self._config)
+        self._max_rise_k = self.consts.max_rise
+        self.command = np.zeros(n)  # the accepted (clamped) command
+        self.limited = np.zeros(n, dtype=np.bool_)
+        self.current = np.zeros(n)
+        self.rise = np.zeros(n)
+        self._written = np.zeros(n)
 
     # --- state machine -----------------------------------------------------------------------
 
@@ -330,15 +405,20 @@ class SimulatedAmplifierBank(AmplifierBank):
     def state(self) -> str:
         return self._state
 
+    @property
+    def driving(self) -> bool:
+        """The outputs follow the commands now (enabled, no fault)."""
+        return self._state == ENABLED and not self._fault
+
     def _require_open(self, action: str) -> None:
         if self._state == CLOSED:
             raise AmplifierStateError(
                 f"{action}() is not allowed while the amplifier bank is closed: call open() first")
 
     def _outputs_off(self) -> None:
-        self._command[:] = 0.0
-        self._limited[:] = False
-        self._current[:] = 0.0
+        self.command[:] = 0.0
+        self.limited[:] = False
+        self.current[:] = 0.0
 
     def open(self) -> None:
         if self._state != CLOSED:
@@ -355,8 +435,8 @@ class SimulatedAmplifierBank(AmplifierBank):
                 f"enable() is refused while a fault is latched ({self._fault}): let the coils "
                 "cool (advance() with the outputs off) and call clear_fault() first")
         if self._state == OPEN:
-            self._command[:] = 0.0
-            self._limited[:] = False
+            self.command[:] = 0.0
+            self.limited[:] = False
             self._state = ENABLED
 
     def disable(self) -> None:
@@ -373,105 +453,65 @@ class SimulatedAmplifierBank(AmplifierBank):
         if not self._fault:
             return
         threshold_k = self._max_rise_k - self._config.cooldown_hysteresis_k
-        hot = int(np.argmax(self._rise_k))
-        if self._rise_k[hot] >= threshold_k:
+        hot = int(np.argmax(self.rise))
+        if self.rise[hot] >= threshold_k:
             amb = self._config.ambient_temperature_c
             raise AmplifierStateError(
                 f"clear_fault() is refused: coil {self.coil_names[hot]} is at "
-                f"{amb + self._rise_k[hot]:.1f} degC, not yet below {amb + threshold_k:.1f} degC "
+                f"{amb + self.rise[hot]:.1f} degC, not yet below {amb + threshold_k:.1f} degC "
                 "(max_temperature_c - cooldown_hysteresis_k): call advance() with the outputs "
                 "off until it has cooled first")
         self._fault = ""
         self._outputs_off()
 
+    def over_temperature(self, hot: int) -> None:
+        """Latch the over-temperature fault of channel ``hot`` (``advance_bank`` found it)."""
+        c = self._config
+        self._fault = (f"over-temperature: coil {self.coil_names[hot]} at "
+                       f"{c.ambient_temperature_c + self.rise[hot]:.1f} degC exceeds "
+                       f"max_temperature_c = {c.max_temperature_c} degC")
+
     # --- commands and readings ---------------------------------------------------------------
 
     def write(self, commands_a: Sequence[float]) -> None:
         self._require_open("write")
-        n = self._command.shape[0]
+        n = self.command.shape[0]
         try:
             cmd = np.array(commands_a, dtype=float)
         except (TypeError, ValueError):
             cmd = None
-        # Builtin all/isfinite over the 14 floats: a third of the cost of isfinite().all().
-        if cmd is None or cmd.shape != (n,) or not all(map(math.isfinite, cmd.tolist())):
+        if cmd is None or cmd.shape != (n,) or not np.isfinite(cmd).all():
             raise ValueError(_bad_commands_message(commands_a, cmd, self.coil_names))
-        np.minimum(cmd, self._limit, out=self._command)
-        np.maximum(self._command, self._neg_limit, out=self._command)
-        np.not_equal(cmd, self._command, out=self._limited)
+        clamp(self.consts, cmd, self.command, self.limited)
 
     def read(self) -> np.ndarray:
         self._require_open("read")
-        return self._current.copy()
+        return self.current.copy()
 
     def health(self) -> AmplifierHealth:
-        driving = self._state == ENABLED and not self._fault
+        driving = self.driving
         amb = self._config.ambient_temperature_c
         return AmplifierHealth(
             state=self._state,
             enabled=driving,
             fault=self._fault,
-            temperatures_c=tuple((self._rise_k + amb).tolist()),
-            limited=tuple(self._limited.tolist()) if driving else (False,) * len(self._limited),
-            delivered_a=tuple(self._current.tolist()),
+            temperatures_c=tuple((self.rise + amb).tolist()),
+            limited=tuple(self.limited.tolist()) if driving else (False,) * len(self.limited),
+            delivered_a=tuple(self.current.tolist()),
         )
 
     @property
     def temperatures_c(self) -> np.ndarray:
         """Coil temperatures [degC] (a fresh array)."""
-        return self._rise_k + self._config.ambient_temperature_c
+        return self.rise + self._config.ambient_temperature_c
 
     # --- the model ---------------------------------------------------------------------------
 
-    def _prepare_step(self, dt: float) -> None:
-        """The per-step factors for a step of dt [s] (validated), computed when dt changes:
-        the current loop's exp(-omega dt) and the heating's decay and gain."""
-        if dt != self._dt_cached:
-            self._dt_cached = dt
-            self._decay = math.exp(-self._omega * dt)
-            self._thermal_decay = math.exp(-dt / self._config.thermal_time_constant_s)
-            self._thermal_gain = self._r_rth * (1.0 - self._thermal_decay)
-
     def advance(self, dt_s: float) -> None:
         dt = _check_dt(dt_s)
-        self._prepare_step(dt)
-        i = self._current
-        if self._state == ENABLED and not self._fault:
-            self._step_current(self._command, dt)
-        # Outputs off: the current was zeroed when they switched off and stays 0.
-        # Heating, exact for the end-of-step current: rise' = rise e^(-dt/tau) + i^2 R R_th (1-e).
-        rise = self._rise_k
-        np.multiply(i, i, out=self._sq)
-        self._sq *= self._thermal_gain
-        rise *= self._thermal_decay
-        rise += self._sq
-        if max(rise.tolist()) > self._max_rise_k:  # builtin max: cheaper than ndarray.max here
-            hot = int(np.argmax(rise))
-            c = self._config
-            self._fault = (f"over-temperature: coil {self.coil_names[hot]} at "
-                           f"{c.ambient_temperature_c + rise[hot]:.1f} degC exceeds "
-                           f"max_temperature_c = {c.max_temperature_c} degC")
-            self._current[:] = 0.0
-
-    def _step_current(self, target: np.ndarray, dt: float) -> None:
-        """Exact solution of di/dt = clip(omega (target - i), -S, S) over dt, target held."""
-        i = self._current
-        e = target - i
-        ae = np.abs(e)
-        thr = self._linear_error
-        if max(ae.tolist()) <= thr:  # linear everywhere: the exponential, exp(-omega dt) cached
-            e *= self._decay
-            np.subtract(target, e, out=i)
-        else:
-            s = np.sign(e)
-            t_ramp = np.maximum(ae - thr, 0.0) / self._slew  # time spent on the slew ramp
-            ramp = i + s * (self._slew * dt)
-            tail = target - s * np.minimum(ae, thr) * np.exp(-self._omega
-                                                             * np.maximum(dt - t_ramp, 0.0))
-            np.copyto(i, np.where(dt < t_ramp, ramp, tail))
-        # Belt and braces: the solution never leaves [i_old, target], both within the limit.
-        np.minimum(i, self._limit, out=i)
-        np.maximum(i, self._neg_limit, out=i)
+        hot = advance_bank(self.consts, self.driving, self.command, self.current, self.rise, dt)
+        if hot >= 0:
+            self.over_temperature(hot)
 
 
 # --- backend registry ------------------------------------------------------------------------
@@ -509,3 +549,14 @@ def create(name: str, config: Optional[AmplifierConfig] = None) -> AmplifierBank
 
 
 register("simulated", SimulatedAmplifierBank)
+
+
+def warm() -> None:
+    """Compile (or load from numba's cache) the simulated bank's model, before the driver
+    node joins the graph."""
+    bank = SimulatedAmplifierBank()
+    bank.open()
+    bank.enable()
+    bank.write(np.zeros(bank.config.n_channels))
+    bank.advance(1e-3)
+    bank.advance(1e-3)

@@ -101,6 +101,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from std_msgs.msg import Float64MultiArray
 
+from maglev_driver import amplifier as amplifier_core
 from maglev_ros import cdr, contract, diagnostics, node_main, sim_time
 from maglev_description.machine import COIL_NAMES
 from maglev_ros.contract import COIL_COMMAND, COIL_CURRENTS, DIAGNOSTICS, NAMESPACE, QOS
@@ -703,7 +704,7 @@ class DriverNode(LifecycleNode):
 
 
 def main(args=None) -> int:
-    return node_main.run_node(DriverNode, args)
+    return node_main.run_node(DriverNode, args, warm=amplifier_core.warm)
 
 
 if __name__ == "__main__":

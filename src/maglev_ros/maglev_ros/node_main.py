@@ -45,12 +45,14 @@ def apply_realtime_priority(node, priority: int) -> str:
     return node.scheduling
 
 
-def run_node(factory, args=None) -> int:
+def run_node(factory, args=None, warm=None) -> int:
     """Run the node ``factory()`` builds until Ctrl-C, SIGTERM or the end of its starter.
 
-    The node may list ``periodic`` [(callback, period_s)] (wall-clock loops) and ``polled``
-    [subscription] (messages it takes itself). Returns 0, or 1 when the node refuses its
-    start-up parameters (ValueError, printed with the reason)."""
+    ``warm()`` (if given) compiles or loads the node's numerics first, before the node joins
+    the graph, so that no cycle waits for the compiler. The node may list ``periodic``
+    [(callback, period_s)] (wall-clock loops) and ``polled`` [subscription] (messages it takes
+    itself). Returns 0, or 1 when the node refuses its start-up parameters (ValueError, printed
+    with the reason)."""
     import gc
     import sys
 
@@ -65,6 +67,11 @@ def run_node(factory, args=None) -> int:
     except ValueError as err:
         print(f"{getattr(factory, '__name__', 'node')}: {err}", file=sys.stderr)
         return 1
+    if warm is not None:
+        try:
+            warm()
+        except KeyboardInterrupt:
+            return 0
     rclpy.init(args=args)
     node = None
     try:

@@ -5,29 +5,34 @@ t_(k+1)), as the ROS graph runs it. Usable from Python and by ``maglev reproduce
 ``ClosedLoop.run(seconds)`` advances and records; ``step_response`` is the Fig. 15 experiment and
 ``step_metrics`` its figures (rise, 2 % settling, overshoot, precision).
 
-``run`` and ``land`` take their cycles through the compiled twin of the loop
-(``offline_kernel``, ``compiled=True``, the default) wherever it covers them; ``cycle`` and a run
-with an ``until`` callback are the Python modules' own code, which the twin reproduces to
-rounding (``tests/closed_loop/test_offline_kernel.py``).
+A cycle is the plant's, the controller's and the amplifiers' own compiled functions on their
+objects' state (the same the three nodes call): ``cycle`` runs one from Python, ``run_cycles``
+many in one compiled loop (``run`` and ``land`` use it; ``compiled=False``, a redundant sensor
+layout or an ``until`` callback take ``cycle``). The noise stream is the plant's, drawn
+beforehand for the cycles asked.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from types import SimpleNamespace
-from typing import Callable, Dict, List, Optional, Tuple
+from typing import Callable, Dict, List, Optional
 
 import numpy as np
+from numba import njit
 
-from maglev_sim import offline_kernel as kernel
+from maglev_control import controller as control
+from maglev_control import estimation
 from maglev_control.controller import Controller, ControllerConfig, Mode
-from maglev_control.estimation import PoseEstimate
 from maglev_description.machine import AXIS_NAMES, DEFAULT, Machine
-from maglev_driver.amplifier import ENABLED, OPEN, AmplifierConfig, SimulatedAmplifierBank
-from maglev_sim import plant as plant_module
+from maglev_driver import amplifier
+from maglev_driver.amplifier import AmplifierConfig, SimulatedAmplifierBank
+from maglev_sim import plant as physics
+from maglev_sim import rigid_body
 from maglev_sim.plant import Plant, PlantConfig
-from maglev_sim.rigid_body import RigidBodyState
+
+#: Why ``run_cycles`` stopped.
+DONE, STOPPED_IDLE, OFF_TABLE, DIVERGED = 0, 1, 2, 3
 
 
 @dataclass
@@ -48,8 +53,66 @@ class Record:
                 ("t", "truth", "estimate", "reference", "command_a", "delivered_a", "efforts_a")}
 
 
+@njit(cache=True)
+def run_cycles(n, dt, stop_on_idle, pk, n_sub, h, x, rot, geo, offsets, currents, wr, hk, mk,
+               driving, amp_command, amp_limited, amp_current, amp_rise, cs, ak, hk_inverse,
+               plan, linear_only, pending, noise, time_s, maxima, status, bad_volts,
+               rec_t, rec_truth, rec_estimate, rec_reference, rec_command, rec_delivered,
+               rec_efforts, rec_mode):
+    """Up to n cycles of ``ClosedLoop.cycle`` (noise row c for cycle c), each recorded; every
+    state array is updated in place. ``time_s`` and ``maxima`` (the largest |command| and
+    |delivered current|) are one- and two-element arrays; ``status`` gets the channel of an
+    over-temperature fault (status[0]; the bank is then off) and the code of the last sample that
+    gave no pose (status[1]; the sample in ``bad_volts``). Returns (cycles done, reason): DONE, STOPPED_IDLE (``stop_on_idle``: after the cycle
+    that reached idle), or the plant's OFF_TABLE / DIVERGED (that cycle not done)."""
+    n_sensors = noise.shape[1]
+    gaps = np.empty(n_sensors)
+    volts = np.empty(n_sensors)
+    truth = np.empty(6)
+    for c in range(n):
+        physics.sense(x, pk, hk, noise[c], rot, gaps, volts)
+        amplifier.clamp(mk, pending, amp_command, amp_limited)
+        k = amplifier.advance_bank(mk, driving, amp_command, amp_current, amp_rise, dt)
+        if k >= 0:
+            status[0] = k
+            driving = False
+        code = physics.step(x, pk, amp_current, n_sub, h, rot, geo, offsets, currents, wr)
+        if code == physics.OFF_TABLE:
+            return c, OFF_TABLE
+        if code == physics.DIVERGED:
+            return c, DIVERGED
+        est = control.cycle(cs, ak, hk_inverse, plan, linear_only, volts, dt)
+        if est != estimation.OK:
+            status[1] = est
+            bad_volts[:] = volts
+        pending[:] = cs.currents
+        time_s[0] += dt
+        for v in cs.currents:
+            maxima[0] = max(maxima[0], abs(v))
+        for v in amp_current:
+            maxima[1] = max(maxima[1], abs(v))
+        rigid_body.pose(x, rot, truth)
+        rec_t[c] = time_s[0]
+        rec_truth[c] = truth
+        if est == estimation.OK:
+            rec_estimate[c] = cs.pose
+        else:
+            rec_estimate[c] = np.nan
+        rec_reference[c] = cs.reference
+        rec_command[c] = cs.currents
+        rec_delivered[c] = amp_current
+        rec_efforts[c] = cs.applied
+        rec_mode[c] = int(cs.scalars[control.MODE])
+        if stop_on_idle and int(cs.scalars[control.MODE]) == control.IDLE:
+            return c + 1, STOPPED_IDLE
+    return n, DONE
+
+
 class ClosedLoop:
     """Plant + Hall chain + controller + amplifiers, stepped at the controller's rate."""
+
+    #: largest number of cycles per compiled call (the record buffers)
+    CHUNK = 20000
 
     def __init__(self, machine: Machine = DEFAULT, plant_config: PlantConfig = PlantConfig(),
                  controller_config: ControllerConfig = ControllerConfig(),
@@ -68,8 +131,7 @@ class ClosedLoop:
         if not isinstance(compiled, bool):
             raise ValueError(f"compiled = {compiled!r} is invalid: must be True or False")
         self.compiled = compiled
-        self._twin: Optional[_Twin] = None
-        #: cycles taken by the compiled twin, by the Python code (``cycle``)
+        #: cycles taken by the compiled loop, by ``cycle``
         self.compiled_cycles = 0
         self.python_cycles = 0
 
@@ -98,9 +160,9 @@ class ClosedLoop:
 
     def run(self, seconds: float, until: Optional[Callable[["ClosedLoop"], bool]] = None) -> None:
         """Advance by ``seconds`` (whole cycles), or until ``until(loop)`` is true after a cycle
-        (that run is Python's: the callback sees every cycle)."""
+        (that run goes cycle by cycle: the callback sees every one)."""
         n = int(round(seconds / self.dt_s))
-        if until is not None or not self._twin_ready():
+        if until is not None or not self._loop_compiles():
             for _ in range(n):
                 self.cycle()
                 if until is not None and until(self):
@@ -108,30 +170,72 @@ class ClosedLoop:
             return
         self._run_compiled(n, stop_on_idle=False)
 
-    def _twin_ready(self) -> bool:
-        if not self.compiled:
-            return False
-        if self._twin is None or not self._twin.built_for(self):
-            self._twin = _Twin(self)  # first use, or the loop's parts were replaced
-        return self._twin.usable(self)
+    def _loop_compiles(self) -> bool:
+        """The compiled loop covers this one: the compiled cycle's six sensors, a simulated
+        bank that is open, the nonlinear plant, and none of the methods the loop stands for
+        replaced on an instance (a patched ``plant.step`` must run)."""
+        patched = any(name in vars(obj) for obj, names in (
+            (self.plant, ("step", "hall_voltages")), (self.controller, ("update", "cycle")),
+            (self.amplifiers, ("write", "advance", "read"))) for name in names)
+        return (self.compiled and not patched and self.controller.compiled_cycle
+                and type(self.plant) is Plant and type(self.amplifiers) is SimulatedAmplifierBank
+                and self.amplifiers.state != amplifier.CLOSED)
 
     def _run_compiled(self, n: int, stop_on_idle: bool) -> None:
         done = 0
-        chunk = _Twin.CHUNK
         while done < n:
-            k, reason = self._twin.run(self, min(n - done, chunk), stop_on_idle)
+            k, reason = self._compiled_chunk(min(n - done, self.CHUNK), stop_on_idle)
             done += k
-            self.compiled_cycles += k
-            if reason == kernel.STOPPED_IDLE:
+            if reason == STOPPED_IDLE:
                 return
-            if reason == kernel.DONE:
-                chunk = min(2 * chunk, _Twin.CHUNK)  # a hand-over costs ~1 us per cycle asked
-            elif done < n:  # a cycle the twin does not cover; then small chunks again
-                self.cycle()
-                done += 1
-                chunk = _Twin.FIRST_CHUNK
-                if stop_on_idle and self.controller.mode == Mode.IDLE:
-                    return
+
+    def _compiled_chunk(self, n: int, stop_on_idle: bool):
+        plant, ctrl, bank = self.plant, self.controller, self.amplifiers
+        hall = plant.hall
+        rng_state = hall.generator.bit_generator.state
+        noise = hall.noise_rows(n)
+        nc = len(self._pending)
+        rec = (np.empty(n), np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6)),
+               np.empty((n, nc)), np.empty((n, nc)), np.empty((n, 6)), np.empty(n, np.int64))
+        time_s = np.array([self.time_s])
+        maxima = np.array([self.max_abs_command_a, self.max_abs_delivered_a])
+        status = np.array([-1, estimation.OK], dtype=np.int64)
+        bad_volts = np.zeros(noise.shape[1])
+        sub, h = physics.substeps(self.dt_s, plant.config.max_substep_s)
+        w = plant.work
+        est = ctrl.estimator
+        pending = np.array(self._pending, dtype=float)
+        k, reason = run_cycles(
+            n, self.dt_s, stop_on_idle, plant.consts, sub, h, plant.x, w.rot, w.geo, w.offsets,
+            w.currents, w.wrench, hall.model.consts, bank.consts, bank.driving, bank.command,
+            bank.limited, bank.current, bank.rise, ctrl.state, ctrl.allocator.consts,
+            est.chain_model.consts, est.plan, est.method == "linear", pending, noise, time_s,
+            maxima, status, bad_volts, *rec)
+        consumed = k + (1 if reason in (OFF_TABLE, DIVERGED) else 0)
+        if consumed < n:  # the noise of the cycles not taken goes back to the generator
+            hall.generator.bit_generator.state = rng_state
+            hall.noise_rows(consumed)
+        if status[0] >= 0:
+            bank.over_temperature(int(status[0]))
+        if status[1] != estimation.OK:
+            ctrl.note_unusable(int(status[1]), bad_volts)
+        self._pending = pending
+        plant.time_s += k * self.dt_s
+        self.time_s = float(time_s[0])
+        self.max_abs_command_a, self.max_abs_delivered_a = float(maxima[0]), float(maxima[1])
+        self.compiled_cycles += k
+        r = self.record
+        t, truth, estimate, ref, command, delivered, eff, mode = (a[:k] for a in rec)
+        r.t.extend(t.tolist())
+        for lst, arr in ((r.truth, truth), (r.estimate, estimate), (r.reference, ref),
+                         (r.command_a, command), (r.delivered_a, delivered),
+                         (r.efforts_a, eff)):
+            lst.extend(arr)
+        r.mode.extend(control.MODES[m].value for m in mode.tolist())
+        if reason in (OFF_TABLE, DIVERGED):
+            raise plant.divergence(physics.OFF_TABLE if reason == OFF_TABLE
+                                   else physics.DIVERGED)
+        return k, reason
 
     def levitate(self, settle_s: float = 0.5) -> None:
         """From rest on the stops: a first sample, levitate, lift, then settle at the set-point."""
@@ -144,214 +248,10 @@ class ClosedLoop:
     def land(self, timeout_s: float = 2.0) -> None:
         """Descend onto the stops and release; returns once idle or after ``timeout_s``."""
         self.controller.land()
-        if self._twin_ready():
+        if self._loop_compiles():
             self._run_compiled(int(round(timeout_s / self.dt_s)), stop_on_idle=True)
         else:
             self.run(timeout_s, until=lambda loop: loop.controller.mode == Mode.IDLE)
-
-
-class _Twin:
-    """The bridge to ``offline_kernel``: the loop's constants as the kernel's tuples (built once),
-    its state handed over and taken back around each call. It reads the private state of the
-    plant, Hall array, estimator, PIDs, allocator and amplifier bank, which the kernel mirrors;
-    the equivalence test holds the two together."""
-
-    #: largest number of cycles per kernel call (the record buffers), and the first after a
-    #: cycle the twin gave back: the hand-over draws the noise and allocates the records for
-    #: every cycle asked, so the calls then start small and double while they run through
-    CHUNK = 20000
-    FIRST_CHUNK = 64
-
-    def __init__(self, loop: ClosedLoop):
-        plant, ctrl = loop.plant, loop.controller
-        dt = loop.dt_s
-        self.dt = dt
-        coils = plant._coils
-        nmax = max(c[6] for c in coils)
-        coef = np.zeros((len(coils), nmax, 4))
-        for k, c in enumerate(coils):
-            coef[k, :c[6]] = np.array(c[7])
-        st, cfg = plant.machine.stops, plant.config
-        n_sub = max(1, math.ceil(dt / cfg.max_substep_s - 1e-9))
-        self.pk = kernel.PlantK(
-            np.array([c[0] for c in coils]), np.array([c[1] for c in coils]),
-            np.array([c[2] for c in coils]), np.array([c[3] for c in coils]),
-            np.array([c[4] for c in coils]), np.array([c[5] for c in coils]),
-            np.array([c[6] for c in coils], dtype=np.int64), coef, np.array(plant._inv_r),
-            float(plant._mass), np.array(plant._inertia), float(plant._weight),
-            bool(plant._voltage_drive), bool(cfg.stops), float(st.translation_m),
-            float(st.rotation_rad), float(st.stiffness_n_per_m), float(st.damping_ns_per_m),
-            float(st.rot_stiffness_nm_per_rad), float(st.rot_damping_nms_per_rad), n_sub,
-            dt / n_sub, float(cfg.divergence_limit_m), float(cfg.divergence_limit_rad),
-            np.array([s[0] for s in plant._sensors]), np.array([s[1] for s in plant._sensors]),
-            float(plant.machine.hall.nominal_gap_m), float(plant_module.MIN_GAP_M))
-        self.hk = _hall_k(plant.hall.model)
-        est = ctrl.estimator
-        self.hk_inverse = _hall_k(est.chain_model)
-        plan = est._full
-        a = plan.arrays
-        self.square = bool(a["square"]) and est.method == "nonlinear" and len(plan.index) == 6
-        m_pinv, s_pinv, t_eq, c = a["m_pinv"], a["s_pinv"], a["t_eq"], a["c"]
-        self.ek = kernel.EstimatorK(
-            m_pinv @ np.full(len(plan.index), est._d0), m_pinv, t_eq, t_eq @ c, a["e"], a["f"],
-            s_pinv @ c, s_pinv, float(plan.thr), int(est._max_iterations))
-        al = ctrl.allocator
-        self.ak = kernel.AllocK(np.array(al.D, dtype=float), np.array(al.effort_limits_a),
-                                float(al.current_limit_a), np.array(al._lev, dtype=np.int64),
-                                np.array(al._sr), np.array(al._sp))
-        self.n_sensors = len(plant._sensors)
-        self.parts = _parts(loop)
-
-    def built_for(self, loop: ClosedLoop) -> bool:
-        """The loop still has the parts whose constants this twin holds."""
-        return self.parts == _parts(loop)
-
-    def usable(self, loop: ClosedLoop) -> bool:
-        """The twin covers this loop: six sensors, the nonlinear solve, a simulated bank that
-        is open, the loop's fixed dt, and none of the mirrored methods replaced on an instance
-        (a patched ``plant.step`` must run: the benchmark's solve_ivp plant is one)."""
-        patched = any(name in vars(obj) for obj, names in (
-            (loop.plant, ("step", "hall_voltages", "hall_voltages_list")),
-            (loop.controller, ("update",)), (loop.controller.estimator, ("estimate",)),
-            (loop.amplifiers, ("write", "advance", "read"))) for name in names)
-        return (not patched and self.square and self.n_sensors == 6 and loop.dt_s == self.dt
-                and type(loop.plant) is Plant and type(loop.controller) is Controller
-                and type(loop.amplifiers) is SimulatedAmplifierBank
-                and loop.amplifiers.state in (OPEN, ENABLED))
-
-    def _amp_k(self, bank: SimulatedAmplifierBank) -> "kernel.AmpK":
-        dt = self.dt
-        bank._prepare_step(dt)  # the factors SimulatedAmplifierBank.advance uses
-        return kernel.AmpK(bank._limit, float(bank._omega), float(bank._slew),
-                           float(bank._linear_error), float(bank._decay),
-                           float(bank._thermal_decay), np.asarray(bank._thermal_gain, float),
-                           float(bank._max_rise_k),
-                           bool(bank.state == ENABLED and not bank._fault), dt)
-
-    def handover(self, loop: ClosedLoop, n: int) -> SimpleNamespace:
-        """The loop's state as the kernel's arrays, with n rows of noise drawn from the plant's
-        generator and record buffers for n cycles (the amplifier bank's arrays themselves)."""
-        plant, ctrl, bank = loop.plant, loop.controller, loop.amplifiers
-        pids = ctrl._pids
-        h = SimpleNamespace(n=n)
-        h.ck = kernel.CtrlK(
-            np.array(ctrl._ff, dtype=float), float(ctrl.config.levitate_duration_s),
-            float(ctrl.config.land_duration_s), float(ctrl.config.release_duration_s),
-            np.array(ctrl._seq_from, dtype=float), np.array(ctrl._seq_to, dtype=float),
-            np.array(ctrl._setpoint, dtype=float),
-            np.array([[p._kp, p._ki, p._kd, p._tau, p._beta, p._gamma, p._umin, p._umax,
-                       float(p._aw), p._inv_tt] for p in pids]))
-        h.mk = self._amp_k(bank)
-        s = plant.state
-        h.x = np.array((*s.position_m, *s.quaternion, *s.velocity_m_s, *s.omega_body_rad_s))
-        h.cs = np.array((kernel.MODE_NAMES.index(ctrl._mode.value), ctrl._seq_t, ctrl._invalid,
-                         ctrl.estimator._iterations, loop.time_s, loop.max_abs_command_a,
-                         loop.max_abs_delivered_a))
-        h.pid_st = np.array([[p._i, p._v, p._r_prev, p._y_prev, float(p._fresh), p._u,
-                              float(p._saturated), p._p_last, p._i_last, p._d_last]
-                             for p in pids])
-        h.reference = np.array(ctrl._reference, dtype=float)
-        h.efforts = np.array(ctrl._efforts, dtype=float)
-        h.release_from = np.array(ctrl._release_from, dtype=float)
-        h.pending = np.array(loop._pending, dtype=float)
-        h.written = np.zeros(len(h.pending))
-        h.command, h.current, h.rise = bank._command, bank._current, bank._rise_k
-        hall = plant.hall
-        h.sigma = hall.chain.noise_sigma_v
-        h.noisy = hall.noise and h.sigma > 0.0
-        if h.noisy:
-            h.rng_state = hall._rng.bit_generator.state
-            h.noise = hall._rng.normal(0.0, h.sigma, (n, self.n_sensors))
-        else:
-            h.noise = np.zeros((n, self.n_sensors))
-        nc = len(h.pending)
-        h.rec = (np.empty(n), np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6)),
-                 np.empty((n, nc)), np.empty((n, nc)), np.empty((n, 6)), np.empty(n, np.int64))
-        h.gaps = np.empty(self.n_sensors)
-        h.rot = np.array(plant._rot, dtype=float)
-        h.geo = np.array(plant._geo, dtype=float)
-        h.offsets = np.array(plant._offsets, dtype=float)
-        h.currents = np.array(plant._currents, dtype=float)
-        return h
-
-    def run(self, loop: ClosedLoop, n: int, stop_on_idle: bool) -> Tuple[int, int]:
-        """Up to n cycles in the kernel; the state taken back. (cycles done, reason code)."""
-        h = self.handover(loop, min(n, self.CHUNK))
-        k, reason = kernel.run_cycles(
-            h.n, self.dt, stop_on_idle, self.pk, self.hk, self.hk_inverse, self.ek, self.ak,
-            h.mk, h.ck, h.x, h.written, h.command, h.current, h.rise, h.cs, h.pid_st,
-            h.reference, h.efforts, h.release_from, h.pending, h.noise, *h.rec, h.gaps, h.rot,
-            h.geo, h.offsets, h.currents)
-        self.take_back(loop, h, k)
-        return k, reason
-
-    def take_back(self, loop: ClosedLoop, h: SimpleNamespace, k: int) -> None:
-        """Write the state after k cycles back into the loop's objects and extend its record;
-        the noise of the cycles not taken goes back to the generator."""
-        plant, ctrl, bank = loop.plant, loop.controller, loop.amplifiers
-        hall = plant.hall
-        if h.noisy and k < h.n:
-            hall._rng.bit_generator.state = h.rng_state
-            if k:
-                hall._rng.normal(0.0, h.sigma, (k, self.n_sensors))
-        if k == 0:
-            return
-        x = h.x.tolist()
-        plant.state = RigidBodyState(x[0:3], x[3:7], x[7:10], x[10:13])
-        for _ in range(k):
-            plant.time_s += self.dt
-        plant._cmd = tuple(bank._current.tolist())
-        plant._currents = h.currents.tolist()
-        plant._rot = tuple(h.rot.tolist())
-        plant._geo = [tuple(row) for row in h.geo.tolist()]
-        plant._offsets = [tuple(row) for row in h.offsets.tolist()]
-        np.not_equal(h.written, bank._command, out=bank._limited)
-        cs = h.cs
-        ctrl._mode = Mode(kernel.MODE_NAMES[int(cs[0])])
-        ctrl._seq_t = float(cs[1])
-        ctrl._invalid = int(cs[2])
-        ctrl.estimator._iterations = int(cs[3])
-        ctrl._reference, ctrl._efforts, ctrl._release_from = (h.reference, h.efforts,
-                                                               h.release_from)
-        for p, row in zip(ctrl._pids, h.pid_st.tolist()):
-            (p._i, p._v, p._r_prev, p._y_prev, fresh, p._u, sat, p._p_last, p._i_last,
-             p._d_last) = row
-            p._fresh, p._saturated = fresh != 0.0, sat != 0.0
-        pose, g = h.rec[2][k - 1].copy(), h.gaps.copy()
-        valid = np.ones(self.n_sensors, dtype=bool)
-        for arr in (pose, g, valid):
-            arr.setflags(write=False)
-        ctrl._last_estimate = PoseEstimate(pose, g, valid, True, "")
-        loop._pending = h.pending
-        loop.time_s = float(cs[4])
-        loop.max_abs_command_a = float(cs[5])
-        loop.max_abs_delivered_a = float(cs[6])
-        r = loop.record
-        t, truth, estimate, ref, command, delivered, eff, mode = (a[:k] for a in h.rec)
-        r.t.extend(t.tolist())
-        for lst, arr in ((r.truth, truth), (r.estimate, estimate), (r.reference, ref),
-                         (r.command_a, command), (r.delivered_a, delivered),
-                         (r.efforts_a, eff)):
-            lst.extend(arr)
-        names = kernel.MODE_NAMES
-        r.mode.extend(names[m] for m in mode.tolist())
-
-
-def _parts(loop: ClosedLoop) -> tuple:
-    """The objects whose constants a twin holds (replaced ones need a new twin)."""
-    ctrl = loop.controller
-    return tuple(id(o) for o in (loop.plant, loop.plant.hall, ctrl, ctrl.estimator,
-                                 ctrl.allocator, loop.amplifiers))
-
-
-def _hall_k(model) -> "kernel.HallK":
-    r2, length, k, off, kr2 = model._consts
-    lo, hi = model._raw_limits
-    return kernel.HallK(float(r2), float(length), float(k), float(off), float(kr2), float(lo),
-                        float(hi), float(model.chain.rail_v), float(model.v_min),
-                        float(model.v_max), float(model.gap_min_m), float(model.gap_max_m),
-                        int(model.newton_iterations), np.array(model._v_nodes),
-                        np.array(model._d_nodes))
 
 
 def step_metrics(t, y, ref_before: float, ref_after: float, t_step: float,
@@ -404,3 +304,23 @@ def step_response(axis: str, step: Optional[float] = None, hold_s: float = 0.5,
     m["step"] = size
     m["peak_current_a"] = loop.max_abs_delivered_a
     return m
+
+
+def warm() -> None:
+    """Compile every numerical function of the stack into numba's cache (``make venv`` runs
+    this once, so that nodes starting together load instead of compiling on shared cores):
+    the three nodes' entry points and the offline loop."""
+    from maglev_control import controller as control_core
+    from maglev_driver import amplifier as amplifier_core
+    from maglev_sim import plant as plant_core
+
+    plant_core.warm()
+    control_core.warm()
+    amplifier_core.warm()
+    loop = ClosedLoop()
+    loop.levitate(settle_s=0.01)
+    loop.land(timeout_s=0.01)
+
+
+if __name__ == "__main__":
+    warm()

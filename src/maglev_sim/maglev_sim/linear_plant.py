@@ -14,11 +14,13 @@ from typing import Dict
 
 import numpy as np
 
+from maglev_description import hall as hall_chain
+from maglev_description import kinematics
 from maglev_description.hall import HallArray
-from maglev_description.machine import AXIS_NAMES, DEFAULT, G0, Machine, effort_matrix
+from maglev_description.machine import AXIS_NAMES, DEFAULT, G0, Machine
+from maglev_description.matrices import effort_matrix
 from maglev_sim import linear_model
-from maglev_sim.plant import _fast_vector, _vector, hall_voltages, sensor_gaps_m
-from maglev_sim.rigid_body import rotation_from_rpy
+from maglev_sim.plant import _currents, _vector
 
 
 class LinearPlant:
@@ -67,7 +69,7 @@ class LinearPlant:
 
     def step(self, currents_a, dt_s: float) -> None:
         """Advance by dt_s [s] with the 14 currents [A] held."""
-        i = np.array(_fast_vector("currents_a", currents_a, self.n_coils))
+        i = _currents(currents_a, self.n_coils).copy()
         if not (isinstance(dt_s, (int, float)) and math.isfinite(dt_s) and dt_s > 0):
             raise ValueError(f"dt_s = {dt_s!r} is invalid: must be a finite number > 0")
         ad, bd = self._discretised(float(dt_s))
@@ -95,11 +97,22 @@ class LinearPlant:
     def coil_currents_a(self) -> np.ndarray:
         return self._currents.copy()
 
+    def _sensors(self):
+        rot = np.empty(9)
+        kinematics.rotation_from_rpy(*self._q[3:].tolist(), rot)
+        m = self.machine
+        return (*self._q[:3].tolist(), rot, np.array([s.magnet_body_m for s in m.sensors]),
+                np.array([s.direction for s in m.sensors]))
+
     def sensor_gaps_m(self) -> np.ndarray:
-        return sensor_gaps_m(self.machine, self._q[:3], rotation_from_rpy(*self._q[3:]))
+        out = np.empty(len(self.machine.sensors))
+        hall_chain.sensor_gaps(*self._sensors(), self.machine.hall.nominal_gap_m, out)
+        return out
 
     def hall_voltages(self) -> np.ndarray:
-        return hall_voltages(self.hall, self.sensor_gaps_m())
-
-    def hall_voltages_list(self) -> list:
-        return self.hall_voltages().tolist()
+        """The Hall outputs [V] at the present pose, as the nonlinear plant's (hall.sense)."""
+        n = len(self.machine.sensors)
+        volts = np.empty(n)
+        hall_chain.sense(*self._sensors(), self.hall.model.consts, self.hall.noise_v(),
+                         np.empty(n), volts)
+        return volts

@@ -60,6 +60,7 @@ from std_msgs.msg import Float64MultiArray
 from geometry_msgs.msg import PoseStamped
 from diagnostic_msgs.msg import DiagnosticArray
 
+from maglev_sim import plant as plant_core
 from maglev_ros import cdr, contract, diagnostics, node_main, rclpy_adapter
 from maglev_description.machine import DEFAULT, COIL_NAMES
 from maglev_sim.linear_plant import LinearPlant
@@ -270,7 +271,7 @@ class PlantNode(Node):
     # --- stepping -------------------------------------------------------------------------
     def _publish_sample(self) -> None:
         # CDR bytes, not message objects (maglev_ros.cdr)
-        hall = self._hall_msg.encode(self.plant.hall_voltages_list())
+        hall = self._hall_msg.encode(self.plant.hall_voltages().tolist())
         self.timing.published(time.time_ns())
         self.hall_pub.publish(hall)
         ns = self.sim_ns if self.mode == "lockstep" else self.get_clock().now().nanoseconds
@@ -359,7 +360,7 @@ class PlantNode(Node):
         pose = self.plant.pose()
         sec, nsec = divmod(self.sim_ns, 1_000_000_000)
         return _Sample(self.sim_ns, cdr.encode_clock(self.sim_ns),
-                       self._hall_msg.encode(self.plant.hall_voltages_list()),
+                       self._hall_msg.encode(self.plant.hall_voltages().tolist()),
                        self._truth.encode(pose, sec, nsec), pose)
 
     def _lockstep_publish(self) -> None:
@@ -430,7 +431,7 @@ class PlantNode(Node):
 
 
 def main(args=None) -> int:
-    return node_main.run_node(PlantNode, args)  # run_node's LeanExecutor runs node.periodic
+    return node_main.run_node(PlantNode, args, warm=plant_core.warm)
 
 
 if __name__ == "__main__":

@@ -1,159 +1,103 @@
-"""6-DOF rigid body: quaternion attitude, Newton-Euler equations, a fixed-step integrator.
+"""The 6-DOF rigid body: its state, Newton-Euler velocity update and exact drift (compiled).
 
-State (never Euler angles): position p and velocity v of the centre of mass in the base frame
-[m, m/s], attitude quaternion (w, x, y, z) body -> base, angular velocity omega in the body
-frame [rad/s]. The paper's Euler angles (Eq. 14-15; Z-Y-X, Craig) are an output only:
-``rpy_from_rotation`` and ``rotation_from_rpy``.
+State ``x`` (13 floats, never Euler angles): position p [0:3] and velocity v [7:10] of the
+centre of mass in the base frame [m, m/s], attitude quaternion (w, x, y, z) body -> base [3:7],
+angular velocity omega in the body frame [10:13] [rad/s]. The paper's Euler angles (Eq. 14-15;
+Z-Y-X, Craig, maglev_description.kinematics) are an output only (``pose``).
 
-``step_dkd`` is the drift-kick-drift (position Verlet / Stormer) splitting: second order,
-symplectic for position-dependent forces, one force evaluation per step; the rotation drift is
-exact for a constant body rate. Velocity-dependent forces (back-EMF, contact damping) are
-taken at the current velocity at each kick. The hot path works on Python floats: for 3-vectors
-that is several times faster than numpy (see ``bench``).
+The plant's step (``maglev_sim.plant.step``) is the drift-kick-drift (position Verlet / Stormer)
+splitting of these two: second order, symplectic for position-dependent forces, one force
+evaluation per step; the rotation drift is exact for a constant body rate.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import Callable, List, Sequence, Tuple
 
 import numpy as np
+from numba import njit
 
-Vec3 = Tuple[float, float, float]
+from maglev_description import kinematics
+
+#: Slices of the state vector.
+POSITION, QUATERNION, VELOCITY, OMEGA = slice(0, 3), slice(3, 7), slice(7, 10), slice(10, 13)
+STATE_SIZE = 13
 
 
 class DivergenceError(RuntimeError):
     """The simulation left the physically possible region or produced a non-finite state."""
 
 
-def rotation_tuple(q: Sequence[float]) -> Tuple[float, ...]:
-    """Row-major 3x3 rotation matrix body -> base (9 floats) of a unit quaternion (w, x, y, z)."""
-    w, x, y, z = q
-    return (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
+def state(pose=None, velocity=None) -> np.ndarray:
+    """The state at ``pose`` [x, y, z, roll, pitch, yaw] (default 0) with ``velocity``
+    [vx, vy, vz, wx, wy, wz] (base-frame linear, body-frame angular; default 0)."""
+    p = np.zeros(6) if pose is None else np.asarray(pose, dtype=float)
+    v = np.zeros(6) if velocity is None else np.asarray(velocity, dtype=float)
+    x = np.zeros(STATE_SIZE)
+    x[POSITION] = p[:3]
+    x[QUATERNION] = kinematics.quaternion_from_rpy(float(p[3]), float(p[4]), float(p[5]))
+    x[VELOCITY] = v[:3]
+    x[OMEGA] = v[3:]
+    return x
 
 
-def rotation_from_quaternion(q: Sequence[float]) -> np.ndarray:
-    """3x3 rotation matrix body -> base of a unit quaternion (w, x, y, z)."""
-    return np.array(rotation_tuple(q)).reshape(3, 3)
+@njit(cache=True)
+def drift(x, h):
+    """Position and attitude over h [s] at constant velocities (the rotation exact)."""
+    x[0] += h * x[7]
+    x[1] += h * x[8]
+    x[2] += h * x[9]
+    bw, bx, by, bz = kinematics.quaternion_from_rotvec(h * x[10], h * x[11], h * x[12])
+    qw, qx, qy, qz = kinematics.quaternion_multiply(x[3], x[4], x[5], x[6], bw, bx, by, bz)
+    n = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    x[3], x[4], x[5], x[6] = qw * n, qx * n, qy * n, qz * n
 
 
-def quaternion_multiply(a: Sequence[float], b: Sequence[float]) -> Tuple[float, ...]:
-    """Hamilton product a * b of quaternions (w, x, y, z)."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return (aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw)
-
-
-def quaternion_from_rotvec(rx: float, ry: float, rz: float) -> Tuple[float, ...]:
-    """Unit quaternion of the rotation vector (rx, ry, rz) [rad] (axis times angle)."""
-    angle = math.sqrt(rx * rx + ry * ry + rz * rz)
-    if angle < 1e-8:  # series to O(angle^4): exact in double precision here
-        s = 0.5 - angle * angle / 48.0
-        return (1.0 - angle * angle / 8.0, s * rx, s * ry, s * rz)
-    s = math.sin(0.5 * angle) / angle
-    return (math.cos(0.5 * angle), s * rx, s * ry, s * rz)
-
-
-def rotation_from_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """R = Rz(yaw) Ry(pitch) Rx(roll): Z-Y-X Euler angles (Craig; Eq. 15 in small-angle form)."""
-    cr, sr = math.cos(roll), math.sin(roll)
-    cp, sp = math.cos(pitch), math.sin(pitch)
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    return np.array(((cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr),
-                     (sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr),
-                     (-sp, cp * sr, cp * cr)))
-
-
-def quaternion_from_rpy(roll: float, pitch: float, yaw: float) -> Tuple[float, ...]:
-    """Unit quaternion (w, x, y, z) of Z-Y-X Euler angles."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
-
-
-def rpy_from_rotation(rot) -> Tuple[float, float, float]:
-    """Z-Y-X Euler angles (roll, pitch, yaw) [rad] of a rotation matrix (3x3 or 9 floats)."""
-    r = np.asarray(rot, dtype=float).reshape(9)
-    pitch = math.asin(max(-1.0, min(1.0, -r[6])))
-    return (math.atan2(r[7], r[8]), pitch, math.atan2(r[3], r[0]))
-
-
-@dataclass
-class RigidBodyState:
-    """Mutable state of the body (lists of floats); see the module docstring for frames."""
-
-    position_m: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    quaternion: List[float] = field(default_factory=lambda: [1.0, 0.0, 0.0, 0.0])
-    velocity_m_s: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    omega_body_rad_s: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-
-    def copy(self) -> "RigidBodyState":
-        return RigidBodyState(list(self.position_m), list(self.quaternion),
-                              list(self.velocity_m_s), list(self.omega_body_rad_s))
-
-    def pose(self) -> np.ndarray:
-        """[x, y, z, roll, pitch, yaw] (m, rad), Euler angles Z-Y-X."""
-        return np.array((*self.position_m, *rpy_from_rotation(rotation_tuple(self.quaternion))))
-
-    def kinetic_energy_j(self, mass_kg: float, inertia: Sequence[float]) -> float:
-        v, w = self.velocity_m_s, self.omega_body_rad_s
-        return 0.5 * mass_kg * sum(c * c for c in v) + 0.5 * sum(
-            i * c * c for i, c in zip(inertia, w))
-
-    def is_finite(self) -> bool:
-        return all(math.isfinite(c) for c in (*self.position_m, *self.quaternion,
-                                              *self.velocity_m_s, *self.omega_body_rad_s))
-
-
-#: wrench(state) -> (force in the base frame [N], torque in the body frame [N m])
-WrenchFn = Callable[[RigidBodyState], Tuple[Vec3, Vec3]]
-
-
-def kick(state: RigidBodyState, force: Vec3, torque_body: Vec3, h: float, mass: float,
-         inertia: Vec3) -> None:
-    """Velocity update over h [s]: v += h F/m; omega += h I^-1 (tau - omega x I omega) (Euler)."""
-    v = state.velocity_m_s
+@njit(cache=True)
+def kick(x, h, mass, inertia, wrench):
+    """Velocities over h [s] under ``wrench`` (force in the base frame [0:3] [N], torque in the
+    body frame [3:6] [N m]): v += h F/m, omega += h I^-1 (tau - omega x I omega) (Euler)."""
     k = h / mass
-    v[0] += k * force[0]
-    v[1] += k * force[1]
-    v[2] += k * force[2]
-    w = state.omega_body_rad_s
-    ix, iy, iz = inertia
-    wx, wy, wz = w
-    w[0] += h * (torque_body[0] - (iz - iy) * wy * wz) / ix
-    w[1] += h * (torque_body[1] - (ix - iz) * wz * wx) / iy
-    w[2] += h * (torque_body[2] - (iy - ix) * wx * wy) / iz
+    x[7] += k * wrench[0]
+    x[8] += k * wrench[1]
+    x[9] += k * wrench[2]
+    ix, iy, iz = inertia[0], inertia[1], inertia[2]
+    wx, wy, wz = x[10], x[11], x[12]
+    x[10] += h * (wrench[3] - (iz - iy) * wy * wz) / ix
+    x[11] += h * (wrench[4] - (ix - iz) * wz * wx) / iy
+    x[12] += h * (wrench[5] - (iy - ix) * wx * wy) / iz
 
 
-def drift(state: RigidBodyState, h: float) -> None:
-    """Position and attitude update over h [s] at constant velocities (exact rotation)."""
-    p, v = state.position_m, state.velocity_m_s
-    p[0] += h * v[0]
-    p[1] += h * v[1]
-    p[2] += h * v[2]
-    w = state.omega_body_rad_s
-    q = quaternion_multiply(state.quaternion, quaternion_from_rotvec(h * w[0], h * w[1],
-                                                                     h * w[2]))
-    n = 1.0 / math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    state.quaternion = [q[0] * n, q[1] * n, q[2] * n, q[3] * n]
+@njit(cache=True)
+def pose(x, rot, out):
+    """[x, y, z, roll, pitch, yaw] (m, rad; Z-Y-X Euler angles) into out; rot: scratch (9)."""
+    kinematics.rotation_from_quaternion(x[3], x[4], x[5], x[6], rot)
+    out[0], out[1], out[2] = x[0], x[1], x[2]
+    out[3], out[4], out[5] = kinematics.rpy_from_rotation(rot)
 
 
-def step_dkd(state: RigidBodyState, h: float, mass: float, inertia: Vec3,
-             wrench: WrenchFn, moved: Callable[[RigidBodyState], None]) -> None:
-    """One drift-kick-drift (position Verlet) step of h [s]: half drift, ``moved(state)`` so the
-    caller refreshes its pose-dependent quantities, one kick with ``wrench`` at the mid-step
-    pose, half drift. Second order and symplectic; one force evaluation per step, taken at the
-    middle of the step, where a zero-order-held input acts on average."""
-    drift(state, 0.5 * h)
-    moved(state)
-    f, t = wrench(state)
-    kick(state, f, t, h, mass, inertia)
-    drift(state, 0.5 * h)
+@njit(cache=True)
+def kinetic_energy(x, mass, inertia):
+    """Translational plus rotational kinetic energy [J]."""
+    return (0.5 * mass * (x[7] * x[7] + x[8] * x[8] + x[9] * x[9])
+            + 0.5 * (inertia[0] * x[10] * x[10] + inertia[1] * x[11] * x[11]
+                     + inertia[2] * x[12] * x[12]))
+
+
+@njit(cache=True)
+def derivatives(x, mass, inertia, wrench, dx):
+    """dx/dt of the state x under ``wrench`` (force base frame [0:3], torque body frame
+    [3:6]): the continuous equations drift and kick integrate (q' = q (x) (0, omega) / 2, Euler's
+    equations), for a general-purpose integrator."""
+    qw, qx, qy, qz = x[3], x[4], x[5], x[6]
+    wx, wy, wz = x[10], x[11], x[12]
+    ix, iy, iz = inertia[0], inertia[1], inertia[2]
+    dx[0], dx[1], dx[2] = x[7], x[8], x[9]
+    dx[3] = 0.5 * (-qx * wx - qy * wy - qz * wz)
+    dx[4] = 0.5 * (qw * wx + qy * wz - qz * wy)
+    dx[5] = 0.5 * (qw * wy - qx * wz + qz * wx)
+    dx[6] = 0.5 * (qw * wz + qx * wy - qy * wx)
+    dx[7], dx[8], dx[9] = wrench[0] / mass, wrench[1] / mass, wrench[2] / mass
+    dx[10] = (wrench[3] - (iz - iy) * wy * wz) / ix
+    dx[11] = (wrench[4] - (ix - iz) * wz * wx) / iy
+    dx[12] = (wrench[5] - (iy - ix) * wx * wy) / iz

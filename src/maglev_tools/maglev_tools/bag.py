@@ -1,51 +1,61 @@
-"""rosbag2 bags without rosbag2: a light recorder, ``info`` and a reader (INTERFACE.md "Bags").
+"""rosbag2 bags on well-kept libraries: a light recorder, ``info``, a reader, ``reindex`` and
+``diff`` (README "Bags").
 
 A bag is a directory ``NAME/`` with ``metadata.yaml`` (rosbag2 metadata version 9, as Jazzy's
 rosbag2 writes it) and ``NAME_0.mcap``: MCAP profile ``ros2``, one schema per type (encoding
-``ros2msg``: the type's .msg text, then for every dependency a line of 80 ``=``, ``MSG: pkg/Type``
-and its text, as rosbag2's local message-definition source builds it), message encoding ``cdr``,
-channel metadata ``offered_qos_profiles`` (the publishers' QoS, YAML) and ``topic_type_hash``
-(RIHS01). Messages are the exact bytes taken from the middleware; log time = the middleware's
-receive time, publish time = the source timestamp [ns since the Unix epoch, system clock].
+``ros2msg``), message encoding ``cdr``, channel metadata ``offered_qos_profiles`` (the
+publishers' QoS, YAML) and ``topic_type_hash`` (RIHS01). Messages are the exact bytes taken from
+the middleware; log time = the middleware's receive time, publish time = the source timestamp
+[ns since the Unix epoch, system clock].
+
+What comes from libraries: the message definitions and their RIHS01 hashes from ``rosbags``'
+ROS 2 Jazzy typestore (``generate_msgdef`` / ``hash_rihs01``, the same ones
+``rosbags.rosbag2.Writer`` stores); the MCAP records, chunks, indexes and summary from ``mcap``'s
+``Writer``, ``SeekingReader`` and ``StreamReader``. The project's own part is the recorder loop
+and the rosbag2 ``metadata.yaml`` beside the MCAP file. (``rosbags.rosbag2.Writer`` is not used
+for writing: it keeps no publish times or sequence numbers, has no flush and writes
+``metadata.yaml`` only when it closes, so a recorder on it that is killed would leave no
+metadata and an unknown part of its last chunks.)
 
 The recorder never spins an executor: one loop sleeps ``poll_period_s``, then takes every waiting
-message of every subscription directly (``take_message(raw=True)``) into the current MCAP chunk.
-Subscriptions keep ``depth`` (10000) messages, so a 1 kHz topic can wait up to ten seconds (a
-recorder that shares the cores with a lockstep loop, which does not wait for it, falls behind in
-bursts; with 1000 a demo bag under two CPU hogs lost 100-300 messages of a topic; the queue
-costs memory only while it holds messages, ≈ 0.3 kB each). Every
-``flush_period_s`` the chunk is finished and the file flushed, then ``metadata.yaml`` rewritten
-(atomically): a recorder killed hard loses at most that last second, and its bag still opens
-with :func:`info` and :func:`read` (the complete chunks). Ctrl-C closes the bag properly.
+message of every subscription (``maglev_ros.rclpy_adapter.take_all``) into the current MCAP
+chunk. Subscriptions keep ``depth`` (10000) messages, so a 1 kHz topic can wait up to ten
+seconds (a recorder that shares the cores with a lockstep loop, which does not wait for it, falls
+behind in bursts; the queue costs memory only while it holds messages). Every ``flush_period_s``
+the chunk is finished and the file flushed, then ``metadata.yaml`` rewritten (atomically): a
+recorder killed hard loses at most that last second; its bag opens with :func:`info` and
+:func:`read` (the complete chunks), and :func:`reindex` (``maglev bag reindex``) turns it into
+a complete one. Ctrl-C closes the bag properly.
 
 API: :func:`record` / :class:`Recorder` (record), :class:`BagWriter` (write without ROS),
 :func:`info` + :func:`format_info` (``maglev bag info``), :func:`read` (messages for the plot),
-:func:`message_type`, :func:`message_definition`.
+:func:`reindex` (``maglev bag reindex``), :func:`diff` (``maglev bag diff``),
+:func:`message_type`, :func:`message_definition`, :func:`type_hash`.
 """
 
 from __future__ import annotations
 
 import datetime
-import importlib
-import importlib.util
-import io
-import json
+import functools
+import math
 import os
 import pathlib
 import re
-import struct
 import sys
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable, Dict, Iterable, Iterator, List, NamedTuple, Optional, Sequence, Union
 
 import yaml
+from mcap.exceptions import EndOfFile, InvalidMagic, McapError
+from mcap.reader import NonSeekingReader, SeekingReader
+from mcap.records import Attachment, Channel, Chunk, DataEnd, Footer, Header, Message, \
+    Metadata, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
 from maglev_tools.interfaces import message_type, split_type  # noqa: F401 (API)
-from mcap.exceptions import McapError
-from mcap.reader import NonSeekingReader, SeekingReader
-from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
 PathLike = Union[str, os.PathLike]
 
@@ -55,96 +65,60 @@ STORAGE_ID = "mcap"
 SERIALIZATION = "cdr"
 SCHEMA_ENCODING = "ros2msg"
 LIBRARY = f"maglev_tools.bag; {LIBRARY_IDENTIFIER}"
-DEFINITION_DELIMITER = "=" * 80
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 DEFAULT_DEPTH = 10000
+_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                "none": CompressionType.NONE, "": CompressionType.NONE}
 _DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)  # libyaml: ~6x faster than pure Python
 
 
 def _yaml(data) -> str:
     return yaml.dump(data, Dumper=_DUMPER, sort_keys=False, default_flow_style=False)
 
-# rosbag2's MSG_FIELD_TYPE_REGEX: the type of each field line ("foo_msgs/Bar" in "foo_msgs/Bar[] b")
-_FIELD_TYPE = re.compile(r"(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+")
-_PRIMITIVES = frozenset(("bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16",
-                         "uint16", "int32", "uint32", "int64", "uint64", "string", "wstring"))
+
+class BagInputError(ValueError):
+    """The path is not a bag this module reads (bad input: ``maglev bag`` exits 2)."""
 
 
-# --- message types -----------------------------------------------------------------------------
-
-def share_directory(package: str) -> pathlib.Path:
-    """The share directory of ``package`` (its ``msg/*.msg`` files): from the ament index when
-    there is one, else ``<prefix>/share/<package>`` of this interpreter (a plain venv)."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        return pathlib.Path(get_package_share_directory(package))
-    except Exception:  # no AMENT_PREFIX_PATH in a plain venv, or not indexed
-        pass
-    candidates = [pathlib.Path(sys.prefix) / "share" / package]
-    try:
-        spec = importlib.util.find_spec(package)
-    except (ImportError, ValueError):
-        spec = None
-    if spec is not None and spec.origin:  # <prefix>/lib/pythonX.Y/site-packages/<pkg>/__init__.py
-        candidates.append(pathlib.Path(spec.origin).resolve().parents[4] / "share" / package)
-    for c in candidates:
-        if c.is_dir():
-            return c
-    raise ValueError(f"no share directory for package {package!r} (looked in "
-                     f"{', '.join(str(c) for c in candidates)})")
+class ReindexRefused(RuntimeError):
+    """:func:`reindex` found nothing it could recover (``maglev bag reindex`` exits 1)."""
 
 
-def _msg_file(name: str) -> pathlib.Path:
+# --- message types: rosbags' typestore ---------------------------------------------------------
+
+@functools.lru_cache(maxsize=1)
+def typestore():
+    """rosbags' typestore of ROS 2 Jazzy (made once; read only here)."""
+    from rosbags.typesys import Stores, get_typestore
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def _full_name(name: str) -> str:
     package, kind, typ = split_type(name)
-    path = share_directory(package) / kind / f"{typ}.msg"
-    if not path.is_file():
-        raise ValueError(f"no message definition for {name!r}: {path} does not exist")
-    return path
-
-
-def _dependencies(text: str, package: str) -> List[str]:
-    """The non-primitive field types of a .msg text, sorted (as rosbag2's std::set)."""
-    deps = set()
-    for match in _FIELD_TYPE.finditer(text):
-        typ = match.group(1)
-        if typ in _PRIMITIVES:
-            continue
-        if "/" not in typ:
-            typ = "std_msgs/Header" if typ == "Header" else f"{package}/{typ}"
-        deps.add(typ)
-    return sorted(deps)
+    return f"{package}/{kind}/{typ}"
 
 
 def message_definition(name: str) -> str:
-    """The full ``ros2msg`` definition rosbag2 stores in the MCAP schema of type ``name``: the
-    .msg text, then depth first, each dependency once, ``\\n`` + 80 ``=`` + ``\\nMSG: pkg/Type\\n``
-    + its text. ValueError if a .msg file is missing."""
-    seen = set()
+    """The ``ros2msg`` definition of type ``name`` stored in its MCAP schema: the type's fields,
+    then every type it uses after a line of 80 ``=`` and ``MSG: pkg/Type``, as rosbags
+    generates it from its Jazzy typestore. ValueError for a type the typestore does not know."""
+    from rosbags.typesys import TypesysError
 
-    def text_of(type_name: str, depth: int) -> str:
-        if depth <= 0:
-            raise ValueError(f"message definition of {name!r} nests too deeply")
-        text = _msg_file(type_name).read_text()
-        out = text
-        for dep in _dependencies(text, split_type(type_name)[0]):
-            if dep not in seen:
-                seen.add(dep)
-                out += f"\n{DEFINITION_DELIMITER}\nMSG: {dep}\n" + text_of(dep, depth - 1)
-        return out
-
-    return text_of(name, 50)
+    full = _full_name(name)
+    try:
+        return typestore().generate_msgdef(full, ros_version=2)[0]
+    except (TypesysError, KeyError):
+        raise ValueError(f"no message definition for {name!r}: rosbags' ROS 2 Jazzy typestore "
+                         "does not know the type") from None
 
 
 def type_hash(name: str) -> str:
-    """RIHS01 type hash of ``name`` from the generated ``<Type>.json`` ('' if there is none)."""
-    package, kind, typ = split_type(name)
+    """The RIHS01 type hash of ``name`` from rosbags' Jazzy typestore ('' for a type it does not
+    know)."""
     try:
-        data = json.loads((share_directory(package) / kind / f"{typ}.json").read_text())
-    except (OSError, ValueError):
+        return typestore().hash_rihs01(_full_name(name))
+    except (KeyError, ValueError):
         return ""
-    full = f"{package}/{kind}/{typ}"
-    return next((h["hash_string"] for h in data.get("type_hashes", ())
-                 if h.get("type_name") == full), "")
 
 
 # --- QoS ---------------------------------------------------------------------------------------
@@ -172,6 +146,15 @@ def qos_yaml(profiles: Sequence[dict]) -> str:
     return _yaml(list(profiles)).rstrip()
 
 
+def _qos_list(text) -> list:
+    """The offered QoS profiles of a channel's metadata string ([] if none or unreadable)."""
+    try:
+        out = yaml.safe_load(text or "") or []
+    except yaml.YAMLError:
+        return []
+    return out if isinstance(out, list) else []
+
+
 def subscription_qos(offered: Sequence, depth: int = DEFAULT_DEPTH):
     """A QoS that matches every offered profile (rosbag2's rule): reliable if all publishers are
     reliable, else best effort; transient local if all are, else volatile; keep last ``depth``."""
@@ -185,6 +168,52 @@ def subscription_qos(offered: Sequence, depth: int = DEFAULT_DEPTH):
         else ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if transient
         else DurabilityPolicy.VOLATILE)
+
+
+# --- metadata.yaml -----------------------------------------------------------------------------
+
+def _bag_metadata(files: Sequence[dict], topics: Sequence[dict],
+                  ros_distro: str = ROS_DISTRO) -> dict:
+    """The ``rosbag2_bagfile_information`` mapping. ``files``: [{path, count, start, end}]
+    (log times [ns]; start/end None without messages); ``topics``: [{name, type,
+    serialization_format, offered_qos_profiles, type_description_hash, count}]."""
+    def span(items):
+        times = [(i["start"], i["end"]) for i in items if i["count"]]
+        if not times:
+            return 0, 0
+        start = min(t[0] for t in times)
+        return start, max(t[1] for t in times) - start
+
+    start, duration = span(files)
+    return {
+        "version": METADATA_VERSION,
+        "storage_identifier": STORAGE_ID,
+        "duration": {"nanoseconds": duration},
+        "starting_time": {"nanoseconds_since_epoch": start},
+        "message_count": sum(f["count"] for f in files),
+        "topics_with_message_count": [
+            {"topic_metadata": {"name": t["name"], "type": t["type"],
+                                "serialization_format": t["serialization_format"],
+                                "offered_qos_profiles": list(t["offered_qos_profiles"]),
+                                "type_description_hash": t["type_description_hash"]},
+             "message_count": t["count"]} for t in topics],
+        "compression_format": "",
+        "compression_mode": "",
+        "relative_file_paths": [f["path"] for f in files],
+        "files": [{"path": f["path"],
+                   "starting_time": {"nanoseconds_since_epoch": span([f])[0]},
+                   "duration": {"nanoseconds": span([f])[1]},
+                   "message_count": f["count"]} for f in files],
+        "custom_data": None,
+        "ros_distro": ros_distro,
+    }
+
+
+def _write_metadata(directory: pathlib.Path, metadata: dict) -> None:
+    """Write ``metadata.yaml`` atomically (a reader never sees half a file)."""
+    tmp = directory / "metadata.yaml.tmp"
+    tmp.write_text(_yaml({"rosbag2_bagfile_information": metadata}))
+    os.replace(tmp, directory / "metadata.yaml")
 
 
 # --- writing -----------------------------------------------------------------------------------
@@ -212,14 +241,13 @@ class BagWriter:
         if self.path.exists():
             raise FileExistsError(f"{self.path}: the output directory already exists "
                                   "(a bag is never overwritten)")
-        kinds = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
-                 "none": CompressionType.NONE, "": CompressionType.NONE}
-        if compression not in kinds:
+        if compression not in _COMPRESSION:
             raise ValueError(f"compression {compression!r} is invalid: allowed zstd, lz4, none")
         self.path.mkdir(parents=True)
         self.mcap_path = self.path / f"{self.path.name}_0.mcap"
         self._file = open(self.mcap_path, "wb")
-        self._mcap = Writer(self._file, chunk_size=chunk_size, compression=kinds[compression])
+        self._mcap = Writer(self._file, chunk_size=chunk_size,
+                            compression=_COMPRESSION[compression])
         self._mcap.start(profile="ros2", library=library)
         self._add = self._mcap.add_message
         self._schemas: Dict[str, int] = {}
@@ -234,7 +262,8 @@ class BagWriter:
                   offered_qos_profiles: Sequence[dict] = (), type_description_hash: str = ""
                   ) -> BagTopic:
         """Register a topic (one MCAP channel; one schema per type). ``definition`` defaults to
-        :func:`message_definition`, the hash to the type's generated one."""
+        :func:`message_definition` (ValueError for a type rosbags' typestore does not know),
+        the hash to :func:`type_hash`."""
         if name in self.topics:
             raise ValueError(f"topic {name!r} is already in the bag")
         if type_name not in self._schemas:
@@ -257,19 +286,15 @@ class BagWriter:
                   sequence & 0xFFFFFFFF)
         self._account(topic, 1, log_time_ns, log_time_ns)
 
-    def take_from(self, topic: BagTopic, take: Callable, cls: type,
-                  clock: Callable[[], int] = time.time_ns) -> int:
-        """Write every message ``take(cls, True)`` returns until it returns None (an rclpy
-        subscription handle's raw take: (bytes, info)); log time = the middleware's receive
-        time (``clock()`` if it has none), publish time = the source timestamp. Returns how
-        many. The recorder's hot loop: no per-message bookkeeping beyond the MCAP write."""
+    def write_taken(self, topic: BagTopic, taken: Iterable,
+                    clock: Callable[[], int] = time.time_ns) -> int:
+        """Write every (CDR bytes, message info) of ``taken`` (a raw subscription's messages,
+        ``rclpy_adapter.take_all``); log time = the middleware's receive time (``clock()`` if it
+        has none), publish time = the source timestamp. Returns how many. The recorder's hot
+        loop: no per-message bookkeeping beyond the MCAP write."""
         add, cid = self._add, topic.channel_id
         n, lo, hi = 0, 2**63 - 1, 0
-        while True:
-            taken = take(cls, True)
-            if taken is None:
-                break
-            data, info = taken
+        for data, info in taken:
             t = info["received_timestamp"] or clock()
             add(cid, t, data, info["source_timestamp"] or t,
                 (info["publication_sequence_number"] or 0) & 0xFFFFFFFF)
@@ -302,38 +327,18 @@ class BagWriter:
 
     def metadata(self) -> dict:
         """The ``rosbag2_bagfile_information`` mapping of what was written so far."""
-        start = self.start_ns if self.message_count else 0
-        duration = self.end_ns - self.start_ns if self.message_count else 0
-        name = self.mcap_path.name
-        return {
-            "version": METADATA_VERSION,
-            "storage_identifier": STORAGE_ID,
-            "duration": {"nanoseconds": duration},
-            "starting_time": {"nanoseconds_since_epoch": start},
-            "message_count": self.message_count,
-            "topics_with_message_count": [
-                {"topic_metadata": {"name": t.name, "type": t.type,
-                                    "serialization_format": SERIALIZATION,
-                                    "offered_qos_profiles": t.offered_qos_profiles,
-                                    "type_description_hash": t.type_description_hash},
-                 "message_count": t.count}
-                for t in self.topics.values()],
-            "compression_format": "",
-            "compression_mode": "",
-            "relative_file_paths": [name],
-            "files": [{"path": name, "starting_time": {"nanoseconds_since_epoch": start},
-                       "duration": {"nanoseconds": duration},
-                       "message_count": self.message_count}],
-            "custom_data": None,
-            "ros_distro": ROS_DISTRO,
-        }
+        n = self.message_count
+        files = [{"path": self.mcap_path.name, "count": n,
+                  "start": self.start_ns if n else None, "end": self.end_ns if n else None}]
+        topics = [{"name": t.name, "type": t.type, "serialization_format": SERIALIZATION,
+                   "offered_qos_profiles": t.offered_qos_profiles,
+                   "type_description_hash": t.type_description_hash, "count": t.count}
+                  for t in self.topics.values()]
+        return _bag_metadata(files, topics)
 
     def write_metadata(self) -> None:
         """Write metadata.yaml atomically (a reader never sees half a file)."""
-        text = _yaml({"rosbag2_bagfile_information": self.metadata()})
-        tmp = self.path / "metadata.yaml.tmp"
-        tmp.write_text(text)
-        os.replace(tmp, self.path / "metadata.yaml")
+        _write_metadata(self.path, self.metadata())
 
     def close(self) -> None:
         """Finish the MCAP file (summary, and rosbag2's ``rosbag2`` metadata record) and write
@@ -396,7 +401,6 @@ class RecordResult:
 
 class _Entry(NamedTuple):
     sub: object
-    cls: type
     topic: BagTopic
 
 
@@ -410,9 +414,10 @@ class Recorder:
     ``topics``: names to record (relative ones resolve against ``namespace``); ``all_topics``:
     every topic with a publisher, including ones that appear later (the graph is checked every
     ``discovery_period_s``), hidden ones only with ``include_hidden``, minus ``exclude``. A topic
-    is subscribed once it has a publisher; one whose type cannot be imported (or has no .msg) is
-    skipped with a warning to ``log``. ``context``: an initialised rclpy Context (None: the
-    default one, which must be initialised). ``run`` records, ``close`` finishes the bag.
+    is subscribed once it has a publisher; one whose type cannot be imported (or that rosbags'
+    typestore does not know) is skipped with a warning to ``log``. ``context``: an initialised
+    rclpy Context (None: the default one, which must be initialised). ``run`` records,
+    ``close`` finishes the bag.
     """
 
     def __init__(self, output: PathLike, topics: Sequence[str] = (), *, all_topics: bool = False,
@@ -428,6 +433,8 @@ class Recorder:
         import rclpy
         from rclpy.expand_topic_name import expand_topic_name
         from rclpy.validate_full_topic_name import validate_full_topic_name
+
+        from maglev_ros import rclpy_adapter
 
         topics = list(topics or ())
         if not topics and not all_topics:
@@ -450,6 +457,7 @@ class Recorder:
             except Exception as err:  # rclpy's InvalidTopicNameException (not a ValueError)
                 raise ValueError(f"invalid topic name {t!r}: {err}") from None
             resolved.append(full)
+        self._take_all = rclpy_adapter.take_all
         self.wanted = set(resolved)
         self.all_topics = all_topics
         self.exclude = {expand_topic_name(t, node_name, namespace) for t in exclude}
@@ -524,7 +532,7 @@ class Recorder:
                 event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
             topic = self.bag.add_topic(name, type_name, definition,
                                        [qos_to_dict(q) for q in offered], digest)
-            self._entries.append(_Entry(sub, cls, topic))
+            self._entries.append(_Entry(sub, topic))
             new += 1
         return new
 
@@ -537,12 +545,10 @@ class Recorder:
     # -- messages --
     def take_all(self) -> int:
         """Take every message waiting on every subscription into the bag; returns how many."""
-        take_from = self.bag.take_from
+        write, take_all = self.bag.write_taken, self._take_all
         n = 0
-        for sub, cls, topic in self._entries:
-            handle = sub.handle
-            with handle:
-                n += take_from(topic, handle.take_message, cls)
+        for sub, topic in self._entries:
+            n += write(topic, take_all(sub))
         return n
 
     def progress(self, elapsed_s: float, rate_hz: float, cpu_percent: float = 0.0
@@ -655,6 +661,41 @@ class BagMessage(NamedTuple):
     message: object  #: the deserialized message (bytes with ``raw=True``)
 
 
+def _mcap_files(directory: pathlib.Path, meta: Optional[dict]) -> List[pathlib.Path]:
+    """The MCAP files of a bag directory: those metadata.yaml names, else every ``*.mcap`` in
+    rosbag2's split order (``NAME_0``, ``NAME_1``, ... ``NAME_10``)."""
+    names = [pathlib.PurePath(p).name for p in (meta or {}).get("relative_file_paths", ())]
+    files = [directory / n for n in names if (directory / n).is_file()]
+    if files:
+        return files
+
+    def order(p: pathlib.Path):
+        m = re.search(r"_(\d+)$", p.stem)
+        return (p.stem[:m.start()] if m else p.stem, int(m.group(1)) if m else -1, p.name)
+    return sorted(directory.glob("*.mcap"), key=order)
+
+
+def _read_metadata(directory: pathlib.Path) -> Optional[dict]:
+    """The ``rosbag2_bagfile_information`` of ``directory/metadata.yaml`` (None without one);
+    ValueError for invalid YAML."""
+    meta_path = directory / "metadata.yaml"
+    if not meta_path.is_file():
+        return None
+    try:
+        meta = yaml.safe_load(meta_path.read_text()) or {}
+    except yaml.YAMLError as err:
+        raise ValueError(f"{meta_path}: invalid YAML: {err}") from None
+    meta = meta.get("rosbag2_bagfile_information") if isinstance(meta, dict) else None
+    return meta if isinstance(meta, dict) else None
+
+
+def _check_storage(directory: pathlib.Path, meta: Optional[dict]) -> None:
+    """BagInputError for a bag whose metadata names another storage than MCAP (sqlite3)."""
+    if meta and meta.get("storage_identifier", STORAGE_ID) != STORAGE_ID:
+        raise BagInputError(f"{directory}: storage {meta.get('storage_identifier')!r} is not "
+                            "supported (only mcap)")
+
+
 def _bag_files(path: PathLike):
     """(bag directory or None, metadata mapping or None, MCAP files) of a bag directory or of
     one .mcap file."""
@@ -663,53 +704,30 @@ def _bag_files(path: PathLike):
         return None, None, [path]
     if not path.is_dir():
         raise FileNotFoundError(f"{path}: no such bag (a directory or an .mcap file)")
-    meta = None
-    meta_path = path / "metadata.yaml"
-    if meta_path.is_file():
-        try:
-            meta = (yaml.safe_load(meta_path.read_text()) or {}).get(
-                "rosbag2_bagfile_information")
-        except yaml.YAMLError as err:
-            raise ValueError(f"{meta_path}: invalid YAML: {err}") from None
-    if meta and meta.get("storage_identifier", STORAGE_ID) != STORAGE_ID:
-        raise ValueError(f"{path}: storage {meta.get('storage_identifier')!r} is not supported "
-                         "(only mcap)")
-    names = [pathlib.PurePath(p).name for p in (meta or {}).get("relative_file_paths", ())]
-    files = [path / n for n in names if (path / n).is_file()] or sorted(path.glob("*.mcap"))
+    meta = _read_metadata(path)
+    _check_storage(path, meta)
+    files = _mcap_files(path, meta)
     if not files:
         raise FileNotFoundError(f"{path}: no .mcap file in the bag")
     return path, meta, files
 
 
-class _Prefix:
-    """The first ``length`` bytes of a binary file, as a stream."""
+class _WholeReads:
+    """A binary file whose short reads are its end: mcap's StreamReader then stops with
+    EndOfFile at a record that a killed writer left unfinished, instead of parsing its first
+    part (its ReadDataStream takes a short read for data)."""
 
-    def __init__(self, f, length: int):
-        self._f, self._left = f, length
+    def __init__(self, f):
+        self._f = f
 
     def read(self, n: int = -1) -> bytes:
-        n = self._left if n is None or n < 0 or n > self._left else n
         data = self._f.read(n)
-        self._left -= len(data)
-        return data
-
-
-def _complete_prefix(f) -> int:
-    """Length of the leading complete MCAP records of a file (magic included)."""
-    size = f.seek(0, io.SEEK_END)
-    pos = len(MCAP_MAGIC)
-    while pos + 9 <= size:
-        f.seek(pos)
-        _, length = struct.unpack("<BQ", f.read(9))
-        if pos + 9 + length > size:
-            break
-        pos += 9 + length
-    return pos
+        return data if n is None or n < 0 or len(data) == n else b""
 
 
 def _summary(f):
     """The MCAP summary of a properly closed file, else None (killed while recording)."""
-    size = f.seek(0, io.SEEK_END)
+    size = f.seek(0, os.SEEK_END)
     if size < 2 * len(MCAP_MAGIC):
         return None
     f.seek(size - len(MCAP_MAGIC))
@@ -718,24 +736,24 @@ def _summary(f):
     try:
         f.seek(0)
         summary = SeekingReader(f).get_summary()
-    except (McapError, struct.error, ValueError):
+    except Exception:  # noqa: BLE001 -- mcap, struct, zstd: a damaged summary
         return None
     return summary
 
 
 def _linear(f, topics) -> Iterator:
-    """(schema, channel, message) of the complete records of a truncated MCAP, in file order."""
-    length = _complete_prefix(f)
+    """(schema, channel, message) of the complete records of an unfinished MCAP, in file
+    order (mcap's stream reader, up to the first unfinished record)."""
     f.seek(0)
     try:
-        yield from NonSeekingReader(_Prefix(f, length)).iter_messages(
+        yield from NonSeekingReader(_WholeReads(f)).iter_messages(
             topics=topics, log_time_order=False)
-    except McapError:  # EndOfFile at the end of the complete records
+    except EndOfFile:
         return
 
 
 def _iter_mcap(path: pathlib.Path, topics) -> Iterator:
-    """(schema, channel, message) in log-time order; a truncated file yields its complete
+    """(schema, channel, message) in log-time order; an unfinished file yields its complete
     chunks (sorted in memory)."""
     with open(path, "rb") as f:
         if _summary(f) is not None:
@@ -747,39 +765,48 @@ def _iter_mcap(path: pathlib.Path, topics) -> Iterator:
             yield from items
 
 
+def _iter_bag(path: PathLike, topics=None) -> Iterator:
+    """(MCAP path, schema, channel, message) of every file of a bag, each file in log-time
+    order; ValueError (naming the file) for a corrupt one."""
+    _, _, files = _bag_files(path)
+    for mcap_path in files:
+        messages = _iter_mcap(mcap_path, topics)
+        while True:
+            try:
+                item = next(messages, None)
+            except OSError:
+                raise
+            except Exception as err:  # zstd, struct, KeyError, mcap's own errors
+                raise _corrupt(mcap_path, err) from None
+            if item is None:
+                break
+            yield (mcap_path,) + tuple(item)
+
+
 def read(path: PathLike, topics: Optional[Iterable[str]] = None, raw: bool = False
          ) -> Iterator[BagMessage]:
     """The messages of a bag (a directory or an .mcap file) in log-time order, as
     ``(topic, type_name, log_time_ns, message)``; only ``topics`` if given; ``raw``: the CDR
-    bytes instead of the deserialized message. A bag whose recorder was killed reads up to its
-    last complete chunk. ValueError for a type that cannot be imported."""
+    bytes instead of the deserialized (rclpy) message. A bag whose recorder was killed reads up
+    to its last complete chunk. ValueError for a type that cannot be imported or a corrupt
+    file."""
     from rclpy.serialization import deserialize_message
 
     wanted = None if topics is None else list(topics)
     classes: Dict[str, type] = {}
-    _, _, files = _bag_files(path)
-    for mcap_path in files:
-        messages = _iter_mcap(mcap_path, wanted)
-        while True:
-            try:
-                item = next(messages, None)
-                if item is None:
-                    break
-                schema, channel, message = item
-                type_name = schema.name if schema is not None else ""
-                if raw:
-                    out = BagMessage(channel.topic, type_name, message.log_time, message.data)
-                else:
-                    cls = classes.get(type_name)
-                    if cls is None:
-                        cls = classes[type_name] = message_type(type_name)
-                    out = BagMessage(channel.topic, type_name, message.log_time,
-                                     deserialize_message(message.data, cls))
-            except ValueError:
-                raise
-            except Exception as err:  # zstd, struct, KeyError, the rmw's own errors
-                raise _corrupt(mcap_path, err) from None
-            yield out
+    for mcap_path, schema, channel, message in _iter_bag(path, wanted):
+        type_name = schema.name if schema is not None else ""
+        if raw:
+            yield BagMessage(channel.topic, type_name, message.log_time, message.data)
+            continue
+        cls = classes.get(type_name)
+        if cls is None:
+            cls = classes[type_name] = message_type(type_name)
+        try:
+            out = deserialize_message(message.data, cls)
+        except Exception as err:  # the rmw's own errors for bytes that are not the type
+            raise _corrupt(mcap_path, err) from None
+        yield BagMessage(channel.topic, type_name, message.log_time, out)
 
 
 def _corrupt(path, err: BaseException) -> ValueError:
@@ -837,7 +864,7 @@ def info(path: PathLike) -> dict:
         tm = t.get("topic_metadata", {})
         qos = tm.get("offered_qos_profiles") or []
         if isinstance(qos, str):  # metadata version <= 8
-            qos = yaml.safe_load(qos) or []
+            qos = _qos_list(qos)
         topics[tm.get("name")] = {"name": tm.get("name"), "type": tm.get("type"), "count": 0,
                                   "serialization_format": tm.get("serialization_format", ""),
                                   "offered_qos_profiles": qos,
@@ -850,10 +877,10 @@ def info(path: PathLike) -> dict:
                           "complete": scan["complete"]})
         for name, (type_name, chmeta) in scan["channels"].items():
             if name not in topics:
-                qos = yaml.safe_load(chmeta.get("offered_qos_profiles", "") or "") or []
                 topics[name] = {"name": name, "type": type_name, "count": 0,
                                 "serialization_format": SERIALIZATION,
-                                "offered_qos_profiles": qos,
+                                "offered_qos_profiles": _qos_list(
+                                    chmeta.get("offered_qos_profiles")),
                                 "type_description_hash": chmeta.get("topic_type_hash", "")}
         for name, n in scan["counts"].items():
             topics[name]["count"] += n
@@ -930,5 +957,489 @@ def format_info(bag: dict, verbose: bool = False) -> str:
     lines += [label("Service") + "0", label("Service information")]
     if not bag["complete"]:
         lines.append("Note: the MCAP file was not closed (the recorder was killed?): counts "
-                     "are those of its complete chunks.")
+                     "are those of its complete chunks; `maglev bag reindex` repairs it.")
     return "\n".join(lines)
+
+
+# --- reindex -----------------------------------------------------------------------------------
+
+@dataclass
+class ReindexedFile:
+    """What :func:`reindex` did with one MCAP file."""
+    path: str  #: its name in the bag
+    was_complete: bool  #: it had its summary and footer (kept as it was)
+    messages: int
+    chunks: int  #: chunks kept (of a rewritten file)
+    dropped_bytes: int = 0  #: the unfinished end a killed writer left (rewritten files)
+    reason: str = ""  #: why the rest of the file was dropped
+
+
+@dataclass
+class ReindexResult:
+    """The outcome of :func:`reindex`."""
+    path: pathlib.Path
+    files: List[ReindexedFile]
+    counts: Dict[str, int]  #: messages per topic, as metadata.yaml now says
+    start_ns: Optional[int]
+    end_ns: Optional[int]
+
+    @property
+    def messages(self) -> int:
+        return sum(self.counts.values())
+
+
+def _topic_record(channel: Channel, schema: Optional[Schema]) -> dict:
+    return {"name": channel.topic, "type": schema.name if schema is not None else "",
+            "serialization_format": channel.message_encoding,
+            "offered_qos_profiles": _qos_list(channel.metadata.get("offered_qos_profiles")),
+            "type_description_hash": channel.metadata.get("topic_type_hash", ""), "count": 0}
+
+
+class _Rewrite:
+    """A new MCAP file beside ``source`` (``<name>.reindex``) holding the complete records of
+    ``source``, written with mcap's Writer: every complete chunk becomes one chunk (the same
+    messages, bytes, times and sequence numbers), channels and schemas as they came."""
+
+    def __init__(self, source: pathlib.Path):
+        self.source = source
+        self.tmp = source.with_name(source.name + ".reindex")
+        self.size = source.stat().st_size
+        self.header: Optional[Header] = None
+        self.file = None
+        self.writer: Optional[Writer] = None
+        self.schemas: Dict[int, Schema] = {}
+        self.schema_ids: Dict[int, int] = {}  # source schema id -> new id
+        self.channels: Dict[int, Channel] = {}
+        self.channel_ids: Dict[int, int] = {}  # source channel id -> new id
+        self.counts: Dict[int, int] = {}  # source channel id -> messages
+        self.start: Optional[int] = None
+        self.end: Optional[int] = None
+        self.chunks = 0
+        self.kept = 0  # bytes of the source read as complete records
+        self.reason = ""
+        self.pending: List = []  # schemas and channels before the writer exists
+
+    @property
+    def messages(self) -> int:
+        return sum(self.counts.values())
+
+    def _open(self, compression: str) -> None:
+        if self.writer is not None:
+            return
+        self.tmp.unlink(missing_ok=True)  # left by a reindex that was itself killed
+        self.file = open(self.tmp, "wb")
+        # chunks end where the source's ended (flush); the size only bounds unchunked input
+        self.writer = Writer(self.file, chunk_size=64 << 20,
+                             compression=_COMPRESSION.get(compression, CompressionType.ZSTD))
+        header = self.header or Header(profile="ros2", library="")
+        library = "; ".join(s for s in (header.library, "reindexed by maglev_tools.bag") if s)
+        self.writer.start(profile=header.profile, library=library)
+        pending, self.pending = self.pending, []
+        for record in pending:
+            self._add(record)
+
+    def _add(self, record) -> None:
+        if self.writer is None:
+            self.pending.append(record)
+            return
+        w = self.writer
+        if isinstance(record, Schema):
+            if record.id not in self.schema_ids:
+                self.schemas[record.id] = record
+                self.schema_ids[record.id] = w.register_schema(record.name, record.encoding,
+                                                               record.data)
+        elif isinstance(record, Channel):
+            if record.id not in self.channel_ids:
+                if record.schema_id and record.schema_id not in self.schema_ids:
+                    raise McapError(f"channel {record.id} refers to the unknown schema "
+                                    f"{record.schema_id}")
+                self.channels[record.id] = record
+                self.counts[record.id] = 0
+                self.channel_ids[record.id] = w.register_channel(
+                    record.topic, record.message_encoding,
+                    self.schema_ids.get(record.schema_id, 0), dict(record.metadata))
+        elif isinstance(record, Message):
+            cid = self.channel_ids.get(record.channel_id)
+            if cid is None:
+                raise McapError(f"a message of the unknown channel {record.channel_id}")
+            w.add_message(cid, record.log_time, record.data, record.publish_time,
+                          record.sequence)
+            self.counts[record.channel_id] += 1
+            t = record.log_time
+            self.start = t if self.start is None or t < self.start else self.start
+            self.end = t if self.end is None or t > self.end else self.end
+
+    def copy(self) -> None:
+        """Read the source up to its first unfinished (or damaged) record."""
+        with open(self.source, "rb") as f:
+            head = f.read(len(MCAP_MAGIC))
+            if head != MCAP_MAGIC[:len(head)]:
+                raise BagInputError(f"{self.source}: not an MCAP file (it does not start with "
+                                    "the MCAP magic)")
+            f.seek(0)
+            # CRCs checked: a damaged chunk ends what is kept instead of passing on as data
+            records = StreamReader(_WholeReads(f), emit_chunks=True, validate_crcs=True).records
+            try:
+                for record in records:
+                    if isinstance(record, Header):
+                        self.header = record
+                    elif isinstance(record, Chunk):
+                        inner = breakup_chunk(record, validate_crc=True)
+                        self._open(record.compression)
+                        for r in inner:
+                            self._add(r)
+                        self.writer.flush()
+                        self.chunks += 1
+                    elif isinstance(record, (Schema, Channel)):
+                        self._add(record)
+                    elif isinstance(record, Message):  # an unchunked file
+                        self._open("zstd")
+                        self._add(record)
+                    elif isinstance(record, Metadata) and record.name != "rosbag2":
+                        self._open("zstd")
+                        self.writer.add_metadata(record.name, dict(record.metadata))
+                    elif isinstance(record, Attachment):
+                        self._open("zstd")
+                        self.writer.add_attachment(record.create_time, record.log_time,
+                                                   record.name, record.media_type, record.data)
+                    elif isinstance(record, (DataEnd, Footer)):
+                        break  # the summary section follows: rebuilt from the data
+                    self.kept = f.tell()
+            except EndOfFile:
+                self.reason = "an unfinished record, as a killed writer leaves it"
+            except InvalidMagic:
+                raise BagInputError(f"{self.source}: not an MCAP file (invalid magic)") from None
+            except Exception as err:  # noqa: BLE001 -- mcap, zstd, lz4, struct: damaged data
+                self.reason = f"damaged data ({type(err).__name__}: {err})"
+
+    def topics(self) -> List[dict]:
+        out: Dict[str, dict] = {}
+        for cid, ch in self.channels.items():
+            t = out.setdefault(ch.topic, _topic_record(ch, self.schemas.get(ch.schema_id)))
+            t["count"] += self.counts[cid]
+        return list(out.values())
+
+    def finish(self, metadata: dict) -> None:
+        """Write the rosbag2 metadata record, the summary and the footer; sync the file."""
+        self._open("zstd")
+        self.writer.add_metadata("rosbag2", {"serialized_metadata": _yaml(metadata)})
+        self.writer.finish()
+        self.file.flush()
+        os.fsync(self.file.fileno())
+        self.file.close()
+
+    def abort(self) -> None:
+        if self.file is not None:
+            self.file.close()
+        self.tmp.unlink(missing_ok=True)
+
+
+def _complete_file(path: pathlib.Path, summary) -> tuple:
+    """(file entry, topics) of a properly closed MCAP file, from its summary."""
+    topics: Dict[str, dict] = {}
+    counts = summary.statistics.channel_message_counts if summary.statistics else {}
+    for cid, ch in summary.channels.items():
+        t = topics.setdefault(ch.topic, _topic_record(ch, summary.schemas.get(ch.schema_id)))
+        t["count"] += counts.get(cid, 0)
+    n = summary.statistics.message_count if summary.statistics else 0
+    entry = {"path": path.name, "count": n,
+             "start": summary.statistics.message_start_time if n else None,
+             "end": summary.statistics.message_end_time if n else None}
+    return entry, list(topics.values())
+
+
+def reindex(path: PathLike) -> ReindexResult:
+    """Make the bag directory ``path`` valid again, as ``ros2 bag reindex`` does, also after its
+    recorder was killed: an MCAP file without summary and footer is rewritten with every
+    complete chunk (the unfinished end a killed writer leaves is dropped), its summary, footer
+    and rosbag2 metadata record, and replaces the old one atomically; ``metadata.yaml`` is
+    written anew with the true per-topic counts and time span. Complete files stay as they
+    are. FileNotFoundError / BagInputError for a path that is not a bag directory,
+    ReindexRefused when no complete message is left (the files are not touched then)."""
+    directory = pathlib.Path(path)
+    if not directory.exists():
+        raise FileNotFoundError(f"{directory}: no such bag directory")
+    if not directory.is_dir():
+        raise BagInputError(f"{directory}: not a bag directory (reindex takes the directory "
+                            "that holds metadata.yaml and the .mcap file)")
+    try:
+        meta = _read_metadata(directory)
+    except ValueError:
+        meta = None  # a damaged metadata.yaml is what reindex replaces
+    _check_storage(directory, meta)
+    files = _mcap_files(directory, None)
+    if not files:
+        raise BagInputError(f"{directory}: not a bag: no .mcap file in it")
+    entries, topics, rewrites, reports = [], [], [], []
+    try:
+        for p in files:
+            with open(p, "rb") as f:
+                summary = _summary(f)
+            if summary is not None:
+                entry, file_topics = _complete_file(p, summary)
+                reports.append(ReindexedFile(p.name, True, entry["count"],
+                                             summary.statistics.chunk_count
+                                             if summary.statistics else 0))
+            else:
+                rw = _Rewrite(p)
+                rewrites.append(rw)
+                rw.copy()
+                entry = {"path": p.name, "count": rw.messages, "start": rw.start,
+                         "end": rw.end}
+                file_topics = rw.topics()
+                reports.append(ReindexedFile(p.name, False, rw.messages, rw.chunks,
+                                             rw.size - rw.kept, rw.reason))
+            entries.append(entry)
+            topics.append(file_topics)
+        if rewrites and not sum(e["count"] for e in entries):
+            raise ReindexRefused(
+                f"{directory}: nothing to recover: "
+                + "; ".join(f"{rw.source.name} ({rw.size} bytes) holds no complete chunk"
+                            for rw in rewrites)
+                + " (a recorder killed before its first flush)")
+        merged: Dict[str, dict] = {}
+        for file_topics in topics:
+            for t in file_topics:
+                m = merged.setdefault(t["name"], dict(t, count=0))
+                m["count"] += t["count"]
+        metadata = _bag_metadata(entries, list(merged.values()),
+                                 (meta or {}).get("ros_distro") or ROS_DISTRO)
+        for rw in rewrites:
+            rw.finish(metadata)
+        for rw in rewrites:
+            os.replace(rw.tmp, rw.source)
+    except BaseException:
+        for rw in rewrites:
+            rw.abort()
+        raise
+    _write_metadata(directory, metadata)
+    counts = {t["name"]: t["count"] for t in merged.values()}
+    spans = [(e["start"], e["end"]) for e in entries if e["count"]]
+    return ReindexResult(directory, reports, counts,
+                         min(s for s, _ in spans) if spans else None,
+                         max(e for _, e in spans) if spans else None)
+
+
+def format_reindex(result: ReindexResult) -> str:
+    """What :func:`reindex` did, a line per file and one for metadata.yaml."""
+    lines = []
+    for f in result.files:
+        if f.was_complete:
+            lines.append(f"{f.path}: complete (summary and footer present), kept as it was: "
+                         f"{f.messages} messages")
+        else:
+            why = f" ({f.reason})" if f.reason else ""
+            lines.append(f"{f.path}: was not closed: kept {f.chunks} complete chunks "
+                         f"({f.messages} messages), dropped the last {f.dropped_bytes} bytes"
+                         f"{why}; wrote its summary and footer")
+    span = ((result.end_ns - result.start_ns) * 1e-9 if result.start_ns is not None else 0.0)
+    lines.append(f"metadata.yaml rewritten: {result.messages} messages on "
+                 f"{len(result.counts)} topics over {span:.3f} s")
+    return "\n".join(lines)
+
+
+# --- diff --------------------------------------------------------------------------------------
+
+@dataclass
+class TopicDiff:
+    """How one topic compares in two bags."""
+    topic: str
+    count_a: int
+    count_b: int
+    type_a: str = ""
+    type_b: str = ""
+    index: Optional[int] = None  #: the first differing message (0-based, log-time order)
+    detail: str = ""  #: what differs in it
+
+    @property
+    def identical(self) -> bool:
+        return (self.count_a == self.count_b and self.type_a == self.type_b
+                and self.index is None)
+
+    def describe(self) -> str:
+        if self.count_b == 0 and not self.type_b:
+            return f"only in A ({self.count_a} messages)"
+        if self.count_a == 0 and not self.type_a:
+            return f"only in B ({self.count_b} messages)"
+        if self.type_a != self.type_b:
+            return f"types differ: {self.type_a} vs {self.type_b}"
+        first = f"message {self.index} differs: {self.detail}" if self.index is not None else ""
+        if self.count_a != self.count_b:
+            common = min(self.count_a, self.count_b)
+            return (f"counts differ: {self.count_a} vs {self.count_b}"
+                    + (f"; {first}" if first else f" (the first {common} identical)"))
+        if first:
+            return first
+        return f"identical ({self.count_a} messages)"
+
+
+@dataclass
+class DiffResult:
+    """The outcome of :func:`diff`: a :class:`TopicDiff` per compared topic."""
+    topics: List[TopicDiff] = field(default_factory=list)
+    tolerance: Optional[float] = None
+
+    @property
+    def identical(self) -> bool:
+        return all(t.identical for t in self.topics)
+
+    def format(self) -> str:
+        width = max((len(t.topic) for t in self.topics), default=0)
+        lines = [f"{t.topic:<{width}}  {t.describe()}" for t in self.topics]
+        differ = sum(not t.identical for t in self.topics)
+        lines.append(f"{len(self.topics)} topics identical" if not differ
+                     else f"{differ} of {len(self.topics)} topics differ")
+        return "\n".join(lines)
+
+
+class _Decoder:
+    """Decodes the CDR messages of one bag with rosbags, from the bag's own ``ros2msg``
+    schemas (rosbags' Jazzy typestore for a type whose schema it cannot parse)."""
+
+    def __init__(self):
+        from rosbags.typesys import Stores, get_typestore
+        self.store = get_typestore(Stores.EMPTY)
+        self._known: Dict[str, bool] = {}
+
+    def decode(self, schema: Optional[Schema], data: bytes):
+        """The message, or None if it cannot be decoded."""
+        if schema is None:
+            return None
+        name = schema.name
+        if name not in self._known:
+            self._known[name] = self._register(schema)
+        store = self.store if self._known[name] else typestore()
+        try:
+            return store.deserialize_cdr(data, name)
+        except Exception:  # noqa: BLE001 -- bytes that are not the type, an unknown type
+            return None
+
+    def _register(self, schema: Schema) -> bool:
+        from rosbags.typesys import get_types_from_idl, get_types_from_msg
+        try:
+            text = schema.data.decode()
+            types = (get_types_from_idl(text) if schema.encoding == "ros2idl"
+                     else get_types_from_msg(text, schema.name))
+            self.store.register(types)
+            return True
+        except Exception:  # noqa: BLE001 -- a schema rosbags cannot parse
+            return False
+
+
+def _value_text(v) -> str:
+    """A field value as the diff prints it: floats to the last digit, strings quoted."""
+    return repr(v) if isinstance(v, (float, str)) else str(v)
+
+
+def _difference(a, b, tolerance: float, where: str, store) -> Optional[str]:
+    """The first field in which decoded messages ``a`` and ``b`` differ, as text, or None:
+    floats within ``tolerance`` (absolute; NaN equals NaN), everything else exact."""
+    import numpy as np
+
+    if hasattr(a, "__msgtype__") and hasattr(b, "__msgtype__"):
+        if a.__msgtype__ != b.__msgtype__:
+            return f"{where or 'type'}: {a.__msgtype__} vs {b.__msgtype__}"
+        for name, _ in store.fielddefs[a.__msgtype__][1]:
+            d = _difference(getattr(a, name), getattr(b, name), tolerance,
+                            f"{where}.{name}" if where else name, store)
+            if d is not None:
+                return d
+        return None
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        a, b = np.asarray(a), np.asarray(b)
+        if a.shape != b.shape:
+            return f"{where}: {len(a)} vs {len(b)} elements"
+        if a.dtype.kind == "f" or b.dtype.kind == "f":
+            fa, fb = a.astype(float), b.astype(float)
+            bad = ~((np.abs(fa - fb) <= tolerance) | (np.isnan(fa) & np.isnan(fb)))
+        else:
+            bad = a != b
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            return f"{where}[{i}]: {_value_text(a[i].item())} vs {_value_text(b[i].item())}"
+        return None
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        if len(a) != len(b):
+            return f"{where}: {len(a)} vs {len(b)} elements"
+        for i, (x, y) in enumerate(zip(a, b)):
+            d = _difference(x, y, tolerance, f"{where}[{i}]", store)
+            if d is not None:
+                return d
+        return None
+    if isinstance(a, float) and isinstance(b, float):
+        if abs(a - b) <= tolerance or (math.isnan(a) and math.isnan(b)):
+            return None
+        return f"{where}: {_value_text(a)} vs {_value_text(b)}"
+    if type(a) is not type(b) or a != b:
+        return f"{where}: {_value_text(a)} vs {_value_text(b)}"
+    return None
+
+
+def _first_byte(a: bytes, b: bytes) -> int:
+    return next((i for i, (x, y) in enumerate(zip(a, b)) if x != y), min(len(a), len(b)))
+
+
+def _compare(a_schema, a: bytes, b_schema, b: bytes, tolerance: Optional[float],
+             decoders) -> Optional[str]:
+    """None when message ``a`` equals ``b`` (the same bytes; with a tolerance, the same fields
+    within it), else what differs first."""
+    if a == b:
+        return None
+    ma, mb = decoders[0].decode(a_schema, a), decoders[1].decode(b_schema, b)
+    if ma is None or mb is None:
+        return (f"bytes differ from offset {_first_byte(a, b)} ({len(a)} vs {len(b)} bytes; "
+                "not decodable)")
+    store = decoders[0].store if a_schema.name in decoders[0].store.fielddefs else typestore()
+    try:
+        d = _difference(ma, mb, tolerance or 0.0, "", store)
+    except (AttributeError, KeyError):  # the bags define the type differently
+        d = f"bytes differ from offset {_first_byte(a, b)} (the definitions differ)"
+    if d is not None:
+        return d
+    if tolerance is not None:
+        return None
+    return (f"bytes differ from offset {_first_byte(a, b)} ({len(a)} vs {len(b)} bytes; the "
+            "decoded fields are equal)")
+
+
+def diff(a: PathLike, b: PathLike, tolerance: Optional[float] = None,
+         topics: Optional[Sequence[str]] = None, exclude: Sequence[str] = ()) -> DiffResult:
+    """Compare bags ``a`` and ``b`` topic by topic: the same topics, and per topic the same
+    type, the same number of messages and, in log-time order, byte-identical messages (log and
+    publish times are not compared: they are when each run received them). ``tolerance``: the
+    messages are decoded (rosbags, each bag's own definitions) and float fields may differ by up
+    to it (absolute); integers (stamps included), strings, booleans and sequence lengths stay
+    exact. ``topics``: only these (each must be in one of the bags); ``exclude``: not these.
+    FileNotFoundError / ValueError for a missing or corrupt bag, a bad tolerance or topic."""
+    if tolerance is not None and not (math.isfinite(tolerance) and tolerance >= 0):
+        raise ValueError(f"tolerance {tolerance!r} is invalid: allowed a finite number >= 0")
+    # the topics of both bags first: a missing or damaged bag is an error before any output
+    infos = [info(a), info(b)]
+    names = [{t["name"]: t["type"] for t in i["topics"]} for i in infos]
+    every = sorted(set(names[0]) | set(names[1]))
+    if topics:
+        unknown = [t for t in topics if t not in every]
+        if unknown:
+            raise ValueError(f"topic {unknown[0]!r} is in neither bag (topics: "
+                             f"{', '.join(every) or 'none'})")
+        chosen = sorted(set(topics))
+    else:
+        chosen = every
+    chosen = [t for t in chosen if t not in set(exclude)]
+    # bag A's messages per topic in memory, bag B's compared as they come
+    a_msgs: Dict[str, list] = {t: [] for t in chosen}
+    for _, schema, channel, message in _iter_bag(a, chosen) if chosen else ():
+        a_msgs[channel.topic].append((schema, message.data))
+    result = {t: TopicDiff(t, len(a_msgs[t]), 0, names[0].get(t, ""), names[1].get(t, ""))
+              for t in chosen}
+    decoders = (_Decoder(), _Decoder())
+    for _, schema, channel, message in _iter_bag(b, chosen) if chosen else ():
+        d = result[channel.topic]
+        i = d.count_b
+        d.count_b += 1
+        if d.index is None and i < d.count_a and d.type_a == d.type_b:
+            a_schema, a_data = a_msgs[channel.topic][i]
+            detail = _compare(a_schema, a_data, schema, message.data, tolerance, decoders)
+            if detail is not None:
+                d.index, d.detail = i, detail
+    return DiffResult([result[t] for t in chosen], tolerance)

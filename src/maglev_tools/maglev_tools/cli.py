@@ -288,6 +288,27 @@ def _cmd_bag(args: argparse.Namespace) -> int:
         except (OSError, ValueError) as err:
             raise CliError(str(err)) from None
         return 0
+    if args.verb == "reindex":  # 0 done, 1 refused (nothing to recover, I/O), 2 not a bag
+        try:
+            result = bag.reindex(args.path)
+        except (FileNotFoundError, NotADirectoryError, bag.BagInputError) as err:
+            print(f"maglev bag reindex: {err}", file=sys.stderr)
+            return 2
+        except (bag.ReindexRefused, OSError) as err:
+            print(f"maglev bag reindex: {err}", file=sys.stderr)
+            return 1
+        for line in bag.format_reindex(result).splitlines():
+            print(f"maglev bag reindex: {result.path}: {line}", flush=True)
+        return 0
+    if args.verb == "diff":  # 0 identical, 1 different, 2 an error
+        try:
+            result = bag.diff(args.a, args.b, tolerance=args.tolerance, topics=args.topic,
+                              exclude=args.exclude or ())
+        except (OSError, ValueError) as err:
+            print(f"maglev bag diff: {err}", file=sys.stderr)
+            return 2
+        print(result.format(), flush=True)
+        return 0 if result.identical else 1
     if not args.paths and not args.all:
         raise CliError("bag record needs TOPIC... or -a")
     if args.paths and args.all:
@@ -430,8 +451,9 @@ def build_parser() -> argparse.ArgumentParser:
     service.add_argument("--namespace", default=None)
     service.set_defaults(func=_cmd_service)
 
-    bagp = sub.add_parser("bag", help="`bag record [-o DIR] [TOPIC... | -a]` and `bag info PATH` "
-                                      "(rosbag2 directories: metadata.yaml + MCAP)")
+    bagp = sub.add_parser("bag", help="`bag record [-o DIR] [TOPIC... | -a]`, `bag info PATH`, "
+                                      "`bag reindex DIR`, `bag diff A B` (rosbag2 directories: "
+                                      "metadata.yaml + MCAP)")
     bagsub = bagp.add_subparsers(dest="verb", metavar="VERB")
     bagsub.required = True
     rec = bagsub.add_parser("record", help="record topics into a new bag; Ctrl-C stops")
@@ -447,6 +469,39 @@ def build_parser() -> argparse.ArgumentParser:
     inf.add_argument("paths", nargs="+", metavar="PATH")
     inf.add_argument("-v", "--verbose", action="store_true", help="with QoS and type hashes")
     inf.set_defaults(func=_cmd_bag)
+    rei = bagsub.add_parser(
+        "reindex", help="make the bag of a killed recorder valid (like `ros2 bag reindex`)",
+        description="Make a bag valid again. An MCAP file without summary and footer (its "
+                    "recorder was killed) is rewritten with every complete chunk, its summary "
+                    "and footer, and replaces the old one atomically; the unfinished end is "
+                    "dropped (at most the last second of the recording). metadata.yaml is "
+                    "written anew with the true per-topic counts and time span. Exit 0 done, "
+                    "1 refused (nothing to recover), 2 not a bag directory.")
+    rei.add_argument("path", metavar="DIR", help="the bag directory")
+    rei.set_defaults(func=_cmd_bag)
+    dif = bagsub.add_parser(
+        "diff", help="compare two bags topic by topic (exit 0 identical, 1 not, 2 an error)",
+        description="Compare bags A and B: one line per topic, 'identical (N messages)', "
+                    "'counts differ: N vs M', 'message I differs: FIELD: X vs Y' (I counts from "
+                    "0 in log-time order), 'types differ' or 'only in A|B'. Identical means the "
+                    "same topics and, per topic, the same type, the same number of messages and "
+                    "byte-identical messages in order; receive (log) and publish times are not "
+                    "compared. /rosout, /diagnostics and /parameter_events differ from run to "
+                    "run: leave them out with --exclude, or name the topics with --topic. "
+                    "Exit 0 identical, 1 different, 2 an error (no such bag, a bad option).")
+    dif.add_argument("a", metavar="A", help="a bag directory (or .mcap file)")
+    dif.add_argument("b", metavar="B", help="the bag to compare it with")
+    dif.add_argument("--tolerance", type=float, default=None, metavar="X",
+                     help="decode the messages (rosbags, each bag's own definitions) and let "
+                          "float fields differ by up to X (absolute; NaN equals NaN); "
+                          "integers (stamps included), strings, booleans and sequence lengths "
+                          "stay exact")
+    dif.add_argument("--topic", nargs="+", action="extend", default=None, metavar="T",
+                     help="compare only these topics (absolute names; each must be in A or B)")
+    dif.add_argument("--exclude", nargs="+", action="extend", default=None, metavar="T",
+                     help="leave these topics out, e.g. --exclude /rosout /diagnostics "
+                          "/parameter_events")
+    dif.set_defaults(func=_cmd_bag)
 
     plotp = sub.add_parser("plot", help="Fig. 15-style PNG of a bag (reference, estimate, truth "
                                         "and the errors per axis)")

@@ -1,6 +1,14 @@
-"""The compiled twin of the offline loop (``offline_kernel``) against the Python modules it
-mirrors: the same records, state and noise stream, cycle for cycle, and the Python code taking
-over the cycles the twin does not cover."""
+"""The offline loop's compiled driver (``run_cycles``) against its cycle-by-cycle driver
+(``ClosedLoop.cycle``, ``compiled=False``): both call the same plant, controller and amplifier
+functions, so the records, state and noise stream agree cycle for cycle, through levitation,
+steps, a retune, landing, unusable estimates and a release; and the numerics run as plain
+Python (NUMBA_DISABLE_JIT=1) with the same results."""
+
+import json
+import os
+import subprocess
+import sys
+
 
 import numpy as np
 import pytest
@@ -9,9 +17,9 @@ from maglev_sim.closed_loop import ClosedLoop
 from maglev_control.controller import AxisGains, Mode
 from maglev_sim.plant import PlantConfig
 
-#: Rounding only: the twin writes every expression in the Python code's order (on the
-#: development machine the two loops agree bit for bit).
-TOL = {"rtol": 1e-9, "atol": 1e-15}
+#: The same functions on the same data: bit for bit (a tolerance of rounding, in case a
+#: compiled loop ever contracts differently from the per-call functions).
+TOL = {"rtol": 1e-12, "atol": 1e-18}
 
 
 def _experiment(loop: ClosedLoop) -> ClosedLoop:
@@ -32,9 +40,7 @@ def _assert_same(a: ClosedLoop, b: ClosedLoop) -> None:
         np.testing.assert_allclose(ra[key], rb[key], err_msg=key, **TOL)
     assert a.record.mode == b.record.mode
     assert a.controller.mode == b.controller.mode
-    sa, sb = a.plant.state, b.plant.state
-    for field in ("position_m", "quaternion", "velocity_m_s", "omega_body_rad_s"):
-        np.testing.assert_allclose(getattr(sa, field), getattr(sb, field), **TOL)
+    np.testing.assert_allclose(a.plant.x, b.plant.x, **TOL)
     assert a.plant.time_s == pytest.approx(b.plant.time_s, abs=1e-12)
     assert a.time_s == pytest.approx(b.time_s, abs=1e-12)
     for pa, pb in zip(a.controller.pids, b.controller.pids):
@@ -48,7 +54,7 @@ def _assert_same(a: ClosedLoop, b: ClosedLoop) -> None:
     np.testing.assert_array_equal(a.plant.hall_voltages(), b.plant.hall_voltages())
 
 
-def test_compiled_loop_reproduces_the_python_loop_through_levitation_steps_retune_and_landing():
+def test_compiled_loop_reproduces_the_cycle_by_cycle_loop_through_levitation_steps_and_landing():
     fast, slow = _experiment(ClosedLoop()), _experiment(ClosedLoop(compiled=False))
     assert fast.python_cycles == 1  # the first sample before levitate(); the rest compiled
     assert fast.compiled_cycles > 1000 and slow.compiled_cycles == 0
@@ -56,14 +62,14 @@ def test_compiled_loop_reproduces_the_python_loop_through_levitation_steps_retun
     _assert_same(fast, slow)
 
 
-def test_compiled_loop_reproduces_the_python_loop_with_current_drive_and_no_noise():
+def test_compiled_loop_reproduces_the_cycle_by_cycle_loop_with_current_drive_and_no_noise():
     config = PlantConfig(drive="current", noise=False)
     fast = _experiment(ClosedLoop(plant_config=config))
     slow = _experiment(ClosedLoop(plant_config=config, compiled=False))
     _assert_same(fast, slow)
 
 
-def test_cycles_with_an_invalid_estimate_run_in_python_and_the_loop_matches():
+def test_unusable_estimates_and_the_release_they_cause_match_in_both_loops():
     def shoved(loop: ClosedLoop) -> ClosedLoop:
         loop.levitate(settle_s=0.1)
         # the body thrown up to z = +1.4 mm: the bottom sensors' gaps close to 1.6 mm, beyond
@@ -73,8 +79,9 @@ def test_cycles_with_an_invalid_estimate_run_in_python_and_the_loop_matches():
         return loop
 
     fast, slow = shoved(ClosedLoop()), shoved(ClosedLoop(compiled=False))
-    assert fast.python_cycles > 1 and fast.compiled_cycles > 100
+    assert fast.compiled_cycles > 100
     assert fast.controller.fault.startswith("no valid pose")
+    assert fast.controller.fault == slow.controller.fault
     _assert_same(fast, slow)
 
 
@@ -90,7 +97,7 @@ def test_compiled_must_be_a_bool():
         ClosedLoop(compiled="yes")
 
 
-def test_a_patched_plant_step_is_run_not_bypassed_by_the_twin():
+def test_a_patched_plant_step_is_run_not_bypassed_by_the_compiled_loop():
     loop = ClosedLoop()
     loop.levitate(settle_s=0.05)
     calls = []
@@ -100,7 +107,7 @@ def test_a_patched_plant_step_is_run_not_bypassed_by_the_twin():
     assert len(calls) == 20 and loop.python_cycles >= 20
 
 
-def test_a_replaced_controller_gets_a_new_twin():
+def test_a_replaced_controller_is_the_one_the_loop_runs():
     from maglev_control.controller import Controller
 
     fast, slow = ClosedLoop(), ClosedLoop(compiled=False)
@@ -110,3 +117,37 @@ def test_a_replaced_controller_gets_a_new_twin():
         loop.run(0.1)
     assert fast.compiled_cycles > 0
     _assert_same(fast, slow)
+
+
+PLAIN_PYTHON_RUN = """
+import json, sys
+import numpy as np
+from maglev_sim.closed_loop import ClosedLoop
+loop = ClosedLoop()
+loop.levitate(settle_s=0.05)
+loop.controller.set_setpoint({"z": 50e-6, "yaw": 1e-3})
+loop.run(0.05)
+print(json.dumps({"x": loop.plant.x.tolist(), "t": loop.time_s,
+                  "currents": loop.record.command_a[-1].tolist(), "mode": loop.controller.mode.value,
+                  "jit": __import__("numba").config.DISABLE_JIT}))
+"""
+
+
+def test_the_numerics_run_as_plain_python_with_the_compiled_results():
+    """NUMBA_DISABLE_JIT=1: every compiled function runs as the Python it is written in (the
+    readable reference a debugger can step through); the same experiment gives the same state."""
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    out = subprocess.run([sys.executable, "-c", PLAIN_PYTHON_RUN], env=env, capture_output=True,
+                         text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    plain = json.loads(out.stdout)
+    assert plain["jit"] == 1
+    loop = ClosedLoop()
+    loop.levitate(settle_s=0.05)
+    loop.controller.set_setpoint({"z": 50e-6, "yaw": 1e-3})
+    loop.run(0.05)
+    assert plain["mode"] == loop.controller.mode.value == "holding"
+    assert plain["t"] == pytest.approx(loop.time_s, abs=1e-12)
+    np.testing.assert_allclose(plain["x"], loop.plant.x, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(plain["currents"], loop.record.command_a[-1], rtol=1e-9,
+                               atol=1e-12)
