@@ -8,7 +8,7 @@ import pytest
 
 from maglev_sim import paper
 
-DESIGN_DEFAULT = {  # DESIGN.md section 3
+DESIGN_DEFAULT = {  # docs/physics.md section 3
     "x": (0.0992, -532.727, 0.5636), "y": (0.1488, -532.727, 0.5636),
     "z": (1.2562, 1045.455, 3.2045), "roll": (0.5199, 407.898, 43.870),
     "pitch": (0.5199, 407.898, 43.870), "yaw": (0.0360, -412.997, 10.490)}

@@ -44,13 +44,13 @@ def test_no_coil_beyond_2_a_in_the_fig15_experiment(fig15):
 def test_1_mm_step_on_x_stays_stable_and_within_limits():
     m = step_response("x", 1e-3)
     assert m["settling_ms"] <= 110.0 and m["overshoot_pct"] <= 2.0
-    assert m["peak_current_a"] == pytest.approx(0.8, abs=0.1)  # DESIGN.md section 6
+    assert m["peak_current_a"] == pytest.approx(0.8, abs=0.1)  # docs/physics.md section 6
 
 
 def test_1_degree_step_on_yaw_stays_stable_and_within_limits():
     m = step_response("yaw", math.radians(1.0))
     assert m["settling_ms"] <= 110.0 and m["overshoot_pct"] <= 2.0
-    assert m["peak_current_a"] == pytest.approx(1.5, abs=0.1)  # DESIGN.md section 6
+    assert m["peak_current_a"] == pytest.approx(1.5, abs=0.1)  # docs/physics.md section 6
     assert m["peak_current_a"] <= 2.0
 
 

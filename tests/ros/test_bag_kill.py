@@ -1,9 +1,9 @@
 """`maglev bag record -a`, killed with SIGKILL, then `maglev bag reindex`: the bag is valid,
-``rosbags`` reads every message in it, and the loss is at most the last flush period (1 s).
+``rosbags`` reads every message in it, and the loss is at most one chunk, within 1 s.
 
 A publisher node in this process sends a pose and a numbered array per millisecond or so, each
 stamped with the system clock as it is published. The recorder (its own process, as a user runs
-it) flushes a chunk and rewrites ``metadata.yaml`` once a second; a new ``metadata.yaml`` is how
+it) flushes a chunk and rewrites ``metadata.yaml`` twice a second; a new ``metadata.yaml`` is how
 this test sees a flush. It kills the recorder at six moments: before its first flush, and 0,
 0.35, 0.7, 1.3 and 2.6 s after its first flush with messages (three phases of the first flush
 period, then after the second and the third flush). The moments count from the first flush
@@ -36,7 +36,7 @@ POSE, ARRAY = f"{NS}/pose", f"{NS}/array"
 MAGLEV = [sys.executable, "-m", "maglev_tools.cli"]
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                  reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-FLUSH_S = 1.0  # the recorder's flush period, the loss bound
+FLUSH_S = 1.0  # the loss bound: one chunk (the recorder flushes every 0.5 s) and its lag
 
 
 class Source:

@@ -81,6 +81,10 @@ def _one_cycle(k, tmp_path):
         client.spin_until(lambda: False, 1.0)  # landing (0.5 s) and the release fade
         assert _z(client, ns) < -1.0e-3
         assert client.lifecycle_state("driver") == "active"
+    except AssertionError as err:  # with what the nodes said
+        logs_text = "\n".join(f"--- {f.name}\n{f.read_text()[-3000:]}" for f in
+                              sorted(logs.glob("*.log")))
+        raise AssertionError(f"cycle {k}: {err}\n{logs_text}") from None
     finally:
         if client is not None:
             client.close()

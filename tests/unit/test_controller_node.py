@@ -32,6 +32,7 @@ from std_srvs.srv import Trigger
 from maglev_control import controller_node as cn
 from maglev_control.controller import DEFAULT_GAINS, GAIN_RANGES, ControllerConfig, Mode
 from maglev_ros import cdr, contract, diagnostics, node_main, sim_time
+from maglev_ros.parameters import READ_ONLY
 from maglev_description.machine import AXIS_NAMES, COIL_NAMES, DEFAULT
 from maglev_sim.plant import Plant, PlantConfig
 
@@ -207,32 +208,36 @@ def pose6(msg):
 def test_parameter_defaults_are_the_declared_parameters_with_their_values(rig):
     node = rig.node
     declared = set(node.list_parameters([], 0).names) - RCLPY_PARAMETERS
-    assert declared == (set(cn.PARAMETER_DEFAULTS) | set(cn.READ_ONLY_PARAMETERS)
-                        | {"realtime_priority"})
+    assert declared == set(cn.SPEC.names())
     assert node.get_parameter("realtime_priority").value == node_main.REALTIME_PRIORITY
-    for name, default in cn.PARAMETER_DEFAULTS.items():
+    read_only = set(cn.SPEC.names(READ_ONLY))
+    assert read_only == {"axis_names", "coil_names", "sensor_names"}
+    defaults = cn.SPEC.defaults()
+    for name, default in defaults.items():
         assert node.get_parameter(name).value == default, name
-        assert isinstance(default, int if name == "levitate_after_cycles" else float), name
+        if name not in read_only:
+            assert isinstance(default, int if name in ("levitate_after_cycles",
+                                                       "realtime_priority") else float), name
         assert node.describe_parameter(name).description, name
     cfg = ControllerConfig()
-    assert cn.PARAMETER_DEFAULTS["rate_hz"] == cfg.rate_hz == 1000.0
-    assert cn.PARAMETER_DEFAULTS["trim_current_a"] == cfg.trim_current_a
-    assert cn.PARAMETER_DEFAULTS["current_limit_a"] == cfg.current_limit_a
-    assert cn.PARAMETER_DEFAULTS["stale_timeout_s"] == 0.05
+    assert defaults["rate_hz"] == cfg.rate_hz == 1000.0
+    assert defaults["trim_current_a"] == cfg.trim_current_a
+    assert defaults["current_limit_a"] == cfg.current_limit_a
+    assert defaults["stale_timeout_s"] == 0.05
     for axis, g in zip(AXIS_NAMES, DEFAULT_GAINS):
-        assert cn.PARAMETER_DEFAULTS[f"gains.{axis}.kp"] == g.kp
-        assert cn.PARAMETER_DEFAULTS[f"gains.{axis}.tau"] == g.tau
+        assert defaults[f"gains.{axis}.kp"] == g.kp
+        assert defaults[f"gains.{axis}.tau"] == g.tau
         for field, (lo, hi) in GAIN_RANGES.items():
             r = node.describe_parameter(f"gains.{axis}.{field}").floating_point_range[0]
             assert (r.from_value, r.to_value) == (lo, hi)
     for axis, lim in zip(AXIS_NAMES, (1e-3,) * 3 + (math.radians(1.0),) * 3):
-        assert cn.PARAMETER_DEFAULTS[f"setpoint.{axis}"] == 0.0
+        assert defaults[f"setpoint.{axis}"] == 0.0
         r = node.describe_parameter(f"setpoint.{axis}").floating_point_range[0]
         assert r.from_value == pytest.approx(-lim) and r.to_value == pytest.approx(lim)
     assert node.get_parameter("axis_names").value == list(AXIS_NAMES)
     assert node.get_parameter("coil_names").value == list(COIL_NAMES)
     assert node.get_parameter("sensor_names").value == list(DEFAULT.sensor_names)
-    for name in cn.READ_ONLY_PARAMETERS:
+    for name in read_only:
         assert node.describe_parameter(name).read_only
 
 

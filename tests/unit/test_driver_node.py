@@ -28,7 +28,7 @@ from maglev_ros.contract import COIL_COMMAND, COIL_CURRENTS, QOS
 from maglev_ros import sim_time
 from maglev_driver import amplifier
 from maglev_driver.amplifier import SimulatedAmplifierBank, register
-from maglev_driver.driver_node import PARAMETER_DEFAULTS, DriverNode
+from maglev_driver.driver_node import SPEC, DriverNode
 
 N = len(COIL_NAMES)
 G = COIL_NAMES.index("G")
@@ -201,8 +201,9 @@ def settle(rig, cmd, cycles=5):
 def test_parameter_defaults_are_exactly_the_declared_parameters(rig):
     d = rig.driver
     declared = set(d._parameters) - RCLPY_PARAMETERS
-    assert declared == set(PARAMETER_DEFAULTS) | {"realtime_priority"}
+    assert declared == set(SPEC.names())
     assert d.get_parameter("realtime_priority").value == 50
+    PARAMETER_DEFAULTS = SPEC.defaults()
     for name, default in PARAMETER_DEFAULTS.items():
         assert d.get_parameter(name).value == default, name
     assert PARAMETER_DEFAULTS["backend"] == "simulated"

@@ -1,4 +1,4 @@
-"""The paper's misprints 4, 6, 8 and 11 (DESIGN.md section 7, README "The paper's misprints"),
+"""The paper's misprints 4, 6, 8 and 11 (docs/physics.md section 7, README "The paper's misprints"),
 each stated as a property of the project's model that would be false if the printed version were
 the physics. The others are tested where their numbers live:
 
@@ -28,7 +28,7 @@ the physics. The others are tested where their numbers live:
      test_hover_needs_0_765_a_with_table3_force_not_the_papers_0_9_a,
      test_text_turn_count_n1000_scales_the_force_as_the_design_table_says
 
-Expected values are computed here by hand from the coil table (DESIGN.md section 1: magnet
+Expected values are computed here by hand from the coil table (docs/physics.md section 1: magnet
 positions, axes) and Table 3, not read back from the module under test.
 """
 

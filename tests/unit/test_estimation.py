@@ -1,4 +1,4 @@
-"""Tests of maglev_control.estimation: Hall voltages -> pose (DESIGN.md section 5).
+"""Tests of maglev_control.estimation: Hall voltages -> pose (docs/physics.md section 5).
 
 The plant (maglev_sim) is the reference for the forward model; the estimator itself must not
 import it (checked in a subprocess).

@@ -1,4 +1,4 @@
-"""Tests of maglev_description.hall: the Hall-sensor chain of DESIGN.md section 5."""
+"""Tests of maglev_description.hall: the Hall-sensor chain of docs/physics.md section 5."""
 
 import dataclasses
 import math
@@ -23,7 +23,7 @@ def model():
 
 
 def _printed_field(d, chain=CHAIN):
-    """B(d) exactly as DESIGN.md section 5 prints it."""
+    """B(d) exactly as docs/physics.md section 5 prints it."""
     br, r, length = chain.magnet_remanence_t, chain.magnet_diameter_m / 2, chain.magnet_length_m
     e = d + length
     return br / 2 * (e / np.sqrt(r ** 2 + e ** 2) - d / np.sqrt(r ** 2 + d ** 2))

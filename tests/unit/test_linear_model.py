@@ -1,4 +1,4 @@
-"""Tests of maglev_sim.linear_model: Eq. 47-58 of Choi et al. (1995), DESIGN.md s. 3 and 7."""
+"""Tests of maglev_sim.linear_model: Eq. 47-58 of Choi et al. (1995), docs/physics.md s. 3 and 7."""
 
 import dataclasses
 import json
@@ -16,7 +16,7 @@ from maglev_sim.linear_model import (
 
 REL = 5e-3  # 0.5 %
 
-#: DESIGN.md section 3, Table-3 constants with the DEFAULT machine: (a1, a0, b0).
+#: docs/physics.md section 3, Table-3 constants with the DEFAULT machine: (a1, a0, b0).
 DESIGN_DEFAULT = {
     "x": (0.0992, -532.727, 0.5636),
     "y": (0.1488, -532.727, 0.5636),
@@ -101,7 +101,7 @@ def test_pitch_uses_iyy_and_roll_uses_ixx():
     assert c["roll"] == coefficients(TABLE3, DEFAULT)["roll"]
 
 
-# --- errata (DESIGN.md section 7) ----------------------------------------------------------------
+# --- errata (docs/physics.md section 7) ----------------------------------------------------------------
 
 def test_erratum5_printed_yaw_row_is_table3_formula_with_izz_4_16e_4():
     assert PAPER.body.izz_kgm2 == 4.16e-4
@@ -151,7 +151,7 @@ def test_erratum1_printed_x_has_no_damping_but_physical_x_does():
     assert PAPER_PRINTED["x"].a0 == pytest.approx(coefficients(TABLE3)["x"].a0, rel=REL)
 
 
-# --- open-loop figures (DESIGN.md section 3) -----------------------------------------------------
+# --- open-loop figures (docs/physics.md section 3) -----------------------------------------------------
 
 @pytest.mark.parametrize("axis", ["x", "y"])
 def test_x_y_open_loop_unstable_pole_23_rad_s_e_folding_43_ms(axis):

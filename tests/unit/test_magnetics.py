@@ -80,7 +80,7 @@ def test_coaxial_table_interpolates_the_model_between_grid_points():
 
 
 def test_coaxial_and_layered_nominal_values_match_design_table():
-    """DESIGN.md section 2: 0.702 / 0.129 (coaxial), 0.686 / 0.131 (layered), N = 960."""
+    """docs/physics.md section 2: 0.702 / 0.129 (coaxial), 0.686 / 0.131 (layered), N = 960."""
     assert mg.coaxial_force_per_amp(-0.015, LEV_SOL, LEV_MAG)[0] == pytest.approx(0.7023, 1e-3)
     assert mg.coaxial_force_per_amp(-0.010, CEN_SOL, CEN_MAG)[0] == pytest.approx(0.1290, 1e-3)
     assert mg.layered_dipole_force_per_amp(-0.015, LEV_SOL, LEV_MAG)[0] == pytest.approx(
@@ -110,7 +110,7 @@ def test_actuator_constants_at_the_hover_trim_meet_table3():
     assert c.K_rl == pytest.approx(29.3, rel=0.10)
     assert act.trim_current_a == pytest.approx(0.768, abs=0.005)
     assert act.axial_stiffness_per_amp == pytest.approx(72.0, abs=0.2)
-    # DESIGN.md section 2 "accurate coaxial model" column
+    # docs/physics.md section 2 "accurate coaxial model" column
     assert c.K_at == pytest.approx(55.3, abs=0.1)
     assert c.K_rl == pytest.approx(27.6, abs=0.1)
 

@@ -73,7 +73,7 @@ def test_lockstep_look_ahead_publishes_what_stepping_on_each_answer_would(contex
 
 def _diagnostics(node):
     out = []
-    node.diag_pub.publish = out.append
+    node.report.publisher.publish = out.append
     node.publish_diagnostics()
     return out[0].status[0].values
 

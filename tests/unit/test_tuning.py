@@ -1,4 +1,4 @@
-"""Pole placement of the I-PD gains (maglev_control.tuning, DESIGN.md section 6), checked by an
+"""Pole placement of the I-PD gains (maglev_control.tuning, docs/physics.md section 6), checked by an
 independent method: the eigenvalues of the closed-loop state matrix built here from the block
 diagram, not the characteristic polynomial that tuning.py solved to make the gains.
 
@@ -21,7 +21,7 @@ from maglev_description.machine import AXIS_NAMES
 from maglev_sim import linear_model
 
 MODELS = linear_model.preset("default")
-REFERENCE_POLES = (80.0, 80.0, 80.0, 400.0)  # DESIGN.md section 6: at -80 (x3), -400 rad/s
+REFERENCE_POLES = (80.0, 80.0, 80.0, 400.0)  # docs/physics.md section 6: at -80 (x3), -400 rad/s
 #: Coefficient error allowed for unrounded gains: float64 gets them to ~1e-15, eigvals adds its
 #: backward error on a matrix with entries up to ~1e4; 1e-10 leaves room for any LAPACK. A
 #: triple pole at -80 may then sit 0.09 rad/s off (cube-root sensitivity), the distinct ones
@@ -113,7 +113,7 @@ def rounding_tolerance(gains):
 
 @pytest.mark.parametrize("axis", AXIS_NAMES)
 def test_reference_gains_place_the_poles_within_their_4_digit_rounding(axis):
-    """DEFAULT_GAINS (DESIGN.md section 6) are the pole-placement gains rounded to 4 digits.
+    """DEFAULT_GAINS (docs/physics.md section 6) are the pole-placement gains rounded to 4 digits.
 
     Tolerance: a 4-digit value is within 5e-4 (relative) of the exact one. Each monic
     coefficient of the closed loop, c3 = 1/tau + a1, c2 = (a1 + tau a0 + b0 (kp tau + kd))/tau,

@@ -175,7 +175,7 @@ class AxisGains:
                 raise ValueError(f"{name} = {v!r} is invalid: allowed [{lo:g}, {hi:g}]")
 
 
-#: DESIGN.md section 6: closed-loop poles -80, -80, -80, -400 rad/s on the corrected model.
+#: docs/physics.md section 6: closed-loop poles -80, -80, -80, -400 rad/s on the corrected model.
 DEFAULT_GAINS: Tuple[AxisGains, ...] = (
     AxisGains(2.277e4, 5.678e5, 285.1, 1.563e-3),  # x
     AxisGains(2.277e4, 5.678e5, 285.1, 1.563e-3),  # y

@@ -4,7 +4,7 @@ Node ``controller`` in namespace ``/maglev`` (``--ros-args -r __ns:=/other`` mov
 name below is relative or private). No control math here: every callback hands its data to the
 core and publishes what the core returns.
 
-Topics (QoS ``contract.QOS``; see INTERFACE.md)
+Topics (QoS ``contract.QOS``; see docs/interface.md)
   sub ``hall_voltages`` (Float64MultiArray, one value per sensor of ``sensor_names``): one sample
       = one control cycle, ``Controller.update(volts, 1 / rate_hz)``, then publish
       ``coil_currents/command`` (14 currents [A], label "coil"), ``pose`` (the estimate; not
@@ -48,12 +48,12 @@ Hall sample ran a cycle for ``stale_timeout_s`` while levitating, holding or lan
 timer at ``rate_hz`` publishes ``Controller.update(None)`` commands until the core is idle: the
 release fade reaches the driver and keeps it fed.
 
-Executor cost: rclpy rebuilds its wait set from every entity at each wake-up (1 kHz here), so
-the node keeps few: no QoS event handlers on its publishers and subscriptions (~20 us each per
-wake-up), one steady housekeeping timer (driver poll at 4 Hz, diagnostics at 1 Hz), the stale
-timer only while levitated, the fade timer only while fading.
+Executor cost: every entity in the wait set costs CPU at each wake-up (1 kHz here), so the node
+keeps few: no QoS event handlers on its publishers and subscriptions, one steady housekeeping
+timer (driver poll at 4 Hz, diagnostics at 1 Hz), the stale timer only while levitated, the
+fade timer only while fading.
 
-Parameters (``PARAMETER_DEFAULTS``; the YAML file's ``controller`` section)
+Parameters (``SPEC``; the YAML file's ``controller`` section)
   ``setpoint.{x,y,z}`` [m] in [-1e-3, 1e-3], ``setpoint.{roll,pitch,yaw}`` [rad] in +-1 deg:
       run time; a change is a step; several through ``set_parameters_atomically`` step together.
   ``gains.<axis>.{kp,ki,kd,tau}``: run time, bumpless (``Controller.set_gains``), ranges of
@@ -63,7 +63,7 @@ Parameters (``PARAMETER_DEFAULTS``; the YAML file's ``controller`` section)
       is running (the reference would jump).
   ``rate_hz`` [Hz], ``trim_current_a`` [A], ``current_limit_a`` [A]: start-up only (they size the
       loops, the feed-forward and the allocator); a run-time change is refused with a reason.
-  Read only (``READ_ONLY_PARAMETERS``, not in the YAML file, overrides ignored): ``axis_names``,
+  Read only (not in the YAML file, overrides ignored): ``axis_names``,
   ``coil_names``, ``sensor_names`` -- the element order of the arrays.
 
 Every set request is validated as a whole before anything changes: the floating-point ranges
@@ -88,7 +88,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from lifecycle_msgs.msg import State, TransitionEvent
 from lifecycle_msgs.srv import GetState
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
@@ -101,6 +101,9 @@ from maglev_control.controller import (DEFAULT_GAINS, GAIN_RANGES, AxisGains, Co
                                        ControllerConfig, ControllerStateError, Mode)
 from maglev_control import controller as controller_core
 from maglev_ros import cdr, contract, diagnostics, node_main, sim_time
+from maglev_ros.parameters import READ_ONLY, STARTUP
+from maglev_ros.parameters import Parameter as Param
+from maglev_ros.parameters import ParameterSpec
 from maglev_description.machine import AXIS_NAMES, COIL_NAMES, DEFAULT
 
 NODE_NAME = "controller"
@@ -110,56 +113,64 @@ DRIVER_GET_STATE = "driver/get_state"
 DRIVER_TRANSITION_EVENT = "driver/transition_event"
 DRIVER_POLL_PERIOD_S = 0.25
 DRIVER_ANSWER_TIMEOUT_S = 1.0
-STALE_CHECK_PERIOD_S = 0.01  # each wake-up costs ~0.3 ms of CPU: keep timers slow
+STALE_CHECK_PERIOD_S = 0.01  # a timer wake-up is costly next to the loop: keep timers slow
 DIAGNOSTICS_EVERY = 4  # housekeeping ticks (of DRIVER_POLL_PERIOD_S): /diagnostics at 1 Hz
 DEFAULT_STALE_TIMEOUT_S = 0.05
 
 _CFG = ControllerConfig()
 
-#: Flat parameter name -> default, in the order of the YAML file. Built from ControllerConfig()
-#: and DEFAULT_GAINS; the node declares exactly these (plus READ_ONLY_PARAMETERS).
-PARAMETER_DEFAULTS: Dict[str, object] = {
-    "rate_hz": float(_CFG.rate_hz),
-    "trim_current_a": float(_CFG.trim_current_a),
-    "current_limit_a": float(_CFG.current_limit_a),
-    "stale_timeout_s": DEFAULT_STALE_TIMEOUT_S,
-    "levitate_duration_s": float(_CFG.levitate_duration_s),
-    "land_duration_s": float(_CFG.land_duration_s),
-    "levitate_after_cycles": 0,
-    **{f"setpoint.{a}": 0.0 for a in AXIS_NAMES},
-    **{f"gains.{a}.{f}": float(getattr(g, f)) for a, g in zip(AXIS_NAMES, DEFAULT_GAINS)
-       for f in GAIN_FIELDS},
-}
-
-#: Read-only element names of the arrays (describe the machine the core is built for; declared
-#: with ignore_override, so a parameter file cannot make them lie).
-READ_ONLY_PARAMETERS: Dict[str, List[str]] = {
-    "axis_names": list(AXIS_NAMES),
-    "coil_names": list(COIL_NAMES),
-    "sensor_names": list(DEFAULT.sensor_names),
-}
-
-#: Start-up-only parameters (a run-time change is refused).
-FIXED_PARAMETERS = ("rate_hz", "trim_current_a", "current_limit_a", "levitate_after_cycles")
-
 _UNITS = {"kp": ("A/m", "A/rad"), "ki": ("A/(m s)", "A/(rad s)"), "kd": ("A s/m", "A s/rad"),
           "tau": ("s", "s")}
-_DESCRIPTIONS = {
-    "rate_hz": ("control rate [Hz]; each Hall sample is one cycle of dt = 1/rate_hz", "start-up "
-                "only: set in the parameter file or with --ros-args -p, then restart"),
-    "trim_current_a": ("hover current of each levitating coil [A] (gravity feed-forward "
-                       "u_z = 4 i0)", "start-up only"),
-    "current_limit_a": ("per-coil current limit of the allocation [A]", "start-up only"),
-    "stale_timeout_s": ("abort (release the coils) when no Hall sample for this long [s] while "
-                        "levitated", "> 2 control periods; run time"),
-    "levitate_duration_s": ("duration of the lift-off reference [s]", "> 0; run time, not "
-                            "while levitating"),
-    "land_duration_s": ("duration of the landing reference [s]", "> 0; run time, not while "
-                        "landing"),
-    "levitate_after_cycles": ("scripted runs: levitate by itself at this control cycle (0: "
-                              "never; wait for the levitate service)", "start-up only; with "
-                              "the lockstep plant, runs with one seed then repeat exactly"),
-}
+_GAIN_WHAT = {"kp": "proportional gain", "ki": "integral gain", "kd": "derivative gain",
+              "tau": "derivative filter time constant"}
+
+
+def _setpoint_row(k: int, axis: str) -> Param:
+    lim, unit = (_CFG.setpoint_limit_m, "m") if k < 3 else (_CFG.setpoint_limit_rad, "rad")
+    return Param(f"setpoint.{axis}", 0.0, f"set-point of {axis} relative to the nominal pose; "
+                 "a change is a step (several via set_parameters_atomically step together)",
+                 unit=unit, low=-lim, high=lim)
+
+
+def _gain_row(k: int, axis: str, field: str, value: float) -> Param:
+    lo, hi = GAIN_RANGES[field]
+    return Param(f"gains.{axis}.{field}", float(value), f"{_GAIN_WHAT[field]} of the {axis} "
+                 "loop (I-PD); retuned bumplessly", unit=_UNITS[field][0 if k < 3 else 1],
+                 low=float(lo), high=float(hi))
+
+
+#: The controller's parameters (maglev_ros.parameters; the YAML file's ``controller``
+#: section), in the order of the YAML file. Defaults from ControllerConfig() and DEFAULT_GAINS.
+SPEC = ParameterSpec([
+    Param("rate_hz", float(_CFG.rate_hz), "control rate; each Hall sample is one cycle of "
+          "dt = 1/rate_hz", unit="Hz", low=0.0, low_open=True, when=STARTUP),
+    Param("trim_current_a", float(_CFG.trim_current_a), "hover current of each levitating "
+          "coil (gravity feed-forward u_z = 4 i0)", unit="A", low=0.0, low_open=True,
+          when=STARTUP),
+    Param("current_limit_a", float(_CFG.current_limit_a), "per-coil current limit of the "
+          "allocation", unit="A", low=0.0, low_open=True, when=STARTUP),
+    Param("stale_timeout_s", DEFAULT_STALE_TIMEOUT_S, "abort (release the coils) when no "
+          "usable Hall sample came for this long while levitated; at least two control "
+          "periods", unit="s", low=0.0, low_open=True),
+    Param("levitate_duration_s", float(_CFG.levitate_duration_s), "duration of the lift-off "
+          "reference; not changed while levitating", unit="s", low=0.0, low_open=True),
+    Param("land_duration_s", float(_CFG.land_duration_s), "duration of the landing reference; "
+          "not changed while landing", unit="s", low=0.0, low_open=True),
+    Param("levitate_after_cycles", 0, "scripted runs: levitate by itself at this control "
+          "cycle (0: never; wait for the levitate service); with the lockstep plant, runs "
+          "with one seed then repeat exactly", low=0, when=STARTUP),
+    *(_setpoint_row(k, a) for k, a in enumerate(AXIS_NAMES)),
+    *(_gain_row(k, a, f, getattr(g, f)) for k, (a, g) in enumerate(zip(AXIS_NAMES,
+                                                                        DEFAULT_GAINS))
+      for f in GAIN_FIELDS),
+    Param("axis_names", list(AXIS_NAMES), "element order of the axis arrays", when=READ_ONLY),
+    Param("coil_names", list(COIL_NAMES), "element order of the coil arrays", when=READ_ONLY),
+    Param("sensor_names", list(DEFAULT.sensor_names), "element order of the sensor arrays",
+          when=READ_ONLY),
+    node_main.REALTIME_PRIORITY_ROW,
+])
+#: Start-up-only parameters (a run-time change is refused).
+FIXED_PARAMETERS = SPEC.names(STARTUP)
 
 _LIFECYCLE_LABELS = {
     State.PRIMARY_STATE_UNKNOWN: "unknown", State.PRIMARY_STATE_UNCONFIGURED: "unconfigured",
@@ -179,32 +190,6 @@ def _state_label(state: State) -> str:
     return _LIFECYCLE_LABELS.get(state.id) or state.label or f"state {state.id}"
 
 
-def _descriptor(name: str) -> ParameterDescriptor:
-    """Descriptor (description, units, range) of a PARAMETER_DEFAULTS entry."""
-    d = ParameterDescriptor()
-    if name.startswith("setpoint."):
-        axis = name.split(".", 1)[1]
-        k = AXIS_NAMES.index(axis)
-        lim, unit = ((_CFG.setpoint_limit_m, "m") if k < 3 else (_CFG.setpoint_limit_rad, "rad"))
-        d.description = (f"set-point of {axis} relative to the nominal pose [{unit}]; a change "
-                         "is a step (several via set_parameters_atomically step together)")
-        d.additional_constraints = f"[{-lim:g}, {lim:g}] {unit}"
-        d.floating_point_range = [FloatingPointRange(from_value=-lim, to_value=lim, step=0.0)]
-    elif name.startswith("gains."):
-        _, axis, field = name.split(".")
-        lo, hi = GAIN_RANGES[field]
-        unit = _UNITS[field][0 if AXIS_NAMES.index(axis) < 3 else 1]
-        what = {"kp": "proportional gain", "ki": "integral gain", "kd": "derivative gain",
-                "tau": "derivative filter time constant"}[field]
-        d.description = f"{what} of the {axis} loop (I-PD) [{unit}]; retuned bumplessly"
-        d.additional_constraints = f"[{lo:g}, {hi:g}] {unit}"
-        d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi),
-                                                     step=0.0)]
-    else:
-        d.description, d.additional_constraints = _DESCRIPTIONS[name]
-    return d
-
-
 class ControllerNode(Node):
     """See the module docstring. ``node_kwargs`` go to ``rclpy.node.Node`` (context,
     parameter_overrides, cli_args, namespace ...)."""
@@ -212,10 +197,10 @@ class ControllerNode(Node):
     def __init__(self, **node_kwargs) -> None:
         node_kwargs.setdefault("namespace", contract.NAMESPACE)
         super().__init__(NODE_NAME, **node_kwargs)
-        self._declare_parameters()
-        self.realtime_priority = node_main.declare_realtime_priority(
-            self, self.get_parameter("use_sim_time").value)
-        p = {name: self.get_parameter(name).value for name in PARAMETER_DEFAULTS}
+        SPEC.declare(self)
+        p = SPEC.read(self)  # ValueError naming a refused start-up value and its range
+        self.realtime_priority = node_main.realtime_priority(
+            self, p["realtime_priority"], self.get_parameter("use_sim_time").value)
         gains = tuple(AxisGains(**{f: p[f"gains.{a}.{f}"] for f in GAIN_FIELDS})
                       for a in AXIS_NAMES)
         config = ControllerConfig(rate_hz=p["rate_hz"], gains=gains,
@@ -237,12 +222,12 @@ class ControllerNode(Node):
         self._sensor_names = tuple(self.controller.estimator.sensor_names)
 
         # counters (totals; the diagnostics report them and their change per report)
-        self.counts: Dict[str, int] = {
-            "cycles": 0, "samples_dropped_no_subscriber": 0, "duplicate_samples": 0,
-            "rejected.hall_voltages": 0,
-            "rejected.setpoint": 0, "invalid_estimates": 0, "saturated_cycles": 0,
-            "stale_aborts": 0, "driver_aborts": 0, "callback_errors": 0}
-        self._reported = dict(self.counts)
+        self.report = diagnostics.Reporter(
+            self, f"{self.get_fully_qualified_name()}: control loop", "maglev", (
+                "cycles", "samples_dropped_no_subscriber", "duplicate_samples",
+                "rejected.hall_voltages", "rejected.setpoint", "invalid_estimates",
+                "saturated_cycles", "stale_aborts", "driver_aborts"))
+        self.counts = self.report.counts
         self._answered = (None, None)  # the last sample answered: its bytes, its node time [ns]
         self.clock_catch_up = sim_time.ClockCatchUp(self)
         self._last_invalid_reason = ""
@@ -250,12 +235,11 @@ class ControllerNode(Node):
         self._last_fault_logged = ""
         self._last_mode = self.controller.mode
         self._last_sample_ns: Optional[int] = None
-        self._throttles: Dict[str, diagnostics.Throttle] = {}
         self._stats = diagnostics.LoopStats()
 
-        # Publishers. No QoS event handlers (rclpy's default incompatible-QoS/-type loggers): each is a
-        # waitable the executor rebuilds into its wait set at every wake-up, ~20 us apiece at
-        # 1 kHz; a mismatched peer shows in the diagnostics (no cycles, dropped samples).
+        # Publishers. No QoS event handlers (rclpy's default incompatible-QoS/-type loggers):
+        # each is a waitable in the executor's wait set; a mismatched peer shows in the
+        # diagnostics (no cycles, dropped samples).
         pub = functools.partial(self.create_publisher, qos_profile=contract.QOS,
                                 event_callbacks=PublisherEventCallbacks(
                                     use_default_callbacks=False))
@@ -263,9 +247,7 @@ class ControllerNode(Node):
         self._pose_pub = pub(PoseStamped, contract.POSE)
         self._ref_pub = pub(PoseStamped, contract.REFERENCE)
         self._eff_pub = pub(Float64MultiArray, contract.AXIS_EFFORTS)
-        self._diag_pub = pub(DiagnosticArray, contract.DIAGNOSTICS)
-        # The 1 kHz messages leave as CDR bytes (maglev_ros.cdr): a
-        # PoseStamped object filled and published per cycle costs ~30 us in Python, ~10 us so.
+        # The 1 kHz messages leave as CDR bytes (maglev_ros.cdr), not message objects
         self._cmd_enc = cdr.ArrayMessage("coil", len(COIL_NAMES))
         self._eff_enc = cdr.ArrayMessage("axis", len(AXIS_NAMES))
         self._pose_enc = cdr.PoseEncoder()
@@ -308,14 +290,6 @@ class ControllerNode(Node):
             f"{self._sensor_names}; driver at {self._driver_fqn()}")
 
     # --- parameters -----------------------------------------------------------------------
-    def _declare_parameters(self) -> None:
-        for name, default in PARAMETER_DEFAULTS.items():
-            self.declare_parameter(name, default, _descriptor(name))
-        for name, value in READ_ONLY_PARAMETERS.items():
-            d = ParameterDescriptor(description=f"element order of the {name[:-6]} arrays "
-                                    "(read only)", read_only=True)
-            self.declare_parameter(name, value, d, ignore_override=True)
-
     def _check_stale_timeout(self, v) -> float:
         lo = 2.0 * self._dt
         if not (isinstance(v, float) and math.isfinite(v) and v >= lo):
@@ -354,6 +328,8 @@ class ControllerNode(Node):
         stale = None
         for prm in params:
             name, v = prm.name, prm.value
+            if name in SPEC:
+                v = SPEC.value(name, v)  # names the value and its range
             if name.startswith("setpoint."):
                 setpoint[name.split(".", 1)[1]] = v
             elif name.startswith("gains."):
@@ -678,38 +654,22 @@ class ControllerNode(Node):
 
     # --- diagnostics and error handling ---------------------------------------------------
     def _reject(self, topic: str, why: str) -> None:
-        self.counts[f"rejected.{topic}"] += 1
-        if self._throttle(topic):
-            self.get_logger().warning(
-                f"{self.resolve_topic_name(topic)}: message refused: {why} "
-                f"({self.counts[f'rejected.{topic}']} refused so far)")
-
-    def _throttle(self, key: str) -> bool:
-        t = self._throttles.get(key)
-        if t is None:
-            t = self._throttles[key] = diagnostics.Throttle(1.0)
-        return t()
+        self.report.refused(topic, why, label=self.resolve_topic_name(topic))
 
     def _callback_failed(self, where: str, exc: BaseException) -> None:
-        if not self.context.ok():
-            return  # shutting down (Ctrl-C, SIGTERM): a callback racing it is not an error
-        self.counts["callback_errors"] += 1
-        if self._throttle("error." + where):
-            self.get_logger().error(f"{where} callback failed: {exc!r}\n"
-                                    f"{traceback.format_exc()}")
+        self.report.failed(where, exc)
 
     def _publish_diagnostics(self) -> None:
         try:
-            self._diag_pub.publish(diagnostics.diagnostic_array(self.get_clock().now().to_msg(),
-                                                       [self.diagnostic_status()]))
+            self.report.publish(*self.diagnostic_status())
         except Exception as exc:
             self._callback_failed("diagnostics", exc)
 
     def diagnostic_status(self):
-        """The node's DiagnosticStatus now; resets the per-report loop statistics."""
+        """(level, message, values) of the node's status now; resets the per-report loop
+        statistics."""
         c = self.controller
-        delta = {k: v - self._reported.get(k, 0) for k, v in self.counts.items()}
-        self._reported = dict(self.counts)
+        delta = self.report.since_report()
         mode = c.mode
         level, problems = diagnostics.OK, []
         if c.fault:
@@ -750,8 +710,7 @@ class ControllerNode(Node):
                        "clock_wait_timeouts": self.clock_catch_up.timeouts,
                        "scheduling": self.scheduling})
         self._stats.reset()
-        return diagnostics.status(f"{self.get_fully_qualified_name()}: control loop", "maglev", level,
-                         message, values)
+        return level, message, values
 
 
 def main(args=None) -> int:

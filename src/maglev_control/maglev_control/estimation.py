@@ -1,4 +1,4 @@
-"""Pose estimation: Hall voltages -> the manipulator's pose (DESIGN.md section 5).
+"""Pose estimation: Hall voltages -> the manipulator's pose (docs/physics.md section 5).
 
 Every control cycle (1 kHz) the controller turns the n >= 6 published Hall voltages into the pose
 q = [x, y, z, roll, pitch, yaw] [m, rad] relative to nominal, in two stages:
@@ -18,7 +18,7 @@ q = [x, y, z, roll, pitch, yaw] [m, rad] relative to nominal, in two stages:
        g = c - S t - K vec(R(theta)),
 
    linear in the translation t and nonlinear only in the angles theta. Its small-angle form is
-   the map of DESIGN.md, dg = M q with rows -[s_i^T, (b_i x s_i)^T] (``hall.gap_map``; cond 35 in
+   the map of docs/physics.md, dg = M q with rows -[s_i^T, (b_i x s_i)^T] (``hall.gap_map``; cond 35 in
    SI units for the default 3-2-1 layout); the least-squares pseudo-inverse M^+ serves any
    n >= 6 sensors.
 

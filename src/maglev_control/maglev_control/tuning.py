@@ -1,4 +1,4 @@
-"""Gain design by pole placement for one decoupled axis (DESIGN.md section 6).
+"""Gain design by pole placement for one decoupled axis (docs/physics.md section 6).
 
 Plant q'' + a1 q' + a0 q = b0 u (Eq. 53-58), controller in the feedback path
 C(s) = kp + ki/s + kd s/(tau s + 1) (the I-PD's set-point weights do not move the poles).

@@ -1,11 +1,11 @@
-"""The Hall-sensor position chain (DESIGN.md section 5; paper section 5): gap -> volts -> gap.
+"""The Hall-sensor position chain (docs/physics.md section 5; paper section 5): gap -> volts -> gap.
 
 The paper turns each Hall voltage into a distance through the position magnet's field curve and
 claims +-1 um from +-10 mV of noise, i.e. 10 V/mm at the nominal gap, which implies an amplifier
 stage. The default chain (``machine.HallChain``) reproduces that figure:
 
 - position magnet on the body, NdFeB cylinder of 3 mm diameter x 3 mm, Br = 1.15 T; on-axis field
-  at gap d (DESIGN.md section 5):
+  at gap d (docs/physics.md section 5):
   B(d) = (Br/2) [ (d + L)/sqrt(R^2 + (d + L)^2) - d/sqrt(R^2 + d^2) ] (L length, R radius);
   at d0 = 3 mm B = 43.54 mT, dB/dd = -28.82 T/m;
 - linear Hall sensor 25 V/T (2.5 mV/G), null 2.5 V at a 5 V supply, raw output clipped to
@@ -20,12 +20,12 @@ With the default chain the raw sensor saturates (5 V) at d = 1.83 mm, where the 
 would be 19.6 V, so the +18 V rail is what limits the small-gap side (d = 1.93 mm). The -18 V
 rail is never reached: as d -> infinity the output tends to 13.88 (2.5 V - 3.5885 V) = -15.11 V.
 
-Layout (DESIGN.md section 5): magnets on the body at p (body frame, q = 0), s the unit vector
+Layout (docs/physics.md section 5): magnets on the body at p (body frame, q = 0), s the unit vector
 from magnet to sensor, g = d0 - s . dp. For small motions q = [x, y, z, roll, pitch, yaw],
 dp = dt + theta x p, so dg = -[s^T, (p x s)^T] q (``gap_map``). The default 3-2-1 map has
 condition number 35 in SI units (1.9 with the angle columns scaled by 50 mm); the resting pose
 (z = -1.5 mm) gives 4.5 mm gaps and reads about -8.8 V on the three bottom (s = +z) sensors.
-A sensor sees only the gap along its own axis (no lateral cross-talk; DESIGN.md section 5).
+A sensor sees only the gap along its own axis (no lateral cross-talk; docs/physics.md section 5).
 
 The chain's formulas are compiled functions over its constants (``HallK``): the plant, the
 controller, the offline loop and the benchmark all call them. SI units; no rclpy.
@@ -432,7 +432,7 @@ class HallArray:
     """The array of Hall chains (one shared ``HallChain``), with seeded output noise.
 
     ``measure`` returns the published voltages: noise-free curve, plus white Gaussian noise of
-    sigma = ``chain.noise_sigma_v`` (3.33 mV, DESIGN.md s. 5) when ``noise`` is on, drawn from a
+    sigma = ``chain.noise_sigma_v`` (3.33 mV, docs/physics.md s. 5) when ``noise`` is on, drawn from a
     private ``numpy.random.Generator(PCG64(seed))``, added before the output rails clip. Two
     arrays with the same seed give identical sequences; ``seed=None`` seeds from the OS.
     """
@@ -552,7 +552,7 @@ def sense(px, py, pz, rot, body, directions, hk, noise, gaps, volts):
 def gap_map(sensors: Sequence[HallSensor]) -> np.ndarray:
     """Small-motion map M, shape (n, 6): dg [m] = M q, q = [x, y, z, roll, pitch, yaw] [m, rad].
 
-    Row i is -[s_i^T, (p_i x s_i)^T] (DESIGN.md s. 5), from g = d0 - s . (dt + theta x p).
+    Row i is -[s_i^T, (p_i x s_i)^T] (docs/physics.md s. 5), from g = d0 - s . (dt + theta x p).
     The default six sensors give cond(M) = 35; with the angle columns divided by 0.05 m (angles
     expressed as arc length at 50 mm) it is 1.9.
     """

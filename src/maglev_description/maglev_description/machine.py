@@ -3,9 +3,9 @@
 Everything here is geometry and constants in SI units (m, kg, A, Ohm, T); no physics beyond
 trivial derived quantities. The plant (maglev_sim) and the controller (maglev_control) both read
 it, so every number has one source. Coordinates: REP-103, q = [x, y, z, roll, pitch, yaw],
-body frame at the manipulator's centre of mass, z up (DESIGN.md section 1).
+body frame at the manipulator's centre of mass, z up (docs/physics.md section 1).
 
-Presets: ``DEFAULT`` (Tables 1-3 with DESIGN.md's corrections) and ``PAPER`` (the numbers as
+Presets: ``DEFAULT`` (Tables 1-3 with docs/physics.md's corrections) and ``PAPER`` (the numbers as
 printed, where the paper differs: Izz = 4.16e-4 behind Eq. 58, N = 1000 in the text).
 """
 
@@ -23,7 +23,7 @@ G0 = 9.80665  # standard gravity [m/s^2]
 
 Vec3 = Tuple[float, float, float]
 
-#: Coil order used on every topic and in every matrix (DESIGN.md section 1).
+#: Coil order used on every topic and in every matrix (docs/physics.md section 1).
 COIL_NAMES: Tuple[str, ...] = (
     "A", "A'", "B", "B'", "C", "C'", "D", "D'", "E", "F", "G", "H", "I", "J")
 #: Axis order of efforts, set-points and poses (REP-103).
@@ -92,7 +92,7 @@ class Magnet:
 
 @dataclass(frozen=True)
 class Coil:
-    """One of the 14 coils with its magnet (DESIGN.md section 1 table).
+    """One of the 14 coils with its magnet (docs/physics.md section 1 table).
 
     ``magnet_body_m``: magnet centre in the body frame at q = 0. ``axis``: unit vector of the coil
     axis in the base frame, equal to n, the direction of the force a positive current produces at
@@ -171,7 +171,7 @@ class HallSensor:
 
 @dataclass(frozen=True)
 class HallChain:
-    """Sensor chain of DESIGN.md section 5: position magnet, linear Hall sensor, amplifier."""
+    """Sensor chain of docs/physics.md section 5: position magnet, linear Hall sensor, amplifier."""
 
     magnet_diameter_m: float = 0.003
     magnet_length_m: float = 0.003
@@ -196,7 +196,7 @@ class HallChain:
 
 @dataclass(frozen=True)
 class Stops:
-    """Mechanical end stops (DESIGN.md section 3): one-sided stiff, damped contacts."""
+    """Mechanical end stops (docs/physics.md section 3): one-sided stiff, damped contacts."""
 
     translation_m: float = 1.5e-3  # +- on x, y, z; the body rests at z = -translation_m
     rotation_rad: float = math.radians(1.5)  # +- on roll, pitch, yaw (beyond the 1 deg range)

@@ -7,7 +7,7 @@ Node ``driver`` in namespace ``/maglev`` by default; every name it uses is relat
 ``-r __ns:=/other`` moves it. The lifecycle services ``driver/change_state``, ``driver/get_state``
 (and ``driver/transition_event``) come with ``rclpy.lifecycle.LifecycleNode``.
 
-Topics (INTERFACE.md): subscribes ``coil_currents/command`` (14 commanded currents [A], label
+Topics (docs/interface.md): subscribes ``coil_currents/command`` (14 commanded currents [A], label
 ``"coil"``), publishes ``coil_currents`` (the 14 currents the amplifiers deliver [A], label
 ``"coil"``) and ``/diagnostics``.
 
@@ -70,16 +70,13 @@ amplifiers would be advanced by 0 and then 2 periods (runs with one seed would d
 published once per second of wall (steady) time, so it keeps coming when simulated time stalls,
 and at every lifecycle transition and watchdog trip.
 
-Parameters (:data:`PARAMETER_DEFAULTS`) are read at ``configure``. Changing one while the driver
+Parameters (:data:`SPEC`) are read at ``configure``. Changing one while the driver
 is active is refused with a reason; otherwise the new value is validated at once and takes effect
 at the next ``configure`` (from inactive: ``cleanup``, then ``configure``). ``coil_names`` is read
-only (the topic order, INTERFACE.md).
+only (the topic order, docs/interface.md).
 
-Cost of one command message, active (dev container, wall clock): the command arrives and the
-delivered currents leave as CDR bytes (``maglev_ros.cdr``: take ~6 us,
-check ~2 us, publish ~15 us instead of ~30, ~12 and ~27 us as message objects), the simulated
-bank ~22-30 us, the watchdog ~9 us and reading the clock ~6 us; diagnostics ~100 us once a
-second.
+The command arrives and the delivered currents leave as CDR bytes (``maglev_ros.cdr``); the
+simulated bank is compiled (``maglev_driver.amplifier``).
 
 Amplifier backends: ``backend`` names an entry of the amplifier registry. A hardware backend
 registers itself with :func:`maglev_driver.amplifier.register` on import; a backend that is not
@@ -95,17 +92,19 @@ import time
 from typing import Dict, Optional
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from std_msgs.msg import Float64MultiArray
 
 from maglev_driver import amplifier as amplifier_core
 from maglev_ros import cdr, contract, diagnostics, node_main, sim_time
+from maglev_ros.parameters import READ_ONLY, STARTUP
+from maglev_ros.parameters import Parameter as Param
+from maglev_ros.parameters import ParameterSpec
 from maglev_description.machine import COIL_NAMES
-from maglev_ros.contract import COIL_COMMAND, COIL_CURRENTS, DIAGNOSTICS, NAMESPACE, QOS
-from maglev_ros.diagnostics import ERROR, OK, WARN, LoopStats, Throttle, diagnostic_array, status
+from maglev_ros.contract import COIL_COMMAND, COIL_CURRENTS, NAMESPACE, QOS
+from maglev_ros.diagnostics import ERROR, OK, WARN, LoopStats
 from maglev_driver.amplifier import (AmplifierBank, AmplifierConfig, backends, create,
                                      register)
 from maglev_driver.watchdog import CommandWatchdog, WatchdogConfig
@@ -115,38 +114,34 @@ NODE_NAME = "driver"
 _AMP = AmplifierConfig()
 _WD = WatchdogConfig()
 
-#: Every parameter of the node (flat name -> default); the node declares exactly these (plus
-#: ``realtime_priority``, see node_main.declare_realtime_priority, and rclpy's own
-#: ``use_sim_time`` and ``start_type_description_service``).
-PARAMETER_DEFAULTS: Dict[str, object] = {
-    "backend": "simulated",
-    "current_limit_a": float(_AMP.current_limit_a),
-    "bandwidth_hz": float(_AMP.bandwidth_hz),
-    "slew_rate_a_per_s": float(_AMP.slew_rate_a_per_s),
-    "supply_voltage_v": float(_AMP.supply_voltage_v),
-    "command_timeout_s": float(_WD.timeout_s),
-    "ramp_down_s": float(_WD.ramp_down_s),
-    "rate_hz": 1000.0,
-    "command_reject_a": 10.0,
-    "coil_names": list(COIL_NAMES),
-}
-
-#: One line per parameter (the descriptor's description; also for the YAML file's comments).
-PARAMETER_DESCRIPTIONS: Dict[str, str] = {
-    "backend": "amplifier backend, a name in the amplifier registry ('simulated' built in)",
-    "current_limit_a": "symmetric output limit of every amplifier [A]; commands beyond it are "
-                       "clamped",
-    "bandwidth_hz": "current-loop bandwidth of the amplifiers [Hz]",
-    "slew_rate_a_per_s": "maximum |di/dt| of the amplifiers [A/s]",
-    "supply_voltage_v": "amplifier supply: |R i| may not exceed it [V]",
-    "command_timeout_s": "watchdog: no valid command for this long trips it [s]",
-    "ramp_down_s": "watchdog: after a trip the currents ramp linearly to 0 within this [s]",
-    "rate_hz": "rate of the node's own timer, which publishes when the commands stop [Hz]",
-    "command_reject_a": "a command with any |value| above this is garbage and dropped [A]",
-    "coil_names": "element order of coil_currents and coil_currents/command (read only)",
-}
-
-READ_ONLY = frozenset({"coil_names"})
+#: The driver's parameters (maglev_ros.parameters; the YAML file's ``driver`` section), read at
+#: ``configure`` (a change is refused while active).
+SPEC = ParameterSpec([
+    Param("backend", "simulated", "amplifier backend, a name in the amplifier registry "
+          "('simulated' built in)", when=STARTUP),
+    Param("current_limit_a", float(_AMP.current_limit_a), "symmetric output limit of every "
+          "amplifier; commands beyond it are clamped", unit="A", low=0.0, low_open=True,
+          when=STARTUP),
+    Param("bandwidth_hz", float(_AMP.bandwidth_hz), "current-loop bandwidth of the amplifiers",
+          unit="Hz", low=0.0, low_open=True, when=STARTUP),
+    Param("slew_rate_a_per_s", float(_AMP.slew_rate_a_per_s), "maximum |di/dt| of the "
+          "amplifiers", unit="A/s", low=0.0, low_open=True, when=STARTUP),
+    Param("supply_voltage_v", float(_AMP.supply_voltage_v), "amplifier supply: |R i| may not "
+          "exceed it", unit="V", low=0.0, low_open=True, when=STARTUP),
+    Param("command_timeout_s", float(_WD.timeout_s), "watchdog: no valid command for this "
+          "long trips it (unless every current is zero)", unit="s", low=0.0, low_open=True,
+          when=STARTUP),
+    Param("ramp_down_s", float(_WD.ramp_down_s), "watchdog: after a trip the currents ramp "
+          "linearly to 0 within this", unit="s", low=0.0, when=STARTUP),
+    Param("rate_hz", 1000.0, "rate of the node's own timer, which publishes when the commands "
+          "stop", unit="Hz", low=0.0, low_open=True, when=STARTUP),
+    Param("command_reject_a", 10.0, "a command with any |value| above this is garbage and "
+          "dropped", unit="A", low=0.0, low_open=True, when=STARTUP),
+    Param("coil_names", list(COIL_NAMES), "element order of coil_currents and "
+          "coil_currents/command", when=READ_ONLY),
+    node_main.REALTIME_PRIORITY_ROW,
+])
+PARAMETER_NAMES = SPEC.names()
 
 #: Entry-point group searched for a backend that is not registered yet (module docstring).
 BACKEND_ENTRY_POINT_GROUP = "maglev_driver.backends"
@@ -159,21 +154,13 @@ MAX_DT_S = 0.1
 DIAGNOSTICS_PERIOD_S = 1.0
 
 _N = len(COIL_NAMES)
-_FLOAT_PARAMETERS = ("current_limit_a", "bandwidth_hz", "slew_rate_a_per_s", "supply_voltage_v",
-                     "command_timeout_s", "ramp_down_s", "rate_hz", "command_reject_a")
 
 
 class Settings:
     """The parameters, checked and turned into the objects the node uses."""
 
     def __init__(self, values: Dict[str, object]) -> None:
-        for name in _FLOAT_PARAMETERS:
-            v = values[name]
-            ok = (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                  and (v >= 0 if name == "ramp_down_s" else v > 0))
-            if not ok:
-                allowed = ">= 0" if name == "ramp_down_s" else "> 0"
-                raise ValueError(f"{name} = {v!r} is invalid: must be a finite number {allowed}")
+        values = {n: SPEC.value(n, v) for n, v in values.items() if n in SPEC}
         backend = values["backend"]
         if not isinstance(backend, str) or not backend.strip():
             raise ValueError(f"backend = {backend!r} is invalid: must be the name of a registered "
@@ -221,11 +208,10 @@ class DriverNode(LifecycleNode):
     def __init__(self, node_name: str = NODE_NAME, *, namespace: str = NAMESPACE,
                  **kwargs) -> None:
         super().__init__(node_name, namespace=namespace, **kwargs)
-        for name, default in PARAMETER_DEFAULTS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(
-                description=PARAMETER_DESCRIPTIONS[name], read_only=name in READ_ONLY))
-        self.realtime_priority = node_main.declare_realtime_priority(
-            self, self.get_parameter("use_sim_time").value)
+        SPEC.declare(self)  # the others are read and checked at configure
+        self.realtime_priority = node_main.realtime_priority(
+            self, SPEC.value("realtime_priority", self.get_parameter("realtime_priority").value),
+            self.get_parameter("use_sim_time").value)
         # Registered after declaring: declare_parameter runs the callbacks too.
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
@@ -266,14 +252,12 @@ class DriverNode(LifecycleNode):
         self._latched_off = False  # tripped and ramped down: bank disabled until re-activation
         self._last_error = ""
         self._stats = LoopStats()
-        self._warn_throttle = Throttle(1.0)
-        self._error_throttle = Throttle(1.0)
 
         # CDR bytes in and out on the 1 kHz path (maglev_ros.cdr)
         self._enc = cdr.ArrayMessage("coil", _N)
         self._zero_bytes = self._enc.encode([0.0] * _N)
         self._pub = self.create_publisher(Float64MultiArray, COIL_CURRENTS, QOS)
-        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, QOS)
+        self.report = diagnostics.Reporter(self, self.get_fully_qualified_name(), "simulated")
         self.create_subscription(Float64MultiArray, COIL_COMMAND, self._on_command, contract.INPUT_QOS,
                                  raw=True)
         # after the next answered command while commands flow (diagnostics.AfterCycle)
@@ -442,10 +426,8 @@ class DriverNode(LifecycleNode):
         self.commands_rejected += 1
         self._rejected_since_report += 1
         self._last_reject = why
-        if self._warn_throttle():
-            self.get_logger().warning(
-                f"command dropped ({why}); the last good command stays active "
-                f"[{self.commands_rejected} dropped so far]")
+        self.report.refused("commands", why, label=self.resolve_topic_name(COIL_COMMAND),
+                            consequence="the last good command stays active")
 
     def _report_trip(self) -> None:
         self._trip_reported = True
@@ -460,8 +442,7 @@ class DriverNode(LifecycleNode):
         if not self.context.ok():  # shutting down (Ctrl-C): a callback raced it, not an error
             return
         self._last_error = f"{type(e).__name__}: {e}"
-        if self._error_throttle():
-            self.get_logger().error(f"cycle failed ({self._last_error}); outputs off")
+        self.report.failed("cycle (outputs off)", e)
         try:
             if self._active and self._watchdog is not None:
                 self._watchdog.trip(t, f"internal error: {self._last_error}")
@@ -479,7 +460,7 @@ class DriverNode(LifecycleNode):
     # --- parameters --------------------------------------------------------------------------
 
     def _on_set_parameters(self, params) -> SetParametersResult:
-        mine = [p for p in params if p.name in PARAMETER_DEFAULTS]
+        mine = [p for p in params if p.name in SPEC and p.name != 'realtime_priority']
         if not mine:
             return SetParametersResult(successful=True)
         names = ", ".join(p.name for p in mine)
@@ -488,7 +469,7 @@ class DriverNode(LifecycleNode):
                 f"{names}: the driver reads its parameters at configure and is active now; "
                 "deactivate and clean it up, set the parameter, then configure and activate "
                 "again"))
-        values = {n: self.get_parameter(n).value for n in PARAMETER_DEFAULTS}
+        values = {n: self.get_parameter(n).value for n in PARAMETER_NAMES}
         values.update({p.name: p.value for p in mine})
         try:
             Settings(values)
@@ -525,7 +506,7 @@ class DriverNode(LifecycleNode):
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         bank = None
         try:
-            values = {n: self.get_parameter(n).value for n in PARAMETER_DEFAULTS}
+            values = {n: self.get_parameter(n).value for n in PARAMETER_NAMES}
             settings = Settings(values)
             _load_backend(settings.backend)
             bank = create(settings.backend, settings.amplifier)
@@ -549,7 +530,7 @@ class DriverNode(LifecycleNode):
         self._command = np.zeros(_N)
         self._t_advance = None
         # The fast timer runs only while commands are missing: a 1 kHz timer that wakes the
-        # executor for nothing costs ~0.3 ms of CPU per wake-up here. A slow watch timer starts it.
+        # executor for nothing costs the loop's CPU. A slow watch timer starts it.
         self._timer = self.create_timer(1.0 / settings.rate_hz, self._on_timer)
         self._watch_timer = self.create_timer(WATCH_PERIOD_S, self._on_watch)
         self._last_error = ""
@@ -620,18 +601,17 @@ class DriverNode(LifecycleNode):
 
     def _publish_diagnostics(self) -> None:
         try:
-            self._diag_pub.publish(diagnostic_array(self._ros_clock.now().to_msg(),
-                                                    [self.diagnostic_status()]))
+            self.report.publish(*self.diagnostic_status())
         except Exception as e:  # e.g. while the context shuts down
-            if self._error_throttle():
-                self.get_logger().warning(f"diagnostics not published: {e}")
+            self.report.failed("diagnostics", e)
         self._stats.reset()
         self._rejected_since_report = 0
         self._delivered_peak = self._delivered_max
 
     def diagnostic_status(self):
-        """The driver's DiagnosticStatus now (does not reset the per-report statistics). Also the
-        1 Hz health check: a latched amplifier fault trips the watchdog (latched)."""
+        """(level, message, values, hardware id) of the driver's status now (does not reset the
+        per-report statistics). Also the 1 Hz health check: a latched amplifier fault trips the
+        watchdog (latched)."""
         values: Dict[str, object] = {"lifecycle_state": self._lifecycle}
         level, message = OK, {"unconfigured": "unconfigured: outputs off (0 A)",
                               "inactive": "inactive: outputs off (0 A)",
@@ -699,8 +679,7 @@ class DriverNode(LifecycleNode):
             "last_error": self._last_error,
         })
         values.update({f"command_{k}": v for k, v in self._stats.values().items()})
-        return status(self.get_fully_qualified_name(), str(values["backend"]), level, message,
-                      values)
+        return level, message, values, str(values["backend"])
 
 
 def main(args=None) -> int:

@@ -1,8 +1,8 @@
 """Messages of the 1 kHz path as CDR bytes, and their checks.
 
-rclpy converts every message between Python objects and C structs field by field: a
-Float64MultiArray costs ~27 us to publish and ~30 us to take, plus ~12 us to check. The loop's
-own arrays and poses are written and read as their CDR bytes instead (``publish(bytes)``,
+rclpy converts every message between Python objects and C structs field by field, which costs
+a 1 kHz loop more than its numerics (``maglev bench`` compares the two rings). The loop's own
+arrays and poses are written and read as their CDR bytes instead (``publish(bytes)``,
 ``raw=True`` subscriptions). The bytes are what ``rclpy.serialization.serialize_message`` gives
 (the same length and bytes; the alignment padding, which rclpy leaves uninitialised, is zero
 here: tests/unit/test_cdr.py), so nothing changes on the wire: any ROS tool sees ordinary

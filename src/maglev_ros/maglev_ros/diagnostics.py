@@ -107,3 +107,69 @@ def diagnostic_array(stamp, statuses: Iterable[DiagnosticStatus]) -> DiagnosticA
 
 
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
+
+
+class Reporter:
+    """A node's health for /diagnostics, the same in the three nodes: counters (totals, and
+    their change since the last report), throttled warnings for refused input, counted and
+    throttled errors for a callback that failed (never the node's end), and the publisher of
+    its status.
+
+    ``name``: the status name (the node's fully qualified name, with a suffix);
+    ``hardware_id``: the status's hardware id."""
+
+    def __init__(self, node, name: str, hardware_id: str, counters=()) -> None:
+        from rclpy.event_handler import PublisherEventCallbacks
+
+        from maglev_ros import contract
+
+        self.node = node
+        self.name = name
+        self.hardware_id = hardware_id
+        self.counts: Dict[str, int] = {k: 0 for k in ("callback_errors", *counters)}
+        self._reported = dict(self.counts)
+        self._throttles: Dict[str, Throttle] = {}
+        self.publisher = node.create_publisher(
+            DiagnosticArray, contract.DIAGNOSTICS, contract.QOS,
+            event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
+
+    def throttle(self, key: str) -> bool:
+        """True at most once a second per ``key``."""
+        t = self._throttles.get(key)
+        if t is None:
+            t = self._throttles[key] = Throttle(1.0)
+        return t()
+
+    def since_report(self) -> Dict[str, int]:
+        """The change of every counter since the last call."""
+        delta = {k: v - self._reported.get(k, 0) for k, v in self.counts.items()}
+        self._reported = dict(self.counts)
+        return delta
+
+    def refused(self, what: str, why: str, label: str = "", consequence: str = "") -> None:
+        """An input refused: counted as ``rejected.<what>``, warned about once a second (as
+        ``label``, default ``what``, with the ``consequence`` of the refusal)."""
+        key = f"rejected.{what}"
+        self.counts[key] = self.counts.get(key, 0) + 1
+        if self.throttle(key):
+            self.node.get_logger().warning(
+                f"{label or what}: message refused: {why}"
+                f"{'; ' + consequence if consequence else ''} ({self.counts[key]} refused so far)")
+
+    def failed(self, where: str, exc: BaseException) -> None:
+        """A callback failed: counted, logged with its traceback once a second per place. While
+        the node shuts down (Ctrl-C, SIGTERM) a callback racing it is not an error."""
+        import traceback
+
+        if not self.node.context.ok():
+            return
+        self.counts["callback_errors"] += 1
+        if self.throttle("error." + where):
+            self.node.get_logger().error(f"{where} callback failed: {exc!r}\n"
+                                         f"{traceback.format_exc()}")
+
+    def publish(self, level: int, message: str, values: Dict[str, object],
+                hardware_id: Optional[str] = None) -> None:
+        """Publish the node's status now (stamped with its clock)."""
+        self.publisher.publish(diagnostic_array(self.node.get_clock().now().to_msg(), [
+            status(self.name, hardware_id or self.hardware_id, level, message, values)]))

@@ -4,26 +4,25 @@ real-time priority, spin the executor, shut down quietly on Ctrl-C / SIGTERM."""
 
 from __future__ import annotations
 
-from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
-
 from maglev_ros import scheduling
+from maglev_ros.parameters import STARTUP, Parameter
 
 #: Default of every node's ``realtime_priority`` (SCHED_FIFO; ros2_control's default too).
 REALTIME_PRIORITY = 50
+#: The row every node's parameter table has.
+REALTIME_PRIORITY_ROW = Parameter(
+    scheduling.PARAMETER, REALTIME_PRIORITY,
+    scheduling.DESCRIPTION + "; not applied on simulated time (lockstep)",
+    low=0, high=scheduling.MAX_PRIORITY, when=STARTUP)
 
 
-def declare_realtime_priority(node, simulated_time: bool) -> int:
-    """Declare the node's read-only ``realtime_priority`` (see maglev_ros.scheduling) and return
-    the priority ``run_node`` is to apply; ValueError naming the value and range. On simulated
-    time (lockstep: the plant's mode, use_sim_time for the others) it is 0: that loop has no
+def realtime_priority(node, priority: int, simulated_time: bool) -> int:
+    """The priority ``run_node`` is to apply for the node's ``realtime_priority`` (declared and
+    checked by its table), and what is in effect in ``node.scheduling``. On simulated time
+    (lockstep: the plant's mode, use_sim_time for the others) it is 0: that loop has no
     deadlines and runs as fast as it can, so a real-time priority would only take the cores
     from every other process."""
-    node.declare_parameter(scheduling.PARAMETER, REALTIME_PRIORITY, ParameterDescriptor(
-        description=scheduling.DESCRIPTION + "; not applied on simulated time (lockstep)",
-        read_only=True,
-        additional_constraints=f"integer in [0, {scheduling.MAX_PRIORITY}]; start-up only",
-        integer_range=[IntegerRange(from_value=0, to_value=scheduling.MAX_PRIORITY, step=1)]))
-    priority = scheduling.check_priority(node.get_parameter(scheduling.PARAMETER).value)
+    priority = scheduling.check_priority(priority)
     node.scheduling = ("normal scheduler (realtime_priority 0)" if priority == 0 else
                        "normal scheduler (realtime_priority is applied by the node's main)")
     if simulated_time and priority:

@@ -3,10 +3,8 @@
 does with its ``thread_priority``, and a warning naming the reason when the system refuses it.
 
 Every thread of the process is moved, the middleware's too: the loop's latency is the Python
-callback plus Fast DDS's receive and send threads. On the two-core development machine the
-three nodes at SCHED_FIFO 50 answered 99.94-99.97 % of the 1 kHz samples in time (p99
-0.70-0.77 ms) against 99.3-99.7 % (p99 0.88-0.95 ms) with the normal scheduler: a sample no
-longer waits behind a batch job or a test process for its core. The kernel's real-time
+callback plus Fast DDS's receive and send threads, and a sample should not wait behind a batch
+job or a test process for its core (BENCHMARKS.md measures both schedulers). The kernel's real-time
 throttling (``/proc/sys/kernel/sched_rt_runtime_us``, 95 % by default) keeps a runaway node from
 locking the machine. Needs CAP_SYS_NICE (root has it unless dropped) or an ``rtprio`` limit
 (``ulimit -r``, /etc/security/limits.conf) of at least the priority.

@@ -2,7 +2,7 @@
 
 Eq. 47-58 of the paper.
 
-At the nominal point every axis decouples (DESIGN.md section 3) into
+At the nominal point every axis decouples (docs/physics.md section 3) into
 
     q'' + a1 q' + a0 q = b0 u,
 
@@ -29,7 +29,7 @@ roll/pitch 0.5199, 407.898, 43.870; yaw 0.0360, -412.997, 10.490. Open loop x, y
 unstable pole at +23.0 rad/s (e-folding 43 ms), yaw +20.3 rad/s; z oscillates at 5.146 Hz with
 damping ratio 0.0194, roll and pitch at 3.214 Hz, 0.0129.
 
-The paper's printed Eq. 53-58 (``PAPER_PRINTED``, preset "paper") differ; errata (DESIGN.md s. 7):
+The paper's printed Eq. 53-58 (``PAPER_PRINTED``, preset "paper") differ; errata (docs/physics.md s. 7):
 
 1. Eq. 53 prints "X'' - 532.727 X' = 0.564 i_X": X is meant, and the centering back-EMF damping
    is missing; the preset reads it as a1 = 0, a0 = -532.727.
@@ -112,7 +112,7 @@ class ActuatorConstants:
             object.__setattr__(self, f.name, value)
 
 
-#: Table 3 of the paper (K_i* in N/A, not the printed N/m; K_b* as printed, see DESIGN.md s. 2).
+#: Table 3 of the paper (K_i* in N/A, not the printed N/m; K_b* as printed, see docs/physics.md s. 2).
 TABLE3 = ActuatorConstants(
     K_iat=0.705, K_at=57.5, K_rl=29.3,
     K_iac=0.124, K_ias=0.124,
@@ -193,7 +193,7 @@ class AxisModel:
 
 def coefficients(constants: ActuatorConstants,
                  machine: Machine = DEFAULT) -> Dict[str, AxisModel]:
-    """Per-axis models from Eq. 47-52 (corrected, DESIGN.md s. 3), keyed "x" ... "yaw".
+    """Per-axis models from Eq. 47-52 (corrected, docs/physics.md s. 3), keyed "x" ... "yaw".
 
     Uses the body's mass [kg] and Ixx, Iyy, Izz [kg m^2] and the geometry b, c, e [m] of
     ``machine``. Roll uses Ixx, pitch Iyy.

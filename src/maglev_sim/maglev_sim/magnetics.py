@@ -7,7 +7,7 @@ from the coil centre (magnet polarised along +axis, positive current right-hande
   second term carries (l - 2z)); ``printed=True`` gives the formula as printed.
 - ``layered_dipole_force_per_amp``: the paper's method (section 3.2): the magnet split into thin
   layers, each a dipole (Br/mu0) dV on the axis, F = m dBz/dz (Eq. 1-2).
-- ``coaxial_force_per_amp``: the accurate model (DESIGN.md section 2): the magnet as its equivalent
+- ``coaxial_force_per_amp``: the accurate model (docs/physics.md section 2): the magnet as its equivalent
   surface current K = Br/mu0 on the side face, the coil as loops over its winding cross-section,
   the loop-loop force in complete elliptic integrals; Gauss-Legendre quadrature.
 

@@ -35,7 +35,7 @@ PAPER_FREE_OSCILLATION = {  # theory (Eq. 55-57) and measurement (Fig. 13)
 
 
 def actuator_report(machine: Machine = DEFAULT, model: str = "coaxial") -> Dict[str, float]:
-    """Actuator constants at the nominal point and the hover trim current (INTERFACE.md keys)."""
+    """Actuator constants at the nominal point and the hover trim current (docs/interface.md keys)."""
     act = magnetics.actuator(machine, model)
     c = act.constants
     return {"K_iat": c.K_iat, "K_at": c.K_at, "K_rl": c.K_rl, "K_iac": c.K_iac,

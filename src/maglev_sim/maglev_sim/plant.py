@@ -237,7 +237,7 @@ class PlantConfig:
     max_substep_s: the integrator step; ``step(dt)`` takes ceil(dt / max_substep_s) substeps.
     stops: model the mechanical end stops. gravity: include the weight.
     divergence_limit_m / _rad: beyond these the state is impossible (the stops hold at 1.5 mm).
-    noise / seed: Gaussian Hall-sensor noise (DESIGN.md section 5) and its seed.
+    noise / seed: Gaussian Hall-sensor noise (docs/physics.md section 5) and its seed.
     """
 
     field_model: str = "coaxial"

@@ -45,23 +45,22 @@ The body starts resting on its stops. Parameters are read at start-up.
 
 from __future__ import annotations
 
-import math
 import os
 import time
 from array import array
 from typing import NamedTuple
 
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 from geometry_msgs.msg import PoseStamped
-from diagnostic_msgs.msg import DiagnosticArray
 
 from maglev_sim import plant as plant_core
 from maglev_ros import cdr, contract, diagnostics, node_main, rclpy_adapter
+from maglev_ros.parameters import READ_ONLY, STARTUP, Parameter, ParameterSpec
 from maglev_description.machine import DEFAULT, COIL_NAMES
 from maglev_sim.linear_plant import LinearPlant
 from maglev_sim.plant import DivergenceError, Plant, PlantConfig
@@ -69,43 +68,38 @@ from maglev_sim.plant import DivergenceError, Plant, PlantConfig
 MODES = ("realtime", "lockstep")
 MODELS = ("nonlinear", "linear", "paper")
 
-#: Parameter defaults (maglev_bringup/config/maglev.yaml mirrors them; a test compares).
-PARAMETER_DEFAULTS = {
-    "mode": "realtime",
-    "rate_hz": 1000.0,
-    "model": "nonlinear",
-    "field_model": "coaxial",
-    "drive": "voltage",
-    "noise.enabled": True,
-    "noise.seed": 0,
-    "current_reject_a": 10.0,
-    "lockstep_stall_s": 0.5,
-    "answer_timeout_s": 0.02,
-    "lockstep_wait_subscribers": 0,
-    "sensor_names": list(DEFAULT.sensor_names),
-    "coil_names": list(COIL_NAMES),
-}
-READ_ONLY = ("sensor_names", "coil_names")
-DESCRIPTIONS = {
-    "mode": "realtime (wall-clock timer) | lockstep (publishes /clock, one step per delivered "
-            "current message)",
-    "rate_hz": "integration and publishing rate [Hz]; the step is 1/rate_hz",
-    "model": "nonlinear (6-DOF, field model) | linear (Eq. 47-52, Table 3) | paper (Eq. 53-58)",
-    "field_model": "coaxial (accurate) | layered (the paper's layered dipole); nonlinear only",
-    "drive": "voltage (the paper's amplifiers: back-EMF damping) | current (ideal)",
-    "noise.enabled": "Gaussian Hall noise, sigma 3.33 mV",
-    "noise.seed": "seed of the Hall noise",
-    "current_reject_a": "a delivered-current message with |i| above this [A] is dropped",
-    "lockstep_stall_s": "lockstep: wall time before an unanswered sample is published again [s]",
-    "answer_timeout_s": "realtime: a tick waits for the answer (a delivered-current message) to "
-                        "the last sample at most this long [s], so the loop keeps its one "
-                        "sample of delay when the machine is busy",
-    "lockstep_wait_subscribers": "lockstep: the first step waits until pose/truth has this many "
-                                 "subscribers (a recorder or test probe that must see every "
-                                 "step; 0: only the loop)",
-    "sensor_names": "Hall sensors, in the order of hall_voltages",
-    "coil_names": "coils, in the order of coil_currents",
-}
+#: The plant's parameters (maglev_ros.parameters; the YAML file's ``plant`` section). All are
+#: read at start-up: the node refuses a change at run time.
+SPEC = ParameterSpec([
+    Parameter("mode", "realtime", "realtime (wall-clock timer) | lockstep (publishes /clock, "
+              "one step per delivered current message)", choices=MODES, when=STARTUP),
+    Parameter("rate_hz", 1000.0, "integration and publishing rate; the step is 1/rate_hz",
+              unit="Hz", low=0.0, low_open=True, when=STARTUP),
+    Parameter("model", "nonlinear", "nonlinear (6-DOF, field model) | linear (Eq. 47-52, "
+              "Table 3) | paper (Eq. 53-58)", choices=MODELS, when=STARTUP),
+    Parameter("field_model", "coaxial", "coaxial (accurate) | layered (the paper's layered "
+              "dipole); nonlinear only", choices=("coaxial", "layered"), when=STARTUP),
+    Parameter("drive", "voltage", "voltage (the paper's amplifiers: back-EMF damping) | "
+              "current (ideal)", choices=("voltage", "current"), when=STARTUP),
+    Parameter("noise.enabled", True, "Gaussian Hall noise, sigma 3.33 mV", when=STARTUP),
+    Parameter("noise.seed", 0, "seed of the Hall noise", low=0, when=STARTUP),
+    Parameter("current_reject_a", 10.0, "a delivered-current message with |i| above this is "
+              "dropped", unit="A", low=0.0, low_open=True, when=STARTUP),
+    Parameter("lockstep_stall_s", 0.5, "lockstep: wall time before an unanswered sample is "
+              "published again", unit="s", low=0.0, low_open=True, when=STARTUP),
+    Parameter("answer_timeout_s", 0.02, "realtime: a tick waits for the answer (a "
+              "delivered-current message) to the last sample at most this long, so the loop "
+              "keeps its one sample of delay when the machine is busy", unit="s", low=0.0,
+              low_open=True, when=STARTUP),
+    Parameter("lockstep_wait_subscribers", 0, "lockstep: the first step waits until "
+              "pose/truth has this many subscribers (a recorder or test probe that must see "
+              "every step; 0: only the loop)", low=0, when=STARTUP),
+    Parameter("sensor_names", list(DEFAULT.sensor_names), "Hall sensors, in the order of "
+              "hall_voltages", when=READ_ONLY),
+    Parameter("coil_names", list(COIL_NAMES), "coils, in the order of coil_currents",
+              when=READ_ONLY),
+    node_main.REALTIME_PRIORITY_ROW,
+])
 
 
 class AnswerTiming:
@@ -188,24 +182,14 @@ class _Sample(NamedTuple):
 class PlantNode(Node):
     def __init__(self, **kwargs):
         super().__init__("plant", namespace=contract.NAMESPACE, **kwargs)
-        for name, value in PARAMETER_DEFAULTS.items():
-            self.declare_parameter(name, value, ParameterDescriptor(
-                description=DESCRIPTIONS[name], read_only=name in READ_ONLY))
-        p = {name: self.get_parameter(name).value for name in PARAMETER_DEFAULTS}
-        self.realtime_priority = node_main.declare_realtime_priority(self, p["mode"] == "lockstep")
-        if p["mode"] not in MODES:
-            raise ValueError(f"mode = {p['mode']!r} is invalid: allowed {MODES}")
-        for name in ("rate_hz", "current_reject_a", "lockstep_stall_s", "answer_timeout_s"):
-            if not (math.isfinite(p[name]) and p[name] > 0):  # NaN fails both
-                raise ValueError(f"{name} = {p[name]!r} is invalid: allowed (0, inf)")
+        SPEC.declare(self)
+        p = SPEC.read(self)  # ValueError naming a refused start-up value and its range
+        self.realtime_priority = node_main.realtime_priority(self, p["realtime_priority"],
+                                                             p["mode"] == "lockstep")
         self.mode = p["mode"]
-        self.dt = 1.0 / float(p["rate_hz"])
-        self.reject_a = float(p["current_reject_a"])
-        self.stall_s = float(p["lockstep_stall_s"])
-        if not (isinstance(p["lockstep_wait_subscribers"], int)
-                and p["lockstep_wait_subscribers"] >= 0):
-            raise ValueError(f"lockstep_wait_subscribers = {p['lockstep_wait_subscribers']!r} "
-                             "is invalid: allowed an integer >= 0")
+        self.dt = 1.0 / p["rate_hz"]
+        self.reject_a = p["current_reject_a"]
+        self.stall_s = p["lockstep_stall_s"]
         self.wait_subscribers = p["lockstep_wait_subscribers"]
         self.plant = make_plant(p["model"], p["field_model"], p["drive"], p["noise.enabled"],
                                 int(p["noise.seed"]))
@@ -229,14 +213,14 @@ class PlantNode(Node):
         self.timing = AnswerTiming(self.dt, keep=self._timing_file is not None)
         self._hall_msg = cdr.ArrayMessage("hall", len(DEFAULT.sensors))
         self._truth = cdr.PoseEncoder()
-        self.warn_throttle = diagnostics.Throttle(1.0)
 
         quiet = PublisherEventCallbacks(use_default_callbacks=False)  # no QoS-event waitables
         self.hall_pub = self.create_publisher(Float64MultiArray, contract.HALL_VOLTAGES, contract.QOS,
                                               event_callbacks=quiet)
         self.truth_pub = self.create_publisher(PoseStamped, contract.POSE_TRUTH, contract.QOS,
                                                event_callbacks=quiet)
-        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
+        self.report = diagnostics.Reporter(self, f"{self.get_fully_qualified_name()}: plant",
+                                           "maglev_sim")
         # Realtime: the delivered currents are taken at the tick (``polled``: the executor
         # leaves the subscription to the node) instead of a wake-up per message; an executor
         # that serves it anyway (rclpy's stock one) calls on_currents for each, the same work.
@@ -334,9 +318,9 @@ class PlantNode(Node):
                                          max_abs=self.reject_a)
         except ValueError as err:
             self.rejected += 1
-            if self.warn_throttle():
-                self.get_logger().warning(f"dropped a delivered-current message: {err} "
-                                          f"({self.rejected} so far)")
+            self.report.refused("coil_currents", str(err),
+                                label=self.resolve_topic_name(contract.COIL_CURRENTS),
+                                consequence="the currents held stay")
             return False
         if self.mode == "realtime":
             self.held = currents
@@ -425,9 +409,7 @@ class PlantNode(Node):
         values.update(self.stats.values())
         values.update(self.timing.values())
         self.stats.reset()
-        self.diag_pub.publish(diagnostics.diagnostic_array(self.get_clock().now().to_msg(), [
-            diagnostics.status(f"{self.get_fully_qualified_name()}: plant", "maglev_sim", level, msg,
-                      values)]))
+        self.report.publish(level, msg, values)
 
 
 def main(args=None) -> int:

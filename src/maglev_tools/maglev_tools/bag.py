@@ -23,7 +23,7 @@ chunk. Subscriptions keep ``depth`` (10000) messages, so a 1 kHz topic can wait 
 seconds (a recorder that shares the cores with a lockstep loop, which does not wait for it, falls
 behind in bursts; the queue costs memory only while it holds messages). Every ``flush_period_s``
 the chunk is finished and the file flushed, then ``metadata.yaml`` rewritten (atomically): a
-recorder killed hard loses at most that last second; its bag opens with :func:`info` and
+recorder killed hard loses at most that last half second (the default period); its bag opens with :func:`info` and
 :func:`read` (the complete chunks), and :func:`reindex` (``maglev bag reindex``) turns it into
 a complete one. Ctrl-C closes the bag properly.
 
@@ -424,7 +424,7 @@ class Recorder:
                  context=None, namespace: str = "/", exclude: Sequence[str] = (),
                  include_hidden: bool = False, depth: int = DEFAULT_DEPTH,
                  poll_period_s: float = 0.01, discovery_period_s: float = 0.5,
-                 flush_period_s: float = 1.0, chunk_size: int = 1 << 20,
+                 flush_period_s: float = 0.5, chunk_size: int = 1 << 20,
                  compression: str = "zstd",
                  on_progress: Optional[Callable[[Progress], None]] = None,
                  progress_period_s: float = 1.0,
