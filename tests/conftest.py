@@ -60,3 +60,39 @@ def cycle_counts():
         counts = {n: sum(1 for t in s if start <= t <= end) for n, s in stamps.items()}
         return counts, decoded, total
     return count
+
+
+CAP_SYS_NICE = 23  # linux/capability.h
+
+
+def _fifo_allowed(priority: int, status: str, rtprio_soft: int, rt_runtime_us=None) -> bool:
+    """Whether the kernel lets a process take SCHED_FIFO ``priority``, decided from the facts
+    of the system and not from the product: CAP_SYS_NICE in its effective capability set
+    (``status``: its /proc/<pid>/status), or an RLIMIT_RTPRIO soft limit >= priority
+    (sched_setscheduler(2)); either is void when its cpu cgroup has no real-time budget
+    (cgroup v1 cpu.rt_runtime_us = 0 under CONFIG_RT_GROUP_SCHED refuses even root)."""
+    cap_eff = next(int(line.split()[1], 16) for line in status.splitlines()
+                   if line.startswith("CapEff:"))
+    if rt_runtime_us == 0:
+        return False
+    unlimited = rtprio_soft < 0 or rtprio_soft >= 2 ** 63  # RLIM_INFINITY
+    return bool(cap_eff >> CAP_SYS_NICE & 1) or unlimited or rtprio_soft >= priority
+
+
+@pytest.fixture
+def fifo_allowed():
+    """fifo_allowed(priority, status, rtprio_soft, rt_runtime_us=None) -> bool."""
+    return _fifo_allowed
+
+
+@pytest.fixture
+def may_use_fifo():
+    """may_use_fifo(priority) -> bool: whether a process started as this one (the nodes are)
+    may take SCHED_FIFO ``priority``, from this process's capabilities and rtprio limit."""
+    import resource
+
+    def check(priority: int) -> bool:
+        with open("/proc/self/status") as f:
+            status = f.read()
+        return _fifo_allowed(priority, status, resource.getrlimit(resource.RLIMIT_RTPRIO)[0])
+    return check

@@ -40,26 +40,24 @@ def test_realtime_rates_on_the_hall_and_command_topics_are_reported(realtime_sta
     assert all(r > 0 for r in rates.values())
 
 
-def may_use_fifo(priority: int) -> bool:
-    """Whether a process started like the nodes may take SCHED_FIFO ``priority`` here."""
-    out = subprocess.run([sys.executable, "-c", "from maglev_ros import scheduling; "
-                          f"print(scheduling.apply_priority({priority})[0])"],
-                         capture_output=True, text=True, timeout=60, check=True).stdout
-    return out.strip() == "True"
-
-
 def thread_policies(pid: int) -> set:
     return {scheduling.describe(int(t)) for t in os.listdir(f"/proc/{pid}/task")}
 
 
-def test_every_thread_of_the_realtime_nodes_runs_at_their_realtime_priority(realtime_stack):
-    """realtime_priority (default 50): SCHED_FIFO for every thread of the three processes,
-    the middleware's too; where the system refuses it the nodes run on the normal scheduler
-    (and say so in their log and diagnostics)."""
+def test_every_thread_of_the_realtime_nodes_runs_at_their_realtime_priority(realtime_stack,
+                                                                             may_use_fifo):
+    """realtime_priority (default 50): SCHED_FIFO for every thread of the three processes, the
+    loop thread (the main one) at 50, the middleware's one below; where the system refuses it
+    (decided from this process's capability and rtprio limit) the nodes run on the normal
+    scheduler (and say so in their log and diagnostics)."""
     stack, _ = realtime_stack
-    want = {"SCHED_FIFO 50"} if may_use_fifo(50) else {"SCHED_OTHER"}
+    fifo = may_use_fifo(50)
     for name, proc in stack.processes.items():
-        assert thread_policies(proc.pid) == want, name
+        if fifo:
+            assert thread_policies(proc.pid) == {"SCHED_FIFO 50", "SCHED_FIFO 49"}, name
+            assert scheduling.describe(proc.pid) == "SCHED_FIFO 50", name  # the loop thread
+        else:
+            assert thread_policies(proc.pid) == {"SCHED_OTHER"}, name
 
 
 def _activate_and_levitate(probe) -> None:

@@ -22,8 +22,9 @@ CYCLES = 5
 
 
 def _levitate(client, timeout_s=30.0):
-    """Call levitate; a refusal while the controller has not yet seen the driver's activation
-    (its 0.25 s poll) is retried, any other refusal fails the test."""
+    """Call levitate; a refusal while the stack is still starting (the controller has not yet
+    seen the driver's activation, its 0.25 s poll; the loop not yet at its rate) is retried,
+    any other refusal fails the test."""
     deadline = time.monotonic() + timeout_s
     while True:
         r = client.trigger("controller/levitate", timeout_s=10.0)
@@ -31,7 +32,8 @@ def _levitate(client, timeout_s=30.0):
             return r
         driver = client.lifecycle_state("driver")
         assert driver == "active", f"the driver went {driver}: {r.message}"
-        assert r.message.startswith(("driver is", "no usable Hall sample")), r.message
+        assert r.message.startswith(("driver is", "no usable Hall sample", "the loop")), \
+            r.message
         assert time.monotonic() < deadline, r.message
         client.spin_until(lambda: False, 0.3)
 

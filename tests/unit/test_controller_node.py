@@ -47,6 +47,9 @@ class Rig:
     """The controller node plus a test node in one fresh context and a unique namespace."""
 
     def __init__(self, overrides=()):
+        if not any(p.name == "rate_check_cycles" for p in overrides):
+            # the rig publishes samples by hand, not at the control rate
+            overrides = [Parameter("rate_check_cycles", value=0), *overrides]
         self.ns = f"/t{uuid.uuid4().hex[:10]}"
         self.context = rclpy.Context()
         rclpy.init(context=self.context, args=["--ros-args", "-r", f"__ns:={self.ns}"])
@@ -205,8 +208,9 @@ def pose6(msg):
 
 # --- parameters ------------------------------------------------------------------------------
 
-def test_parameter_defaults_are_the_declared_parameters_with_their_values(rig):
-    node = rig.node
+def test_parameter_defaults_are_the_declared_parameters_with_their_values(make_rig):
+    # the rig turns the rate check off unless asked: here it gets its default explicitly
+    node = make_rig([Parameter("rate_check_cycles", value=100)]).node
     declared = set(node.list_parameters([], 0).names) - RCLPY_PARAMETERS
     assert declared == set(cn.SPEC.names())
     assert node.get_parameter("realtime_priority").value == node_main.REALTIME_PRIORITY
@@ -216,8 +220,8 @@ def test_parameter_defaults_are_the_declared_parameters_with_their_values(rig):
     for name, default in defaults.items():
         assert node.get_parameter(name).value == default, name
         if name not in read_only:
-            assert isinstance(default, int if name in ("levitate_after_cycles",
-                                                       "realtime_priority") else float), name
+            integers = ("levitate_after_cycles", "rate_check_cycles", "realtime_priority")
+            assert isinstance(default, int if name in integers else float), name
         assert node.describe_parameter(name).description, name
     cfg = ControllerConfig()
     assert defaults["rate_hz"] == cfg.rate_hz == 1000.0
@@ -535,6 +539,31 @@ def test_levitate_refusal_says_why_the_driver_is_not_active_from_its_diagnostics
     res = rig.call(rig.levitate_client, Trigger.Request())
     assert not res.success
     assert res.message.startswith(f"driver is inactive (it reports: {why}): activate it first")
+
+
+def test_levitate_is_refused_until_the_loop_runs_at_its_rate(make_rig):
+    """On simulated time (deterministic): samples 20 ms apart (the plant waiting for answers
+    that do not reach it) are refused with the rate; samples 1 ms apart are accepted."""
+    rig = make_rig([Parameter("use_sim_time", value=True), Parameter("rate_check_cycles",
+                                                                     value=10),
+                    Parameter("stale_timeout_s", value=30.0)])
+    rig.fake_driver(State.PRIMARY_STATE_ACTIVE)
+    rig.spin_until(lambda: rig.node.driver_state == "active", "driver state polled")
+    t = 1_000_000_000
+    for _ in range(10):
+        t += 20_000_000
+        rig.publish_clock(t)
+        rig.cycle()
+    res = rig.call(rig.levitate_client, Trigger.Request())
+    assert not res.success and res.message.startswith("the loop does not run at its rate")
+    assert "every 20.0 ms, expected 1.0 ms" in res.message
+    assert rig.node.controller.mode is Mode.IDLE
+    for _ in range(10):
+        t += 1_000_000
+        rig.publish_clock(t)
+        rig.cycle()
+    res = rig.call(rig.levitate_client, Trigger.Request())
+    assert res.success, res.message
 
 
 def test_levitate_is_refused_without_a_valid_estimate(make_rig):

@@ -1,6 +1,7 @@
 """realtime_priority: refused out of range naming the range; 0 changes nothing; a priority moves
-every thread of the process or, refused by the system, none (all or nothing) with the reason;
-on simulated time (lockstep) it is not applied."""
+every thread of the process (the calling loop thread to it, the others one below) or, refused
+by the system, none (all or nothing) with the reason; on simulated time (lockstep) it is not
+applied."""
 
 import os
 import shutil
@@ -39,34 +40,21 @@ def test_a_refusal_part_way_puts_the_threads_moved_so_far_back(monkeypatch):
         if len(calls) == 2:
             raise PermissionError(1, "Operation not permitted")
     monkeypatch.setattr(scheduling, "_threads", lambda: [101, 102, 103])
+    monkeypatch.setattr(scheduling.threading, "get_native_id", lambda: 101)  # the loop thread
     monkeypatch.setattr(os, "sched_getscheduler", lambda tid: os.SCHED_OTHER)
     monkeypatch.setattr(os, "sched_getparam", lambda tid: os.sched_param(0))
     monkeypatch.setattr(os, "sched_setscheduler", fake)
     ok, text = scheduling.apply_priority(30)
     assert not ok
     assert "SCHED_FIFO 30 refused (Operation not permitted)" in text and "ulimit -r" in text
-    assert calls == [(101, os.SCHED_FIFO, 30), (102, os.SCHED_FIFO, 30),
+    assert calls == [(101, os.SCHED_FIFO, 30), (102, os.SCHED_FIFO, 29),
                      (101, os.SCHED_OTHER, 0)]  # 101 back, 103 never touched
 
 
 CAP_SYS_NICE = 23  # linux/capability.h
 
 
-def fifo_allowed(priority: int, status: str, rtprio_soft: int, rt_runtime_us=None) -> bool:
-    """Whether the kernel lets a process take SCHED_FIFO ``priority``, decided from the facts
-    of the system and not from the product: CAP_SYS_NICE in its effective capability set
-    (``status``: its /proc/<pid>/status), or an RLIMIT_RTPRIO soft limit >= priority
-    (sched_setscheduler(2)); either is void when its cpu cgroup has no real-time budget
-    (cgroup v1 cpu.rt_runtime_us = 0 under CONFIG_RT_GROUP_SCHED refuses even root)."""
-    cap_eff = next(int(line.split()[1], 16) for line in status.splitlines()
-                   if line.startswith("CapEff:"))
-    if rt_runtime_us == 0:
-        return False
-    unlimited = rtprio_soft < 0 or rtprio_soft >= 2 ** 63  # RLIM_INFINITY
-    return bool(cap_eff >> CAP_SYS_NICE & 1) or unlimited or rtprio_soft >= priority
-
-
-def test_fifo_allowed_reads_the_capability_bit_and_the_rlimit():
+def test_fifo_allowed_reads_the_capability_bit_and_the_rlimit(fifo_allowed):
     with_nice = "Name:\tx\nCapEff:\t000001fffeffffff\n"
     without = "Name:\tx\nCapEff:\t000001fffe7fffff\n"  # bit 23 cleared
     assert fifo_allowed(10, with_nice, 0) and not fifo_allowed(10, without, 0)
@@ -104,8 +92,9 @@ _CHILD = textwrap.dedent("""
     rtprio = resource.getrlimit(resource.RLIMIT_RTPRIO)[0]
     ok, text = scheduling.apply_priority(10)
     policies = sorted({scheduling.describe(t) for t in tids})
+    loop = scheduling.describe(threading.get_native_id())
     stop.set()
-    print(ok, len(tids), before, policies, text, cap, rtprio, rt_runtime_us(), sep="|")
+    print(ok, len(tids), before, policies, loop, text, cap, rtprio, rt_runtime_us(), sep="|")
 """)
 
 
@@ -119,7 +108,7 @@ LAUNCHERS = [
 
 
 @pytest.mark.parametrize("launcher", LAUNCHERS)
-def test_a_priority_moves_every_thread_of_the_process_or_none(launcher):
+def test_a_priority_moves_every_thread_of_the_process_or_none(launcher, fifo_allowed):
     """In a child process with helper threads (the middleware's stand-ins): where the system
     allows SCHED_FIFO 10 (decided from the child's capabilities and rtprio limit, not from
     apply_priority's answer) all of them end on it; elsewhere the system refuses, all stay as
@@ -132,14 +121,15 @@ def test_a_priority_moves_every_thread_of_the_process_or_none(launcher):
         pytest.skip(f"cannot drop CAP_SYS_NICE here: {run.stderr.strip()}")
     assert run.returncode == 0, run.stderr
     out = run.stdout.strip()
-    ok, n, before, policies, text, cap, rtprio, budget = out.split("|")
+    ok, n, before, policies, loop, text, cap, rtprio, budget = out.split("|")
     if launcher:  # the launcher did drop it (else this case would test nothing new)
         assert not int(cap.split()[1], 16) >> CAP_SYS_NICE & 1, out
     assert int(n) == 4
     allowed = fifo_allowed(10, cap, int(rtprio), None if budget == "None" else int(budget))
-    if allowed:
-        assert (ok, policies, text) == ("True", "['SCHED_FIFO 10']",
-                                        "SCHED_FIFO 10 (4 threads)"), out
+    if allowed:  # the calling (loop) thread at 10, the others one below
+        assert (ok, policies, loop) == ("True", "['SCHED_FIFO 10', 'SCHED_FIFO 9']",
+                                        "SCHED_FIFO 10"), out
+        assert text == "SCHED_FIFO 10 (the loop thread), 9 (3 middleware threads)", out
     else:
         assert ok == "False" and policies == before, out
         assert "SCHED_FIFO 10 refused" in text and "CAP_SYS_NICE" in text, out

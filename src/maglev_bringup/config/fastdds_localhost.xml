@@ -2,7 +2,7 @@
 <!--
   maglev's Fast DDS participant profile: discovery and data on the loopback interface only, over
   UDPv4, without the shared-memory transport (what ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST means,
-  minus shared memory). maglev_bringup.graph.ros_environment() points FASTRTPS_DEFAULT_PROFILES_FILE
+  minus shared memory). maglev_tools.process.ros_environment() points FASTRTPS_DEFAULT_PROFILES_FILE
   here and sets ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT for the processes it starts: with
   LOCALHOST, rmw_fastrtps_cpp installs its own shared-memory + UDP transports and ignores a profile.
 
@@ -34,6 +34,20 @@
   <participant profile_name="maglev_localhost" is_default_profile="true">
     <rtps>
       <builtin>
+        <!-- Discovery that completes while a busy machine starts the stack: Fast DDS's default
+             announces a participant 5 times 100 ms apart, then every 3 s; a node that missed
+             its peers' first announcements matched their endpoints up to 3 s later, and the
+             real-time loop ran at 50 Hz meanwhile (the plant waiting for answers that did not
+             reach it) - with two busy-loop processes beside the stack, a levitation in that
+             time tripped the driver (BENCHMARKS.md, "Why the loop was late"). 2 s of initial
+             announcements, then one a second, cost a few datagrams. -->
+        <discovery_config>
+          <leaseAnnouncement><sec>1</sec></leaseAnnouncement>
+          <initialAnnouncements>
+            <count>20</count>
+            <period><nanosec>100000000</nanosec></period>
+          </initialAnnouncements>
+        </discovery_config>
         <!-- a unicast metatraffic locator and no multicast one: discovery by the initial peers -->
         <metatrafficUnicastLocatorList>
           <locator><udpv4><address>127.0.0.1</address></udpv4></locator>

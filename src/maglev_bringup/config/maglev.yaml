@@ -25,6 +25,7 @@
     stale_timeout_s: 0.05
     levitate_duration_s: 0.5
     land_duration_s: 0.5
+    rate_check_cycles: 100
     levitate_after_cycles: 0
     setpoint.x: 0.0
     setpoint.y: 0.0

@@ -96,7 +96,7 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from maglev_control import estimation
+from maglev_control import estimation, supervision
 from maglev_control.controller import (DEFAULT_GAINS, GAIN_RANGES, AxisGains, Controller,
                                        ControllerConfig, ControllerStateError, Mode)
 from maglev_control import controller as controller_core
@@ -156,6 +156,10 @@ SPEC = ParameterSpec([
           "reference; not changed while levitating", unit="s", low=0.0, low_open=True),
     Param("land_duration_s", float(_CFG.land_duration_s), "duration of the landing reference; "
           "not changed while landing", unit="s", low=0.0, low_open=True),
+    Param("rate_check_cycles", 100, "levitate is refused unless the last this many usable "
+          "samples came at the control rate (within 1.5 periods each on average; 0: no check): "
+          "a loop whose answers do not yet reach the plant would trip the driver in the air",
+          low=0, when=STARTUP),
     Param("levitate_after_cycles", 0, "scripted runs: levitate by itself at this control "
           "cycle (0: never; wait for the levitate service); with the lockstep plant, runs "
           "with one seed then repeat exactly", low=0, when=STARTUP),
@@ -218,6 +222,8 @@ class ControllerNode(Node):
         self._dt = config.period_s
         self._stale_timeout_s = self._check_stale_timeout(p["stale_timeout_s"])
         self._levitate_after = int(p["levitate_after_cycles"])
+        self._rate = (supervision.LoopRate(self._dt, p["rate_check_cycles"])
+                      if p["rate_check_cycles"] else None)
         self._n_sensors = len(self.controller.estimator.sensor_names)
         self._sensor_names = tuple(self.controller.estimator.sensor_names)
 
@@ -435,6 +441,8 @@ class ControllerNode(Node):
             self._last_limited = tuple(a for a, f in zip(AXIS_NAMES, cs.limited) if f)
         if usable:
             self._last_sample_ns = now_ns  # the stale check counts usable samples only
+            if self._rate is not None:
+                self._rate.sample(now_ns * 1e-9)
         self.counts["cycles"] += 1
         if mode is not self._last_mode:
             self._mode_changed(mode, c.fault)
@@ -507,6 +515,12 @@ class ControllerNode(Node):
                     f"{self.resolve_topic_name(contract.COIL_COMMAND)}) first")
                 return response
             before = self.controller.mode
+            if before is Mode.IDLE and self._rate is not None:
+                why = self._rate.why_not(self.get_clock().now().nanoseconds * 1e-9)
+                if why:
+                    response.success = False
+                    response.message = why
+                    return response
             self.controller.levitate()
             self._stale_timer.reset()
             response.success = True

@@ -4,13 +4,15 @@ does with its ``thread_priority``, and a warning naming the reason when the syst
 
 Every thread of the process is moved, the middleware's too: the loop's latency is the Python
 callback plus Fast DDS's receive and send threads, and a sample should not wait behind a batch
-job or a test process for its core (BENCHMARKS.md measures both schedulers). The kernel's real-time
+job or a test process for its core. The loop thread runs one priority above the middleware's
+threads (``apply_priority``; BENCHMARKS.md, "Why the loop was late"). The kernel's real-time
 throttling (``/proc/sys/kernel/sched_rt_runtime_us``, 95 % by default) keeps a runaway node from
 locking the machine. Needs CAP_SYS_NICE (root has it unless dropped) or an ``rtprio`` limit
 (``ulimit -r``, /etc/security/limits.conf) of at least the priority.
 """
 
 import os
+import threading
 from typing import Tuple
 
 MAX_PRIORITY = 99
@@ -37,19 +39,26 @@ def _threads() -> list:
 
 
 def apply_priority(priority: int) -> Tuple[bool, str]:
-    """Put every thread of this process on SCHED_FIFO ``priority`` (0: leave the scheduler
-    alone). Returns (done, what is in effect); on refusal nothing is changed."""
+    """Put this process on SCHED_FIFO: the calling thread (the node's loop: its executor) at
+    ``priority``, every other thread (the middleware's: Fast DDS's receive, event and discovery
+    threads) one below it, so that the middleware's bursts (discovery when a participant joins,
+    heartbeats) never hold the loop off its core, while its receive path still runs ahead of
+    every normal process. 0 leaves the scheduler alone. Returns (done, what is in effect); on a
+    refusal nothing is changed (all or nothing)."""
     priority = check_priority(priority)
     if priority == 0:
         return True, f"normal scheduler ({PARAMETER} 0)"
     if not hasattr(os, "sched_setscheduler"):
         return False, "normal scheduler: SCHED_FIFO is not available on this platform"
+    loop = threading.get_native_id()
+    below = max(priority - 1, 1)
     done = []
     try:
         for tid in _threads():
             try:
                 before = os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority
-                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+                os.sched_setscheduler(tid, os.SCHED_FIFO,
+                                      os.sched_param(priority if tid == loop else below))
                 done.append((tid, before))
             except ProcessLookupError:
                 continue  # the thread ended meanwhile
@@ -62,7 +71,8 @@ def apply_priority(priority: int) -> Tuple[bool, str]:
         return False, (f"normal scheduler: SCHED_FIFO {priority} refused ({err.strerror or err}); "
                        f"needs CAP_SYS_NICE (root has it unless dropped) or an rtprio limit, "
                        f"`ulimit -r` >= {priority}")
-    return True, f"SCHED_FIFO {priority} ({len(done)} threads)"
+    return True, (f"SCHED_FIFO {priority} (the loop thread), {below} ({len(done) - 1} "
+                  f"middleware threads)")
 
 
 def describe(pid: int = 0) -> str:

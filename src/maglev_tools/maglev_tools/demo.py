@@ -143,7 +143,7 @@ class _Run:
         deadline = time.monotonic() + settle_s
         while True:
             r = self.client.trigger(f"controller/{service}", timeout_s=30.0)
-            starting = r.message.startswith(("driver is", "no usable Hall sample"))
+            starting = r.message.startswith(("driver is", "no usable Hall sample", "the loop"))
             if r.success or not starting or time.monotonic() > deadline:
                 break
             self.client.spin_until(lambda: False, 0.1)
