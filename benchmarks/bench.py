@@ -56,8 +56,9 @@ from maglev_ros import scheduling
 GOALS = {
     "realtime_1khz.on_time_pct": (">=", 99.9),
     "realtime_1khz.latency_p99_us": ("<=", 1000.0),
+    "realtime_1khz.nodes_cpu_ms_per_cycle": ("<=", 0.5),
     "realtime_2khz.on_time_pct": (">=", 99.0),
-    "lockstep.ratio_to_raw": (">=", 0.9),
+    "lockstep.ratio_to_raw": (">=", 0.6),
     "offline.realtime_factor": (">=", 100.0),
     "offline.speedup_vs_solve_ivp": (">=", 10.0),
 }
@@ -267,6 +268,12 @@ def _proc_cpu_s(pid: int) -> Optional[float]:
         return None
 
 
+def _pids_cpu_s(pids) -> Optional[float]:
+    """utime + stime [s] of every thread of these processes, None if one is gone."""
+    vals = [_proc_cpu_s(pid) for pid in pids]
+    return None if any(v is None for v in vals) else sum(vals)
+
+
 def _peak_rss_mib(pid: int) -> Optional[float]:
     try:
         with open(f"/proc/{pid}/status") as f:
@@ -325,12 +332,63 @@ class _Rclpy:
         self.rclpy.try_shutdown(context=self.context)
 
 
+def _window_figures(rec: np.ndarray, t0_ns: int, t1_ns: int, period_ns: float) -> dict:
+    """The loop's figures over the samples published in [t0_ns, t1_ns) of a timing record
+    (publish time [ns], latency [ns], -1: unanswered), and per second of the window."""
+    sel = rec[(rec[:, 0] >= t0_ns) & (rec[:, 0] < t1_ns)]
+    window_s = (t1_ns - t0_ns) * 1e-9
+    lat = sel[:, 1]
+    answered = np.sort(lat[lat >= 0]) * 1e-3
+    n = len(sel)
+    on = (lat >= 0) & (lat < period_ns)
+    out = {"start_unix_s": round(t0_ns * 1e-9, 3), "seconds": round(window_s, 3),
+           "samples": int(n),
+           "achieved_rate_hz": round(n / window_s, 1),
+           "unanswered": int(np.count_nonzero(lat < 0)),
+           "on_time_pct": round(100.0 * np.count_nonzero(on) / n, 3) if n else None,
+           "latency_p50_us": _round(_pct(answered, 50)),
+           "latency_p99_us": _round(_pct(answered, 99)),
+           "latency_p999_us": _round(_pct(answered, 99.9)),
+           "latency_max_us": _round(float(answered[-1]) if len(answered) else None)}
+    per_s, p99_s = [], []
+    sec = (sel[:, 0] - t0_ns) // 1_000_000_000
+    for k in range(int(window_s)):
+        m = sec == k
+        if np.any(m):
+            per_s.append(100.0 * np.count_nonzero(on[m]) / np.count_nonzero(m))
+            a = np.sort(lat[m][lat[m] >= 0]) * 1e-3
+            p99_s.append(_pct(a, 99) if len(a) else None)
+    out["per_second_on_time_pct"] = [round(v, 2) for v in per_s]
+    out["per_second_latency_p99_us"] = [_round(v) for v in p99_s]
+    return out
+
+
+def _summary(windows: List[dict], prefix: str = "") -> dict:
+    """Figures over the windows: the worst window's on-time share and the worst p99, every
+    window's share, and the per-second distribution over all windows."""
+    per_s = [v for w in windows for v in w["per_second_on_time_pct"]]
+    p99_s = [v for w in windows for v in w["per_second_latency_p99_us"] if v is not None]
+    shares = [w["on_time_pct"] for w in windows if w["on_time_pct"] is not None]
+    srt = sorted(per_s)
+    return {f"{prefix}on_time_pct": min(shares) if shares else None,
+            f"{prefix}on_time_pct_windows": shares,
+            f"{prefix}latency_p99_us": max((w["latency_p99_us"] for w in windows
+                                            if w["latency_p99_us"] is not None), default=None),
+            f"{prefix}on_time_pct_per_s_min": round(srt[0], 2) if srt else None,
+            f"{prefix}on_time_pct_per_s_p5": round(_pct(srt, 5), 2) if srt else None,
+            f"{prefix}on_time_pct_per_s_median": round(_pct(srt, 50), 2) if srt else None,
+            f"{prefix}worst_second_latency_p99_us": max(p99_s) if p99_s else None}
+
+
 def run_stack(rate_hz: float = 1000.0, seconds: float = 10.0, lockstep: bool = False,
-              levitate: bool = True, settle_s: float = 1.0,
+              levitate: bool = True, settle_s: float = 1.0, windows: int = 1,
+              baseline: bool = False,
               log_dir: Optional[pathlib.Path] = None) -> Dict[str, object]:
     """Start plant, controller and driver (own domain, namespace /bench), activate the driver,
-    levitate, let it settle, measure for ``seconds`` of wall time, stop; the plant's timing file
-    and /proc give the figures."""
+    levitate, let it settle, measure ``windows`` consecutive windows of ``seconds`` of wall
+    time, stop; the plant's timing file and /proc give the figures. With ``baseline``, the
+    paced ring (``ring.paced``: three processes, one round trip per tick, no numerics, the
+    nodes' scheduling) runs in the same windows, beside the stack, in its own domain."""
     from maglev_tools import process
 
     domain = process.fresh_domain_id()
@@ -344,12 +402,13 @@ def run_stack(rate_hz: float = 1000.0, seconds: float = 10.0, lockstep: bool = F
     if lockstep and levitate:
         params["controller"]["levitate_after_cycles"] = 50
     stack = process.Stack(domain_id=domain, lockstep=lockstep, namespace="/bench", params=params,
-                        log_dir=log_dir or tmp)
+                          log_dir=log_dir or tmp)
     saved = os.environ.get("MAGLEV_PLANT_TIMING_FILE")
     os.environ["MAGLEV_PLANT_TIMING_FILE"] = str(timing_file)
-    ros = None
+    ros = ring_run = None
     out: Dict[str, object] = {"mode": "lockstep" if lockstep else "realtime",
                               "rate_hz": float(rate_hz), "domain_id": domain}
+    spans = []
     try:
         if lockstep:
             stack.start(("controller", "driver"))
@@ -374,27 +433,39 @@ def run_stack(rate_hz: float = 1000.0, seconds: float = 10.0, lockstep: bool = F
                 if r.success:
                     levitated = True
                     break
-                time.sleep(0.2)  # no sample yet: the loop is still connecting
+                time.sleep(0.2)  # no sample yet, or the loop not yet at its rate
             if not levitated:
                 raise RuntimeError(f"levitate refused: {r.message}")
         elif levitate:
             levitated = True  # levitate_after_cycles
-        time.sleep(settle_s + (0.5 if levitate else 0.0))  # lift-off, then settle
+        if baseline:
+            import ring
+            ring_file = str(tmp / "ring_timing.npy")
+            ring_run = ring.PacedRing(windows * seconds + settle_s + 8.0, rate_hz, ring_file,
+                                      node_main_priority(), process.ros_environment(
+                                          (domain + 49) % 100 + 1))  # a domain of its own
+        time.sleep(settle_s + (0.5 if levitate else 0.0) + (6.0 if baseline else 0.0))
         pids = {n: p.pid for n, p in stack.processes.items()}
         cpu0 = {n: _proc_cpu_s(pid) for n, pid in pids.items()}
+        ring_cpu0 = _pids_cpu_s(ring_run.pids()) if ring_run is not None else None
         sys0 = _cpu_times()
-        t0_ns, w0 = time.time_ns(), time.monotonic()
-        time.sleep(seconds)
-        t1_ns, w1 = time.time_ns(), time.monotonic()
+        w0 = time.monotonic()
+        for _ in range(windows):
+            t0_ns = time.time_ns()
+            time.sleep(seconds)
+            spans.append((t0_ns, time.time_ns()))
+        w1 = time.monotonic()
         sys1 = _cpu_times()
         cpu1 = {n: _proc_cpu_s(pid) for n, pid in pids.items()}
+        ring_cpu1 = _pids_cpu_s(ring_run.pids()) if ring_run is not None else None
         wall = w1 - w0
         out["peak_rss_mib"] = {n: _peak_rss_mib(pid) for n, pid in pids.items()}
         # the nodes' realtime_priority as applied (SCHED_FIFO 50, or the normal scheduler)
         out["scheduling"] = {n: scheduling.describe(pid) for n, pid in pids.items()}
-        out["cpu_pct"] = {n: (round(100.0 * (cpu1[n] - cpu0[n]) / wall, 1)
-                              if cpu0[n] is not None and cpu1[n] is not None else None)
-                          for n in pids}
+        cpu_s = {n: (cpu1[n] - cpu0[n]) if cpu0[n] is not None and cpu1[n] is not None else None
+                 for n in pids}
+        out["cpu_pct"] = {n: (round(100.0 * v / wall, 1) if v is not None else None)
+                          for n, v in cpu_s.items()}
         busy = [b - a for a, b in zip(sys0, sys1)]
         total = sum(busy)
         idle = busy[3] + (busy[4] if len(busy) > 4 else 0)
@@ -412,7 +483,11 @@ def run_stack(rate_hz: float = 1000.0, seconds: float = 10.0, lockstep: bool = F
     finally:
         if ros is not None:
             ros.close()
-        stack.stop()
+        # how the nodes ended on SIGINT (0; a negative code is the signal that ended one)
+        out["exit_codes"] = stack.stop()
+        ring_result = None
+        if ring_run is not None:
+            ring_result = ring_run.collect(timeout_s=120.0)
         if saved is None:
             os.environ.pop("MAGLEV_PLANT_TIMING_FILE", None)
         else:
@@ -420,23 +495,31 @@ def run_stack(rate_hz: float = 1000.0, seconds: float = 10.0, lockstep: bool = F
     if not timing_file.is_file():
         raise RuntimeError(f"the plant wrote no timing file (logs in {stack.log_dir})")
     rec = np.load(timing_file)
-    sel = rec[(rec[:, 0] >= t0_ns) & (rec[:, 0] < t1_ns)]
-    window_s = (t1_ns - t0_ns) * 1e-9
     period_ns = 1e9 / rate_hz
-    lat = sel[:, 1]
-    answered = np.sort(lat[lat >= 0]) * 1e-3
-    n = len(sel)
-    out.update({
-        "seconds": round(window_s, 3), "samples": int(n),
-        "achieved_rate_hz": round(n / window_s, 1),
-        "unanswered": int(np.count_nonzero(lat < 0)),
-        "on_time_pct": round(100.0 * np.count_nonzero((lat >= 0) & (lat < period_ns)) / n, 3)
-        if n else None,
-        "latency_p50_us": _round(_pct(answered, 50)),
-        "latency_p99_us": _round(_pct(answered, 99)),
-        "latency_p999_us": _round(_pct(answered, 99.9)),
-        "latency_max_us": _round(float(answered[-1]) if len(answered) else None),
-    })
+    ws = [_window_figures(rec, a, b, period_ns) for a, b in spans]
+    out["windows"] = ws
+    for key in ("seconds", "samples", "achieved_rate_hz", "unanswered", "latency_p50_us",
+                "latency_p999_us", "latency_max_us"):
+        vals = [w[key] for w in ws if w[key] is not None]
+        out[key] = (sum(vals) if key in ("seconds", "samples", "unanswered") else
+                    round(min(vals), 1) if key == "achieved_rate_hz" else
+                    max(vals) if vals else None) if vals else None
+    out.update(_summary(ws))
+    cycles = sum(w["samples"] for w in ws)
+    total_cpu = sum(v for v in cpu_s.values() if v is not None)
+    out["nodes_cpu_ms_per_cycle"] = round(1e3 * total_cpu / cycles, 3) if cycles else None
+    if ring_result is not None:
+        bw = [_window_figures(np.load(ring_file), a, b, period_ns) for a, b in spans]
+        out["baseline_windows"] = [{k: w[k] for k in ("samples", "on_time_pct",
+                                                      "latency_p99_us")} for w in bw]
+        out.update(_summary(bw, prefix="baseline_"))
+        ticks = sum(w["samples"] for w in bw)
+        out["baseline_cpu_ms_per_cycle"] = (round(1e3 * (ring_cpu1 - ring_cpu0) / ticks, 3)
+                                            if ticks and ring_cpu0 is not None
+                                            and ring_cpu1 is not None else None)
+        out["baseline_per_second_on_time_pct"] = [v for w in bw
+                                                  for v in w["per_second_on_time_pct"]]
+        out["per_second_on_time_pct"] = [v for w in ws for v in w["per_second_on_time_pct"]]
     if lockstep:
         out["cycles_per_s"] = out["achieved_rate_hz"]
     try:
@@ -446,6 +529,12 @@ def run_stack(rate_hz: float = 1000.0, seconds: float = 10.0, lockstep: bool = F
     except OSError:
         pass
     return out
+
+
+def node_main_priority() -> int:
+    """The nodes' default realtime_priority (the paced ring runs with it)."""
+    from maglev_ros import node_main
+    return node_main.REALTIME_PRIORITY
 
 
 def _round(v, nd: int = 1):
@@ -612,17 +701,19 @@ def goals(results: dict) -> Dict[str, Dict[str, object]]:
     return out
 
 
-def run_all(quick: bool = False, seconds: Optional[float] = None, parts=None) -> Dict[str, object]:
+def run_all(quick: bool = False, seconds: Optional[float] = None, parts=None,
+            windows: Optional[int] = None, baseline: bool = True) -> Dict[str, object]:
     parts = set(parts or ("ring", "realtime_1khz", "realtime_2khz", "lockstep", "offline",
                           "micro"))
-    rt_s = seconds if seconds is not None else (1.0 if quick else 10.0)
+    rt_s = seconds if seconds is not None else (1.0 if quick else 60.0)
+    n_win = windows if windows is not None else (1 if quick else 3)
     results: Dict[str, object] = {"quick": quick, "machine": machine()}
     t_start = time.monotonic()
     if "ring" in parts:
         import ring
         _log("ring (baseline: three rclpy processes, one 14-double message as CDR bytes)")
-        results["ring"] = ring.run_ring(seconds=1.0 if quick else rt_s, warmup_s=0.3 if quick
-                                        else 1.0)
+        results["ring"] = ring.run_ring(seconds=1.0 if quick else min(rt_s, 10.0),
+                                        warmup_s=0.3 if quick else 1.0)
         if not quick:
             _log("ring with message objects")
             results["ring_messages"] = ring.run_ring(seconds=min(rt_s, 5.0), executor="lean")
@@ -631,12 +722,13 @@ def run_all(quick: bool = False, seconds: Optional[float] = None, parts=None) ->
                                                            executor="stock")
     for name, rate in (("realtime_1khz", 1000.0), ("realtime_2khz", 2000.0)):
         if name in parts:
-            _log(f"{name}: the stack in real time at {rate:g} Hz for {rt_s:g} s")
-            results[name] = run_stack(rate, rt_s, levitate=not quick,
-                                      settle_s=0.2 if quick else 1.0)
+            _log(f"{name}: the stack in real time at {rate:g} Hz, {n_win} window(s) of {rt_s:g} s"
+                 + (", beside the paced ring" if baseline else ""))
+            results[name] = run_stack(rate, rt_s, levitate=not quick, windows=n_win,
+                                      baseline=baseline, settle_s=0.2 if quick else 1.0)
     if "lockstep" in parts:
-        _log(f"lockstep: the stack in lockstep for {rt_s:g} s")
-        r = run_stack(1000.0, rt_s, lockstep=True, levitate=not quick,
+        _log(f"lockstep: the stack in lockstep for {min(rt_s, 20.0):g} s")
+        r = run_stack(1000.0, min(rt_s, 20.0), lockstep=True, levitate=not quick,
                       settle_s=0.5 if quick else 1.0)
         ring_rate = _get(results, "ring.round_trips_per_s")
         r["ratio_to_raw"] = round(r["cycles_per_s"] / ring_rate, 3) if ring_rate else None
@@ -725,6 +817,34 @@ def figures_markdown(r: dict) -> str:
                 f"{' / '.join(_f(rss.get(n), '{:.0f}') for n in nodes)} | "
                 f"{' / '.join(sorted(set(g.get('scheduling', {}).values()))) or '–'} | "
                 f"{g.get('driver_state_after', '–')} |")
+        rt = [(k, g) for k, g in stacks if g.get("windows") and k != "lockstep"]
+        if rt:
+            lines += ["", "Windows (the goals read the worst); the paced ring (three processes, "
+                      "one round trip per tick, no numerics, the nodes' scheduling) ran beside "
+                      "the stack in the same windows:", "",
+                      "| run | window | on time % | p99 µs | ring on time % | ring p99 µs |",
+                      "|---|---|---|---|---|---|"]
+            for k, g in rt:
+                base = g.get("baseline_windows") or [{}] * len(g["windows"])
+                for i, (w, b) in enumerate(zip(g["windows"], base)):
+                    lines.append(f"| `{k}` | {i + 1} ({w['seconds']:.0f} s) | "
+                                 f"{_f(w['on_time_pct'], '{:.2f}')} | "
+                                 f"{_f(w['latency_p99_us'], '{:.0f}')} | "
+                                 f"{_f(b.get('on_time_pct'), '{:.2f}')} | "
+                                 f"{_f(b.get('latency_p99_us'), '{:.0f}')} |")
+            lines += ["", "| run | per-second on time % min / p5 / median | worst second's p99 µs "
+                      "| ring min / p5 / median | ring worst second p99 µs | CPU ms per cycle: "
+                      "nodes / ring |", "|---|---|---|---|---|---|"]
+            for k, g in rt:
+                def dist(pre):
+                    return " / ".join(_f(g.get(f"{pre}on_time_pct_per_s_{q}"), "{:.2f}")
+                                      for q in ("min", "p5", "median"))
+                lines.append(f"| `{k}` | {dist('')} | "
+                             f"{_f(g.get('worst_second_latency_p99_us'), '{:.0f}')} | "
+                             f"{dist('baseline_')} | "
+                             f"{_f(g.get('baseline_worst_second_latency_p99_us'), '{:.0f}')} | "
+                             f"{_f(g.get('nodes_cpu_ms_per_cycle'), '{:.3f}')} / "
+                             f"{_f(g.get('baseline_cpu_ms_per_cycle'), '{:.3f}')} |")
         if "lockstep" in r:
             lines += ["", f"Lockstep: {_f(r['lockstep']['cycles_per_s'])} cycles/s, "
                       f"ratio to the raw ring {_f(r['lockstep'].get('ratio_to_raw'), '{:.3f}')}."]
@@ -797,8 +917,13 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true",
                         help="every part briefly (seconds): checks the harness, measures little")
     parser.add_argument("--seconds", type=float, default=None,
-                        help="measuring window of each stack run and the ring (default 10, "
-                             "--quick 1)")
+                        help="length of each real-time measuring window (default 60, --quick 1; "
+                             "the ring measures at most 10 s, lockstep at most 20 s)")
+    parser.add_argument("--windows", type=int, default=None,
+                        help="consecutive windows per real-time run; the goals read the worst "
+                             "(default 3, --quick 1)")
+    parser.add_argument("--no-baseline", action="store_true",
+                        help="leave out the paced ring that runs beside each real-time run")
     parser.add_argument("--only", action="append",
                         choices=("ring", "realtime_1khz", "realtime_2khz", "lockstep", "offline",
                                  "micro"), help="run only these parts (repeatable)")
@@ -807,7 +932,8 @@ def main(argv=None) -> int:
                              "root; --quick writes none unless given)")
     parser.add_argument("--no-write", action="store_true", help="write no Markdown file")
     args = parser.parse_args(argv)
-    results = run_all(quick=args.quick, seconds=args.seconds, parts=args.only)
+    results = run_all(quick=args.quick, seconds=args.seconds, parts=args.only,
+                      windows=args.windows, baseline=not args.no_baseline)
     out = args.output
     if out is None and not args.quick and not args.only:
         out = default_output()

@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -94,7 +95,33 @@ class _Waiter:
         return self._got.pop(0) if self._got else None
 
 
-def relay(index: int, executor: str = "raw") -> int:
+def _priority(priority: int) -> None:
+    """The nodes' scheduling (maglev_ros.scheduling): this thread at ``priority``, the
+    middleware's one below (0: the normal scheduler)."""
+    if priority:
+        from maglev_ros import scheduling
+        ok, what = scheduling.apply_priority(priority)
+        if not ok:
+            print(f"ring: {what}", file=sys.stderr)
+
+
+def _connect(pub, waiter, msg, take_timeout_s: float, within_s: float = 60.0) -> None:
+    """Wait until every hop has matched (the relays' publishers and subscriptions), then send
+    ``msg`` until one copy came all the way round."""
+    deadline = time.monotonic() + within_s
+    while pub.get_subscription_count() < 1 or waiter.sub.get_publisher_count() < 1:
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"the ring did not connect within {within_s:g} s")
+        time.sleep(0.01)
+    while True:
+        pub.publish(msg)
+        if waiter.take(take_timeout_s) is not None:
+            return
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"no round trip within {within_s:g} s")
+
+
+def relay(index: int, executor: str = "raw", priority: int = 0) -> int:
     """Relay ``index`` (1 or 2): take from ring(index-1), publish the same message on ring(index)."""
     import rclpy
     context = rclpy.Context()
@@ -102,6 +129,7 @@ def relay(index: int, executor: str = "raw") -> int:
     node = _node(f"ring_relay{index}", context)
     pub = _publisher(node, TOPICS[index])
     waiter = _Waiter(node, TOPICS[index - 1], executor, context)
+    _priority(priority)
     try:
         while context.ok():
             msg = waiter.take(0.2)
@@ -131,19 +159,7 @@ def origin(seconds: float, warmup_s: float = 1.0, executor: str = "raw",
         from rclpy.serialization import serialize_message
         msg = serialize_message(msg)
     try:
-        # connect: every hop matched (the relays' publishers and subscriptions)
-        deadline = time.monotonic() + 60.0
-        while (pub.get_subscription_count() < 1 or waiter.sub.get_publisher_count() < 1):
-            if time.monotonic() > deadline:
-                raise TimeoutError("the ring did not connect within 60 s")
-            time.sleep(0.01)
-        # one message all the way round, then warm up
-        while True:
-            pub.publish(msg)
-            if waiter.take(timeout_s) is not None:
-                break
-            if time.monotonic() > deadline:
-                raise TimeoutError("no round trip within 60 s")
+        _connect(pub, waiter, msg, timeout_s)  # then warm up
         rtts: List[int] = []
         lost = 0
         t_warm = time.monotonic() + warmup_s
@@ -177,6 +193,92 @@ def origin(seconds: float, warmup_s: float = 1.0, executor: str = "raw",
             "origin_cpu_pct": 100.0 * cpu / wall if wall > 0 else 0.0,
             # one publish + one take + one wake-up: the CPU of one hop in one process
             "origin_cpu_us_per_round_trip": 1e6 * cpu / len(rtts) if rtts else None}
+
+
+def paced(seconds: float, rate_hz: float, timing_file: str, priority: int = 0,
+          answer_timeout_s: float = 0.02) -> Dict[str, object]:
+    """The paced baseline: one round trip per tick of ``rate_hz``, as the plant paces its loop
+    (a tick waits for the last round trip at most ``answer_timeout_s``, then sends anew), for
+    ``seconds``; every tick's publish time (time.time_ns) and round trip [ns] (-1: none) are
+    saved to ``timing_file`` (numpy, n x 2 int64), the plant's format. No numerics: what the
+    middleware and the machine give a 1 kHz loop of three processes."""
+    import numpy as np
+    import rclpy
+    from maglev_ros import cdr
+    from rclpy.serialization import serialize_message
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = _node("ring_origin", context)
+    pub = _publisher(node, TOPICS[0])
+    waiter = _Waiter(node, TOPICS[2], "raw", context)
+    msg = serialize_message(cdr.array_msg([0.768] * N_VALUES, "coil"))
+    period_ns = int(round(1e9 / rate_hz))
+    rec: List[tuple] = []
+    try:
+        _connect(pub, waiter, msg, 0.5)
+        _priority(priority)
+        end = time.monotonic_ns() + int(seconds * 1e9)
+        tick = time.monotonic_ns()
+        while tick < end:
+            now = time.monotonic_ns()
+            if now < tick:
+                time.sleep((tick - now) * 1e-9)
+            while waiter.take(0.0) is not None:
+                pass  # a round trip that came back after its timeout answers no later tick
+            t_pub = time.time_ns()
+            t0 = time.monotonic_ns()
+            pub.publish(msg)
+            got = waiter.take(answer_timeout_s)
+            t1 = time.monotonic_ns()
+            rec.append((t_pub, t1 - t0 if got is not None else -1))
+            tick += period_ns
+            if t1 > tick:  # late: the next tick is now, as the plant's (no catching up)
+                tick = t1
+    finally:
+        rclpy.try_shutdown(context=context)
+    np.save(timing_file, np.array(rec, dtype=np.int64).reshape(-1, 2))
+    lat = [r[1] for r in rec]
+    on = sum(1 for v in lat if 0 <= v < period_ns)
+    return {"ticks": len(rec), "on_time_pct": 100.0 * on / len(rec) if rec else None}
+
+
+class PacedRing:
+    """The paced baseline as three background processes (``paced``), started before the
+    stack's windows and collected after them."""
+
+    def __init__(self, seconds: float, rate_hz: float, timing_file: str, priority: int,
+                 env: Dict[str, str]) -> None:
+        from maglev_ros import lifeline
+        env = {**env, **lifeline.environment()}
+        self.relays = [subprocess.Popen(_command("relay", str(i), "--priority", str(priority)),
+                                        env=env, stdout=subprocess.DEVNULL,
+                                        stderr=subprocess.DEVNULL, start_new_session=True)
+                       for i in (1, 2)]
+        self.origin = subprocess.Popen(
+            _command("paced", "--seconds", str(seconds), "--rate", str(rate_hz), "--timing",
+                     timing_file, "--priority", str(priority)), env=env,
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+        self.timing_file = timing_file
+
+    def pids(self) -> List[int]:
+        return [p.pid for p in (self.origin, *self.relays)]
+
+    def collect(self, timeout_s: float) -> Dict[str, object]:
+        try:
+            out, err = self.origin.communicate(timeout=timeout_s)
+            if self.origin.returncode != 0:
+                raise RuntimeError(f"paced ring failed: {err[-2000:]}")
+            return json.loads(out.strip().splitlines()[-1])
+        finally:
+            for p in (self.origin, *self.relays):
+                if p.poll() is None:
+                    p.send_signal(signal.SIGINT)
+            for p in (self.origin, *self.relays):
+                try:
+                    p.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
 
 
 def _command(role: str, *args: str) -> List[str]:
@@ -236,6 +338,12 @@ def main(argv=None) -> int:
     r = sub.add_parser("relay")
     r.add_argument("index", type=int, choices=(1, 2))
     r.add_argument("--executor", choices=("raw", "lean", "stock"), default="raw")
+    r.add_argument("--priority", type=int, default=0)
+    pc = sub.add_parser("paced")
+    pc.add_argument("--seconds", type=float, default=5.0)
+    pc.add_argument("--rate", type=float, default=1000.0)
+    pc.add_argument("--timing", required=True)
+    pc.add_argument("--priority", type=int, default=0)
     o = sub.add_parser("origin")
     o.add_argument("--seconds", type=float, default=5.0)
     o.add_argument("--warmup", type=float, default=1.0)
@@ -247,7 +355,10 @@ def main(argv=None) -> int:
     from maglev_ros import lifeline
     lifeline.watch()
     if args.role == "relay":
-        return relay(args.index, args.executor)
+        return relay(args.index, args.executor, args.priority)
+    if args.role == "paced":
+        print(json.dumps(paced(args.seconds, args.rate, args.timing, args.priority)))
+        return 0
     if args.role == "origin":
         print(json.dumps(origin(args.seconds, args.warmup, args.executor)))
         return 0

@@ -1,7 +1,7 @@
 """Where do the late answers of the real-time loop come from? A probe for the investigation that
 BENCHMARKS.md records ("Why the loop was late").
 
-    python benchmarks/rt_probe.py [--seconds 60] [--hogs N] [--perf] [--priority 50]
+    python benchmarks/rt_probe.py [--seconds 60] [--hogs N] [--perf] [--speed] [--priority 50]
                                   [--param node.name=value ...] [-o DIR]
 
 Starts the real-time stack (as ``maglev bench`` does: own domain, namespace /bench, the driver
@@ -10,7 +10,11 @@ per-sample timing for ``--seconds`` and, with ``--perf``, records the scheduler'
 whole machine (``perf sched record``) meanwhile. It prints the per-second on-time share, and for
 every late or unanswered sample what the three nodes' threads were doing while it waited: how
 long each was runnable but not running (the scheduling delay), on which CPU, and who ran there
-instead. Everything lands in DIR (timing.npy, perf.data, the nodes' logs).
+instead. With ``--speed``, a light process beside the stack measures the machine's speed: every
+20 ms the CPU time (its own thread's, so not the time it waited for a core) of one fixed piece of
+Python work; per second, that cost beside the loop's on-time share tells a machine that got
+slower (every thread's work costs more: the host) from a stack that did something else.
+Everything lands in DIR (timing.npy, perf.data, speed.json, the nodes' logs).
 """
 
 from __future__ import annotations
@@ -41,6 +45,34 @@ def _value(text: str):
 def start_hogs(n: int):
     code = "while True: pass"
     return [subprocess.Popen([sys.executable, "-c", code]) for _ in range(n)]
+
+
+SPEED_PROBE = """
+import json, sys, time
+out, end = [], time.time() + float(sys.argv[2])
+while time.time() < end:
+    c0 = time.thread_time_ns()
+    s = 0
+    for i in range(20000):
+        s += i * i
+    out.append((time.time_ns(), (time.thread_time_ns() - c0) / 1e3))
+    time.sleep(0.02)
+json.dump(out, open(sys.argv[1], "w"))
+"""
+
+
+def start_speed_probe(path: pathlib.Path, seconds: float):
+    """The speed probe (module docstring) for ``seconds``, writing [(time ns, µs of CPU)]."""
+    return subprocess.Popen([sys.executable, "-c", SPEED_PROBE, str(path), str(seconds)])
+
+
+def speed_per_second(path: pathlib.Path, t0_ns: int, seconds: int):
+    """Median µs of CPU of the probe's work per second of the window (None: no reading)."""
+    import json as _json
+    sp = np.array(_json.load(open(path)), dtype=float).reshape(-1, 2)
+    sec = ((sp[:, 0] - t0_ns) // 1e9).astype(int)
+    return [float(np.median(sp[sec == k, 1])) if np.any(sec == k) else None
+            for k in range(seconds)]
 
 
 def per_second(rec: np.ndarray, period_ns: float):
@@ -83,6 +115,8 @@ def main(argv=None) -> int:
     parser.add_argument("--seconds", type=float, default=20.0)
     parser.add_argument("--hogs", type=int, default=0)
     parser.add_argument("--perf", action="store_true")
+    parser.add_argument("--speed", action="store_true",
+                        help="measure the machine's speed per second beside the stack")
     parser.add_argument("--priority", type=int, default=50)
     parser.add_argument("--idle", action="store_true", help="do not levitate")
     parser.add_argument("--from-start", action="store_true",
@@ -109,7 +143,7 @@ def main(argv=None) -> int:
         params[node][name] = _value(value)
     stack = process.Stack(domain_id=domain, namespace="/bench", params=params, log_dir=out_dir)
     os.environ["MAGLEV_PLANT_TIMING_FILE"] = str(timing_file)
-    hogs, perf, ros = [], None, None
+    hogs, perf, ros, speed = [], None, None, None
     offset_ns = time.time_ns() - time.monotonic_ns()
     if args.from_start:
         hogs = start_hogs(args.hogs)
@@ -139,6 +173,8 @@ def main(argv=None) -> int:
                                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
                 time.sleep(0.5)
             t0_ns = time.time_ns()
+        speed = (start_speed_probe(out_dir / "speed.json", args.seconds + 1.0) if args.speed
+                 else None)
         time.sleep(args.seconds)
         t1_ns = time.time_ns()
         if perf is not None:
@@ -146,6 +182,8 @@ def main(argv=None) -> int:
             perf.wait(timeout=60)
         state = ros.client.lifecycle_state("driver", timeout_s=10.0)
     finally:
+        if speed is not None:
+            speed.wait(timeout=30)
         for h in hogs:
             h.kill()
         if ros is not None:
@@ -165,6 +203,19 @@ def main(argv=None) -> int:
           f"{log.count('watchdog tripped')} trips")
     json.dump({"pids": pids, "offset_ns": offset_ns, "t0_ns": t0_ns, "t1_ns": t1_ns},
               open(out_dir / "probe.json", "w"))
+    if speed is not None:
+        cost = speed_per_second(out_dir / "speed.json", t0_ns, len(secs))
+        pairs = [(p, c) for (_, _, p), c in zip(secs, cost) if c is not None]
+        good = [c for p, c in pairs if p >= 99.9]
+        bad = [c for p, c in pairs if p < 99.5]
+        print("speed probe (µs of CPU for its fixed work) per second: "
+              + " ".join(f"{c:.0f}" if c is not None else "-" for c in cost))
+        if len(pairs) > 2:
+            r = np.corrcoef([p for p, _ in pairs], [c for _, c in pairs])[0, 1]
+            print(f"seconds at >= 99.9 % on time: probe median {np.median(good):.0f} µs "
+                  f"({len(good)} s); below 99.5 %: "
+                  + (f"{np.median(bad):.0f} µs ({len(bad)} s)" if bad else "none")
+                  + f"; correlation of on-time share and probe cost {r:.2f}")
     if perf is None:
         return 0
     # the nodes' threads

@@ -11,7 +11,13 @@ import pytest
 pytestmark = pytest.mark.timeout(300)
 
 STACK_KEYS = ("achieved_rate_hz", "on_time_pct", "latency_p50_us", "latency_p99_us",
-              "peak_rss_mib", "cpu_pct", "samples")
+              "peak_rss_mib", "cpu_pct", "samples", "nodes_cpu_ms_per_cycle",
+              "on_time_pct_windows", "on_time_pct_per_s_min", "on_time_pct_per_s_p5",
+              "on_time_pct_per_s_median", "worst_second_latency_p99_us")
+#: the paced ring beside each real-time run (issue: a baseline in the same windows)
+BASELINE_KEYS = ("baseline_on_time_pct", "baseline_latency_p99_us", "baseline_on_time_pct_windows",
+                 "baseline_on_time_pct_per_s_min", "baseline_per_second_on_time_pct",
+                 "per_second_on_time_pct", "baseline_cpu_ms_per_cycle")
 
 
 def test_quick_bench_prints_every_key_and_writes_the_markdown(tmp_path):
@@ -28,9 +34,12 @@ def test_quick_bench_prints_every_key_and_writes_the_markdown(tmp_path):
     for key in ("round_trips_per_s", "latency_p50_us", "latency_p99_us"):
         assert res["ring"][key] is not None, key
     for run in ("realtime_1khz", "realtime_2khz"):
-        for key in STACK_KEYS:
+        for key in STACK_KEYS + BASELINE_KEYS:
             assert key in res[run], (run, key)
         assert res[run]["samples"] > 0, run
+        # one window with --quick; the worst window's share is the figure
+        assert res[run]["on_time_pct"] == min(res[run]["on_time_pct_windows"]), run
+        assert len(res[run]["windows"]) == 1, run
         assert set(res[run]["peak_rss_mib"]) == {"plant", "controller", "driver"}
         assert set(res[run]["scheduling"]) == {"plant", "controller", "driver"}
     assert res["lockstep"]["cycles_per_s"] > 0
@@ -42,4 +51,5 @@ def test_quick_bench_prints_every_key_and_writes_the_markdown(tmp_path):
     assert "plant_step_1ms" in res["micro"]
     text = out_md.read_text()
     assert "bench:begin" in text and "bench:end" in text and "realtime_1khz" in text
+    assert "realtime_1khz.nodes_cpu_ms_per_cycle" in text and "ring on time %" in text
     print(f"\n[measured, --quick] bench ran in {res['bench_wall_s']} s")

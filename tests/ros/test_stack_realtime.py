@@ -44,18 +44,35 @@ def thread_policies(pid: int) -> set:
     return {scheduling.describe(int(t)) for t in os.listdir(f"/proc/{pid}/task")}
 
 
+def thread_names(pid: int, prefix: str) -> dict:
+    """{thread name: policy} of the threads of ``pid`` whose name starts with ``prefix``."""
+    out = {}
+    for t in os.listdir(f"/proc/{pid}/task"):
+        with open(f"/proc/{pid}/task/{t}/comm") as fh:
+            name = fh.read().strip()
+        if name.startswith(prefix):
+            out[name] = scheduling.describe(int(t))
+    return out
+
+
 def test_every_thread_of_the_realtime_nodes_runs_at_their_realtime_priority(realtime_stack,
                                                                              may_use_fifo):
     """realtime_priority (default 50): SCHED_FIFO for every thread of the three processes, the
-    loop thread (the main one) at 50, the middleware's one below; where the system refuses it
-    (decided from this process's capability and rtprio limit) the nodes run on the normal
-    scheduler (and say so in their log and diagnostics)."""
+    loop thread (the main one) and Fast DDS's user-data receive thread at 50 (``dds.udp.<port>``,
+    the port odd by the RTPS port mapping: 7400 + 250 domain + 11 + 2 participant), the rest of
+    the middleware one below (discovery's receive thread on the even port among them); where
+    the system refuses it (decided from this process's capability and rtprio limit) the nodes
+    run on the normal scheduler (and say so in their log and diagnostics)."""
     stack, _ = realtime_stack
     fifo = may_use_fifo(50)
     for name, proc in stack.processes.items():
         if fifo:
             assert thread_policies(proc.pid) == {"SCHED_FIFO 50", "SCHED_FIFO 49"}, name
             assert scheduling.describe(proc.pid) == "SCHED_FIFO 50", name  # the loop thread
+            udp = thread_names(proc.pid, "dds.udp.")
+            odd = {p for n, p in udp.items() if int(n.rsplit(".", 1)[1]) % 2 == 1}
+            even = {p for n, p in udp.items() if int(n.rsplit(".", 1)[1]) % 2 == 0}
+            assert odd == {"SCHED_FIFO 50"} and even == {"SCHED_FIFO 49"}, (name, udp)
         else:
             assert thread_policies(proc.pid) == {"SCHED_OTHER"}, name
 

@@ -76,6 +76,8 @@ def test_read_raw_array_checks_like_read_array(data, why):
     raw = _msg([("coil", len(data))], data)
     with pytest.raises(ValueError, match=why):
         cdr.read_raw_array(raw, 14, "cmd", max_abs=10.0)
+    with pytest.raises(ValueError, match=why):  # the fast read of the expected layout
+        cdr.read_raw_array(raw, 14, "cmd", max_abs=10.0, layout=cdr.ArrayMessage("coil", 14))
     with pytest.raises(ValueError, match=why):
         cdr.read_array(cdr.array_msg(data, "coil"), 14, "cmd", max_abs=10.0)
 
@@ -90,3 +92,19 @@ def test_read_raw_array_refuses_inf_without_a_limit_too():
         cdr.read_raw_array(_msg([("coil", 2)], [0.0, math.inf]), 2, "x")
     with pytest.raises(ValueError, match="non-finite value at index 0"):
         cdr.read_raw_array(_msg([("coil", 2)], [-math.inf, 0.0]), 2, "x")
+
+
+@pytest.mark.parametrize("dims, data", [
+    ([("coil", 14)], [0.25 * k - 1.0 for k in range(14)]),  # the expected layout
+    ([("hall", 14)], [0.5] * 14), ([("coil", 13)], [0.5] * 13), ([], [1.0, 2.0]),
+    ([("coil", 7), ("x", 2)], [0.1] * 14),
+])
+def test_values_of_the_expected_layout_or_any_other_are_what_rclpy_wrote(dims, data):
+    """ArrayMessage.values reads the bytes serialize_message wrote, whatever their layout."""
+    assert list(cdr.ArrayMessage("coil", 14).values(_msg(dims, data))) == data
+
+
+def test_huge_finite_values_within_the_limit_are_accepted():
+    """Their sum overflows to inf; still none is refused."""
+    vals = [1.7e308, 1.7e308, -1.0]
+    assert cdr.read_raw_array(_msg([("coil", 3)], vals), 3, "x") == vals

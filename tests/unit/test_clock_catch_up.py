@@ -126,3 +126,26 @@ def test_on_the_system_clock_it_reads_nothing_and_it_follows_use_sim_time(contex
         assert (catch_up.waits, catch_up.timeouts) == (1, 0)
     finally:
         r.close()
+
+
+def test_now_ns_is_the_node_clock_on_either_time(context):
+    """On the system clock, the wall clock (between two readings of the node's ROS clock, which
+    reads it then); on simulated time, the last /clock."""
+    r = Rig(context, sim_time=False)
+    try:
+        catch_up = sim_time.ClockCatchUp(r.node, timeout_s=30.0)
+        before = r.node.get_clock().now().nanoseconds
+        now = catch_up.now_ns()
+        after = r.node.get_clock().now().nanoseconds
+        assert before <= now <= after
+        assert r.node.set_parameters([Parameter("use_sim_time", value=True)])[0].successful
+        for _ in range(400):
+            if r.pub.get_subscription_count() >= 1:
+                break
+            time.sleep(0.01)
+        thread = publish_when_waiting(r, catch_up, T0)
+        assert catch_up.now_after(0) == T0
+        thread.join(5.0)
+        assert catch_up.now_ns() == T0
+    finally:
+        r.close()

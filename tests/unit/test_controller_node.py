@@ -26,6 +26,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
+from scipy.spatial.transform import Rotation
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
@@ -203,7 +204,7 @@ def levitated_rig(make_rig, *extra):
 
 def pose6(msg):
     p, o = msg.pose.position, msg.pose.orientation
-    return [p.x, p.y, p.z, *cdr.rpy_from_quaternion(o.x, o.y, o.z, o.w)]
+    return [p.x, p.y, p.z, *Rotation.from_quat([o.x, o.y, o.z, o.w]).as_euler("ZYX")[::-1]]
 
 
 # --- parameters ------------------------------------------------------------------------------

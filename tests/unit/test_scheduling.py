@@ -54,6 +54,21 @@ def test_a_refusal_part_way_puts_the_threads_moved_so_far_back(monkeypatch):
 CAP_SYS_NICE = 23  # linux/capability.h
 
 
+def test_receive_threads_of_user_data_are_told_by_the_rtps_port_mapping():
+    """RTPS 9.6.1.1: discovery ports PB + DG d + d0 (multicast) and + d2 + PG p (unicast), user
+    traffic + d1 and + d3 + PG p, with PB 7400, DG 250, PG 2, d0 0, d1 1, d2 10, d3 11."""
+    for domain in (0, 1, 57, 232):
+        for participant in (0, 1, 31):
+            base = 7400 + 250 * domain
+            for port in (base + 1, base + 11 + 2 * participant):
+                assert scheduling.receives_data(f"dds.udp.{port}"), port
+                assert scheduling.receives_data(f"dds.shm.{port}"), port
+            for port in (base, base + 10 + 2 * participant):
+                assert not scheduling.receives_data(f"dds.udp.{port}"), port
+    for name in ("dds.ev.0", "dds.rx.7411", "python", "dds.udp.", "dds.udp.x11", ""):
+        assert not scheduling.receives_data(name), name
+
+
 def test_fifo_allowed_reads_the_capability_bit_and_the_rlimit(fifo_allowed):
     with_nice = "Name:\tx\nCapEff:\t000001fffeffffff\n"
     without = "Name:\tx\nCapEff:\t000001fffe7fffff\n"  # bit 23 cleared
@@ -85,6 +100,11 @@ _CHILD = textwrap.dedent("""
     threads = [threading.Thread(target=stop.wait) for _ in range(3)]
     for t in threads:
         t.start()
+    # named as Fast DDS names its threads (domain 0, participant 0): the user-data receive
+    # thread on 7400 + 11, the discovery receive thread on 7400 + 10, the event thread
+    for t, name in zip(threads, ("dds.udp.7411", "dds.udp.7410", "dds.ev.0")):
+        with open(f"/proc/self/task/{t.native_id}/comm", "w") as fh:
+            fh.write(name)
     tids = [int(t) for t in os.listdir("/proc/self/task")]
     before = sorted({scheduling.describe(t) for t in tids})
     with open("/proc/self/status") as fh:
@@ -93,8 +113,9 @@ _CHILD = textwrap.dedent("""
     ok, text = scheduling.apply_priority(10)
     policies = sorted({scheduling.describe(t) for t in tids})
     loop = scheduling.describe(threading.get_native_id())
+    data = scheduling.describe(threads[0].native_id)
     stop.set()
-    print(ok, len(tids), before, policies, loop, text, cap, rtprio, rt_runtime_us(), sep="|")
+    print(ok, len(tids), before, policies, loop, data, text, cap, rtprio, rt_runtime_us(), sep="|")
 """)
 
 
@@ -121,15 +142,16 @@ def test_a_priority_moves_every_thread_of_the_process_or_none(launcher, fifo_all
         pytest.skip(f"cannot drop CAP_SYS_NICE here: {run.stderr.strip()}")
     assert run.returncode == 0, run.stderr
     out = run.stdout.strip()
-    ok, n, before, policies, loop, text, cap, rtprio, budget = out.split("|")
+    ok, n, before, policies, loop, data, text, cap, rtprio, budget = out.split("|")
     if launcher:  # the launcher did drop it (else this case would test nothing new)
         assert not int(cap.split()[1], 16) >> CAP_SYS_NICE & 1, out
     assert int(n) == 4
     allowed = fifo_allowed(10, cap, int(rtprio), None if budget == "None" else int(budget))
-    if allowed:  # the calling (loop) thread at 10, the others one below
-        assert (ok, policies, loop) == ("True", "['SCHED_FIFO 10', 'SCHED_FIFO 9']",
-                                        "SCHED_FIFO 10"), out
-        assert text == "SCHED_FIFO 10 (the loop thread), 9 (3 middleware threads)", out
+    if allowed:  # the calling (loop) thread and the data receive thread at 10, the others at 9
+        assert (ok, policies, loop, data) == ("True", "['SCHED_FIFO 10', 'SCHED_FIFO 9']",
+                                              "SCHED_FIFO 10", "SCHED_FIFO 10"), out
+        assert text == ("SCHED_FIFO 10 (the loop thread, 1 data receive thread), "
+                        "9 (2 other middleware threads)"), out
     else:
         assert ok == "False" and policies == before, out
         assert "SCHED_FIFO 10 refused" in text and "CAP_SYS_NICE" in text, out

@@ -256,6 +256,7 @@ class ControllerNode(Node):
         # The 1 kHz messages leave as CDR bytes (maglev_ros.cdr), not message objects
         self._cmd_enc = cdr.ArrayMessage("coil", len(COIL_NAMES))
         self._eff_enc = cdr.ArrayMessage("axis", len(AXIS_NAMES))
+        self._hall_layout = cdr.ArrayMessage("hall", self._n_sensors)  # what the plant sends
         self._pose_enc = cdr.PoseEncoder()
 
         sub = functools.partial(self.create_subscription, qos_profile=contract.QOS,
@@ -375,7 +376,7 @@ class ControllerNode(Node):
         try:
             t0 = time.perf_counter()
             try:
-                data = cdr.decode_array(msg)[1]
+                data = self._hall_layout.values(msg)
             except ValueError as err:
                 self._reject("hall_voltages", str(err))
                 return
@@ -427,7 +428,7 @@ class ControllerNode(Node):
             return None
         self._cmd_pub.publish(self._cmd_enc.encode(cs.currents.tolist()))
         if now_ns is None:
-            now_ns = self.get_clock().now().nanoseconds
+            now_ns = self.clock_catch_up.now_ns()
         sec, nsec = divmod(now_ns, 1_000_000_000)
         if usable:
             self._pose_pub.publish(self._pose_enc.encode(cs.pose.tolist(), sec, nsec))
@@ -516,7 +517,7 @@ class ControllerNode(Node):
                 return response
             before = self.controller.mode
             if before is Mode.IDLE and self._rate is not None:
-                why = self._rate.why_not(self.get_clock().now().nanoseconds * 1e-9)
+                why = self._rate.why_not(self.clock_catch_up.now_ns() * 1e-9)
                 if why:
                     response.success = False
                     response.message = why
@@ -620,7 +621,7 @@ class ControllerNode(Node):
     def _sample_age_s(self) -> Optional[float]:
         if self._last_sample_ns is None:
             return None
-        return (self.get_clock().now().nanoseconds - self._last_sample_ns) * 1e-9
+        return (self.clock_catch_up.now_ns() - self._last_sample_ns) * 1e-9
 
     def _check_stale(self) -> None:
         try:

@@ -227,7 +227,6 @@ class DriverNode(LifecycleNode):
         self._command = np.zeros(_N)  # the last good command
 
         # Time: node clock, re-based on backward jumps so it stays monotonic.
-        self._ros_clock = self.get_clock()
         self._t_last = -math.inf
         self._t_offset = 0.0
         self._t_advance: Optional[float] = None
@@ -292,7 +291,7 @@ class DriverNode(LifecycleNode):
     def _now(self, ns: Optional[int] = None) -> float:
         """The node time [s] (``ns``: a raw node-clock reading to use), never going back."""
         if ns is None:
-            ns = self._ros_clock.now().nanoseconds
+            ns = self.clock_catch_up.now_ns()
         t = ns * 1e-9 + self._t_offset
         if t < self._t_last:  # the clock jumped back (sim restart): continue from where we were
             self._t_offset += self._t_last - t
@@ -309,7 +308,8 @@ class DriverNode(LifecycleNode):
         t = None
         try:
             try:
-                cmd = np.array(cdr.read_raw_array(msg, _N, COIL_COMMAND, max_abs=self._reject_a))
+                cmd = np.array(cdr.read_raw_array(msg, _N, COIL_COMMAND, max_abs=self._reject_a,
+                                                  layout=self._enc))
             except ValueError as e:
                 # Dropped without an answer: a delivered-current message answers a command, and
                 # the lockstep plant steps once per answer, so junk must not clock the loop.

@@ -21,6 +21,7 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
+from maglev_description import kinematics
 from maglev_ros.contract import FRAME_ID
 
 def array_msg(values, label: str) -> Float64MultiArray:
@@ -61,10 +62,18 @@ class ArrayMessage:
         head += b"\x00" * _pad(len(head), 8)
         self._head = head
         self._pack = struct.Struct(f"<{size}d").pack
+        self._unpack = struct.Struct(f"<{size}d").unpack_from
 
     def encode(self, values) -> bytes:
         """The CDR bytes of the message with ``values`` (exactly ``size`` of them)."""
         return self._head + self._pack(*values)
+
+    def values(self, raw: bytes) -> tuple:
+        """The values of a CDR Float64MultiArray (``decode_array``'s); when ``raw`` has exactly
+        this message's layout (label, size, little endian), read at the known offset."""
+        if len(raw) == len(self._head) + 8 * self.size and raw.startswith(self._head):
+            return self._unpack(raw, len(self._head))
+        return decode_array(raw)[1]
 
 
 def decode_array(raw: bytes):
@@ -98,15 +107,21 @@ def decode_array(raw: bytes):
         raise ValueError(f"not a Float64MultiArray: {err}") from None
 
 
-def read_raw_array(raw: bytes, n: int, what: str, max_abs: Optional[float] = None) -> list:
-    """The n values of a CDR Float64MultiArray as floats, checked like :func:`read_array`."""
+def read_raw_array(raw: bytes, n: int, what: str, max_abs: Optional[float] = None,
+                   layout: Optional[ArrayMessage] = None) -> list:
+    """The n values of a CDR Float64MultiArray as floats, checked like :func:`read_array`;
+    ``layout``: the message the publisher is expected to send (read fast when it does)."""
     try:
-        _, vals = decode_array(raw)
+        vals = decode_array(raw)[1] if layout is None else layout.values(raw)
     except ValueError as err:
         raise ValueError(f"{what}: {err}") from None
     if len(vals) != n:
         raise ValueError(f"{what}: {len(vals)} values, expected {n}")
     limit = sys.float_info.max if max_abs is None else max_abs  # inf is refused either way
+    # the sum is finite only if every value is (or all are finite and it overflowed: the loop
+    # below then finds none to refuse)
+    if math.isfinite(sum(vals)) and max(map(abs, vals), default=0.0) <= limit:
+        return list(vals)
     for k, v in enumerate(vals):
         if not -limit <= v <= limit:  # NaN fails every comparison
             if not math.isfinite(v):
@@ -137,7 +152,7 @@ class PoseEncoder:
         self._pose = struct.Struct("<7d").pack
 
     def encode(self, pose6, sec: int, nanosec: int) -> bytes:
-        qx, qy, qz, qw = quaternion_from_rpy(pose6[3], pose6[4], pose6[5])
+        qw, qx, qy, qz = kinematics.quaternion_from_rpy(pose6[3], pose6[4], pose6[5])
         return (_CDR_LE + self._stamp(sec, nanosec) + self._frame
                 + self._pose(pose6[0], pose6[1], pose6[2], qx, qy, qz, qw))
 
@@ -158,23 +173,6 @@ def read_array(msg: Float64MultiArray, n: int, what: str,
     return a
 
 
-def quaternion_from_rpy(roll: float, pitch: float, yaw: float):
-    """(x, y, z, w) of Z-Y-X Euler angles (yaw, then pitch, then roll)."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
-
-
-def rpy_from_quaternion(x: float, y: float, z: float, w: float):
-    """Z-Y-X Euler angles (roll, pitch, yaw) of a unit quaternion."""
-    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return roll, pitch, yaw
-
-
 def pose_msg(pose6, stamp, frame_id: str = FRAME_ID) -> PoseStamped:
     """PoseStamped of [x, y, z, roll, pitch, yaw] relative to nominal."""
     msg = PoseStamped()
@@ -183,7 +181,8 @@ def pose_msg(pose6, stamp, frame_id: str = FRAME_ID) -> PoseStamped:
     p = msg.pose.position
     p.x, p.y, p.z = float(pose6[0]), float(pose6[1]), float(pose6[2])
     o = msg.pose.orientation
-    o.x, o.y, o.z, o.w = quaternion_from_rpy(float(pose6[3]), float(pose6[4]), float(pose6[5]))
+    o.w, o.x, o.y, o.z = kinematics.quaternion_from_rpy(float(pose6[3]), float(pose6[4]),
+                                                         float(pose6[5]))
     return msg
 
 
@@ -197,5 +196,5 @@ def read_pose(msg: PoseStamped) -> np.ndarray:
     norm = math.sqrt(o.x * o.x + o.y * o.y + o.z * o.z + o.w * o.w)
     if abs(norm - 1.0) > 1e-3:
         raise ValueError(f"pose: orientation is not a unit quaternion (|q| = {norm:g})")
-    return np.array((p.x, p.y, p.z) + rpy_from_quaternion(o.x / norm, o.y / norm, o.z / norm,
-                                                           o.w / norm))
+    return np.array((p.x, p.y, p.z) + kinematics.rpy_from_quaternion(
+        o.w / norm, o.x / norm, o.y / norm, o.z / norm))

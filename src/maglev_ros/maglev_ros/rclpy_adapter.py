@@ -246,14 +246,18 @@ class LeanExecutor:
             timeout_ns = -1
             if self._periodic:
                 now = time.monotonic()
+                ran = False
                 for entry in self._periodic:
                     if now >= entry[0]:
                         nxt = entry[0] + entry[1]
                         entry[0] = nxt if nxt > now else now + entry[1]  # no catching up
                         self._call(entry[2])
+                        ran = True
+                if ran and (self._shutdown or not self._context.ok()):
+                    break  # a callback shut down the context
                 now = time.monotonic()
                 timeout_ns = max(0, int((min(e[0] for e in self._periodic) - now) * 1e9))
-            self.spin_once_ns(timeout_ns)
+            self._wait_and_dispatch(timeout_ns)
         if not self._context.ok():
             raise ExternalShutdownException()
 
@@ -263,6 +267,9 @@ class LeanExecutor:
     def spin_once_ns(self, timeout_ns: int = -1) -> None:
         if self._shutdown or not self._context.ok():
             return
+        self._wait_and_dispatch(timeout_ns)
+
+    def _wait_and_dispatch(self, timeout_ns: int) -> None:
         snap = self._snapshot
         if snap is None:
             snap = self._snapshot = _Snapshot(self._nodes, self._guard, self._context,
@@ -374,7 +381,7 @@ class LeanExecutor:
     def _call(self, callback, *args) -> None:
         """Run a callback; a coroutine runs until it awaits, then from the next wake-up on."""
         result = callback(*args)
-        if inspect.iscoroutine(result):
+        if result is not None and inspect.iscoroutine(result):
             self._step(result)
 
     def _step(self, coroutine) -> None:

@@ -4,8 +4,9 @@ does with its ``thread_priority``, and a warning naming the reason when the syst
 
 Every thread of the process is moved, the middleware's too: the loop's latency is the Python
 callback plus Fast DDS's receive and send threads, and a sample should not wait behind a batch
-job or a test process for its core. The loop thread runs one priority above the middleware's
-threads (``apply_priority``; BENCHMARKS.md, "Why the loop was late"). The kernel's real-time
+job or a test process for its core. The loop thread and the threads that receive its data run at
+the priority, the rest of the middleware (discovery, events) one below (``apply_priority``;
+BENCHMARKS.md, "Why the loop was late"). The kernel's real-time
 throttling (``/proc/sys/kernel/sched_rt_runtime_us``, 95 % by default) keeps a runaway node from
 locking the machine. Needs CAP_SYS_NICE (root has it unless dropped) or an ``rtprio`` limit
 (``ulimit -r``, /etc/security/limits.conf) of at least the priority.
@@ -38,13 +39,33 @@ def _threads() -> list:
         return [0]  # this thread only
 
 
+def receives_data(thread_name: str) -> bool:
+    """Whether a thread of the process is Fast DDS's receive thread of a user-data port
+    (``dds.udp.<port>``, ``dds.shm.<port>``): by the RTPS port mapping (PB 7400 + DG 250 x domain,
+    offsets d0 = 0 / d2 = 10 for discovery traffic, d1 = 1 / d3 = 11 for user data, PG 2 per
+    participant), an odd port carries user data, an even one discovery."""
+    kind, _, port = thread_name.rpartition(".")
+    return kind in ("dds.udp", "dds.shm") and port.isdigit() and int(port) % 2 == 1
+
+
+def _comm(tid: int) -> str:
+    try:
+        with open(f"/proc/self/task/{tid}/comm") as fh:
+            return fh.read().strip()
+    except OSError:
+        return ""
+
+
 def apply_priority(priority: int) -> Tuple[bool, str]:
-    """Put this process on SCHED_FIFO: the calling thread (the node's loop: its executor) at
-    ``priority``, every other thread (the middleware's: Fast DDS's receive, event and discovery
-    threads) one below it, so that the middleware's bursts (discovery when a participant joins,
-    heartbeats) never hold the loop off its core, while its receive path still runs ahead of
-    every normal process. 0 leaves the scheduler alone. Returns (done, what is in effect); on a
-    refusal nothing is changed (all or nothing)."""
+    """Put this process on SCHED_FIFO: the calling thread (the node's loop: its executor) and
+    the middleware's user-data receive threads (``receives_data``) at ``priority``, every other
+    thread (Fast DDS's discovery receive, event and other threads) one below it. Discovery bursts
+    (a participant joining) then never hold the loop off its core, and the loop thread, woken by
+    a sample, does not preempt the receive thread still delivering it (at one priority below,
+    it did, then blocked on the reader's lock the receive thread held: four wake-ups per sample
+    instead of one). Every thread still runs ahead of every normal process. 0 leaves the
+    scheduler alone. Returns (done, what is in effect); on a refusal nothing is changed (all or
+    nothing)."""
     priority = check_priority(priority)
     if priority == 0:
         return True, f"normal scheduler ({PARAMETER} 0)"
@@ -52,14 +73,16 @@ def apply_priority(priority: int) -> Tuple[bool, str]:
         return False, "normal scheduler: SCHED_FIFO is not available on this platform"
     loop = threading.get_native_id()
     below = max(priority - 1, 1)
-    done = []
+    done, receivers = [], 0
     try:
         for tid in _threads():
+            top = tid == loop or receives_data(_comm(tid))
             try:
                 before = os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority
                 os.sched_setscheduler(tid, os.SCHED_FIFO,
-                                      os.sched_param(priority if tid == loop else below))
+                                      os.sched_param(priority if top else below))
                 done.append((tid, before))
+                receivers += top and tid != loop
             except ProcessLookupError:
                 continue  # the thread ended meanwhile
     except OSError as err:
@@ -71,7 +94,8 @@ def apply_priority(priority: int) -> Tuple[bool, str]:
         return False, (f"normal scheduler: SCHED_FIFO {priority} refused ({err.strerror or err}); "
                        f"needs CAP_SYS_NICE (root has it unless dropped) or an rtprio limit, "
                        f"`ulimit -r` >= {priority}")
-    return True, (f"SCHED_FIFO {priority} (the loop thread), {below} ({len(done) - 1} "
+    return True, (f"SCHED_FIFO {priority} (the loop thread, {receivers} data receive "
+                  f"thread{'s' * (receivers != 1)}), {below} ({len(done) - 1 - receivers} other "
                   f"middleware threads)")
 
 

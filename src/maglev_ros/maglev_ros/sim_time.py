@@ -54,6 +54,13 @@ class ClockCatchUp:
             self._wait = SubscriptionWait(sub, self._node.context)
         return self._wait
 
+    def now_ns(self) -> int:
+        """The node clock's time [ns]: ``/clock``'s on simulated time, else the system clock's
+        (what rclpy's ROS clock reads then, without its objects)."""
+        if self.simulated:
+            return self._node.get_clock().now().nanoseconds
+        return time.time_ns()
+
     def now_after(self, last_ns: Optional[int]) -> Optional[int]:
         if not self.simulated:
             return None

@@ -212,6 +212,7 @@ class PlantNode(Node):
         self._timing_file = os.environ.get("MAGLEV_PLANT_TIMING_FILE") or None
         self.timing = AnswerTiming(self.dt, keep=self._timing_file is not None)
         self._hall_msg = cdr.ArrayMessage("hall", len(DEFAULT.sensors))
+        self._currents_layout = cdr.ArrayMessage("coil", self.n_coils)  # what the driver sends
         self._truth = cdr.PoseEncoder()
 
         quiet = PublisherEventCallbacks(use_default_callbacks=False)  # no QoS-event waitables
@@ -315,7 +316,7 @@ class PlantNode(Node):
         its rmw message info); True if it was used (realtime: held)."""
         try:
             currents = cdr.read_raw_array(msg, self.n_coils, "coil_currents",
-                                         max_abs=self.reject_a)
+                                         max_abs=self.reject_a, layout=self._currents_layout)
         except ValueError as err:
             self.rejected += 1
             self.report.refused("coil_currents", str(err),
