@@ -722,10 +722,13 @@ def run_all(quick: bool = False, seconds: Optional[float] = None, parts=None,
                                                            executor="stock")
     for name, rate in (("realtime_1khz", 1000.0), ("realtime_2khz", 2000.0)):
         if name in parts:
+            # the paced ring beside the 1 kHz run only: at 2 kHz the ring alone takes 0.8 of a
+            # core, beside a stack that needs 1.6 of the two, and would measure their sum
+            beside = baseline and rate == 1000.0
             _log(f"{name}: the stack in real time at {rate:g} Hz, {n_win} window(s) of {rt_s:g} s"
-                 + (", beside the paced ring" if baseline else ""))
+                 + (", beside the paced ring" if beside else ""))
             results[name] = run_stack(rate, rt_s, levitate=not quick, windows=n_win,
-                                      baseline=baseline, settle_s=0.2 if quick else 1.0)
+                                      baseline=beside, settle_s=0.2 if quick else 1.0)
     if "lockstep" in parts:
         _log(f"lockstep: the stack in lockstep for {min(rt_s, 20.0):g} s")
         r = run_stack(1000.0, min(rt_s, 20.0), lockstep=True, levitate=not quick,
@@ -923,7 +926,7 @@ def main(argv=None) -> int:
                         help="consecutive windows per real-time run; the goals read the worst "
                              "(default 3, --quick 1)")
     parser.add_argument("--no-baseline", action="store_true",
-                        help="leave out the paced ring that runs beside each real-time run")
+                        help="leave out the paced ring that runs beside the 1 kHz run")
     parser.add_argument("--only", action="append",
                         choices=("ring", "realtime_1khz", "realtime_2khz", "lockstep", "offline",
                                  "micro"), help="run only these parts (repeatable)")

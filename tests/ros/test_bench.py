@@ -34,7 +34,7 @@ def test_quick_bench_prints_every_key_and_writes_the_markdown(tmp_path):
     for key in ("round_trips_per_s", "latency_p50_us", "latency_p99_us"):
         assert res["ring"][key] is not None, key
     for run in ("realtime_1khz", "realtime_2khz"):
-        for key in STACK_KEYS + BASELINE_KEYS:
+        for key in STACK_KEYS + (BASELINE_KEYS if run == "realtime_1khz" else ()):
             assert key in res[run], (run, key)
         assert res[run]["samples"] > 0, run
         # one window with --quick; the worst window's share is the figure
