@@ -12,6 +12,7 @@ setup(
         ('share/' + package_name + '/config', ['config/maglev.yaml',
                                                'config/fastdds_localhost.xml']),
         ('share/' + package_name + '/launch', ['launch/maglev.launch.py']),
+        ('share/' + package_name + '/scenarios', ['scenarios/demo.yaml']),
     ],
     # rclpy and the message packages come from ROS (colcon) or from the
     # ros-jazzy-* wheels in requirements.txt; they are not pip requirements.

@@ -1,8 +1,11 @@
-"""`maglev demo --lockstep`: the main job end to end with real node processes. It exits 0, and
-leaves a bag that the independent `rosbags` library opens and decodes, with every stack topic at
-the control rate (one message per plant step), the step table and the PNG."""
+"""`maglev demo --lockstep`: the main job end to end with real node processes (the shipped
+scenario, maglev_bringup/scenarios/demo.yaml). It exits 0 (every bound of the scenario's
+`expect` holds), leaves a bag that the independent `rosbags` library opens and decodes, with
+every loop topic at one message per plant step, the step table and the PNG, and it reproduces
+the committed bags/reference_demo: `maglev bag diff` finds every loop topic byte-identical."""
 
 import json
+import pathlib
 import subprocess
 import sys
 
@@ -10,28 +13,31 @@ import pytest
 
 pytestmark = pytest.mark.timeout(600)
 
+REFERENCE = pathlib.Path(__file__).resolve().parents[2] / "bags" / "reference_demo"
+LOOP = ["/maglev/hall_voltages", "/maglev/coil_currents/command", "/maglev/coil_currents",
+        "/maglev/pose", "/maglev/pose/truth", "/maglev/reference", "/maglev/axis_efforts"]
+
 
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
     out = tmp_path_factory.mktemp("demo")
     r = subprocess.run([sys.executable, "-m", "maglev_tools.cli", "demo", "--lockstep",
-                        "--hold", "0.3", "-o", str(out)], capture_output=True, text=True,
-                       timeout=500)
+                        "-o", str(out)], capture_output=True, text=True, timeout=500)
     assert r.returncode == 0, r.stdout + r.stderr
     (bag,) = [p for p in out.iterdir() if p.is_dir()]
     return r.stdout, bag
 
 
-def test_demo_prints_the_step_table_beside_the_paper(demo):
+def test_demo_prints_the_step_table_beside_the_paper_and_the_verdict(demo):
     stdout, _ = demo
-    assert "Step responses of the running stack" in stdout
+    assert "Step responses" in stdout and "expect: every bound holds" in stdout
     for axis in ("x", "y", "z", "roll", "pitch", "yaw"):
         assert sum(line.split()[:1] == [axis] for line in stdout.splitlines()) >= 2
 
 
 def test_demo_steps_meet_the_fig15_targets_of_the_offline_loop(demo):
     _, bag = demo
-    report = json.loads((bag / "demo.json").read_text())
+    report = json.loads((bag / "scenario.json").read_text())
     assert len(report["steps"]) == 12
     for row in report["steps"]:  # tests/closed_loop/test_step_response.py's targets
         assert row["settling_ms"] <= 110.0, row
@@ -39,15 +45,27 @@ def test_demo_steps_meet_the_fig15_targets_of_the_offline_loop(demo):
         assert 30.0 <= row["rise_ms"] <= 80.0, row
 
 
-def test_demo_bag_opens_with_rosbags_and_every_stack_topic_is_at_control_rate(
+def test_demo_bag_opens_with_rosbags_and_every_loop_topic_has_one_message_per_step(
         demo, cycle_counts):
     _, bag = demo
-    counts, decoded, total = cycle_counts(bag)
+    from rosbags.rosbag2 import Reader
+
+    _, decoded, total = cycle_counts(bag)
     assert decoded == total
+    with Reader(bag) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections if c.topic in LOOP}
     truth = counts["/maglev/pose/truth"]
-    assert truth > 4000  # 1 s lift-off + 12 holds of 0.3 s + landing, at 1 ms per step
-    for topic, n in counts.items():  # one message per cycle on each: none lost
-        assert abs(n - truth) <= 3, (topic, counts)
+    assert truth > 7000  # 0.7 s to a settled lift-off, 12 holds of 0.5 s, landing
+    # one message per plant step on each, from the first step to the last: none lost
+    assert counts == {t: truth for t in LOOP}
+
+
+def test_demo_reproduces_the_committed_reference_bag(demo):
+    _, bag = demo
+    r = subprocess.run([sys.executable, "-m", "maglev_tools.cli", "bag", "diff", str(REFERENCE),
+                        str(bag), "--topic", *LOOP], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert f"{len(LOOP)} topics identical" in r.stdout
 
 
 def test_demo_writes_the_png_next_to_the_bag(demo):

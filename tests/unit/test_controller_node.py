@@ -120,13 +120,23 @@ class Rig:
         self.spin_until(lambda: len(self.commands) > n, "a command for the Hall sample")
         return self.commands[-1]
 
-    def unanswered(self, values):
-        """One unusable Hall sample -> wait until it is counted; it gets no command."""
+    def unusable(self, values):
+        """One well-formed Hall sample that gives no pose -> its command (the efforts the core
+        holds: every well-formed sample is answered), counted; returns the command."""
         self.connected()
         n, k = len(self.commands), self.node.counts["invalid_estimates"]
         self.publish_hall(values)
-        self.spin_until(lambda: self.node.counts["invalid_estimates"] > k,
-                        "the unusable sample counted")
+        self.spin_until(lambda: len(self.commands) > n, "a command for the unusable sample")
+        assert self.node.counts["invalid_estimates"] == k + 1
+        return self.commands[-1]
+
+    def refused(self, values):
+        """One Hall message that no sensor chain can produce -> refused, no command."""
+        self.connected()
+        n, k = len(self.commands), self.node.counts.get("rejected.hall_voltages", 0)
+        self.publish_hall(values)
+        self.spin_until(lambda: self.node.counts.get("rejected.hall_voltages", 0) > k,
+                        "the message refused")
         assert len(self.commands) == n
 
     def set_parameters(self, **values):
@@ -456,14 +466,20 @@ def test_wrong_length_and_nan_hall_messages_do_not_crash_and_are_counted(rig):
     rig.publish_hall([])
     rig.spin_until(lambda: rig.node.counts["rejected.hall_voltages"] == 2, "rejected sample")
     assert rig.commands == []
-    rig.unanswered([math.nan] * 6)  # data: an invalid estimate; no command, no pose
-    rig.unanswered(REST[:-1] + [math.inf])
-    rig.unanswered(REST[:-1] + [1e3])  # beyond the rail
-    assert rig.node.counts["invalid_estimates"] == 3
-    assert "y2" in rig.node._last_invalid_reason
+    rig.refused([math.nan] * 6)  # no sensor chain gives these: refused, no command
+    rig.refused(REST[:-1] + [math.inf])
+    rig.refused(REST[:-1] + [1e3])  # beyond the +-18 V output rails
+    assert rig.node.counts["rejected.hall_voltages"] == 5
+    assert rig.commands == [] and rig.node.counts["invalid_estimates"] == 0
+    held = rig.unusable(REST[:-1] + [18.0])  # y2 at its rail: answered, no pose
+    assert list(held.data) == [0.0] * 14  # idle: the efforts held are none
+    assert rig.node.counts["invalid_estimates"] == 1
+    assert "y2" in rig.node._last_invalid_reason and "rail" in rig.node._last_invalid_reason
     rig.cycle()
-    rig.spin_until(lambda: len(rig.refs) == 1, "a reference for the usable sample")
-    assert len(rig.poses) == 1  # only the valid estimate is published
+    # a reference for each answered sample, a pose for the usable one only
+    rig.spin_until(lambda: len(rig.refs) == 2, "a reference for each answered sample")
+    rig.spin_until(lambda: len(rig.poses) == 1, "the pose of the usable sample")
+    assert len(rig.poses) == 1
     assert rig.node.counts["callback_errors"] == 0
 
 
@@ -571,9 +587,9 @@ def test_levitate_is_refused_without_a_valid_estimate(make_rig):
     rig = levitated_rig(make_rig)
     res = rig.call(rig.levitate_client, Trigger.Request())
     assert not res.success and "no usable Hall sample" in res.message
-    rig.unanswered([math.nan] * 6)
+    rig.unusable(REST[:-1] + [18.0])
     res = rig.call(rig.levitate_client, Trigger.Request())
-    assert not res.success and "non-finite sample" in res.message
+    assert not res.success and "sensor y2 at rail" in res.message
 
 
 def test_levitate_hold_land_and_abort_when_the_driver_goes_inactive(make_rig):

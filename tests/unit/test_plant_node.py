@@ -7,7 +7,7 @@ import math
 import pytest
 from rclpy.parameter import Parameter
 
-from maglev_ros import cdr
+from maglev_ros import cdr, diagnostics
 from maglev_description.machine import DEFAULT
 from maglev_sim.plant_node import PlantNode, make_plant
 
@@ -78,11 +78,16 @@ def _diagnostics(node):
     return out[0].status[0].values
 
 
-def test_lockstep_time_starts_with_the_loop_no_forced_step_before_the_first_answer(context):
+def test_lockstep_time_never_goes_on_without_an_answer_a_stall_is_reported(context):
+    """No wall-clock timeout changes what a lockstep run computes: an unanswered sample is
+    published again once (the same bytes), then the stall is reported at ERROR and the plant
+    keeps waiting, before the first answer and after it alike."""
     node = PlantNode(context=context, parameter_overrides=[Parameter("mode", value="lockstep")])
     hall = []
     try:
         node.hall_pub.publish = hall.append
+        statuses = []
+        node.report.publisher.publish = statuses.append
         node.started = True
         node._lockstep_publish()
 
@@ -91,11 +96,14 @@ def test_lockstep_time_starts_with_the_loop_no_forced_step_before_the_first_answ
             node.on_lockstep_watch()
         for _ in range(3):
             stall()
-        assert (node.republished, node.forced_steps, node._shown.ns) == (3, 0, 0)
-        assert hall == [hall[0]] * 4  # the first sample, again and again
+        assert (node.republished, node.stalls, node._shown.ns) == (1, 1, 0)
+        assert hall == [hall[0]] * 2  # the first sample, once again, and no step
+        assert statuses[-1].status[0].level == bytes([diagnostics.ERROR])
+        assert "stalled: no answer to the sample at 0.000 s" in statuses[-1].status[0].message
         assert node.on_currents(cdr.ArrayMessage("coil", 14).encode([0.0] * 14))
-        stall()
-        stall()  # once the loop has answered: published again once, then stepped
-        assert (node.republished, node.forced_steps, node._shown.ns) == (4, 1, 2_000_000)
+        assert node._shown.ns == 1_000_000  # the answer steps it
+        for _ in range(3):
+            stall()
+        assert (node.republished, node.stalls, node._shown.ns) == (2, 2, 1_000_000)
     finally:
         node.destroy_node()

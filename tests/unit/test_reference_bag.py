@@ -1,4 +1,5 @@
-"""The committed reference bag (bags/reference_demo: `maglev demo --lockstep`): the independent
+"""The committed reference bag (bags/reference_demo: `maglev demo --lockstep`, the shipped demo
+scenario on plant time; tests/ros/test_demo.py reruns it and compares): the independent
 `rosbags` library opens it and decodes every message, every stack topic is at the control rate,
 and its twelve steps meet the Fig. 15 targets of tests/closed_loop/test_step_response.py."""
 
@@ -44,7 +45,7 @@ def test_the_twelve_steps_meet_the_fig15_targets(steps):
 
 
 def test_the_demo_table_stored_with_the_bag_matches_a_fresh_analysis(steps):
-    stored = json.loads((BAG / "demo.json").read_text())["steps"]
+    stored = json.loads((BAG / "scenario.json").read_text())["steps"]
     assert len(stored) == len(steps)
     for a, b in zip(stored, steps):
         assert a["axis"] == b["axis"]

@@ -11,14 +11,16 @@ from maglev_tools import units
     ("100um", "length", 1e-4), ("0.1mm", "length", 1e-4), ("1e-4", "length", 1e-4),
     ("-50 um", "length", -5e-5), ("1mrad", "angle", 1e-3), ("0.05deg", "angle",
                                                               math.radians(0.05)),
-    ("+2urad", "angle", 2e-6)])
+    ("+2urad", "angle", 2e-6), ("500 ms", "time", 0.5), ("1.5s", "time", 1.5),
+    ("2", "time", 2.0), ("250us", "time", 2.5e-4), ("2min", "time", 120.0)])
 def test_quantities_with_units_become_si(text, kind, si):
     assert units.parse(text, kind) == pytest.approx(si, rel=1e-12)
 
 
 @pytest.mark.parametrize("text,kind,match", [
     ("100deg", "length", "not a unit of length"), ("1mm", "angle", "not a unit of angle"),
-    ("abc", "length", "not a number"), ("1 parsec", "length", "not a unit of length")])
+    ("abc", "length", "not a number"), ("1 parsec", "length", "not a unit of length"),
+    ("5um", "time", "not a unit of time")])
 def test_bad_quantities_are_refused_naming_the_text(text, kind, match):
     with pytest.raises(ValueError, match=match):
         units.parse(text, kind)

@@ -15,6 +15,7 @@
     lockstep_stall_s: 0.5
     answer_timeout_s: 0.02
     lockstep_wait_subscribers: 0
+    lockstep_horizon: false
     realtime_priority: 50  # SCHED_FIFO priority of the node's process; 0: normal scheduler
 
 /**/controller:

@@ -13,21 +13,31 @@ from xml.etree import ElementTree
 FASTDDS_PROFILE = "fastdds_localhost.xml"
 
 
-def config_path(name: str = "maglev.yaml") -> pathlib.Path:
-    """maglev_bringup/config/<name> (the parameter file by default): the installed share
-    directory on a ROS install, else the copy beside the package source (editable installs)."""
+def share_path(folder: str, name: str) -> pathlib.Path:
+    """maglev_bringup/<folder>/<name>: the installed share directory on a ROS install, else the
+    copy beside the package source (editable installs)."""
     try:
         from ament_index_python.packages import get_package_share_directory
-        p = pathlib.Path(get_package_share_directory("maglev_bringup")) / "config" / name
+        p = pathlib.Path(get_package_share_directory("maglev_bringup")) / folder / name
         if p.is_file():
             return p
     except Exception:  # no ament index in a plain venv
         pass
-    for p in (pathlib.Path(sys.prefix) / "share" / "maglev_bringup" / "config" / name,
-              pathlib.Path(__file__).resolve().parent.parent / "config" / name):
+    for p in (pathlib.Path(sys.prefix) / "share" / "maglev_bringup" / folder / name,
+              pathlib.Path(__file__).resolve().parent.parent / folder / name):
         if p.is_file():
             return p
-    raise FileNotFoundError(f"maglev_bringup/config/{name} not found")
+    raise FileNotFoundError(f"maglev_bringup/{folder}/{name} not found")
+
+
+def config_path(name: str = "maglev.yaml") -> pathlib.Path:
+    """maglev_bringup/config/<name> (the parameter file by default)."""
+    return share_path("config", name)
+
+
+def scenario_path(name: str) -> pathlib.Path:
+    """maglev_bringup/scenarios/<name>: a scenario shipped with the project."""
+    return share_path("scenarios", name)
 
 
 def localhost_transport(env: Dict[str, str]) -> Dict[str, str]:

@@ -100,7 +100,7 @@ from maglev_control import estimation, supervision
 from maglev_control.controller import (DEFAULT_GAINS, GAIN_RANGES, AxisGains, Controller,
                                        ControllerConfig, ControllerStateError, Mode)
 from maglev_control import controller as controller_core
-from maglev_ros import cdr, contract, diagnostics, node_main, sim_time
+from maglev_ros import cdr, contract, diagnostics, event_link, node_main, sim_time
 from maglev_ros.parameters import READ_ONLY, STARTUP
 from maglev_ros.parameters import Parameter as Param
 from maglev_ros.parameters import ParameterSpec
@@ -257,6 +257,7 @@ class ControllerNode(Node):
         self._cmd_enc = cdr.ArrayMessage("coil", len(COIL_NAMES))
         self._eff_enc = cdr.ArrayMessage("axis", len(AXIS_NAMES))
         self._hall_layout = cdr.ArrayMessage("hall", self._n_sensors)  # what the plant sends
+        self._rail_v = float(self.controller.estimator.chain_model.consts.rail)
         self._pose_enc = cdr.PoseEncoder()
 
         sub = functools.partial(self.create_subscription, qos_profile=contract.QOS,
@@ -273,6 +274,8 @@ class ControllerNode(Node):
         sub(DiagnosticArray, contract.DIAGNOSTICS, self._on_diagnostics, raw=True)
         self.create_service(Trigger, "~/levitate", self._on_levitate)
         self.create_service(Trigger, "~/land", self._on_land)
+        # scenario events (maglev_ros.events): levitate, land and parameters at a node time
+        self.events = event_link.EventLink(self, "controller", self._apply_event)
 
         # driver state cache
         self.driver_state = "unknown"
@@ -375,14 +378,13 @@ class ControllerNode(Node):
         """One Hall sample: its CDR bytes (the subscription is raw)."""
         try:
             t0 = time.perf_counter()
-            try:
-                data = self._hall_layout.values(msg)
+            try:  # a message no sensor chain can produce is refused: no answer
+                data = cdr.read_raw_array(msg, self._n_sensors, "hall_voltages",
+                                          max_abs=self._rail_v, layout=self._hall_layout)
             except ValueError as err:
-                self._reject("hall_voltages", str(err))
-                return
-            if len(data) != self._n_sensors:
-                self._reject("hall_voltages", f"{len(data)} values, expected {self._n_sensors} "
-                             f"(one per sensor {self._sensor_names})")
+                self._reject("hall_voltages", f"{err} (one value per sensor "
+                             f"{self._sensor_names}, within the output rails "
+                             f"+-{self._rail_v:g} V)")
                 return
             # simulated time: the sample's time (its /clock message may come after it, see
             # ClockCatchUp); None on the system clock, read after the command is out
@@ -392,6 +394,11 @@ class ControllerNode(Node):
                 # (no answer within lockstep_stall_s); one answer per sample keeps it one-to-one
                 self.counts["duplicate_samples"] += 1
                 return
+            if self.clock_catch_up.timed_out:
+                self._clock_lost(f"no /clock after {now_ns * 1e-9:.3f} s came within "
+                                 f"{sim_time.CLOCK_WAIT_S:g} s of wall time")
+                return
+            self.events.apply_due(now_ns if now_ns is not None else time.time_ns())
             volts = np.array(data, dtype=np.float64)
             if self._cmd_pub.get_subscription_count() == 0:
                 self.counts["samples_dropped_no_subscriber"] += 1
@@ -419,13 +426,9 @@ class ControllerNode(Node):
         else:  # one compiled call: estimate, loops, allocation (results in c.state)
             usable = c.cycle(volts, self._dt) == estimation.OK
         cs, mode = c.state, c.mode
-        if volts is not None and not usable and mode is not Mode.RELEASING:
-            # An unusable sample is not answered: one command per usable sample keeps the
-            # lockstep loop one-to-one whatever else is published on the topic; the core holds
-            # its efforts, and the stale check releases the coils if no usable sample comes.
-            self.counts["invalid_estimates"] += 1
-            self._last_invalid_reason = c.last_reason
-            return None
+        # Every well-formed sample is answered, one command each (the lockstep loop stays
+        # one-to-one): an unusable one with the efforts the core holds; the stale check releases
+        # the coils if no usable sample comes.
         self._cmd_pub.publish(self._cmd_enc.encode(cs.currents.tolist()))
         if now_ns is None:
             now_ns = self.clock_catch_up.now_ns()
@@ -539,6 +542,20 @@ class ControllerNode(Node):
             response.success = False
             response.message = f"internal error: {exc!r}"
         return response
+
+    def _apply_event(self, event) -> None:
+        """A scenario's levitate or land, checked as the services check them."""
+        serve = self._on_levitate if event.kind == "levitate" else self._on_land
+        res = serve(None, Trigger.Response())
+        if not res.success:
+            raise ValueError(res.message)
+
+    def _clock_lost(self, why: str) -> None:
+        """Simulated time: a sample whose /clock did not come is not acted on (the lockstep
+        run stops there, and says why, instead of going on at another time)."""
+        self.counts["clock_lost"] = self.counts.get("clock_lost", 0) + 1
+        self.report.problem(f"hall_voltages: {why}: the sample is not answered")
+        self._publish_diagnostics()
 
     def _on_land(self, request, response):
         try:
@@ -693,6 +710,9 @@ class ControllerNode(Node):
         if delta["callback_errors"]:
             level = diagnostics.ERROR
             problems.append(f"{delta['callback_errors']} callback errors")
+        if delta.get("clock_lost"):
+            level = diagnostics.ERROR
+            problems.append(self.report.last_problem)
         warn = []
         if mode is not Mode.IDLE and self.driver_state != _ACTIVE:
             warn.append(f"driver is {self.driver_state}")
@@ -717,7 +737,9 @@ class ControllerNode(Node):
                                      "driver_state": self.driver_state}
         values.update(loop)
         values.update(self.counts)
+        values.update(self.events.counts)
         values.update({"last_invalid_reason": self._last_invalid_reason,
+                       "last_event_problem": self.events.last_problem,
                        "last_limited_axes": " ".join(self._last_limited),
                        "setpoint": " ".join(f"{v:.6g}" for v in c.setpoint.tolist()),
                        "stale_timeout_s": f"{self._stale_timeout_s:g}",

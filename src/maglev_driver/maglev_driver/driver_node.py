@@ -98,7 +98,7 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from std_msgs.msg import Float64MultiArray
 
 from maglev_driver import amplifier as amplifier_core
-from maglev_ros import cdr, contract, diagnostics, node_main, sim_time
+from maglev_ros import cdr, contract, diagnostics, event_link, node_main, sim_time
 from maglev_ros.parameters import READ_ONLY, STARTUP
 from maglev_ros.parameters import Parameter as Param
 from maglev_ros.parameters import ParameterSpec
@@ -233,6 +233,8 @@ class DriverNode(LifecycleNode):
         self._t_msg: Optional[float] = None  # last good command message
         self._command_clock_ns: Optional[int] = None  # its raw node-clock time
         self.clock_catch_up = sim_time.ClockCatchUp(self)
+        self.clock_lost = 0
+        self._clock_lost_reported = 0
         self._deactivate_after_trip = False
         self._zero_gaps_logged = 0
 
@@ -259,6 +261,8 @@ class DriverNode(LifecycleNode):
         self.report = diagnostics.Reporter(self, self.get_fully_qualified_name(), "simulated")
         self.create_subscription(Float64MultiArray, COIL_COMMAND, self._on_command, contract.INPUT_QOS,
                                  raw=True)
+        # scenario events (maglev_ros.events): parameters at a node time
+        self.events = event_link.EventLink(self, "driver")
         # after the next answered command while commands flow (diagnostics.AfterCycle)
         self._diagnostics = diagnostics.AfterCycle(self._publish_diagnostics)
         self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._diagnostics.timer,
@@ -318,7 +322,16 @@ class DriverNode(LifecycleNode):
             # simulated time: the /clock of this command's sample may arrive after it (junk
             # above never waits for it)
             ns = self.clock_catch_up.now_after(self._command_clock_ns)  # None: system clock
+            if self.clock_catch_up.timed_out:
+                # simulated time: not acted on at a stale time (the lockstep run stops here)
+                self.clock_lost += 1
+                self.report.problem(f"coil_currents/command: no /clock after "
+                                    f"{ns * 1e-9:.3f} s came within {sim_time.CLOCK_WAIT_S:g} s "
+                                    "of wall time: the command is not driven")
+                self._publish_diagnostics()
+                return
             self._command_clock_ns = ns
+            self.events.apply_due(ns if ns is not None else time.time_ns())
             t = self._now(ns)
             self._t_msg = t  # the timer stays silent while good commands flow
             if self._active:
@@ -655,6 +668,9 @@ class DriverNode(LifecycleNode):
             level = ERROR
             message = (f"watchdog tripped: {wd.reason}; outputs latched at 0 A until the driver "
                        "is deactivated and activated again")
+        if self.clock_lost and self.clock_lost != self._clock_lost_reported:
+            self._clock_lost_reported = self.clock_lost
+            level, message = ERROR, self.report.last_problem
         if self._rejected_since_report and level < WARN:
             level = WARN
             message = f"{message}; {self._rejected_since_report} command(s) dropped"
@@ -672,6 +688,7 @@ class DriverNode(LifecycleNode):
             "timer_publishes": self.timer_publishes,
             "clock_waits": self.clock_catch_up.waits,
             "clock_wait_timeouts": self.clock_catch_up.timeouts,
+            "clock_lost": self.clock_lost,
             "nonfinite_outputs_zeroed": self._nonfinite_outputs,
             "delivered_max_a": f"{self._delivered_max:.4f}",
             "delivered_peak_a": f"{self._delivered_peak:.4f}",
@@ -679,6 +696,8 @@ class DriverNode(LifecycleNode):
             "last_error": self._last_error,
         })
         values.update({f"command_{k}": v for k, v in self._stats.values().items()})
+        values.update(self.events.counts)
+        values["last_event_problem"] = self.events.last_problem
         return level, message, values, str(values["backend"])
 
 

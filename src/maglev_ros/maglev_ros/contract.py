@@ -30,3 +30,21 @@ QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
+
+#: Scenario events (maglev_ros.events): std_msgs/String JSON, sent ahead of time by
+#: ``maglev scenario run``; each node answers on SCENARIO_STATUS. Transient local and deep, so a
+#: node that joins late still receives the events already sent.
+SCENARIO_EVENTS = "scenario/events"
+SCENARIO_STATUS = "scenario/status"
+EVENTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+#: Lockstep flow control (the plant's ``lockstep_horizon``): rosgraph_msgs/Clock, the plant time
+#: the plant may not step past; the newest one counts.
+HORIZON = "scenario/horizon"
+HORIZON_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -127,6 +127,7 @@ class Reporter:
         self.name = name
         self.hardware_id = hardware_id
         self.counts: Dict[str, int] = {k: 0 for k in ("callback_errors", *counters)}
+        self.last_problem = ""
         self._reported = dict(self.counts)
         self._throttles: Dict[str, Throttle] = {}
         self.publisher = node.create_publisher(
@@ -155,6 +156,12 @@ class Reporter:
             self.node.get_logger().warning(
                 f"{label or what}: message refused: {why}"
                 f"{'; ' + consequence if consequence else ''} ({self.counts[key]} refused so far)")
+
+    def problem(self, text: str) -> None:
+        """A fault the node found: logged as an error now and kept as ``last_problem`` (the
+        node's status names it; the node publishes its status at once)."""
+        self.last_problem = text
+        self.node.get_logger().error(text)
 
     def failed(self, where: str, exc: BaseException) -> None:
         """A callback failed: counted, logged with its traceback once a second per place. While

@@ -9,8 +9,9 @@ from typing import Optional
 from maglev_ros.rclpy_adapter import SubscriptionWait, take_all
 
 #: Simulated time: the longest a sample or a command waits (wall time) for the /clock message
-#: of its time before it is used with the clock as it reads (``ClockCatchUp``) [s].
-CLOCK_WAIT_S = 0.1
+#: of its time (``ClockCatchUp``) [s]; then it is not acted on. Only a clock that is really lost
+#: (or a sample published again) waits this long: a late one ends the wait when it comes.
+CLOCK_WAIT_S = 1.0
 
 class ClockCatchUp:
     """Simulated time: take the /clock message that a sample (or the command answering it)
@@ -26,8 +27,10 @@ class ClockCatchUp:
     still equals ``last_ns`` (the time the node last acted at: in lockstep every sample comes at
     a new time), it first takes /clock messages from the node's TimeSource subscription, running
     its callback, until the time moves or ``timeout_s`` (default ``CLOCK_WAIT_S``) of wall time
-    passed (a paused clock, or the same sample published again). ``waits`` and ``timeouts``
-    count both outcomes for the diagnostics."""
+    passed (a paused clock, or the same sample published again); ``timed_out`` says whether the
+    last call gave up so: the caller then does not act at that stale time (a lockstep run would
+    otherwise go on with other data than it should), unless the message is one it has already
+    answered. ``waits`` and ``timeouts`` count both outcomes for the diagnostics."""
 
     def __init__(self, node, timeout_s: Optional[float] = None) -> None:
         self._node = node
@@ -37,6 +40,7 @@ class ClockCatchUp:
         node.add_post_set_parameters_callback(self._on_parameters)
         self.waits = 0
         self.timeouts = 0
+        self.timed_out = False
 
     def _on_parameters(self, params) -> None:
         for p in params:
@@ -62,6 +66,7 @@ class ClockCatchUp:
         return time.time_ns()
 
     def now_after(self, last_ns: Optional[int]) -> Optional[int]:
+        self.timed_out = False
         if not self.simulated:
             return None
         clock = self._node.get_clock()
@@ -83,5 +88,6 @@ class ClockCatchUp:
             left = deadline - time.monotonic()
             if left <= 0 or not self._node.context.ok():
                 self.timeouts += 1
+                self.timed_out = True
                 return now
             waiter.wait(left)

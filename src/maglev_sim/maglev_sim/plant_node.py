@@ -22,11 +22,15 @@ Modes (parameter ``mode``):
   soon as a sample is out, while the loop computes the answer: the answer is met by a sample
   ready to publish, and the step is off the loop's critical path (the same data, in the same
   order of noise draws).
-  A sample that gets no answer within ``lockstep_stall_s`` of wall time is published again (the
-  same data); still unanswered after another ``lockstep_stall_s``, the plant steps with the
-  currents held (the controller does not answer unusable samples; the driver's watchdog then
-  acts on simulated time). Before the loop has answered once it only publishes again: time
-  starts with the loop.
+  Scenario events (maglev_ros.events: a parameter at a plant time) are applied before the
+  sample of their time is sensed. With ``lockstep_horizon`` (``maglev scenario run``), the
+  plant neither senses nor publishes a sample later than the newest ``scenario/horizon`` time:
+  the runner's flow control, which keeps the plant within reach of its recorder and stops it
+  where the scenario must wait for a condition. Nothing here depends on wall time: a sample that
+  gets no answer within ``lockstep_stall_s`` of wall time is published again once (the same
+  bytes; the controller answers a sample once) without the horizon, and then, or at once with
+  it, the plant reports the stall at ERROR and keeps waiting: time never goes on without the
+  loop, so a run either is exact or says why it stopped.
 
 Loop timing (both modes): the plant knows when it published sample k and when the
 delivered-current message answering it arrived (the rmw's reception timestamp, so the figure does
@@ -59,7 +63,7 @@ from std_msgs.msg import Float64MultiArray
 from geometry_msgs.msg import PoseStamped
 
 from maglev_sim import plant as plant_core
-from maglev_ros import cdr, contract, diagnostics, node_main, rclpy_adapter
+from maglev_ros import cdr, contract, diagnostics, event_link, node_main, rclpy_adapter
 from maglev_ros.parameters import READ_ONLY, STARTUP, Parameter, ParameterSpec
 from maglev_description.machine import DEFAULT, COIL_NAMES
 from maglev_sim.linear_plant import LinearPlant
@@ -86,7 +90,7 @@ SPEC = ParameterSpec([
     Parameter("current_reject_a", 10.0, "a delivered-current message with |i| above this is "
               "dropped", unit="A", low=0.0, low_open=True, when=STARTUP),
     Parameter("lockstep_stall_s", 0.5, "lockstep: wall time before an unanswered sample is "
-              "published again", unit="s", low=0.0, low_open=True, when=STARTUP),
+              "published again, then reported as a stall", unit="s", low=0.0, low_open=True, when=STARTUP),
     Parameter("answer_timeout_s", 0.02, "realtime: a tick waits for the answer (a "
               "delivered-current message) to the last sample at most this long, so the loop "
               "keeps its one sample of delay when the machine is busy", unit="s", low=0.0,
@@ -94,6 +98,9 @@ SPEC = ParameterSpec([
     Parameter("lockstep_wait_subscribers", 0, "lockstep: the first step waits until "
               "pose/truth has this many subscribers (a recorder or test probe that must see "
               "every step; 0: only the loop)", low=0, when=STARTUP),
+    Parameter("lockstep_horizon", False, "lockstep: sense and publish no sample later than the "
+              "newest scenario/horizon time (maglev scenario run's flow control; false: run "
+              "free)", when=STARTUP),
     Parameter("sensor_names", list(DEFAULT.sensor_names), "Hall sensors, in the order of "
               "hall_voltages", when=READ_ONLY),
     Parameter("coil_names", list(COIL_NAMES), "coils, in the order of coil_currents",
@@ -207,7 +214,7 @@ class PlantNode(Node):
         self.last_sample_wall = 0.0
         self.late_ticks = 0
         self.resent = False
-        self.forced_steps = 0
+        self.stalls = 0
         self._answer_wait = None
         self._timing_file = os.environ.get("MAGLEV_PLANT_TIMING_FILE") or None
         self.timing = AnswerTiming(self.dt, keep=self._timing_file is not None)
@@ -239,10 +246,17 @@ class PlantNode(Node):
             self.clock_pub = self.create_publisher(Clock, "/clock", 10)
             self.waiting = False
             self.started = False
+            self.stalled_reported = False
             self.last_publish_wall = 0.0
-            self._next = self._sense()  # the first sample: the body at rest, time 0
-            self._shown = self._next
+            # the horizon: no sample later than this plant time (None: no flow control)
+            self.horizon_ns = -1 if p["lockstep_horizon"] else None
+            if self.horizon_ns is not None:
+                self.create_subscription(Clock, contract.HORIZON, self._on_horizon,
+                                         contract.HORIZON_QOS)
+            self._next = None  # the next sample, sensed (None: not yet)
+            self._shown = None  # the last sample published
             self.create_timer(0.02, self.on_lockstep_watch)
+        self.events = event_link.EventLink(self, "plant")
         self.get_logger().info(
             f"plant: {p['model']} model, {self.mode} at {p['rate_hz']:g} Hz, "
             f"noise {'on' if p['noise.enabled'] else 'off'} (seed {p['noise.seed']})")
@@ -305,6 +319,7 @@ class PlantNode(Node):
             self.late_ticks += 1  # the loop has not answered the last sample yet: wait for it
             self._wait_for_answer(self.last_sample_wall + self.answer_timeout_s)
             now = time.monotonic()
+        self.events.apply_due(time.time_ns())  # real time: events at wall time
         self._publish_sample()
         self._advance()
         self.answered = False
@@ -334,6 +349,7 @@ class PlantNode(Node):
         self.timing.answered(time.time_ns())
         t0 = time.perf_counter()
         self.waiting = False
+        self.stalled_reported = False
         self.answers += 1
         self.held = currents  # for the step after the next: one sample of delay
         self._lockstep_publish()
@@ -348,11 +364,25 @@ class PlantNode(Node):
                        self._hall_msg.encode(self.plant.hall_voltages().tolist()),
                        self._truth.encode(pose, sec, nsec), pose)
 
+    def _prepare(self) -> bool:
+        """Lockstep: sense the sample of the present time, its events applied first, unless
+        the horizon forbids it; True if a sample is ready."""
+        if self._next is None:
+            if self.horizon_ns is not None and self.sim_ns > self.horizon_ns:
+                return False
+            self.events.apply_due(self.sim_ns)
+            self._next = self._sense()
+        return True
+
     def _lockstep_publish(self) -> None:
         """Publish the prepared sample (clock, Hall, truth), then take the next step with the
-        currents held (the previous answer's: one sample of delay) and prepare its sample."""
+        currents held (the previous answer's: one sample of delay) and sense the next sample
+        (its events applied), where the horizon allows."""
+        if self.waiting or not self._prepare():
+            return
         self.resent = False
         shown = self._shown = self._next
+        self._next = None
         self.clock_pub.publish(shown.clock)
         self.timing.published(time.time_ns())
         self.hall_pub.publish(shown.hall)
@@ -360,53 +390,67 @@ class PlantNode(Node):
         self.waiting = True
         self.last_publish_wall = time.monotonic()
         self._advance()
-        self._next = self._sense()
+        self._prepare()
+
+    def _on_horizon(self, msg: Clock) -> None:
+        ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+        if ns > self.horizon_ns:
+            self.horizon_ns = ns
+            if self.started:
+                self._lockstep_publish()  # no-op while a sample waits for its answer
 
     def on_lockstep_watch(self) -> None:
-        """Start once the loop is connected; publish an unanswered sample again."""
+        """Start once the loop is connected (and a horizon came); publish an unanswered sample
+        again once (without the horizon); report a stall."""
         if not self.started:
             if (self.hall_pub.get_subscription_count() > 0
                     and self.count_publishers(self.resolve_topic_name(contract.COIL_CURRENTS)) > 0
-                    and self.truth_pub.get_subscription_count() >= self.wait_subscribers):
+                    and self.truth_pub.get_subscription_count() >= self.wait_subscribers
+                    and (self.horizon_ns is None or self.horizon_ns >= 0)):
                 self.started = True
                 self._lockstep_publish()
             else:
-                self.clock_pub.publish(self._shown.clock)
+                self.clock_pub.publish(cdr.encode_clock(self.sim_ns))
             return
         if self.waiting and time.monotonic() - self.last_publish_wall > self.stall_s:
-            if not self.resent or self.answers == 0:
-                # the same sample again (same noise draw), for a message lost at start-up;
-                # until the loop has answered once, time does not start (a forced step there
-                # let the driver's timer, which answers silence on each simulated tick, drive
-                # the plant while the controller was still being discovered)
+            if self.horizon_ns is None and not self.resent:
+                # the same sample again (same bytes), for a message lost at start-up
                 self.republished += 1
                 self.resent = True
                 self.clock_pub.publish(self._shown.clock)
                 self.hall_pub.publish(self._shown.hall)
                 self.last_publish_wall = time.monotonic()
-            else:
-                # still no answer (the controller does not answer unusable samples): time
-                # goes on with the currents held, so the driver's watchdog can act
-                self.forced_steps += 1
-                self.waiting = False
-                self._lockstep_publish()  # the step prepared with the currents held
+            elif not self.stalled_reported:
+                # time never goes on without the loop's answer: the run stops here, and says so
+                self.stalls += 1
+                self.stalled_reported = True
+                self.report.problem(
+                    f"stalled: no answer to the sample at {self._shown.ns * 1e-9:.3f} s of plant "
+                    f"time for {time.monotonic() - self.last_publish_wall:.1f} s of wall time "
+                    "(lockstep waits for the loop; a dead or stuck controller or driver)")
+                self.publish_diagnostics()
+        elif not self.waiting:
+            self.stalled_reported = False
 
     # --- diagnostics ----------------------------------------------------------------------
     def publish_diagnostics(self) -> None:
         # lockstep: the plant is one prepared step ahead of what it published
-        ahead = self.mode == "lockstep"
+        ahead = self.mode == "lockstep" and self._shown is not None
         pose = self._shown.pose if ahead else self.plant.pose()
         steps, sim_ns = (self.steps - 1, self._shown.ns) if ahead else (self.steps, self.sim_ns)
         level, msg = diagnostics.OK, "running"
-        if self.divergences:
+        if self.mode == "lockstep" and self.stalled_reported:
+            level, msg = diagnostics.ERROR, self.report.last_problem
+        elif self.divergences:
             level, msg = diagnostics.ERROR, f"diverged {self.divergences} times"
         elif self.rejected:
             level, msg = diagnostics.WARN, f"{self.rejected} delivered-current messages dropped"
         values = {"mode": self.mode, "steps": steps, "sim_time_s": f"{sim_ns * 1e-9:.3f}",
                   "rejected_messages": self.rejected, "republished_samples": self.republished,
-                  "late_ticks": self.late_ticks, "forced_steps": self.forced_steps,
+                  "late_ticks": self.late_ticks, "stalls": self.stalls,
                   "max_abs_current_a": f"{float(np.abs(self.held).max()):.4f}",
                   "z_um": f"{pose[2] * 1e6:.2f}", "scheduling": self.scheduling}
+        values.update(self.events.counts)
         values.update(self.stats.values())
         values.update(self.timing.values())
         self.stats.reset()

@@ -429,7 +429,10 @@ class Recorder:
                  on_progress: Optional[Callable[[Progress], None]] = None,
                  progress_period_s: float = 1.0,
                  log: Optional[Callable[[str], None]] = None,
-                 node_name: str = "maglev_bag_recorder"):
+                 node_name: str = "maglev_bag_recorder",
+                 on_message: Optional[Callable[[str, bytes], None]] = None,
+                 tap: Sequence[str] = (),
+                 gate: Optional[Callable[[str, int, bytes], bool]] = None):
         import rclpy
         from rclpy.expand_topic_name import expand_topic_name
         from rclpy.validate_full_topic_name import validate_full_topic_name
@@ -483,6 +486,14 @@ class Recorder:
         self._wall_s = self._cpu_s = self._loop_cpu_s = 0.0
         self._interrupted = False
         self._result: Optional[RecordResult] = None
+        # what a caller sees besides the bag: every message taken, written or not, counted per
+        # topic; the ``tap`` topics' bytes handed to ``on_message(topic, bytes)`` on the
+        # recording thread; ``gate(topic, index, bytes)`` (index: the message's place among
+        # those taken on its topic, from 0) decides which are written (None: all)
+        self.gate = gate
+        self.received: Dict[str, int] = {}
+        self.on_message = on_message
+        self.tap = {expand_topic_name(t, node_name, namespace) for t in tap}
 
     @property
     def path(self) -> pathlib.Path:
@@ -536,6 +547,11 @@ class Recorder:
             new += 1
         return new
 
+    def matched(self) -> Dict[str, int]:
+        """{topic: publishers its subscription is matched with} for every subscribed topic (a
+        publisher sends a volatile topic's messages only to the readers it has matched)."""
+        return {e.topic.name: e.sub.get_publisher_count() for e in list(self._entries)}
+
     @property
     def complete(self) -> bool:
         """True when every explicitly named topic is subscribed (always False with -a)."""
@@ -548,7 +564,20 @@ class Recorder:
         write, take_all = self.bag.write_taken, self._take_all
         n = 0
         for sub, topic in self._entries:
-            n += write(topic, take_all(sub))
+            taken = list(take_all(sub))
+            if not taken:
+                continue
+            name = topic.name
+            first = self.received.get(name, 0)
+            self.received[name] = first + len(taken)
+            if self.on_message is not None and name in self.tap:
+                for msg, _ in taken:
+                    self.on_message(name, msg)
+            if self.gate is not None:
+                gate = self.gate
+                taken = [m for k, m in enumerate(taken) if gate(name, first + k, m[0])]
+            if taken:
+                n += write(topic, taken)
         return n
 
     def progress(self, elapsed_s: float, rate_hz: float, cpu_percent: float = 0.0

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import os
 import signal
 import sys
@@ -12,7 +13,11 @@ import time
 
 
 class CliError(Exception):
-    """An error shown to the user as one line, with exit code 1."""
+    """An error shown to the user as one line, with exit code ``code`` (default 1)."""
+
+    def __init__(self, text: str, code: int = 1) -> None:
+        super().__init__(text)
+        self.code = code
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
@@ -352,17 +357,74 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _progress(as_json: bool):
+    """Where a run's progress lines go: stdout, or stderr when stdout carries the JSON."""
+    out = sys.stderr if as_json else sys.stdout
+    return lambda text: print(text, file=out, flush=True)
+
+
+def _finish_scenario(report, as_json: bool) -> int:
+    from maglev_tools import scenario_run
+
+    if as_json:
+        print(json.dumps(report.as_dict(), indent=2), flush=True)
+    else:
+        print(scenario_run.format_report(report), flush=True)
+    return report.exit_code
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from maglev_tools import demo
+    from maglev_tools import demo, scenario, scenario_run
 
     _stop_on_signals()
     try:
-        report = demo.run(args.output, lockstep=args.lockstep, hold_s=args.hold,
-                          name=args.name, log_dir=args.log_dir)
-    except (demo.DemoError, TimeoutError, RuntimeError, ValueError, OSError) as err:
-        raise CliError(str(err)) from None
-    print(demo.format_report(report), flush=True)
-    return 0
+        report = demo.run(args.output, lockstep=args.lockstep, name=args.name,
+                          log_dir=args.log_dir, write=_progress(args.json))
+    except scenario.ScenarioError as err:
+        raise CliError(str(err), scenario_run.NOT_RUN) from None
+    except (scenario_run.RunError, TimeoutError, RuntimeError, ValueError, OSError) as err:
+        raise CliError(str(err), scenario_run.NOT_RUN) from None
+    return _finish_scenario(report, args.json)
+
+
+def _scenario_file(text: str):
+    """A scenario path, or the name of one shipped with the project (``demo``,
+    ``maglev_bringup/scenarios/demo.yaml``)."""
+    import pathlib
+
+    from maglev_bringup.environment import scenario_path
+
+    p = pathlib.Path(text)
+    if p.is_file():
+        return p
+    name = p.name if p.suffix in (".yaml", ".yml") else p.name + ".yaml"
+    if len(p.parts) == 1 or p.parts[-2:-1] == ("scenarios",):
+        try:
+            return scenario_path(name)
+        except FileNotFoundError:
+            pass
+    return p  # scenario.load says it cannot be read
+
+
+def _cmd_scenario(args: argparse.Namespace) -> int:
+    from maglev_tools import scenario, scenario_run
+
+    try:
+        s = scenario.load(_scenario_file(args.file))
+    except scenario.ScenarioError as err:
+        raise CliError(f"refused: {err}", scenario_run.NOT_RUN) from None
+    if args.action == "check":
+        n = len(s.events)
+        print(f"{s.path}: scenario {s.name!r}, {n} events, {len(s.expect)} bounds: well formed",
+              flush=True)
+        return 0
+    _stop_on_signals()
+    try:
+        report = scenario_run.run(s, args.output, lockstep=args.lockstep, name=args.name,
+                                  log_dir=args.log_dir, write=_progress(args.json))
+    except (scenario_run.RunError, TimeoutError, RuntimeError, ValueError, OSError) as err:
+        raise CliError(str(err), scenario_run.NOT_RUN) from None
+    return _finish_scenario(report, args.json)
 
 
 def _bench(argv) -> int:
@@ -378,6 +440,19 @@ def _bench(argv) -> int:
         return 1
     os.execv(sys.executable, [sys.executable, str(script), *argv])
     return 0  # not reached
+
+
+def _run_options(p: argparse.ArgumentParser, default_name: str) -> None:
+    """The options of a verb that plays a scenario (``demo``, ``scenario run``)."""
+    import pathlib
+
+    p.add_argument("--lockstep", action="store_true",
+                   help="simulated time, exact: each event at its plant step (default: real time)")
+    p.add_argument("-o", "--output", default="bags", help="directory for the bag (bags/)")
+    p.add_argument("--name", default=None, help=f"the bag's name (default {default_name})")
+    p.add_argument("--json", action="store_true", help="the report as JSON (progress on stderr)")
+    p.add_argument("--log-dir", default=None, type=pathlib.Path,
+                   help="write each node's output to DIR/<node>.log (default: discarded)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -513,15 +588,25 @@ def build_parser() -> argparse.ArgumentParser:
                        help="the whole bag (default: around the set-point steps)")
     plotp.set_defaults(func=_cmd_plot)
 
-    demop = sub.add_parser("demo", help="the main job: start the stack, levitate, step every axis "
-                                        "and back, record a bag, print the metrics, plot")
-    demop.add_argument("--lockstep", action="store_true", help="lockstep instead of real time")
-    demop.add_argument("-o", "--output", default="bags", help="directory for the bag (bags/)")
-    demop.add_argument("--hold", type=float, default=0.5, help="hold of each step [s]")
-    demop.add_argument("--name", default=None, help="the bag's name (default demo_<time>)")
-    demop.add_argument("--log-dir", default=None, type=lambda v: __import__("pathlib").Path(v),
-                       help="write each node's output to DIR/<node>.log (default: discarded)")
+    demop = sub.add_parser("demo", help="the main job: the shipped scenario (levitate, step every "
+                                        "axis and back, land) on a new stack, recorded, with "
+                                        "the metrics, the verdict and a plot")
+    _run_options(demop, "demo_<time>")
     demop.set_defaults(func=_cmd_demo)
+
+    scen = sub.add_parser("scenario", help="`scenario run FILE [--lockstep] [-o DIR]`: a timed "
+                                           "experiment on plant time (docs/scenarios.md); "
+                                           "`scenario check FILE`: refuse or accept the file")
+    scensub = scen.add_subparsers(dest="action", required=True)
+    srun = scensub.add_parser("run", help="play a scenario on a new stack, record it, print the "
+                                          "metrics and the verdict (exit 0 pass, 1 an "
+                                          "expectation failed, 2 refused or not completed)")
+    srun.add_argument("file", help="a scenario file, or the name of a shipped one (demo)")
+    _run_options(srun, "<scenario>_<time>")
+    srun.set_defaults(func=_cmd_scenario)
+    schk = scensub.add_parser("check", help="check a scenario file without running it")
+    schk.add_argument("file")
+    schk.set_defaults(func=_cmd_scenario)
 
     benchp = sub.add_parser("bench", add_help=False,
                             help="benchmarks: loop timing against the middleware's own limit, "
@@ -543,7 +628,7 @@ def main(argv=None) -> int:
         return args.func(args)
     except (CliError, process.RosEnvironmentError) as err:
         print(f"maglev {args.command}: {err}", file=sys.stderr)
-        return 1
+        return getattr(err, "code", 1)
     except BrokenPipeError:  # `maglev ... | head`
         sys.stderr.close()
         return 0

@@ -1,7 +1,7 @@
 """Quantities with units on the command line: ``100um``, ``0.1mm``, ``1mrad``, ``0.05deg``.
 
-``parse(text, kind)`` returns SI (m or rad); a bare number is already SI. ``kind`` is
-"length" (x, y, z) or "angle" (roll, pitch, yaw); a unit of the other kind is refused."""
+``parse(text, kind)`` returns SI (m, rad or s); a bare number is already SI. ``kind`` is
+"length" (x, y, z), "angle" (roll, pitch, yaw) or "time"; a unit of another kind is refused."""
 
 from __future__ import annotations
 
@@ -11,12 +11,13 @@ import re
 # a decimal exponent (exact: "50um" is 5e-05, not 50 * 1e-6) or a factor
 LENGTH = {"m": 0, "mm": -3, "um": -6, "µm": -6, "nm": -9}
 ANGLE = {"rad": 0, "mrad": -3, "urad": -6, "µrad": -6, "deg": math.pi / 180.0}
+TIME = {"s": 0, "ms": -3, "us": -6, "µs": -6, "min": 60.0}
 _NUMBER = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*([a-zA-Zµ]*)\s*$")
 
 
 def parse(text: str, kind: str) -> float:
     """SI value of ``text``; ValueError naming the text and the units allowed for ``kind``."""
-    units = {"length": LENGTH, "angle": ANGLE}[kind]
+    units = {"length": LENGTH, "angle": ANGLE, "time": TIME}[kind]
     m = _NUMBER.match(text)
     if not m:
         raise ValueError(f"{text!r} is not a number with a unit (e.g. 100um, 0.05deg)")

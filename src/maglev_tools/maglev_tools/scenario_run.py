@@ -1,0 +1,704 @@
+"""``maglev scenario run``: a scenario (maglev_tools.scenario) played on the running stack.
+
+The runner starts the three nodes, records the bag in this process, and sends each node its
+events ahead of time, each with the node-clock time it takes effect at (maglev_ros.events).
+
+Lockstep (simulated time): event times are plant times. The plant runs with
+``lockstep_horizon``: it senses and publishes no sample later than the newest time the runner
+sends on ``scenario/horizon``. The runner keeps that horizon
+
+- below every event not yet accepted by its node (an event is in the node's schedule before the
+  sample of its time exists, so it lands on exactly that step);
+- within ``LEAD_S`` of the last truth pose the recorder took (the recorder never falls more
+  than a bounded number of steps behind, and loses nothing);
+- during a ``wait_until``, no further than the next event's ``after`` beyond the last sample it
+  judged (so the event after the wait can still be placed exactly);
+- one step before ``end``.
+
+Nothing on this path depends on the wall clock: a stall is reported (and the run fails with the
+reason) but never changes what is computed. So one seed and one scenario give the same bytes on
+every loop topic, run after run.
+
+Real time: event times are wall times from a start ``REALTIME_START_S`` after the stack is
+ready; the report says how late each event was applied (the node's clock at the cycle that
+applied it, against the time it was given).
+
+``record: stop`` / ``start`` choose what is written, not what is received: a loop message is
+written when its sample's time is in a recorded span (the k-th message of an array topic is
+sample k's in lockstep, where every sample is answered once; a pose by its stamp; anything else,
+and everything in real time, by the time it was taken).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import pathlib
+import signal
+import tempfile
+import threading
+import time
+import uuid
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Callable, Dict, List, Optional, Tuple
+
+import numpy as np
+
+from maglev_ros import contract, events as ev
+from maglev_tools import bag, plot, process, scenario as sc
+
+#: Lockstep: how far the plant may run ahead of the recorder's last truth pose [s].
+LEAD_S = 0.1
+#: Real time: the scenario's time 0, after the stack is ready [s of wall time].
+REALTIME_START_S = 1.0
+#: Real time: the driver's watchdog timeout (the node's default is 0.02 s): the recorder shares
+#: the two cores with the loop (docs/interface.md).
+REALTIME_COMMAND_TIMEOUT_S = 0.1
+#: Wall time without progress after which a run is given up (the reason is reported) [s].
+STALL_S = 30.0
+#: The loop topics (relative): one message per sample each in lockstep, except the pose (one
+#: per usable sample).
+LOOP_TOPICS = (contract.HALL_VOLTAGES, contract.COIL_COMMAND, contract.COIL_CURRENTS,
+               contract.POSE, contract.POSE_TRUTH, contract.REFERENCE, contract.AXIS_EFFORTS)
+PER_SAMPLE = (contract.HALL_VOLTAGES, contract.COIL_COMMAND, contract.COIL_CURRENTS,
+              contract.POSE_TRUTH, contract.REFERENCE, contract.AXIS_EFFORTS)
+STAMPED = (contract.POSE, contract.POSE_TRUTH, contract.REFERENCE)
+#: Exit codes of ``maglev scenario run``.
+OK, EXPECT_FAILED, NOT_RUN = 0, 1, 2
+
+
+class RunError(Exception):
+    """The run could not complete (exit 2); the message says why."""
+
+
+@dataclass
+class Report:
+    """What a run gives: the bag, the step table (with peak_current_a), the failed bounds, the
+    events with the time each was applied, and what was recorded."""
+
+    scenario: str
+    bag: str
+    lockstep: bool
+    steps: List[Dict[str, object]] = field(default_factory=list)
+    failures: List[str] = field(default_factory=list)
+    events: List[Dict[str, object]] = field(default_factory=list)
+    waits: List[Dict[str, object]] = field(default_factory=list)
+    counts: Dict[str, int] = field(default_factory=dict)
+    plant_time_s: float = 0.0
+    png: str = ""
+    bounds: int = 0
+
+    @property
+    def exit_code(self) -> int:
+        return EXPECT_FAILED if self.failures else OK
+
+    def as_dict(self) -> Dict[str, object]:
+        return {"scenario": self.scenario, "bag": self.bag, "png": self.png,
+                "lockstep": self.lockstep, "steps": self.steps, "failures": self.failures,
+                "events": self.events, "waits": self.waits, "counts": self.counts,
+                "plant_time_s": self.plant_time_s, "passed": not self.failures}
+
+
+# --- pure parts: the plan, the record spans, the wait condition ----------------------------
+
+@dataclass
+class Planned:
+    """A node event of the timeline: the scenario entry it came from and the node event."""
+
+    index: int
+    entry: sc.Event
+    event: ev.Event
+
+
+def node_events(run: str, index: int, entry: sc.Event, t_ns: int) -> List[ev.Event]:
+    """The node events of scenario entry ``index`` at node time ``t_ns`` (none for the
+    runner's own entries: record, wait_until, end)."""
+    if entry.kind in ("levitate", "land"):
+        return [ev.Event(run, index, "controller", t_ns, entry.kind)]
+    if entry.kind == "step":
+        return [ev.Event(run, index, "controller", t_ns, "parameter",
+                         f"setpoint.{entry.axis}", float(entry.value))]
+    if entry.kind == "set":
+        return [ev.Event(run, index, entry.node, t_ns, "parameter", entry.name, entry.value)]
+    return []
+
+
+def on_grid(t_s: float, dt_ns: int) -> int:
+    """Time ``t_s`` [s] as node-clock ns on the plant's step grid (the nearest step)."""
+    return int(round(t_s * 1e9 / dt_ns)) * dt_ns
+
+
+class Spans:
+    """The recorded spans of time: recording from 0 until a ``record: stop``, again from a
+    ``record: start``; ``open_until`` is how far the timeline is known."""
+
+    def __init__(self) -> None:
+        self.edges: List[Tuple[int, bool]] = []  # (t_ns, recording from then on)
+
+    def set(self, t_ns: int, recording: bool) -> None:
+        self.edges.append((t_ns, recording))
+
+    def recording(self, t_ns: int) -> bool:
+        on = True
+        for t, state in self.edges:
+            if t_ns >= t:
+                on = state
+            else:
+                break
+        return on
+
+
+class Hold:
+    """A ``wait_until`` judged sample by sample: ``feed(t_ns, value)`` returns the time the
+    condition has held ``for`` without a break (None until then)."""
+
+    def __init__(self, target: float, within: float, hold_ns: int) -> None:
+        self.target, self.within, self.hold_ns = target, within, hold_ns
+        self.since: Optional[int] = None
+
+    def feed(self, t_ns: int, value: float) -> Optional[int]:
+        if math.isfinite(value) and abs(value - self.target) <= self.within:
+            if self.since is None:
+                self.since = t_ns
+            if t_ns - self.since >= self.hold_ns:
+                return t_ns
+        else:
+            self.since = None
+        return None
+
+
+class Judge:
+    """A ``wait_until`` on the poses of ``topic``: ``judge(topic, t_ns, pose6)`` gives the time
+    the condition completed (None until then); ``horizon(limit)`` is how far the lockstep plant
+    may run meanwhile: if the next sample completes the wait, the next event is ``gap_ns`` after
+    the sample that follows it, and the plant must not have sensed that one yet."""
+
+    def __init__(self, topic: str, axis: int, start_ns: int, hold: Hold, gap_ns: int,
+                 deadline_ns: int, dt_ns: int) -> None:
+        self.topic, self.axis, self.start_ns, self.hold = topic, axis, start_ns, hold
+        self.gap_ns, self.deadline_ns, self.dt_ns = gap_ns, deadline_ns, dt_ns
+        self.judged = start_ns - dt_ns  # the newest sample judged
+
+    def __call__(self, topic: str, t_ns: int, pose) -> Optional[int]:
+        if topic != self.topic:
+            return None
+        self.judged = max(self.judged, t_ns)
+        return None if t_ns < self.start_ns else self.hold.feed(t_ns, float(pose[self.axis]))
+
+    def horizon(self, limit: int) -> int:
+        return min(limit, self.judged + self.dt_ns + self.gap_ns, self.deadline_ns)
+
+
+def peak_currents(path, rows: List[Dict[str, object]], lockstep: bool) -> None:
+    """Add ``peak_current_a`` to each step row: the largest |delivered coil current| from the
+    step to the end of its hold (the k-th coil_currents message is sample k's in lockstep; in
+    real time its place comes from the time it was taken)."""
+    r = plot.load(path)
+    ns = r.namespace
+    currents, logs, truth_logs = [], [], []
+    for topic, _, log_ns, msg in bag.read(path, topics=[f"{ns}/{contract.COIL_CURRENTS}",
+                                                         f"{ns}/{contract.POSE_TRUTH}"]):
+        if topic.endswith(contract.COIL_CURRENTS):
+            currents.append(np.max(np.abs(np.asarray(msg.data, dtype=float))))
+            logs.append(log_ns)
+        else:
+            truth_logs.append(log_ns)
+    peak = np.array(currents)
+    if lockstep and len(peak) == len(r.t):
+        t = r.t
+    else:
+        t = np.interp(np.array(logs, float), np.array(truth_logs, float), r.t)
+    for row in rows:
+        start = row["t_s"]
+        end = start + row.get("hold_s", 0.5)
+        sel = (t >= start) & (t < end)
+        row["peak_current_a"] = float(peak[sel].max()) if sel.any() else math.nan
+
+
+# --- the run ---------------------------------------------------------------------------------
+
+class _Run:
+    def __init__(self, scenario: sc.Scenario, out: pathlib.Path, lockstep: bool,
+                 namespace: str, log_dir: pathlib.Path, write: Callable[[str], None]):
+        self.s = scenario
+        self.out = out
+        self.lockstep = lockstep
+        self.ns = "/" + namespace.strip("/")
+        self.write = write
+        self.t_wall0 = time.monotonic()
+        self.token = uuid.uuid4().hex[:16]
+        rate = float(scenario.parameters.get("plant", {}).get("rate_hz", 1000.0))
+        self.dt_ns = int(round(1e9 / rate))
+        params = {node: dict(values) for node, values in scenario.parameters.items()}
+        if lockstep:
+            params.setdefault("plant", {}).update(lockstep_horizon=True,
+                                                  lockstep_wait_subscribers=1)
+        else:
+            params.setdefault("driver", {}).setdefault("command_timeout_s",
+                                                       REALTIME_COMMAND_TIMEOUT_S)
+        domain = process.fresh_domain_id()
+        process.apply_ros_environment(domain)
+        self.stack = process.Stack(domain_id=domain, lockstep=lockstep, namespace=self.ns,
+                                   log_dir=log_dir, params=params)
+        self.log_dir = log_dir
+        self.client = self.recorder = self.thread = None
+        self.record_error: Optional[BaseException] = None
+        self.statuses: Dict[Tuple[str, int], Dict[str, object]] = {}
+        self.diag: Dict[str, Tuple[int, str, Dict[str, str]]] = {}
+        self.taps: deque = deque()
+        self.spans = Spans()
+        self.horizon_ns = -1
+        self.t0_ns = 0  # real time: the wall time of the scenario's time 0
+        self.topic = {t: f"{self.ns}/{t}" for t in LOOP_TOPICS}
+        self.truth_ns = -1  # the newest truth pose taken by the recorder
+        self.pose_ns = -1
+
+    def say(self, text: str) -> None:
+        self.write(f"[{time.monotonic() - self.t_wall0:5.1f} s] {text}")
+
+    # -- ROS plumbing --
+    def start(self) -> None:
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rosgraph_msgs.msg import Clock
+        from std_msgs.msg import String
+
+        mode = ("lockstep" if self.lockstep else
+                f"real time, driver watchdog {REALTIME_COMMAND_TIMEOUT_S * 1e3:.0f} ms")
+        self.say(f"scenario {self.s.name}: plant, controller, driver in {self.ns} ({mode}), "
+                 f"ROS_DOMAIN_ID={self.stack.domain_id}")
+        self.stack.start(("controller", "driver") if self.lockstep
+                         else ("plant", "controller", "driver"))
+        rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        self.client = process.Client("maglev_scenario", namespace=self.ns)
+        node = self.client.node
+        self._events_pub = node.create_publisher(String, f"{self.ns}/{contract.SCENARIO_EVENTS}",
+                                                 contract.EVENTS_QOS)
+        self._horizon_pub = (node.create_publisher(Clock, f"{self.ns}/{contract.HORIZON}",
+                                                   contract.HORIZON_QOS)
+                             if self.lockstep else None)
+        node.create_subscription(String, f"{self.ns}/{contract.SCENARIO_STATUS}",
+                                 self._on_status, contract.STATUS_QOS)
+        node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self._on_diagnostics,
+                                 10)
+        record = self.s.record
+        topics = () if record == "all" else (
+            [self.topic[contract.POSE_TRUTH], self.topic[contract.POSE]]
+            + ([] if record == "none" else list(record)))
+        self._record_only = None if record == "all" else (
+            set() if record == "none" else {self._full(t) for t in record})
+        self.recorder = bag.Recorder(self.out, topics, all_topics=record == "all",
+                                     namespace=self.ns, log=self.say,
+                                     tap=[self.topic[contract.POSE_TRUTH],
+                                          self.topic[contract.POSE]],
+                                     on_message=self._on_tap, gate=self._gate)
+        self.thread = threading.Thread(target=self._record, name="recorder", daemon=True)
+        self.thread.start()
+        self.client.activate_driver(timeout_s=60.0)
+        if self.lockstep:
+            self.stack.start(("plant",))
+        if not self.client.wait_for_nodes(("plant", "controller", "driver"), timeout_s=60.0):
+            raise RunError("the nodes did not all join the graph within 60 s")
+        # every loop topic subscribed and matched before the first sample: a volatile topic's
+        # messages reach only the readers its writer has matched
+        want = {self.topic[t] for t in LOOP_TOPICS}
+        if self._record_only is not None:
+            want &= self._record_only | {self.topic[contract.POSE_TRUTH]}
+        if not self._spin(lambda: want <= {t for t, n in self.recorder.matched().items() if n},
+                          60.0):
+            missing = sorted(want - {t for t, n in self.recorder.matched().items() if n})
+            raise RunError(f"the recorder did not match {', '.join(missing)} within 60 s")
+        self.client.spin_until(lambda: False, 0.3)  # the writers' side of the matches
+        if not self._spin(lambda: self._value("controller", "driver_state") == "active", 30.0):
+            raise RunError("the controller did not see the driver active within 30 s (its "
+                           f"last report: {self._report_of('controller')})")
+        self.say(f"recording into {self.out}")
+
+    def _full(self, topic: str) -> str:
+        return topic if topic.startswith("/") else f"{self.ns}/{topic}"
+
+    def _record(self) -> None:
+        try:
+            self.recorder.run()
+        except BaseException as err:  # noqa: BLE001 -- reported by the main thread
+            self.record_error = err
+
+    def _on_status(self, msg) -> None:
+        try:
+            d = ev.status_from_json(msg.data)
+        except ValueError:
+            return
+        if d.get("run") in (self.token, None):
+            self.statuses[(str(d["node"]), d["id"] if d["id"] is not None else -1,
+                           str(d["status"]))] = d
+
+    def _report_of(self, node: str) -> Optional[Tuple[int, str, Dict[str, str]]]:
+        """The node's last /diagnostics status (named by its full name, maybe ``: <part>``)."""
+        fqn = f"{self.ns}/{node}"
+        for name, d in list(self.diag.items()):
+            if name == fqn or name.startswith(fqn + ":"):
+                return d
+        return None
+
+    def _on_diagnostics(self, msg) -> None:
+        for st in msg.status:
+            level = st.level[0] if isinstance(st.level, bytes) else int(st.level)
+            self.diag[st.name] = (level, st.message, {kv.key: kv.value for kv in st.values})
+
+    def _value(self, node: str, key: str) -> Optional[str]:
+        d = self._report_of(node)
+        return None if d is None else d[2].get(key)
+
+    def _on_tap(self, topic: str, data: bytes) -> None:
+        self.taps.append((topic, data))
+
+    def _time_of(self, topic: str, index: int, data: bytes) -> int:
+        if not self.lockstep:
+            return time.time_ns() - self.t0_ns if self.t0_ns else 0
+        rel = topic[len(self.ns) + 1:] if topic.startswith(self.ns + "/") else topic
+        if rel in STAMPED:
+            return _stamp_ns(data)
+        if rel in PER_SAMPLE:
+            return index * self.dt_ns
+        return self.truth_ns
+
+    def _gate(self, topic: str, index: int, data: bytes) -> bool:
+        if self._record_only is not None and topic not in self._record_only:
+            return False
+        return self.spans.recording(self._time_of(topic, index, data))
+
+    def _spin(self, condition: Callable[[], bool], timeout_s: float) -> bool:
+        return self.client.spin_until(lambda: self._check() or condition(), timeout_s)
+
+    def _check(self) -> bool:
+        """RunError for a recorder that failed, a node that exited, a stall the plant reports,
+        or an event a node refused or could not apply."""
+        if self.record_error is not None:
+            raise RunError(f"the recorder failed: {self.record_error!r}")
+        for name, alive in self.stack.alive().items():
+            if not alive:
+                raise RunError(f"the {name} node exited (see its log in {self.log_dir})")
+        for (node, event_id, status), d in self.statuses.items():
+            if status in ("refused", "failed"):
+                raise RunError(f"{node} {status} event {event_id}: {d.get('reason')}")
+        plant = self._report_of("plant")
+        if plant is not None and plant[0] >= 2 and "stalled" in plant[1]:
+            raise RunError(f"plant: {plant[1]}")
+        return False
+
+    def send(self, events: List[ev.Event]) -> None:
+        from std_msgs.msg import String
+
+        for e in events:
+            msg = String()
+            msg.data = e.to_json()
+            self._events_pub.publish(msg)
+
+    def accepted(self, e: ev.Event) -> bool:
+        return (e.node, e.id, "accepted") in self.statuses
+
+    def set_horizon(self, ns: int) -> None:
+        from rosgraph_msgs.msg import Clock
+
+        if ns > self.horizon_ns:
+            self.horizon_ns = ns
+            msg = Clock()
+            msg.clock.sec, msg.clock.nanosec = divmod(ns, 1_000_000_000)
+            self._horizon_pub.publish(msg)
+
+    def drain_taps(self, on_pose: Callable[[str, int, np.ndarray], None]) -> None:
+        """Hand the poses the recorder took to ``on_pose(topic, t_ns, pose6)``."""
+        from geometry_msgs.msg import PoseStamped
+        from rclpy.serialization import deserialize_message
+
+        from maglev_ros import cdr
+
+        while self.taps:
+            topic, data = self.taps.popleft()
+            msg = deserialize_message(data, PoseStamped)
+            t_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            if not self.lockstep:
+                t_ns = time.time_ns() - self.t0_ns
+            try:
+                pose = cdr.read_pose(msg)
+            except ValueError:
+                continue
+            if topic == self.topic[contract.POSE_TRUTH]:
+                self.truth_ns = max(self.truth_ns, t_ns)
+            on_pose(topic, t_ns, pose)
+
+    def stop(self) -> Optional[bag.RecordResult]:
+        import rclpy
+
+        result = None
+        if self.recorder is not None:
+            self.recorder.stop()
+            if self.thread is not None:
+                self.thread.join(timeout=60.0)
+            if self.thread is None or not self.thread.is_alive():
+                result = self.recorder.close()
+        if self.client is not None:
+            self.client.close()
+        rclpy.try_shutdown()
+        codes = self.stack.stop()
+        self.say("stack stopped (" + ", ".join(f"{n} {c}" for n, c in codes.items()) + ")")
+        return result
+
+    # -- the timeline --
+    def play(self) -> Tuple[List[Dict[str, object]], List[Dict[str, object]], int]:
+        """Play the events; returns (events with their applied times, waits, end time ns)."""
+        s = self.s
+        entries = s.events
+        planned: List[Planned] = []
+        waits: List[Dict[str, object]] = []
+        base_ns = 0      # the time ``after`` counts from
+        k = 0            # the next entry to plan
+        end_ns = None
+        if not self.lockstep:
+            self.t0_ns = time.time_ns() + int(REALTIME_START_S * 1e9)
+        offset = 0 if self.lockstep else self.t0_ns
+        while True:
+            # plan every entry up to the next wait_until (or the end)
+            wait: Optional[Tuple[int, sc.Event, int]] = None
+            while k < len(entries) and wait is None and end_ns is None:
+                e = entries[k]
+                t_ns = on_grid(e.at_s, self.dt_ns) if e.at_s is not None else (
+                    base_ns + on_grid(e.after_s, self.dt_ns))
+                base_ns = t_ns
+                if e.kind == "record":
+                    self.spans.set(t_ns, bool(e.recording))
+                elif e.kind == "wait_until":
+                    wait = (k, e, t_ns)
+                elif e.kind == "end":
+                    end_ns = t_ns
+                else:
+                    new = node_events(self.token, k, e, offset + t_ns)
+                    planned.extend(Planned(k, e, n) for n in new)
+                    self.send(new)
+                k += 1
+            if wait is not None:
+                base_ns = self._wait(wait, entries, planned, waits)
+                continue
+            break
+        self._run_to(end_ns, planned, None)
+        return self._applied(planned), waits, end_ns
+
+    def _limit(self, planned: List[Planned], stop_ns: int, offset: int) -> int:
+        """The newest sample the plant may publish now (lockstep)."""
+        limit = min(stop_ns, max(self.truth_ns, 0) + int(LEAD_S * 1e9))
+        for p in planned:
+            if not self.accepted(p.event):
+                limit = min(limit, p.event.t_ns - offset - self.dt_ns)
+        return limit
+
+    def _run_to(self, end_ns: int, planned: List[Planned], until) -> Optional[int]:
+        """Run until the recorder has every loop message up to ``end_ns`` (exclusive), or
+        until ``until(t_ns, pose)`` (fed each pose taken) returns a time."""
+        last = (time.monotonic(), -2)
+        found: List[int] = []
+
+        def on_pose(topic, t_ns, pose):
+            if until is not None and not found:
+                got = until(topic, t_ns, pose)
+                if got is not None:
+                    found.append(got)
+
+        while True:
+            self._check()
+            self.drain_taps(on_pose)
+            if found:
+                return found[0]
+            if self.lockstep:
+                if until is None:
+                    self.set_horizon(self._limit(planned, end_ns - self.dt_ns, 0))
+                    if self._complete(end_ns):
+                        self.client.spin_until(lambda: False, 0.05)  # a pose in flight
+                        return None
+                else:
+                    self.set_horizon(until.horizon(self._limit(planned, end_ns, 0)))
+            else:
+                if until is None and time.time_ns() >= self.t0_ns + end_ns:
+                    return None
+            now = time.monotonic()
+            if self.truth_ns != last[1]:
+                last = (now, self.truth_ns)
+            elif now - last[0] > STALL_S:
+                raise RunError(f"no progress for {STALL_S:g} s of wall time at "
+                               f"{max(self.truth_ns, 0) * 1e-9:.3f} s of plant time (the "
+                               f"nodes' logs are in {self.log_dir})")
+            self.client.executor.spin_once(timeout_sec=0.002)
+
+    def _complete(self, end_ns: int) -> bool:
+        n = end_ns // self.dt_ns
+        got = self.recorder.received
+        return all(got.get(self.topic[t], 0) >= n for t in PER_SAMPLE
+                   if self._record_only is None or self.topic[t] in self._record_only
+                   or t == contract.POSE_TRUTH)
+
+    def _wait(self, wait, entries, planned, waits) -> int:
+        k, e, start_ns = wait
+        topic = self.topic[e.topic]
+        axis = sc.AXES.index(e.axis)
+        target = e.of if e.of is not None else self._setpoint(e.axis, k)
+        hold = Hold(target, e.within, on_grid(e.hold_s, self.dt_ns))
+        nxt = entries[k + 1] if k + 1 < len(entries) else None
+        gap_ns = on_grid(nxt.after_s, self.dt_ns) if nxt is not None and nxt.after_s else 0
+        deadline = start_ns + on_grid(e.timeout_s, self.dt_ns)
+        judge = Judge(topic, axis, start_ns, hold, gap_ns, deadline, self.dt_ns)
+        self.say(f"wait_until {e.topic} {e.axis} within {e.within:g} of {target:g} "
+                 f"for {e.hold_s:g} s (from {start_ns * 1e-9:.3f} s)")
+        got = (self._run_to(deadline + self.dt_ns, planned, judge) if self.lockstep
+               else self._run_realtime_wait(judge, deadline))
+        if got is None or got > deadline:
+            raise RunError(f"wait_until (line {e.line}): {e.topic} {e.axis} was not within "
+                           f"{e.within:g} of {target:g} for {e.hold_s:g} s by "
+                           f"{deadline * 1e-9:.3f} s (timeout {e.timeout_s:g} s)")
+        done = got + self.dt_ns
+        waits.append({"line": e.line, "axis": e.axis, "from_s": start_ns * 1e-9,
+                      "held_at_s": got * 1e-9, "next_s": done * 1e-9})
+        self.say(f"wait_until (line {e.line}) held at {got * 1e-9:.3f} s")
+        return done
+
+    def _run_realtime_wait(self, until, deadline_ns: int) -> Optional[int]:
+        found: List[int] = []
+
+        def on_pose(topic, t_ns, pose):
+            if not found:
+                got = until(topic, t_ns, pose)
+                if got is not None:
+                    found.append(got)
+
+        while not found:
+            self._check()
+            self.drain_taps(on_pose)
+            if time.time_ns() - self.t0_ns > deadline_ns:
+                return None
+            self.client.executor.spin_once(timeout_sec=0.002)
+        # the next events go out now: they are late by at least the hop from here
+        return max(found[0], time.time_ns() - self.t0_ns)
+
+    def _setpoint(self, axis: str, before: int) -> float:
+        value = 0.0
+        for e in self.s.events[:before]:
+            if e.kind == "step" and e.axis == axis:
+                value = float(e.value)
+            elif e.kind == "set" and e.node == "controller" and e.name == f"setpoint.{axis}":
+                value = float(e.value)
+        return value
+
+    def _applied(self, planned: List[Planned]) -> List[Dict[str, object]]:
+        # the last statuses may still be on their way
+        self.client.spin_until(lambda: all((p.event.node, p.event.id, "applied")
+                                           in self.statuses for p in planned), 5.0)
+        out = []
+        offset = 0 if self.lockstep else self.t0_ns
+        for p in planned:
+            d = self.statuses.get((p.event.node, p.event.id, "applied"))
+            applied = None if d is None else d.get("t_ns")
+            late = None if applied is None else (applied - p.event.t_ns) * 1e-6
+            out.append({"line": p.entry.line, "action": p.entry.kind, "node": p.event.node,
+                        "kind": p.event.kind, "name": p.event.name, "value": p.event.value,
+                        "t_s": (p.event.t_ns - offset) * 1e-9,
+                        "applied_s": None if applied is None else (applied - offset) * 1e-9,
+                        "late_ms": late})
+        return out
+
+
+def _stamp_ns(data: bytes) -> int:
+    """The header stamp of a CDR std_msgs/Header-first message (PoseStamped) [ns]."""
+    sec = int.from_bytes(data[4:8], "little", signed=True)
+    nsec = int.from_bytes(data[8:12], "little", signed=False)
+    return sec * 1_000_000_000 + nsec
+
+
+def run(scenario: sc.Scenario, out_dir="bags", lockstep: bool = False,
+        namespace: str = contract.NAMESPACE, name: Optional[str] = None, log_dir=None,
+        write: Callable[[str], None] = lambda s: print(s, flush=True),
+        png: bool = True) -> Report:
+    """Play ``scenario`` on a new stack and evaluate it; the bag is ``out_dir/name`` (default
+    ``<scenario>_<time>``). RunError when the run could not complete (the stack is stopped and
+    the bag closed in every case)."""
+    import datetime
+
+    out = pathlib.Path(out_dir) / (name or datetime.datetime.now().strftime(
+        f"{scenario.name}_%Y_%m_%d-%H_%M_%S"))
+    if out.exists():
+        raise FileExistsError(f"{out} exists already (a bag is never overwritten)")
+    logs = tempfile.TemporaryDirectory(prefix="maglev-scenario-") if log_dir is None else None
+    r = _Run(scenario, out, lockstep, namespace, pathlib.Path(log_dir or logs.name), write)
+    played = waits = None
+    end_ns = 0
+    try:
+        r.start()
+        played, waits, end_ns = r.play()
+    except KeyboardInterrupt:
+        raise RunError("interrupted; the bag so far is closed") from None
+    finally:
+        handlers = {sig: signal.signal(sig, signal.SIG_IGN)
+                    for sig in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            result = r.stop()
+        finally:
+            for sig, handler in handlers.items():
+                signal.signal(sig, handler)
+            if logs is not None:
+                logs.cleanup()
+    if result is None:
+        raise RunError("the recorder did not finish; the bag may be incomplete")
+    report = Report(scenario.name, str(out), lockstep, events=played, waits=waits,
+                    counts=result.counts, plant_time_s=end_ns * 1e-9,
+                    bounds=len(scenario.expect))
+    if scenario.record != "none":
+        evaluate(scenario, report, png)
+    (out / "scenario.json").write_text(json.dumps(report.as_dict(), indent=2) + "\n")
+    return report
+
+
+def evaluate(scenario: sc.Scenario, report: Report, png: bool = True) -> None:
+    """The step table of the bag (with peak currents), the ``expect`` verdict, the PNG."""
+    path = pathlib.Path(report.bag)
+    try:
+        responses = plot.load(path)
+    except ValueError as err:
+        report.failures = [f"no step table: {err}"] if scenario.expect else []
+        return
+    rows = plot.step_table(responses, hold_s=math.inf)
+    steps = plot.find_steps(responses)
+    for row, st in zip(rows, steps):
+        row["hold_s"] = st.hold_s
+    peak_currents(path, rows, report.lockstep)
+    report.steps = rows
+    report.failures = sc.check_bounds(scenario, rows)
+    if png and rows:
+        report.png = str(plot.plot(path))
+
+
+def format_report(report: Report) -> str:
+    lines = ["", "Step responses (truth; precision: +-3 sigma over the last 200 ms of each "
+                 "hold)", plot.format_table(report.steps) if report.steps else "  (no steps)"]
+    if report.steps:
+        lines.append("  peak coil current per step [A]: " + " ".join(
+            f"{r['axis']} {r['peak_current_a']:.2f}" for r in report.steps))
+    lines.append("")
+    late = [e["late_ms"] for e in report.events if e["late_ms"] is not None]
+    lines.append(f"events: {len(report.events)} applied"
+                 + (f"; lateness max {max(late):.2f} ms, mean {sum(late) / len(late):.2f} ms"
+                    if late and not report.lockstep else
+                    " (each at its plant step)" if late else ""))
+    missing = [e for e in report.events if e["applied_s"] is None]
+    for e in missing:
+        lines.append(f"  event on line {e['line']} ({e['action']}): no 'applied' status came")
+    lines.append(f"bag: {report.bag}  ({report.plant_time_s:.3f} s)")
+    for topic, n in sorted(report.counts.items()):
+        lines.append(f"  {topic:40s}{n:8d} msgs")
+    if report.png:
+        lines.append(f"plot: {report.png}")
+    if report.failures:
+        lines.append("expect: FAILED")
+        lines.extend(f"  {f}" for f in report.failures)
+    elif report.bounds:
+        lines.append(f"expect: every bound holds ({report.bounds})")
+    else:
+        lines.append("expect: no bounds given")
+    return "\n".join(lines)

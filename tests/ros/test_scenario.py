@@ -1,0 +1,162 @@
+"""`maglev scenario run` with real node processes. In lockstep an event takes effect at exactly
+the plant step of its time (the set-point step shows in the reference stamped with that time),
+two runs of one scenario give byte-identical loop topics (`maglev bag diff` exits 0), a failed
+`expect` exits 1 naming the bound, `record: stop` leaves its span out of the bag, a malformed
+file is refused (exit 2, with its line) before any node starts, and an event a node cannot
+apply ends the run with exit 2 and the node's reason. In real time the report gives each
+event's lateness."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
+
+pytestmark = pytest.mark.timeout(600)
+
+LOOP = ["/maglev/hall_voltages", "/maglev/coil_currents/command", "/maglev/coil_currents",
+        "/maglev/pose", "/maglev/pose/truth", "/maglev/reference", "/maglev/axis_efforts"]
+
+SHORT = """\
+scenario: short
+events:
+  - at: 0.15s
+    levitate: {}
+  - at: 0.299s
+    record: stop
+  - after: 0.1s
+    record: start
+  - after: 0.1s
+    wait_until: {axis: z, within: 5um, for: 0.05s, timeout: 2s}
+  - after: 0.1s
+    step: {axis: z, value: 50um}
+  - after: 0.3s
+    set: {node: controller, name: land_duration_s, value: 1}
+  - after: 0.1s
+    end: {}
+expect:
+  z:
+    overshoot_pct: {max: %s}
+"""
+
+
+def maglev(*args, timeout=300):
+    return subprocess.run([sys.executable, "-m", "maglev_tools.cli", *args],
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def read(bag, topics):
+    store = get_typestore(Stores.ROS2_JAZZY)
+    out = {t: [] for t in topics}
+    with Reader(bag) as reader:
+        for conn, _, raw in reader.messages():
+            if conn.topic in out:
+                out[conn.topic].append(store.deserialize_cdr(raw, conn.msgtype))
+    return out
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """The short scenario twice in lockstep: with a bound it meets, and with one it cannot."""
+    d = tmp_path_factory.mktemp("scenario")
+    out = {}
+    for name, bound in (("a", "5"), ("b", "0.001")):
+        f = d / f"{name}.yaml"
+        f.write_text(SHORT.replace("%s", bound))
+        r = maglev("scenario", "run", str(f), "--lockstep", "-o", str(d), "--name", name,
+                   "--json")
+        out[name] = (r, d / name)
+    return out
+
+
+def test_a_scenario_that_meets_its_bounds_exits_0(runs):
+    r, bag = runs["a"]
+    assert r.returncode == 0, r.stdout + r.stderr
+    report = json.loads(r.stdout)
+    assert report["passed"] and report["failures"] == []
+    assert [e["action"] for e in report["events"]] == ["levitate", "step", "set"]
+
+
+def test_a_failed_expect_exits_1_and_names_the_bound(runs):
+    r, _ = runs["b"]
+    assert r.returncode == 1, r.stdout + r.stderr
+    report = json.loads(r.stdout)
+    assert len(report["failures"]) == 1
+    assert "expect.z.overshoot_pct" in report["failures"][0]
+    assert "> max 0.001" in report["failures"][0]
+
+
+def test_two_lockstep_runs_give_byte_identical_loop_topics(runs):
+    (_, a), (_, b) = runs["a"], runs["b"]
+    r = maglev("bag", "diff", str(a), str(b), "--topic", *LOOP)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert r.stdout.count("identical") == len(LOOP) + 1
+
+
+def test_the_step_takes_effect_at_exactly_the_plant_step_of_its_time(runs):
+    r, bag = runs["a"]
+    report = json.loads(r.stdout)
+    (wait,) = report["waits"]
+    t_step = wait["next_s"] + 0.1  # 'after: 0.1s' from the wait's time
+    step = next(e for e in report["events"] if e["action"] == "step")
+    assert step["t_s"] == pytest.approx(t_step, abs=1e-9)
+    assert step["applied_s"] == pytest.approx(t_step, abs=1e-9)
+    refs = read(bag, ["/maglev/reference"])["/maglev/reference"]
+    stamped = [(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, m.pose.position.z)
+               for m in refs]
+    k = round(t_step * 1e9)
+    before = [z for t, z in stamped if t < k]
+    after = [z for t, z in stamped if t >= k]
+    # the reference (set-point) of the sample of time t_step is the first with the step
+    assert after[0] - before[-1] == pytest.approx(50e-6, abs=1e-12)
+    assert all(abs(b - before[-1]) < 1e-12 for b in before[-20:])
+
+
+def test_record_stop_leaves_its_span_out_of_the_bag(runs):
+    _, bag = runs["a"]
+    truth = read(bag, ["/maglev/pose/truth"])["/maglev/pose/truth"]
+    stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in truth]
+    assert stamps[0] == 0  # the first step is in the bag
+    gaps = [(a, b) for a, b in zip(stamps, stamps[1:]) if b - a != 1_000_000]
+    # 'record: stop' at 0.299 s, 'start' 0.1 s later: samples 0.299 .. 0.398 s are left out
+    assert gaps == [(298_000_000, 399_000_000)]
+    hall = read(bag, ["/maglev/hall_voltages"])["/maglev/hall_voltages"]
+    assert len(hall) == len(stamps)
+
+
+def test_a_malformed_file_is_refused_with_its_line_before_any_node_starts(tmp_path):
+    f = tmp_path / "bad.yaml"
+    f.write_text("events:\n  - at: 0.1s\n    step: {axis: z, value: 5 furlongs}\n"
+                 "  - after: 1s\n    end: {}\n")
+    r = maglev("scenario", "run", str(f), "--lockstep", "-o", str(tmp_path))
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert f"{f}:3:" in r.stderr and "'furlongs' is not a unit of length" in r.stderr
+    assert "ROS_DOMAIN_ID" not in r.stdout + r.stderr  # nothing was started
+    assert list(tmp_path.iterdir()) == [f]  # and no bag
+
+
+def test_an_event_a_node_cannot_apply_ends_the_run_with_its_reason(tmp_path):
+    f = tmp_path / "unknown.yaml"
+    f.write_text("events:\n  - at: 0.05s\n    set: {node: controller, name: no_such, value: 1}\n"
+                 "  - after: 1s\n    end: {}\n")
+    r = maglev("scenario", "run", str(f), "--lockstep", "-o", str(tmp_path))
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "controller failed event 0" in r.stderr
+    assert "no_such is not a parameter of /maglev/controller" in r.stderr
+
+
+def test_the_same_script_in_real_time_reports_how_late_each_event_was(tmp_path):
+    f = tmp_path / "rt.yaml"
+    f.write_text("events:\n  - at: 0.3s\n    levitate: {}\n  - after: 0.8s\n"
+                 "    step: {axis: z, value: 50um}\n  - after: 0.5s\n    end: {}\n")
+    r = maglev("scenario", "run", str(f), "-o", str(tmp_path), "--json")
+    assert r.returncode == 0, r.stdout + r.stderr
+    report = json.loads(r.stdout)
+    assert not report["lockstep"]
+    for e in report["events"]:
+        assert e["applied_s"] is not None, e
+        # applied at the first cycle at or after its time: never early
+        assert e["late_ms"] >= 0.0, e
+        assert e["applied_s"] == pytest.approx(e["t_s"] + e["late_ms"] * 1e-3, abs=1e-6)

@@ -1,0 +1,169 @@
+"""Scenario files (maglev_tools.scenario) and the runner's pure parts (maglev_tools.scenario_run):
+a malformed file is refused with its line and the reason before anything runs; times and units
+are read as the verbs read them; the expect verdict names the bound that failed; a wait_until
+holds only after its band held for the whole ``for``; record spans choose what is written."""
+
+import math
+
+import pytest
+
+from maglev_bringup.environment import scenario_path
+from maglev_tools import scenario as sc
+from maglev_tools import scenario_run as sr
+
+GOOD = """\
+scenario: short
+events:
+  - at: 0.1s
+    levitate: {}
+  - after: 0.5s
+    step: {axis: z, value: 50um}
+  - after: 200ms
+    set: {node: driver, name: command_timeout_s, value: 0.05}
+  - after: 0.1s
+    wait_until: {axis: z, within: 2um, for: 50ms, timeout: 1s}
+  - after: 0.3s
+    record: stop
+  - after: 0.1s
+    record: start
+  - after: 0.1s
+    end: {}
+expect:
+  z:
+    settling_ms: {max: 110}
+  all:
+    overshoot_pct: {min: 0, max: 2}
+"""
+
+
+def test_a_well_formed_file_gives_its_events_in_si_units():
+    s = sc.parse(GOOD, "short.yaml")
+    assert [e.kind for e in s.events] == ["levitate", "step", "set", "wait_until", "record",
+                                          "record", "end"]
+    assert s.events[0].at_s == 0.1 and s.events[1].after_s == 0.5
+    assert s.events[1].value == 50e-6  # 50 um in m, exactly as the verbs read it
+    assert s.events[2].after_s == 0.2 and s.events[2].value == 0.05
+    w = s.events[3]
+    assert (w.topic, w.axis, w.within, w.of, w.hold_s, w.timeout_s) == (
+        "pose/truth", "z", 2e-6, None, 0.05, 1.0)
+    assert [b.axis for b in s.expect] == ["z", "all"]
+    # the timeline stops at the first wait_until whose time is not known yet
+    assert [round(t, 9) for t, _ in s.timeline()] == [0.1, 0.6, 0.8, 0.9]
+    # with the wait's time known, the rest counts from it
+    t = [round(t, 9) for t, _ in s.timeline({3: 1.25})]
+    assert t == [0.1, 0.6, 0.8, 0.9, 1.55, 1.65, 1.75]
+
+
+def test_the_shipped_demo_is_well_formed_and_steps_every_axis_and_back():
+    s = sc.load(scenario_path("demo.yaml"))
+    steps = [(e.axis, e.value) for e in s.events if e.kind == "step"]
+    assert [a for a, _ in steps] == [a for a in sc.AXES for _ in (0, 1)]
+    assert all(v == 0.0 for _, v in steps[1::2]) and all(v > 0 for _, v in steps[0::2])
+    assert s.events[0].kind == "levitate" and s.events[-1].kind == "end"
+
+
+@pytest.mark.parametrize("text, line, words", [
+    ("events: [", 1, "not YAML"),
+    ("scenario: x\nevents:\n  - at: 1s\n    fly: {}\n", 4, "unknown key 'fly'"),
+    ("events:\n  - levitate: {}\n  - after: 1s\n    end: {}\n", 2, "exactly one of 'at'"),
+    ("events:\n  - at: 1s\n    step: {axis: w, value: 1um}\n  - after: 1s\n    end: {}\n", 3,
+     "axis = 'w'"),
+    ("events:\n  - at: 1s\n    step: {axis: z, value: 1mrad}\n  - after: 1s\n    end: {}\n",
+     3, "'mrad' is not a unit of length"),
+    ("events:\n  - at: -1s\n    levitate: {}\n  - after: 1s\n    end: {}\n", 2, ">= 0"),
+    ("events:\n  - at: 1s\n    levitate: {}\n  - at: 0.5s\n    land: {}\n"
+     "  - after: 1s\n    end: {}\n", 4, "before the previous event"),
+    ("events:\n  - at: 1s\n    levitate: {}\n", 2, "the last event must be end"),
+    ("events:\n  - at: 1s\n    end: {}\n  - after: 1s\n    end: {}\n", 2, "end must be the last"),
+    ("events:\n  - at: 1s\n    set: {node: pump, name: a, value: 1}\n  - after: 1s\n"
+     "    end: {}\n", 3, "node = 'pump'"),
+    ("events:\n  - at: 1s\n    set: {node: plant, name: a, value: .nan}\n  - after: 1s\n"
+     "    end: {}\n", 3, "not finite"),
+    ("events:\n  - at: 1s\n    wait_until: {axis: z, within: 1um}\n  - after: 1s\n"
+     "    end: {}\n", 3, "needs 'timeout'"),
+    ("events:\n  - at: 1s\n    record: start\n  - after: 1s\n    end: {}\n", 2,
+     "already recording"),
+    ("events:\n  - at: 1s\n    end: {}\nexpect:\n  z:\n    settle: {max: 1}\n", 6,
+     "'settle' is not a metric"),
+    ("events:\n  - at: 1s\n    end: {}\nexpect:\n  z:\n    rise_ms: {min: 9, max: 1}\n", 6,
+     "min 9 > max 1"),
+    ("events:\n  - at: 1s\n    end: {}\nexpect:\n  z:\n    rise_ms: {max: fast}\n", 6,
+     "not a finite number"),
+    ("events:\n  - at: 1s\n    end: {}\n  - at: 1s\n    end: {}\n", 2, "end must be the last"),
+    ("scenario: x\nscenario: y\nevents: []\n", 2, "given twice"),
+])
+def test_a_malformed_file_is_refused_with_its_line_and_the_reason(text, line, words):
+    with pytest.raises(sc.ScenarioError) as err:
+        sc.parse(text, "bad.yaml")
+    assert err.value.line == line, str(err.value)
+    assert words in err.value.reason, str(err.value)
+    assert str(err.value).startswith(f"bad.yaml:{line}: ")
+
+
+def test_a_missing_file_is_refused_with_the_reason(tmp_path):
+    with pytest.raises(sc.ScenarioError, match="cannot read it"):
+        sc.load(tmp_path / "none.yaml")
+
+
+def test_the_verdict_names_each_bound_that_fails_and_passes_when_all_hold():
+    s = sc.parse(GOOD, "short.yaml")
+    rows = [{"axis": "z", "t_s": 0.6, "settling_ms": 95.0, "overshoot_pct": 0.5},
+            {"axis": "x", "t_s": 1.0, "settling_ms": 300.0, "overshoot_pct": 2.5}]
+    failures = sc.check_bounds(s, rows)
+    assert len(failures) == 1
+    assert "expect.all.overshoot_pct" in failures[0] and "2.5 > max 2" in failures[0]
+    assert "the x step at 1.000 s" in failures[0]
+    rows[1]["overshoot_pct"] = 1.0
+    assert sc.check_bounds(s, rows) == []
+    # an axis with a bound and no step fails: the run did not show what it promised
+    assert "no step of z" in sc.check_bounds(s, rows[1:])[0]
+
+
+def test_times_land_on_the_plant_grid_and_node_events_carry_them():
+    assert sr.on_grid(0.2, 1_000_000) == 200_000_000
+    assert sr.on_grid(0.0004, 1_000_000) == 0 and sr.on_grid(0.0006, 1_000_000) == 1_000_000
+    s = sc.parse(GOOD, "short.yaml")
+    (lev,) = sr.node_events("run1", 0, s.events[0], 100_000_000)
+    assert (lev.node, lev.kind, lev.t_ns) == ("controller", "levitate", 100_000_000)
+    (step,) = sr.node_events("run1", 1, s.events[1], 600_000_000)
+    assert (step.node, step.kind, step.name, step.value) == (
+        "controller", "parameter", "setpoint.z", 50e-6)
+    (par,) = sr.node_events("run1", 2, s.events[2], 800_000_000)
+    assert (par.node, par.name, par.value) == ("driver", "command_timeout_s", 0.05)
+    assert sr.node_events("run1", 3, s.events[3], 0) == []  # the runner's own
+
+
+def test_a_wait_holds_only_once_the_band_held_for_the_whole_duration():
+    h = sr.Hold(target=0.0, within=1.0, hold_ns=3)
+    seq = [(0, 5.0), (1, 0.5), (2, 0.5), (3, 2.0), (4, 0.0), (5, -0.9), (6, 1.0), (7, 0.2)]
+    got = [h.feed(t, v) for t, v in seq]
+    # in the band from 4 on (3 broke the first run); held 3 ns at 7
+    assert got == [None] * 7 + [7]
+    assert sr.Hold(0.0, 1.0, 0).feed(9, math.nan) is None
+
+
+def test_record_spans_choose_what_is_written():
+    spans = sr.Spans()
+    spans.set(300, False)
+    spans.set(500, True)
+    assert [spans.recording(t) for t in (0, 299, 300, 499, 500, 900)] == [
+        True, True, False, False, True, True]
+
+
+def test_during_a_wait_the_plant_never_passes_the_first_event_after_it():
+    """Whatever sample completes the wait, the event after it (``gap`` after the sample that
+    follows) is later than every horizon given before: it can still be placed exactly."""
+    dt, gap = 10, 50
+    values = [5.0, 3.0, 0.5, 0.2, 9.0, 0.1, 0.0, 0.3]
+    judge = sr.Judge("truth", 0, 100, sr.Hold(0.0, 1.0, 20), gap, 10**6, dt)
+    horizons = [judge.horizon(10**9)]
+    got = None
+    for k, v in enumerate(values):
+        got = judge("truth", 100 + k * dt, [v])
+        if got is not None:
+            break
+        assert judge("pose", 100 + k * dt, [0.0]) is None  # another topic is not judged
+        horizons.append(judge.horizon(10**9))
+    assert got == 100 + 7 * dt  # in the band from sample 5 on, held 20 ns at sample 7
+    assert got + dt + gap > max(horizons)
+    assert judge.horizon(120) == 120  # never past the runner's other limits
