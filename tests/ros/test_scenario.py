@@ -160,3 +160,32 @@ def test_the_same_script_in_real_time_reports_how_late_each_event_was(tmp_path):
         # applied at the first cycle at or after its time: never early
         assert e["late_ms"] >= 0.0, e
         assert e["applied_s"] == pytest.approx(e["t_s"] + e["late_ms"] * 1e-3, abs=1e-6)
+
+
+FAULTS = """\
+scenario: faults
+events:
+  - at: 0.1s
+    levitate: {}
+  - at: 0.6s
+    set: {node: driver, name: fault.coil.G, value: open}
+  - at: 0.7s
+    set: {node: plant, name: fault.hall.z1, value: dead}
+  - after: 0.05s
+    end: {}
+"""
+
+
+def test_injected_faults_take_effect_at_the_plant_step_of_their_time(tmp_path):
+    """The driver's open coil G from the answer to the sample of 0.6 s on, the plant's dead
+    sensor z1 from the sample of 0.7 s on: exactly there, not a step earlier or later."""
+    f = tmp_path / "faults.yaml"
+    f.write_text(FAULTS)
+    r = maglev("scenario", "run", str(f), "--lockstep", "-o", str(tmp_path), "--name", "f")
+    assert r.returncode == 0, r.stdout + r.stderr
+    got = read(tmp_path / "f", ["/maglev/coil_currents", "/maglev/hall_voltages"])
+    g = [m.data[10] for m in got["/maglev/coil_currents"]]  # A A' B B' C C' D D' E F G ...
+    z1 = [m.data[0] for m in got["/maglev/hall_voltages"]]
+    assert abs(g[599]) > 0.1  # G carries part of the weight while levitated
+    assert all(v == 0.0 for v in g[600:])
+    assert z1[699] < 17.0 and all(v == 18.0 for v in z1[700:])

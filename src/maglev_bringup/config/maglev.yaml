@@ -16,6 +16,12 @@
     answer_timeout_s: 0.02
     lockstep_wait_subscribers: 0
     lockstep_horizon: false
+    fault.hall.z1: 'none'  # injected fault: none, stuck, dead, noisy, jump
+    fault.hall.z2: 'none'
+    fault.hall.z3: 'none'
+    fault.hall.x1: 'none'
+    fault.hall.y1: 'none'
+    fault.hall.y2: 'none'
     realtime_priority: 50  # SCHED_FIFO priority of the node's process; 0: normal scheduler
 
 /**/controller:
@@ -71,4 +77,18 @@
     ramp_down_s: 0.1
     rate_hz: 1000.0
     command_reject_a: 10.0
+    fault.coil.A: 'none'  # injected fault: none, open, stuck
+    fault.coil.A_prime: 'none'
+    fault.coil.B: 'none'
+    fault.coil.B_prime: 'none'
+    fault.coil.C: 'none'
+    fault.coil.C_prime: 'none'
+    fault.coil.D: 'none'
+    fault.coil.D_prime: 'none'
+    fault.coil.E: 'none'
+    fault.coil.F: 'none'
+    fault.coil.G: 'none'
+    fault.coil.H: 'none'
+    fault.coil.I: 'none'
+    fault.coil.J: 'none'
     realtime_priority: 50  # SCHED_FIFO priority of the node's process; 0: normal scheduler

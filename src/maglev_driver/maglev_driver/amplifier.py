@@ -358,13 +358,32 @@ def heat(mk, current, rise, dt):
     return hot
 
 
+#: Injected channel faults of the simulated bank (``SimulatedAmplifierBank.inject``): an open
+#: coil delivers 0 A; a stuck amplifier holds the current it delivered when it stuck.
+CHANNEL_FAULTS = ("none", "open", "stuck")
+HEALTHY, OPEN_COIL, STUCK_OUTPUT = range(len(CHANNEL_FAULTS))
+
+
 @njit(cache=True)
-def advance_bank(mk, driving, command, current, rise, dt):
+def channel_faults(fault, held, current):
+    """The delivered currents of faulted channels (into current): 0 A for an open coil, the
+    held current for a stuck amplifier."""
+    for k in range(current.shape[0]):
+        if fault[k] == OPEN_COIL:
+            current[k] = 0.0
+        elif fault[k] == STUCK_OUTPUT:
+            current[k] = held[k]
+
+
+@njit(cache=True)
+def advance_bank(mk, driving, command, current, rise, dt, fault, held):
     """dt [s] of the bank: the current loop while ``driving`` (outputs enabled, no fault; off,
-    the current is zero and stays so), then the heating. Returns the channel that faulted on
-    over-temperature (its current and every other then 0 A), or -1."""
+    the current is zero and stays so), the injected channel faults, then the heating. Returns
+    the channel that faulted on over-temperature (its current and every other then 0 A), or
+    -1."""
     if driving:
         step_currents(mk, command, current, dt)
+        channel_faults(fault, held, current)
     hot = heat(mk, current, rise, dt)
     if hot >= 0:
         current[:] = 0.0
@@ -398,6 +417,8 @@ class SimulatedAmplifierBank(AmplifierBank):
         self.current = np.zeros(n)
         self.rise = np.zeros(n)
         self._written = np.zeros(n)
+        self.fault = np.zeros(n, dtype=np.int64)  # injected channel faults (CHANNEL_FAULTS)
+        self.held = np.zeros(n)  # a stuck channel's current
 
     # --- state machine -----------------------------------------------------------------------
 
@@ -505,11 +526,31 @@ class SimulatedAmplifierBank(AmplifierBank):
         """Coil temperatures [degC] (a fresh array)."""
         return self.rise + self._config.ambient_temperature_c
 
+    # --- injected faults ---------------------------------------------------------------------
+
+    def inject(self, coil: str, mode: str) -> None:
+        """Channel ``coil`` fails as ``mode`` (CHANNEL_FAULTS; ``none``: healthy again) from the
+        next advance on; a stuck one holds the current it delivers now. ValueError naming
+        what is allowed."""
+        if coil not in self.coil_names:
+            raise ValueError(f"coil {coil!r} is invalid: allowed one of {self.coil_names}")
+        if mode not in CHANNEL_FAULTS:
+            raise ValueError(f"channel fault {mode!r} is invalid: allowed one of "
+                             f"{CHANNEL_FAULTS}")
+        k = self.coil_names.index(coil)
+        self.fault[k] = CHANNEL_FAULTS.index(mode)
+        self.held[k] = self.current[k]
+
+    def injected(self) -> str:
+        return ", ".join(f"{c} {CHANNEL_FAULTS[f]}" for c, f in zip(self.coil_names, self.fault)
+                         if f) or "none"
+
     # --- the model ---------------------------------------------------------------------------
 
     def advance(self, dt_s: float) -> None:
         dt = _check_dt(dt_s)
-        hot = advance_bank(self.consts, self.driving, self.command, self.current, self.rise, dt)
+        hot = advance_bank(self.consts, self.driving, self.command, self.current, self.rise, dt,
+                           self.fault, self.held)
         if hot >= 0:
             self.over_temperature(hot)
 

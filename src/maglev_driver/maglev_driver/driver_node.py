@@ -116,6 +116,12 @@ _WD = WatchdogConfig()
 
 #: The driver's parameters (maglev_ros.parameters; the YAML file's ``driver`` section), read at
 #: ``configure`` (a change is refused while active).
+def _fault_name(coil: str) -> str:
+    """A coil's name in its fault parameter: A' is ``A_prime`` (a quote in a parameter name
+    is trouble on a command line and in YAML)."""
+    return coil.replace("'", "_prime")
+
+
 SPEC = ParameterSpec([
     Param("backend", "simulated", "amplifier backend, a name in the amplifier registry "
           "('simulated' built in)", when=STARTUP),
@@ -137,11 +143,17 @@ SPEC = ParameterSpec([
           "stop", unit="Hz", low=0.0, low_open=True, when=STARTUP),
     Param("command_reject_a", 10.0, "a command with any |value| above this is garbage and "
           "dropped", unit="A", low=0.0, low_open=True, when=STARTUP),
+    *[Param(f"fault.coil.{_fault_name(c)}", "none", f"injected fault of coil {c}'s channel "
+            "(simulated backend): none, open (delivers 0 A), stuck (holds its present "
+            "current); at once", choices=amplifier_core.CHANNEL_FAULTS) for c in COIL_NAMES],
     Param("coil_names", list(COIL_NAMES), "element order of coil_currents and "
           "coil_currents/command", when=READ_ONLY),
     node_main.REALTIME_PRIORITY_ROW,
 ])
 PARAMETER_NAMES = SPEC.names()
+#: The injected channel faults' parameters: ``fault.coil.<coil>``.
+FAULT_PREFIX = "fault.coil."
+_FAULT_COIL = {FAULT_PREFIX + _fault_name(c): c for c in COIL_NAMES}
 
 #: Entry-point group searched for a backend that is not registered yet (module docstring).
 BACKEND_ENTRY_POINT_GROUP = "maglev_driver.backends"
@@ -473,6 +485,9 @@ class DriverNode(LifecycleNode):
     # --- parameters --------------------------------------------------------------------------
 
     def _on_set_parameters(self, params) -> SetParametersResult:
+        faults = [p for p in params if p.name.startswith(FAULT_PREFIX)]
+        if faults:
+            return self._inject(faults)
         mine = [p for p in params if p.name in SPEC and p.name != 'realtime_priority']
         if not mine:
             return SetParametersResult(successful=True)
@@ -491,6 +506,25 @@ class DriverNode(LifecycleNode):
         when = ("at the next configure (cleanup, then configure)"
                 if self._lifecycle == "inactive" else "at configure")
         self.get_logger().info(f"{names} accepted; takes effect {when}")
+        return SetParametersResult(successful=True)
+
+    def _inject(self, params) -> SetParametersResult:
+        """Injected channel faults (``fault.coil.*``): checked, and given to a simulated bank at
+        once (or at configure); another backend has none to inject."""
+        try:
+            for p in params:
+                SPEC.value(p.name, p.value)
+        except (KeyError, ValueError) as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        bank = self._bank
+        if bank is not None and not isinstance(bank, amplifier_core.SimulatedAmplifierBank):
+            return SetParametersResult(successful=False, reason=(
+                f"{', '.join(p.name for p in params)}: the {self._settings.backend!r} backend "
+                "has no fault injection (the simulated one has)"))
+        if bank is not None:
+            for p in params:
+                bank.inject(_FAULT_COIL[p.name], p.value)
+            self.get_logger().warning(f"injected channel faults: {bank.injected()}")
         return SetParametersResult(successful=True)
 
     # --- lifecycle ---------------------------------------------------------------------------
@@ -536,6 +570,9 @@ class DriverNode(LifecycleNode):
         self._settings = settings
         self._bank = bank
         self._watchdog = watchdog
+        if isinstance(bank, amplifier_core.SimulatedAmplifierBank):
+            for c in COIL_NAMES:
+                bank.inject(c, self.get_parameter(FAULT_PREFIX + _fault_name(c)).value)
         self._zero_gaps_logged = 0
         self._limit = settings.current_limit_a
         self._reject_a = settings.command_reject_a

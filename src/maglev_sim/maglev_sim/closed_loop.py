@@ -55,8 +55,8 @@ class Record:
 
 @njit(cache=True)
 def run_cycles(n, dt, stop_on_idle, pk, n_sub, h, x, rot, geo, offsets, currents, wr, hk, mk,
-               driving, amp_command, amp_limited, amp_current, amp_rise, cs, ak, hk_inverse,
-               plan, linear_only, pending, noise, time_s, maxima, status, bad_volts,
+               driving, amp_command, amp_limited, amp_current, amp_rise, amp_fault, amp_held, cs,
+               ak, hk_inverse, plan, linear_only, pending, noise, time_s, maxima, status, bad_volts,
                rec_t, rec_truth, rec_estimate, rec_reference, rec_command, rec_delivered,
                rec_efforts, rec_mode):
     """Up to n cycles of ``ClosedLoop.cycle`` (noise row c for cycle c), each recorded; every
@@ -72,7 +72,8 @@ def run_cycles(n, dt, stop_on_idle, pk, n_sub, h, x, rot, geo, offsets, currents
     for c in range(n):
         physics.sense(x, pk, hk, noise[c], rot, gaps, volts)
         amplifier.clamp(mk, pending, amp_command, amp_limited)
-        k = amplifier.advance_bank(mk, driving, amp_command, amp_current, amp_rise, dt)
+        k = amplifier.advance_bank(mk, driving, amp_command, amp_current, amp_rise, dt,
+                                   amp_fault, amp_held)
         if k >= 0:
             status[0] = k
             driving = False
@@ -208,7 +209,7 @@ class ClosedLoop:
         k, reason = run_cycles(
             n, self.dt_s, stop_on_idle, plant.consts, sub, h, plant.x, w.rot, w.geo, w.offsets,
             w.currents, w.wrench, hall.model.consts, bank.consts, bank.driving, bank.command,
-            bank.limited, bank.current, bank.rise, ctrl.state, ctrl.allocator.consts,
+            bank.limited, bank.current, bank.rise, bank.fault, bank.held, ctrl.state, ctrl.allocator.consts,
             est.chain_model.consts, est.plan, est.method == "linear", pending, noise, time_s,
             maxima, status, bad_volts, *rec)
         consumed = k + (1 if reason in (OFF_TABLE, DIVERGED) else 0)

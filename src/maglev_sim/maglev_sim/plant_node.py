@@ -62,6 +62,7 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 from geometry_msgs.msg import PoseStamped
 
+from maglev_sim import faults
 from maglev_sim import plant as plant_core
 from maglev_ros import cdr, contract, diagnostics, event_link, node_main, rclpy_adapter
 from maglev_ros.parameters import READ_ONLY, STARTUP, Parameter, ParameterSpec
@@ -101,6 +102,10 @@ SPEC = ParameterSpec([
     Parameter("lockstep_horizon", False, "lockstep: sense and publish no sample later than the "
               "newest scenario/horizon time (maglev scenario run's flow control; false: run "
               "free)", when=STARTUP),
+    *[Parameter(f"fault.hall.{name}", "none", f"injected fault of Hall sensor {name}: "
+                "none, stuck (frozen), dead (at the + rail), noisy (10x the noise), jump "
+                f"(+{faults.JUMP_V:g} V); from the next sample on", choices=faults.MODES)
+      for name in DEFAULT.sensor_names],
     Parameter("sensor_names", list(DEFAULT.sensor_names), "Hall sensors, in the order of "
               "hall_voltages", when=READ_ONLY),
     Parameter("coil_names", list(COIL_NAMES), "coils, in the order of coil_currents",
@@ -237,7 +242,12 @@ class PlantNode(Node):
             Float64MultiArray, contract.COIL_CURRENTS, self.on_currents, contract.INPUT_QOS,
             raw=True, event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
         self.polled = [self._polled] if self.mode == "realtime" else []
-        self.add_on_set_parameters_callback(self._refuse_parameter_changes)
+        chain = DEFAULT.hall
+        self.faults = faults.HallFaults(DEFAULT.sensor_names, chain.rail_v, chain.noise_sigma_v,
+                                        int(p["noise.seed"]), chain_noise=p["noise.enabled"])
+        for name in DEFAULT.sensor_names:
+            self.faults.set(name, p[f"fault.hall.{name}"])
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_timer(1.0, self.publish_diagnostics)
         if self.mode == "realtime":
             self.periodic = [(self.on_tick, self.dt)]  # run by the executor: see main()
@@ -262,15 +272,28 @@ class PlantNode(Node):
             f"noise {'on' if p['noise.enabled'] else 'off'} (seed {p['noise.seed']})")
 
     # --- parameters -----------------------------------------------------------------------
-    def _refuse_parameter_changes(self, params):
-        names = ", ".join(p.name for p in params)
-        return SetParametersResult(successful=False, reason=f"{names}: the plant reads its "
-                                   "parameters at start-up; restart the node to change them")
+    def _on_set_parameters(self, params):
+        """The injected faults (``fault.*``) change at any time, from the next sample on; the
+        rest is read at start-up."""
+        fixed = [p.name for p in params if not p.name.startswith("fault.")]
+        if fixed:
+            return SetParametersResult(successful=False, reason=f"{', '.join(fixed)}: the plant "
+                                       "reads its parameters at start-up; restart the node to "
+                                       "change them")
+        try:
+            for p in params:
+                SPEC.value(p.name, p.value)
+        except (KeyError, ValueError) as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        for p in params:
+            self.faults.set(p.name[len("fault.hall."):], p.value)
+        self.get_logger().warning(f"injected Hall faults: {self.faults.describe()}")
+        return SetParametersResult(successful=True)
 
     # --- stepping -------------------------------------------------------------------------
     def _publish_sample(self) -> None:
         # CDR bytes, not message objects (maglev_ros.cdr)
-        hall = self._hall_msg.encode(self.plant.hall_voltages().tolist())
+        hall = self._hall_msg.encode(self.faults.publish(self.plant.hall_voltages()).tolist())
         self.timing.published(time.time_ns())
         self.hall_pub.publish(hall)
         ns = self.sim_ns if self.mode == "lockstep" else self.get_clock().now().nanoseconds
@@ -361,7 +384,8 @@ class PlantNode(Node):
         pose = self.plant.pose()
         sec, nsec = divmod(self.sim_ns, 1_000_000_000)
         return _Sample(self.sim_ns, cdr.encode_clock(self.sim_ns),
-                       self._hall_msg.encode(self.plant.hall_voltages().tolist()),
+                       self._hall_msg.encode(
+                           self.faults.publish(self.plant.hall_voltages()).tolist()),
                        self._truth.encode(pose, sec, nsec), pose)
 
     def _prepare(self) -> bool:
