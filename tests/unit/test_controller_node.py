@@ -51,6 +51,9 @@ class Rig:
         if not any(p.name == "rate_check_cycles" for p in overrides):
             # the rig publishes samples by hand, not at the control rate
             overrides = [Parameter("rate_check_cycles", value=0), *overrides]
+        if not any(p.name == "sensor_check.sigma_v" for p in overrides):
+            # its samples are noise-free (REST again and again): no stuck or noisy check
+            overrides = [Parameter("sensor_check.sigma_v", value=0.0), *overrides]
         self.ns = f"/t{uuid.uuid4().hex[:10]}"
         self.context = rclpy.Context()
         rclpy.init(context=self.context, args=["--ros-args", "-r", f"__ns:={self.ns}"])
@@ -220,8 +223,9 @@ def pose6(msg):
 # --- parameters ------------------------------------------------------------------------------
 
 def test_parameter_defaults_are_the_declared_parameters_with_their_values(make_rig):
-    # the rig turns the rate check off unless asked: here it gets its default explicitly
-    node = make_rig([Parameter("rate_check_cycles", value=100)]).node
+    # the rig turns the rate and noise checks off unless asked: here they get their defaults
+    node = make_rig([Parameter("rate_check_cycles", value=100),
+                     Parameter("sensor_check.sigma_v", value=DEFAULT.hall.noise_sigma_v)]).node
     declared = set(node.list_parameters([], 0).names) - RCLPY_PARAMETERS
     assert declared == set(cn.SPEC.names())
     assert node.get_parameter("realtime_priority").value == node_main.REALTIME_PRIORITY
@@ -231,7 +235,8 @@ def test_parameter_defaults_are_the_declared_parameters_with_their_values(make_r
     for name, default in defaults.items():
         assert node.get_parameter(name).value == default, name
         if name not in read_only:
-            integers = ("levitate_after_cycles", "rate_check_cycles", "realtime_priority")
+            integers = ("levitate_after_cycles", "rate_check_cycles", "realtime_priority",
+                        "sensor_check.stuck_samples")
             assert isinstance(default, int if name in integers else float), name
         assert node.describe_parameter(name).description, name
     cfg = ControllerConfig()

@@ -32,6 +32,11 @@
     stale_timeout_s: 0.05
     levitate_duration_s: 0.5
     land_duration_s: 0.5
+    sensor_check.sigma_v: 0.00333  # 0 for a plant without noise (no stuck/noisy check)
+    sensor_check.stuck_samples: 10
+    sensor_check.jump_v: 0.25
+    fault_landing.vertical_s: 0.5
+    fault_landing.lateral_s: 0.1
     rate_check_cycles: 100
     levitate_after_cycles: 0
     setpoint.x: 0.0

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from typing import Mapping, Optional, Tuple
 
 import numpy as np
+import scipy.linalg
 from numba import njit
 
 from maglev_control import allocation, estimation, pid
@@ -268,6 +269,9 @@ class Controller:
                       for k, g in enumerate(config.gains)]
         self._last_estimate: Optional[PoseEstimate] = None
         self._last_reason = "no Hall sample received"
+        self.failed_sensors = np.zeros(len(self.estimator.sensor_names), dtype=bool)
+        self._degraded_plans: dict = {}
+        self._nominal_gaps = self.estimator.gaps_from_pose(np.zeros(6))
         #: the compiled cycle applies: six sensors (no redundant subsets to solve)
         self.compiled_cycle = n == 6
         self.fault = ""
@@ -362,19 +366,70 @@ class Controller:
                                        f"({self._last_reason})")
         self.fault = ""
         cs.scalars[FAULT] = NO_FAULT
+        self._write_timing()  # a fault landing's own duration ends with it
+        self.failed_sensors[:] = False
         start = cs.pose.copy()
         for k, p in enumerate(self._pids):
             # bumpless start: u = -kp y + I + D = 0 (the feed-forward alone) at the first sample
             p.reset(integral=self.config.gains[k].kp * start[k])
         self._begin(Mode.LEVITATING, start, cs.setpoint)
 
-    def land(self) -> None:
-        """Descend onto the stops, then release the coils."""
+    def land(self, duration_s: Optional[float] = None) -> None:
+        """Descend onto the stops, then release the coils; over ``duration_s`` [s] (a fault
+        landing) instead of ``land_duration_s``."""
+        if duration_s is not None:
+            if not (math.isfinite(duration_s) and duration_s > 0):
+                raise ValueError(f"duration_s = {duration_s!r} is invalid: allowed > 0 s")
+            if self.mode in (Mode.LEVITATING, Mode.HOLDING, Mode.LANDING):
+                self.state.scalars[LAND_S] = duration_s
         if self.mode in (Mode.IDLE, Mode.LANDING, Mode.RELEASING):
             return
         target = np.zeros(6)
         target[2] = self.config.rest_height_m - self.config.land_press_m
         self._begin(Mode.LANDING, self.state.reference, target)
+
+    def fail_sensors(self, indices) -> None:
+        """These sensors have failed: from now on their outputs are replaced (``substitute``)
+        and the loops go on with the others (a controlled landing instead of a drop). Cleared
+        by the next levitate."""
+        self.failed_sensors[np.asarray(indices, dtype=np.int64)] = True
+
+    def _degraded(self, failed: Tuple[int, ...]):
+        """For the failed sensors F: N, a basis of the motions the others cannot see (the null
+        space of their rows of the small-motion map M), and the inverse of M with the rows of F
+        replaced by N^T."""
+        plan = self._degraded_plans.get(failed)
+        if plan is None:
+            m = self.estimator.gap_map
+            good = np.ones(m.shape[0], dtype=bool)
+            good[list(failed)] = False
+            null = scipy.linalg.null_space(m[good])
+            a = m.copy()
+            a[list(failed)] = null.T
+            plan = self._degraded_plans[failed] = (good, null, np.linalg.inv(a))
+        return plan
+
+    def substitute(self, voltages_v: np.ndarray) -> np.ndarray:
+        """``voltages_v`` with the failed sensors' outputs replaced (a new array): the pose
+        that the healthy sensors see, with the motions they cannot see held at the reference
+        (small-motion map; exact in translation), gives the failed ones' outputs by the model.
+        The loops then act on what is observed, and the unobserved motion is left to follow its
+        reference: on an open-loop-unstable lateral axis it drifts, so that landing is quick."""
+        failed = tuple(np.nonzero(self.failed_sensors)[0].tolist())
+        out = np.array(voltages_v, dtype=float)
+        if not failed:
+            return out
+        good, null, inverse = self._degraded(failed)
+        gaps, _ = self.estimator.chain_model.gap(out)
+        dg = gaps - self._nominal_gaps
+        b = dg.copy()
+        b[list(failed)] = null.T @ self.state.reference
+        pose = inverse @ b
+        if not np.isfinite(pose).all():  # a healthy sensor gave no gap either: no pose
+            out[list(failed)] = math.nan
+            return out
+        out[list(failed)] = self.estimator.voltages_from_pose(pose)[list(failed)]
+        return out
 
     def abort(self, reason: str) -> None:
         """Release the coils now (stale sensors, lost driver): fade the efforts to zero."""

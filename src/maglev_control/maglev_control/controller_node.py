@@ -96,7 +96,7 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from maglev_control import estimation, supervision
+from maglev_control import estimation, sensor_check, supervision
 from maglev_control.controller import (DEFAULT_GAINS, GAIN_RANGES, AxisGains, Controller,
                                        ControllerConfig, ControllerStateError, Mode)
 from maglev_control import controller as controller_core
@@ -156,6 +156,20 @@ SPEC = ParameterSpec([
           "reference; not changed while levitating", unit="s", low=0.0, low_open=True),
     Param("land_duration_s", float(_CFG.land_duration_s), "duration of the landing reference; "
           "not changed while landing", unit="s", low=0.0, low_open=True),
+    Param("sensor_check.sigma_v", float(DEFAULT.hall.noise_sigma_v), "the Hall chain's noise "
+          "sigma, which the stuck and noisy checks rely on (maglev_control.sensor_check; 0: a "
+          "plant simulated without noise, no stuck or noisy check)", unit="V", low=0.0,
+          when=STARTUP),
+    Param("sensor_check.stuck_samples", 10, "a sensor whose output repeats to the bit this "
+          "many samples in a row is stuck", low=2, when=STARTUP),
+    Param("sensor_check.jump_v", 0.25, "a sensor whose output jumps by more than this in one "
+          "period (second difference) while the body flies has failed", unit="V", low=0.0,
+          low_open=True, when=STARTUP),
+    Param("fault_landing.vertical_s", 0.5, "duration of the landing after a z sensor failed",
+          unit="s", low=0.0, low_open=True, when=STARTUP),
+    Param("fault_landing.lateral_s", 0.1, "duration of the landing after an x or y sensor "
+          "failed (its axis is open-loop unstable and unobserved: quick)", unit="s", low=0.0,
+          low_open=True, when=STARTUP),
     Param("rate_check_cycles", 100, "levitate is refused unless the last this many usable "
           "samples came at the control rate (within 1.5 periods each on average; 0: no check): "
           "a loop whose answers do not yet reach the plant would trip the driver in the air",
@@ -188,6 +202,8 @@ _LIFECYCLE_LABELS = {
 }
 _ACTIVE = "active"
 _FLYING = (Mode.LEVITATING, Mode.HOLDING, Mode.LANDING)
+#: Modes in which the body flies clear of its stops (the noise and jump checks run).
+_CLEAR_OF_STOPS = (Mode.LEVITATING, Mode.HOLDING)
 
 
 def _state_label(state: State) -> str:
@@ -226,13 +242,21 @@ class ControllerNode(Node):
                       if p["rate_check_cycles"] else None)
         self._n_sensors = len(self.controller.estimator.sensor_names)
         self._sensor_names = tuple(self.controller.estimator.sensor_names)
+        chain = self.controller.estimator.chain_model
+        self.sensor_check = sensor_check.SensorCheck(
+            self._sensor_names, chain.consts.rail, chain.rail_margin_v, p["sensor_check.sigma_v"],
+            stuck_samples=p["sensor_check.stuck_samples"], jump_v=p["sensor_check.jump_v"])
+        # a failed sensor whose direction is mostly vertical leaves z, roll or pitch unobserved
+        self._fault_landing_s = [
+            p["fault_landing.vertical_s"] if abs(sensor.direction[2]) > 0.5
+            else p["fault_landing.lateral_s"] for sensor in self.controller.estimator.sensors]
 
         # counters (totals; the diagnostics report them and their change per report)
         self.report = diagnostics.Reporter(
             self, f"{self.get_fully_qualified_name()}: control loop", "maglev", (
                 "cycles", "samples_dropped_no_subscriber", "duplicate_samples",
                 "rejected.hall_voltages", "rejected.setpoint", "invalid_estimates",
-                "saturated_cycles", "stale_aborts", "driver_aborts"))
+                "saturated_cycles", "stale_aborts", "driver_aborts", "sensor_faults"))
         self.counts = self.report.counts
         self._answered = (None, None)  # the last sample answered: its bytes, its node time [ns]
         self.clock_catch_up = sim_time.ClockCatchUp(self)
@@ -424,6 +448,11 @@ class ControllerNode(Node):
             c.update(None, self._dt)
             usable = False
         else:  # one compiled call: estimate, loops, allocation (results in c.state)
+            found = self.sensor_check.update(volts, c.mode in _CLEAR_OF_STOPS)
+            if found:
+                self._sensor_failed(found)
+            if c.failed_sensors.any():
+                volts = c.substitute(volts)
             usable = c.cycle(volts, self._dt) == estimation.OK
         cs, mode = c.state, c.mode
         # Every well-formed sample is answered, one command each (the lockstep loop stays
@@ -453,6 +482,24 @@ class ControllerNode(Node):
         self._stats.tick(t0, time.perf_counter() - t0)
         self._diagnostics.cycle_done()
         return now_ns
+
+    def _sensor_failed(self, found) -> None:
+        """Sensors found faulty now: named at ERROR at once; while the body flies, their
+        outputs are replaced by the model's (Controller.fail_sensors) and it lands, quickly if a
+        lateral one failed."""
+        c = self.controller
+        flying = c.mode in _FLYING
+        for i, _ in found:
+            self.counts["sensor_faults"] += 1
+            text = self.sensor_check.describe(i)
+            if flying:
+                c.fail_sensors([i])
+                duration = min(self._fault_landing_s[k] for k in np.nonzero(c.failed_sensors)[0])
+                c.land(duration)
+                text += (f": its output is replaced by the model's at the reference pose and "
+                         f"the body lands over {duration:g} s")
+            self.report.problem(text)
+        self._publish_diagnostics()
 
     def _mode_changed(self, mode: Mode, fault: str) -> None:
         log = self.get_logger()
@@ -519,6 +566,13 @@ class ControllerNode(Node):
                     f"{self.resolve_topic_name(contract.COIL_COMMAND)}) first")
                 return response
             before = self.controller.mode
+            if before is Mode.IDLE:
+                showing = np.nonzero(self.sensor_check.found)[0]
+                if showing.size:  # a fault the last sample still shows
+                    response.success = False
+                    response.message = "; ".join(self.sensor_check.describe(int(i))
+                                                 for i in showing)
+                    return response
             if before is Mode.IDLE and self._rate is not None:
                 why = self._rate.why_not(self.clock_catch_up.now_ns() * 1e-9)
                 if why:
@@ -526,6 +580,8 @@ class ControllerNode(Node):
                     response.message = why
                     return response
             self.controller.levitate()
+            if before is Mode.IDLE:
+                self.sensor_check.clear()  # a new lift-off checks afresh
             self._stale_timer.reset()
             response.success = True
             response.message = (f"already {before.value}" if before in (Mode.LEVITATING,
@@ -713,6 +769,10 @@ class ControllerNode(Node):
         if delta.get("clock_lost"):
             level = diagnostics.ERROR
             problems.append(self.report.last_problem)
+        faulty = self.sensor_check.faulty
+        if faulty.size:
+            level = diagnostics.ERROR
+            problems.extend(self.sensor_check.describe(int(i)) for i in faulty)
         warn = []
         if mode is not Mode.IDLE and self.driver_state != _ACTIVE:
             warn.append(f"driver is {self.driver_state}")
@@ -738,7 +798,11 @@ class ControllerNode(Node):
         values.update(loop)
         values.update(self.counts)
         values.update(self.events.counts)
-        values.update({"last_invalid_reason": self._last_invalid_reason,
+        values.update({"faulty_sensors": " ".join(self._sensor_names[int(i)] for i in faulty),
+                       "substituted_sensors": " ".join(
+                           n for n, f in zip(self._sensor_names, self.controller.failed_sensors)
+                           if f),
+                       "last_invalid_reason": self._last_invalid_reason,
                        "last_event_problem": self.events.last_problem,
                        "last_limited_axes": " ".join(self._last_limited),
                        "setpoint": " ".join(f"{v:.6g}" for v in c.setpoint.tolist()),
