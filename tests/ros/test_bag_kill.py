@@ -98,8 +98,18 @@ def metadata(path):
     return ino, meta["message_count"]
 
 
+def flushed_topics(path):
+    """The topics with messages in the bag's metadata.yaml as last rewritten."""
+    with open(path / "metadata.yaml") as f:
+        meta = yaml.safe_load(f.read())["rosbag2_bagfile_information"]
+    return {t["topic_metadata"]["name"] for t in meta["topics_with_message_count"]
+            if t["message_count"]}
+
+
 def record_and_kill(source, out, after_s):
-    """Start `maglev bag record -a`, wait for its first flush with messages, then ``after_s``
+    """Start `maglev bag record -a`, wait for its first flush with messages of both topics (the
+    recorder subscribes to each when it discovers its publisher, up to a discovery period
+    apart), then ``after_s``
     more (None: kill it as soon as its bag exists) and SIGKILL it. The moment counts from the
     first flush only, so that a recorder flushing less often than every second loses more
     than a second. Returns (newest stamp sent before the kill [ns], messages flushed then)."""
@@ -111,7 +121,8 @@ def record_and_kill(source, out, after_s):
         assert proc.poll() is None, proc.stderr.read()
         seen = metadata(out)
         if after_s is not None:
-            wait_for(lambda: metadata(out)[1] > 0, what="a flush with messages")
+            wait_for(lambda: {POSE, ARRAY} <= flushed_topics(out),
+                     what="a flush with messages of both topics")
             kill_at = time.monotonic() + after_s
             while time.monotonic() < kill_at:  # the flushes until then
                 seen = metadata(out)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from maglev_control.allocation import Allocator
+from maglev_control.allocation import Allocator, distribution_without
 from maglev_description.machine import COIL_NAMES, DEFAULT
 from maglev_description.matrices import distribution_matrix, effort_matrix
 from maglev_sim.plant import Plant
@@ -99,3 +99,44 @@ def test_allocator_refuses_bad_limit():
 
 def test_design_numbers_use_the_default_machine():
     assert DEFAULT.current_limit_a == 2.0
+
+
+# --- without a coil ------------------------------------------------------------------------
+
+def test_without_a_coil_the_others_give_every_axis_exactly_its_effort():
+    for lost in (["G"], ["B"], ["E"], ["A'"], ["D", "C"]):
+        d = distribution_without(lost)
+        a = effort_matrix().copy()
+        gone = [COIL_NAMES.index(c) for c in lost]
+        a[:, gone] = 0.0
+        np.testing.assert_allclose(a @ d, np.eye(6), atol=1e-12)
+        assert (d[gone] == 0).all()
+
+
+def test_losing_g_leaves_the_weight_to_h_and_j():
+    """By hand from Eq. 59-64 without G: z: H + I + J = W, roll: -H - I + J = 0, pitch:
+    -H + I + J = 0 give I = 0 and H = J = W / 2; W = 4 i0 = 3.072 A (i0 = 0.768 A)."""
+    alloc = Allocator(2.0, lost=["G"])
+    got = alloc.allocate([0, 0, 4 * 0.768, 0, 0, 0]).currents_a
+    expect = dict.fromkeys(COIL_NAMES, 0.0)
+    expect.update(H=1.536, J=1.536)
+    np.testing.assert_allclose(got, [expect[c] for c in COIL_NAMES], atol=1e-12)
+
+
+def test_without_a_coil_saturation_keeps_z_first_and_the_other_directions():
+    alloc = Allocator(2.0, lost=["G"])
+    want = np.array([1.0, -0.5, 3.0, 1.5, -1.2, 0.2])
+    out = alloc.allocate(want)
+    assert np.abs(out.currents_a).max() <= 2.0 + 1e-12
+    assert out.efforts_a[2] == want[2]  # the weight keeps its effort
+    rest = [0, 1, 3, 4, 5]
+    s = out.efforts_a[rest] / want[rest]
+    assert np.allclose(s, s[0]) and 0 < s[0] < 1  # one common factor
+    np.testing.assert_allclose(alloc.D @ out.efforts_a, out.currents_a, atol=1e-12)
+
+
+def test_coils_whose_loss_leaves_an_axis_without_authority_are_refused():
+    with pytest.raises(ValueError, match="cannot act on all six axes"):
+        Allocator(2.0, lost=["G", "H", "I", "J"])
+    with pytest.raises(ValueError, match="coil 'K' is invalid"):
+        Allocator(2.0, lost=["K"])

@@ -36,7 +36,7 @@
     sensor_check.stuck_samples: 10
     sensor_check.jump_v: 0.25
     fault_landing.vertical_s: 0.5
-    fault_landing.lateral_s: 0.1
+    fault_landing.lateral_s: 0.15
     rate_check_cycles: 100
     levitate_after_cycles: 0
     setpoint.x: 0.0

@@ -388,6 +388,20 @@ class Controller:
         target[2] = self.config.rest_height_m - self.config.land_press_m
         self._begin(Mode.LANDING, self.state.reference, target)
 
+    def lose_coils(self, coils) -> float:
+        """These coils deliver nothing: from now on the efforts are distributed over the others
+        (allocation.distribution_without, the general saturation policy). Returns the largest
+        coil current the hover needs then [A] (the weight alone; beyond the current limit the
+        caller must land). ValueError when the coils left cannot act on all six axes."""
+        lost = tuple(dict.fromkeys(tuple(self.allocator.lost) + tuple(coils)))
+        self.allocator = Allocator(self.config.current_limit_a, lost=lost)
+        return float(np.abs(self.allocator.D @ self.state.ff).max())
+
+    def restore_coils(self) -> None:
+        """Every coil delivers again: the distribution of Eq. 65-71."""
+        if self.allocator.lost:
+            self.allocator = Allocator(self.config.current_limit_a)
+
     def fail_sensors(self, indices) -> None:
         """These sensors have failed: from now on their outputs are replaced (``substitute``)
         and the loops go on with the others (a controlled landing instead of a drop). Cleared
