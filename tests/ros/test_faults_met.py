@@ -2,8 +2,8 @@
 plant time while the body holds. A failed Hall sensor: the controller names it at ERROR,
 replaces its output and lands the body along a ramp instead of dropping it (free fall from the
 levitation height, 1.5 mm, would hit the stops at sqrt(2 g h) = 0.17 m/s). A lost coil: the
-controller finds it from the delivered currents, names it, and distributes the efforts over
-the thirteen coils left; the body holds and steps as before."""
+driver finds it from the delivered currents, the controller names it and distributes the
+efforts over the thirteen coils left; the body holds and steps as before."""
 
 import json
 import math

@@ -1,10 +1,10 @@
-"""Failed amplifier channels (maglev_control.channel_check): a channel that delivers nothing,
+"""Failed amplifier channels (maglev_driver.channel_check): a channel that delivers nothing,
 or stops following, against its command for five answers in a row is found; one that follows
 with a healthy amplifier's first-order lag and slew limit never is."""
 
 import numpy as np
 
-from maglev_control.channel_check import ChannelCheck
+from maglev_driver.channel_check import ChannelCheck
 from maglev_description.machine import COIL_NAMES, DEFAULT
 from maglev_driver.amplifier import AmplifierConfig, SimulatedAmplifierBank
 

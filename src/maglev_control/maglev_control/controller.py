@@ -537,8 +537,14 @@ def _axis_index(axis: str) -> int:
 def warm() -> None:
     """Compile (or load from numba's cache) what the controller node calls, before it joins
     the graph: the estimate, the compiled cycle and the per-call loop."""
+    from maglev_control import sensor_check
+
     c = Controller()
     v = c.estimator.voltages_from_pose(np.zeros(6))
     c.cycle(v, c.config.period_s)
     c.update(v, c.config.period_s)
     c.estimator.estimate(v)
+    # what a fault brings into the loop: the sensor checks, the allocation without a coil
+    sensor_check.SensorCheck(c.estimator.sensor_names, 18.0, 1e-6, 1e-3).update(v, True)
+    c.lose_coils(["G"])
+    c.cycle(v, c.config.period_s)

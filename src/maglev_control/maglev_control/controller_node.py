@@ -77,6 +77,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import functools
+import json
 import math
 import sys
 import time
@@ -93,14 +94,14 @@ from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
-from maglev_control import channel_check, estimation, sensor_check, supervision
+from maglev_control import estimation, sensor_check, supervision
 from maglev_control.controller import (DEFAULT_GAINS, GAIN_RANGES, AxisGains, Controller,
                                        ControllerConfig, ControllerStateError, Mode)
 from maglev_control import controller as controller_core
-from maglev_ros import cdr, contract, diagnostics, event_link, node_main, rclpy_adapter, sim_time
+from maglev_ros import cdr, contract, diagnostics, event_link, node_main, sim_time
 from maglev_ros.parameters import READ_ONLY, STARTUP
 from maglev_ros.parameters import Parameter as Param
 from maglev_ros.parameters import ParameterSpec
@@ -257,7 +258,7 @@ class ControllerNode(Node):
                 "cycles", "samples_dropped_no_subscriber", "duplicate_samples",
                 "rejected.hall_voltages", "rejected.setpoint", "invalid_estimates",
                 "saturated_cycles", "stale_aborts", "driver_aborts", "sensor_faults",
-                "coil_faults", "answers_lost"))
+                "coil_faults"))
         self.counts = self.report.counts
         self._answered = (None, None)  # the last sample answered: its bytes, its node time [ns]
         self.clock_catch_up = sim_time.ClockCatchUp(self)
@@ -297,15 +298,13 @@ class ControllerNode(Node):
         self._driver_reports = collections.deque(maxlen=4)
         self._driver_name_cdr = cdr.cdr_string(self._driver_fqn())
         sub(DiagnosticArray, contract.DIAGNOSTICS, self._on_diagnostics, raw=True)
-        # the driver's answers, compared with the commands (channel_check): taken by the cycle
-        # itself (``polled``: no wake-up per message; the stock executor calls the callback)
-        self._delivered = sub(Float64MultiArray, contract.COIL_CURRENTS, self._on_delivered,
-                              qos_profile=contract.INPUT_QOS, raw=True)
-        self.polled = [self._delivered]
-        self._delivered_wait = None
-        self._sent = collections.deque(maxlen=64)  # commands not answered yet
-        self._coil_layout = cdr.ArrayMessage("coil", len(COIL_NAMES))
-        self.channel_check = channel_check.ChannelCheck(COIL_NAMES)
+        # failed amplifier channels, as the driver finds them (maglev_driver.channel_check):
+        # acknowledged once the efforts go to the coils left
+        self.create_subscription(String, contract.COIL_FAULTS, self._on_coil_faults,
+                                 contract.EVENTS_QOS)
+        self._faults_ack = self.create_publisher(String, contract.COIL_FAULTS_ACK,
+                                                 contract.EVENTS_QOS)
+        self._coil_faults: list = []  # the driver's texts since the last lift-off
         self.create_service(Trigger, "~/levitate", self._on_levitate)
         self.create_service(Trigger, "~/land", self._on_land)
         # scenario events (maglev_ros.events): levitate, land and parameters at a node time
@@ -458,7 +457,6 @@ class ControllerNode(Node):
             c.update(None, self._dt)
             usable = False
         else:  # one compiled call: estimate, loops, allocation (results in c.state)
-            self._check_channels()
             found = self.sensor_check.update(volts, c.mode in _CLEAR_OF_STOPS)
             if found:
                 self._sensor_failed(found)
@@ -470,7 +468,6 @@ class ControllerNode(Node):
         # one-to-one): an unusable one with the efforts the core holds; the stale check releases
         # the coils if no usable sample comes.
         self._cmd_pub.publish(self._cmd_enc.encode(cs.currents.tolist()))
-        self._sent.append(cs.currents.copy())
         if now_ns is None:
             now_ns = self.clock_catch_up.now_ns()
         sec, nsec = divmod(now_ns, 1_000_000_000)
@@ -495,72 +492,39 @@ class ControllerNode(Node):
         self._diagnostics.cycle_done()
         return now_ns
 
-    def _on_delivered(self, raw) -> None:
-        """A delivered-current message (the stock executor's path; the lean one leaves them
-        to the cycle)."""
-        self._answer(raw)
-
-    def _answer(self, raw) -> None:
-        if not self._sent:
-            return  # not an answer to a command of ours (the driver's own timer)
-        command = self._sent.popleft()
+    def _on_coil_faults(self, msg) -> None:
+        """The driver found failed channels: named at ERROR; while the body flies the efforts go
+        to the coils left (Controller.lose_coils), and if the hover then needs more than the
+        current limit, or the coils left cannot act on every axis, the body lands. Then the
+        acknowledgement (on simulated time the driver holds the answer that showed the failure
+        until it comes: the new distribution acts from the next sample on, in every run)."""
         try:
-            delivered = np.array(self._coil_layout.values(raw))
-        except ValueError:
-            return
-        if delivered.shape != command.shape:
-            return
-        if self.driver_state == _ACTIVE and self.controller.mode in _FLYING:
-            found = self.channel_check.update(command, delivered)
-            if found:
-                self._coil_failed(found)
-
-    def _check_channels(self) -> None:
-        """Compare the answers that came with the commands they answer. On simulated time
-        every command has its answer before the next sample (the plant waits for it): the
-        cycle waits for it too, so the comparison falls on the same samples run after run."""
-        for raw, _ in rclpy_adapter.take_all(self._delivered):
-            self._answer(raw)
-        if not self.clock_catch_up.simulated or not self._sent:
-            return
-        if self._delivered.get_publisher_count() == 0:  # no driver answers: nothing to wait for
-            self._sent.clear()
-            return
-        if self._delivered_wait is None:
-            self._delivered_wait = rclpy_adapter.SubscriptionWait(self._delivered, self.context)
-        deadline = time.monotonic() + sim_time.CLOCK_WAIT_S
-        while self._sent:
-            left = deadline - time.monotonic()
-            if left <= 0 or not self.context.ok():
-                self.counts["answers_lost"] += len(self._sent)
-                self._sent.clear()
-                return
-            self._delivered_wait.wait(left)
-            for raw, _ in rclpy_adapter.take_all(self._delivered):
-                self._answer(raw)
-
-    def _coil_failed(self, found) -> None:
-        """Channels found failed while the body flies: named at ERROR at once; the efforts are
-        distributed over the coils left (Controller.lose_coils); if the hover then needs more
-        than the current limit, or the coils left cannot act on every axis, the body lands."""
-        c = self.controller
-        names = [COIL_NAMES[k] for k, _ in found]
-        self.counts["coil_faults"] += len(found)
-        text = "; ".join(self.channel_check.describe(k) for k, _ in found)
-        try:
-            hover = c.lose_coils(names)
-        except ValueError as err:
-            hover, why = math.inf, str(err)
-        else:
-            why = f"the hover needs {hover:.2f} A"
-        left = len(COIL_NAMES) - len(c.allocator.lost)
-        if hover > c.config.current_limit_a:
-            c.land(self._fault_landing_s[0])
-            text += f": {why}, beyond the {c.config.current_limit_a:g} A limit: landing"
-        else:
-            text += f": the efforts now go to the {left} coils left ({why})"
-        self.report.problem(text)
-        self._publish_diagnostics()
+            report = json.loads(msg.data)
+            coils = [c for c in report.get("coils", ()) if c in COIL_NAMES]
+            text = str(report.get("text", ""))
+            c = self.controller
+            self.counts["coil_faults"] += len(coils)
+            self._coil_faults.append(text)
+            if c.mode in _FLYING and coils:
+                try:
+                    hover = c.lose_coils(coils)
+                except ValueError as err:
+                    hover, why = math.inf, str(err)
+                else:
+                    why = f"the hover needs {hover:.2f} A"
+                left = len(COIL_NAMES) - len(c.allocator.lost)
+                if hover > c.config.current_limit_a:
+                    c.land(self._fault_landing_s[0])
+                    text += f": {why}, beyond the {c.config.current_limit_a:g} A limit: landing"
+                else:
+                    text += f": the efforts now go to the {left} coils left ({why})"
+            self.report.problem(text)
+            ack = String()
+            ack.data = json.dumps({"id": report.get("id")})
+            self._faults_ack.publish(ack)
+            self._publish_diagnostics()
+        except Exception as exc:
+            self._callback_failed("coil_faults", exc)
 
     def _sensor_failed(self, found) -> None:
         """Sensors found faulty now: named at ERROR at once; while the body flies, their
@@ -661,7 +625,7 @@ class ControllerNode(Node):
             self.controller.levitate()
             if before is Mode.IDLE:
                 self.sensor_check.clear()  # a new lift-off checks afresh
-                self.channel_check.clear()
+                self._coil_faults = []
                 self.controller.restore_coils()
             self._stale_timer.reset()
             response.success = True
@@ -854,10 +818,9 @@ class ControllerNode(Node):
         if faulty.size:
             level = diagnostics.ERROR
             problems.extend(self.sensor_check.describe(int(i)) for i in faulty)
-        failed = self.channel_check.failed
-        if failed.size:
+        if self._coil_faults:
             level = diagnostics.ERROR
-            problems.extend(self.channel_check.describe(int(k)) for k in failed)
+            problems.extend(self._coil_faults)
         warn = []
         if mode is not Mode.IDLE and self.driver_state != _ACTIVE:
             warn.append(f"driver is {self.driver_state}")

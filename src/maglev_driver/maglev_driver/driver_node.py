@@ -87,17 +87,19 @@ registers itself), so a hardware package plugs in without touching this node.
 
 from __future__ import annotations
 
+import json
 import math
 import time
-from typing import Dict, Optional
+from typing import Dict, Optional, Tuple
 
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 
 from maglev_driver import amplifier as amplifier_core
+from maglev_driver.channel_check import ChannelCheck
 from maglev_ros import cdr, contract, diagnostics, event_link, node_main, sim_time
 from maglev_ros.parameters import READ_ONLY, STARTUP
 from maglev_ros.parameters import Parameter as Param
@@ -275,6 +277,15 @@ class DriverNode(LifecycleNode):
                                  raw=True)
         # scenario events (maglev_ros.events): parameters at a node time
         self.events = event_link.EventLink(self, "driver")
+        # failed channels (channel_check): announced to the controller on coil_faults; on
+        # simulated time the answer to the command that showed the failure waits for the
+        # controller's acknowledgement, so its new distribution acts from the next sample on
+        self.channel_check = ChannelCheck(COIL_NAMES)
+        self._faults_pub = self.create_publisher(String, contract.COIL_FAULTS, contract.EVENTS_QOS)
+        self.create_subscription(String, contract.COIL_FAULTS_ACK, self._on_fault_ack,
+                                 contract.EVENTS_QOS)
+        self._held_answer: Optional[Tuple[int, Optional[np.ndarray]]] = None
+        self._fault_reports = 0
         # after the next answered command while commands flow (diagnostics.AfterCycle)
         self._diagnostics = diagnostics.AfterCycle(self._publish_diagnostics)
         self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self._diagnostics.timer,
@@ -353,13 +364,54 @@ class DriverNode(LifecycleNode):
             else:
                 self._idle(t)
                 out = None
-            self._publish(out)
+            found = self._check_channels(out)
+            if found and self.clock_catch_up.simulated:
+                self._announce(found, ns, held=out)  # answered once the controller took it
+            else:
+                self._publish(out)
+                if found:
+                    self._announce(found, ns)
             self._deactivate_if_tripped()
         except Exception as e:  # never let one message take the node down
             t = self._now() if t is None else t
             self._internal_error(t, e)
         self._stats.tick(t, time.perf_counter() - c0)
         self._diagnostics.cycle_done()
+
+    def _check_channels(self, out: Optional[np.ndarray]) -> list:
+        """The channels that deliver off their accepted command (channel_check), while the
+        amplifiers drive and the watchdog passes the commands through."""
+        bank, wd = self._bank, self._watchdog
+        if out is None or wd is None or wd.tripped or not self._active:
+            return []
+        accepted = getattr(bank, "command", None)
+        if accepted is None:
+            return []
+        return self.channel_check.update(accepted, out)
+
+    def _announce(self, found, ns: Optional[int], held=None) -> None:
+        """Name the failed channels at ERROR and tell the controller (coil_faults, JSON:
+        id, coils, text); ``held``: the answer kept back until the controller acknowledges."""
+        self._fault_reports += 1
+        text = "; ".join(self.channel_check.describe(k) for k, _ in found)
+        self.report.problem(text)
+        msg = String()
+        msg.data = json.dumps({"id": self._fault_reports, "t_ns": ns,
+                               "coils": [COIL_NAMES[k] for k, _ in found], "text": text})
+        if held is not None:
+            self._held_answer = (self._fault_reports, held)
+        self._faults_pub.publish(msg)
+        self._publish_diagnostics()
+
+    def _on_fault_ack(self, msg) -> None:
+        try:
+            ack = json.loads(msg.data).get("id")
+            held = self._held_answer
+            if held is not None and ack == held[0]:
+                self._held_answer = None
+                self._publish(held[1])
+        except Exception as e:  # noqa: BLE001 -- a message never takes the node down
+            self.report.failed("coil_faults/ack", e)
 
     def _on_watch(self) -> None:
         """Start the fast timer when commands have stopped (it stops itself when they return)."""

@@ -48,3 +48,7 @@ HORIZON = "scenario/horizon"
 HORIZON_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: Failed amplifier channels: the driver's finding (std_msgs/String JSON: id, t_ns, coils, text)
+#: and the controller's acknowledgement (the same id), with EVENTS_QOS.
+COIL_FAULTS = "driver/coil_faults"
+COIL_FAULTS_ACK = "driver/coil_faults/ack"

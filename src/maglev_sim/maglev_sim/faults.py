@@ -89,13 +89,13 @@ class HallFaults:
 
     def publish(self, volts: np.ndarray) -> np.ndarray:
         """The outputs to publish for the healthy ``volts`` of this sample."""
-        healthy = self.modes != STUCK
         if not self._seen:  # a sensor stuck from the start holds its first output
             self.held[:] = volts
             self._seen = True
         if not self.active:
             self.held[:] = volts
             return volts
+        healthy = self.modes != STUCK
         extra = (self._rng.standard_normal(len(volts)) if (self.modes == NOISY).any()
                  else np.zeros(len(volts)))
         out = apply(volts, self.modes, self.held, extra, self.rail_v, self.noise_v)
