@@ -593,11 +593,14 @@ register("simulated", SimulatedAmplifierBank)
 
 
 def warm() -> None:
-    """Compile (or load from numba's cache) the simulated bank's model, before the driver
-    node joins the graph."""
+    """Compile (or load from numba's cache) the simulated bank's model and the channel check,
+    before the driver node joins the graph."""
+    from maglev_driver.channel_check import ChannelCheck
+
     bank = SimulatedAmplifierBank()
     bank.open()
     bank.enable()
     bank.write(np.zeros(bank.config.n_channels))
     bank.advance(1e-3)
     bank.advance(1e-3)
+    ChannelCheck(bank.coil_names).update(bank.command, bank.read())

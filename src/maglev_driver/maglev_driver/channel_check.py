@@ -13,9 +13,25 @@ from __future__ import annotations
 from typing import List, Sequence, Tuple
 
 import numpy as np
+from numba import njit
 
 #: |delivered| below this [A] while the command is not: the coil is open.
 OPEN_A = 0.02
+
+
+@njit(cache=True)
+def check(command, delivered, threshold_a, relative, samples, off, latched):
+    """Count each channel's answers in a row off its command (into off); True if a channel not
+    latched yet has reached ``samples`` of them. Allocation-free: it runs once per command."""
+    found = False
+    for k in range(command.shape[0]):
+        if abs(delivered[k] - command[k]) > threshold_a + relative * abs(command[k]):
+            off[k] += 1
+            if off[k] >= samples and not latched[k]:
+                found = True
+        else:
+            off[k] = 0
+    return found
 
 
 class ChannelCheck:
@@ -32,12 +48,12 @@ class ChannelCheck:
         self.last_delivered = np.zeros(n)
 
     def update(self, command: np.ndarray, delivered: np.ndarray) -> List[Tuple[int, str]]:
-        """One answer: ``delivered`` [A] for ``command`` [A]; the channels found failed now
-        for the first time, as (index, "open" | "not following")."""
-        err = np.abs(delivered - command)
-        bad = err > self.threshold_a + self.relative * np.abs(command)
-        self.off = np.where(bad, self.off + 1, 0)
+        """One answer: ``delivered`` [A] for ``command`` [A] (float64 arrays); the channels
+        found failed now for the first time, as (index, "open" | "not following")."""
         self.last_command, self.last_delivered = command, delivered
+        if not check(command, delivered, self.threshold_a, self.relative, self.samples,
+                     self.off, self.latched):
+            return []
         new = []
         for k in np.nonzero((self.off >= self.samples) & ~self.latched)[0]:
             self.latched[k] = True
