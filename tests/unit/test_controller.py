@@ -140,3 +140,28 @@ def test_a_cycle_without_sample_holds_then_releases(ctrl):
         out = ctrl.update(None)
     assert out.mode == Mode.IDLE and out.fault == "stale sensor stream"
     assert np.all(out.currents_a == 0)
+
+
+def test_a_fault_landing_during_a_landing_shortens_it_without_a_jump_or_a_release_in_the_air():
+    """Half-way through a normal 0.5 s landing a fault asks for 0.15 s: the reference goes on
+    from where it is (no jump), reaches the stops over at most the new duration, and the coils
+    are released only then, not at once (the time the old ramp had already run)."""
+    from maglev_control.controller import Mode
+    from maglev_sim.closed_loop import ClosedLoop
+
+    loop = ClosedLoop()
+    loop.levitate(settle_s=0.3)
+    c = loop.controller
+    c.land()
+    loop.run(0.25)  # half of the 0.5 s landing: SEQ_T is beyond the new 0.15 s
+    before = c.state.reference.copy()
+    c.land(0.15)
+    assert c.mode is Mode.LANDING
+    np.testing.assert_array_equal(c.state.reference, before)
+    refs = []
+    while c.mode is Mode.LANDING:
+        loop.cycle()
+        refs.append(c.state.reference[2])
+    steps = np.abs(np.diff([before[2]] + refs))
+    assert 0.1 <= len(refs) * 1e-3 <= 0.16  # over the new duration, not at once
+    assert steps.max() < 1.5e-3 / 0.15 * 1.875 * 1e-3 * 1.01  # the quintic's peak speed

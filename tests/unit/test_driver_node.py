@@ -496,3 +496,20 @@ def test_diagnostics_report_state_amplifier_watchdog_and_loop(rig):
     # The 1 Hz report keeps coming (steady clock) while simulated time stands still.
     n = len(rig.diagnostics)
     rig.spin_until(lambda: len(rig.diagnostics) > n + 1, "two periodic reports")
+
+
+def test_an_injected_fault_takes_effect_at_once_but_carries_no_other_parameter_past_the_checks(
+        rig):
+    d = rig.driver
+    rig.activate()
+    # in one request with a fault, a start-up parameter is still refused while active, and the
+    # fault with it (one request, one answer)
+    r = d.set_parameters_atomically([Parameter("fault.coil.G", value="open"),
+                                     Parameter("current_limit_a", value=1.0)])
+    assert not r.successful and "active" in r.reason
+    assert d.get_parameter("fault.coil.G").value == "none"
+    assert d.set_parameters([Parameter("fault.coil.G", value="open")])[0].successful
+    out = settle(rig, command(G=1.0))
+    assert out[G] == 0.0  # the open coil delivers nothing
+    r = d.set_parameters([Parameter("fault.coil.G", value="short")])[0]
+    assert not r.successful and "'short'" in r.reason

@@ -78,7 +78,11 @@ def test_the_shipped_demo_is_well_formed_and_steps_every_axis_and_back():
     ("events:\n  - at: 1s\n    set: {node: pump, name: a, value: 1}\n  - after: 1s\n"
      "    end: {}\n", 3, "node = 'pump'"),
     ("events:\n  - at: 1s\n    set: {node: plant, name: a, value: .nan}\n  - after: 1s\n"
-     "    end: {}\n", 3, "not finite"),
+     "    end: {}\n", 3, "value = nan is invalid: allowed a finite number"),
+    ("events:\n  - at: 1s\n    set: {node: plant, name: a, value: [1, 2.5]}\n  - after: 1s\n"
+     "    end: {}\n", 3, "value = [1, 2.5] is invalid"),  # one type per list, as nodes take
+    ("events:\n  - at: 1s\n    set: {node: plant, name: 'a ', value: 1}\n  - after: 1s\n"
+     "    end: {}\n", 3, "name = 'a ' is invalid"),
     ("events:\n  - at: 1s\n    wait_until: {axis: z, within: 1um}\n  - after: 1s\n"
      "    end: {}\n", 3, "needs 'timeout'"),
     ("events:\n  - at: 1s\n    record: start\n  - after: 1s\n    end: {}\n", 2,

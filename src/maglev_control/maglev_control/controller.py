@@ -377,16 +377,25 @@ class Controller:
     def land(self, duration_s: Optional[float] = None) -> None:
         """Descend onto the stops, then release the coils; over ``duration_s`` [s] (a fault
         landing) instead of ``land_duration_s``."""
-        if duration_s is not None:
-            if not (math.isfinite(duration_s) and duration_s > 0):
-                raise ValueError(f"duration_s = {duration_s!r} is invalid: allowed > 0 s")
-            if self.mode in (Mode.LEVITATING, Mode.HOLDING, Mode.LANDING):
-                self.state.scalars[LAND_S] = duration_s
-        if self.mode in (Mode.IDLE, Mode.LANDING, Mode.RELEASING):
-            return
+        cs = self.state
+        if duration_s is not None and not (math.isfinite(duration_s) and duration_s > 0):
+            raise ValueError(f"duration_s = {duration_s!r} is invalid: allowed > 0 s")
         target = np.zeros(6)
         target[2] = self.config.rest_height_m - self.config.land_press_m
-        self._begin(Mode.LANDING, self.state.reference, target)
+        if self.mode is Mode.LANDING:
+            # a fault landing during a landing: from where the reference is, over what is left
+            # of the landing or the new duration, whichever is shorter (never a jump, never a
+            # release in mid-air)
+            left = cs.scalars[LAND_S] - cs.scalars[SEQ_T]
+            if duration_s is not None and duration_s < left:
+                self._begin(Mode.LANDING, cs.reference.copy(), target)
+                cs.scalars[LAND_S] = duration_s
+            return
+        if self.mode in (Mode.IDLE, Mode.RELEASING):
+            return
+        if duration_s is not None:
+            cs.scalars[LAND_S] = duration_s
+        self._begin(Mode.LANDING, cs.reference, target)
 
     def lose_coils(self, coils) -> float:
         """These coils deliver nothing: from now on the efforts are distributed over the others

@@ -9,8 +9,10 @@ Topics (QoS ``contract.QOS``; see docs/interface.md)
       = one control cycle, ``Controller.update(volts, 1 / rate_hz)``, then publish
       ``coil_currents/command`` (14 currents [A], label "coil"), ``pose`` (the estimate; not
       published for a cycle whose estimate is not ok), ``reference`` and ``axis_efforts`` (label
-      "axis"). A message of the wrong length (or non-numeric) is dropped and counted (throttled
-      warning); NaN, inf and rail values are data, passed to the core, whose estimator flags them.
+      "axis"). A message no sensor chain can produce (the wrong length, non-numeric, NaN, inf,
+      beyond the +-18 V rails) is refused and counted (throttled warning) and gets no command; a
+      well-formed unusable sample (a sensor at its rail) is answered with the efforts the core
+      holds. Each sample is checked for sensor faults (``sensor_check``) before the cycle.
       Lockstep determinism: a cycle runs only while ``coil_currents/command`` has a matched
       subscription; without one the sample is dropped silently (counted in the diagnostics).
       On simulated time a sample that arrives while the clock still reads the time of the last
@@ -27,7 +29,8 @@ Topics (QoS ``contract.QOS``; see docs/interface.md)
   pub ``/diagnostics`` at 1 Hz (steady clock, so also while simulated time is paused): loop
       rate and compute time, mode, fault, driver state, dropped/refused samples, invalid
       estimates, saturated cycles and the last limited axes. ERROR while a fault is set (until
-      the next levitate) or a callback failed; WARN for refusals, invalid estimates, saturation,
+      the next levitate: a controller fault, a failed Hall sensor, a coil the driver reported
+      failed), a /clock was lost or a callback failed; WARN for refusals, invalid estimates, saturation,
       dropped samples or an inactive driver while not idle, or a slow loop; else OK.
 
 Services
@@ -81,7 +84,6 @@ import json
 import math
 import sys
 import time
-import traceback
 from typing import Dict, List, Optional
 
 import numpy as np
@@ -247,6 +249,7 @@ class ControllerNode(Node):
         self.sensor_check = sensor_check.SensorCheck(
             self._sensor_names, chain.consts.rail, chain.rail_margin_v, p["sensor_check.sigma_v"],
             stuck_samples=p["sensor_check.stuck_samples"], jump_v=p["sensor_check.jump_v"])
+        self._fault_landing_vertical_s = p["fault_landing.vertical_s"]
         # a failed sensor whose direction is mostly vertical leaves z, roll or pitch unobserved
         self._fault_landing_s = [
             p["fault_landing.vertical_s"] if abs(sensor.direction[2]) > 0.5
@@ -498,6 +501,7 @@ class ControllerNode(Node):
         current limit, or the coils left cannot act on every axis, the body lands. Then the
         acknowledgement (on simulated time the driver holds the answer that showed the failure
         until it comes: the new distribution acts from the next sample on, in every run)."""
+        report = None
         try:
             report = json.loads(msg.data)
             coils = [c for c in report.get("coils", ()) if c in COIL_NAMES]
@@ -514,17 +518,19 @@ class ControllerNode(Node):
                     why = f"the hover needs {hover:.2f} A"
                 left = len(COIL_NAMES) - len(c.allocator.lost)
                 if hover > c.config.current_limit_a:
-                    c.land(self._fault_landing_s[0])
+                    c.land(self._fault_landing_vertical_s)
                     text += f": {why}, beyond the {c.config.current_limit_a:g} A limit: landing"
                 else:
                     text += f": the efforts now go to the {left} coils left ({why})"
+            self._coil_faults[-1] = text
             self.report.problem(text)
-            ack = String()
-            ack.data = json.dumps({"id": report.get("id")})
-            self._faults_ack.publish(ack)
             self._publish_diagnostics()
         except Exception as exc:
             self._callback_failed("coil_faults", exc)
+        finally:  # the driver holds an answer back until this comes (simulated time)
+            ack = String()
+            ack.data = json.dumps({"id": report.get("id") if isinstance(report, dict) else None})
+            self._faults_ack.publish(ack)
 
     def _sensor_failed(self, found) -> None:
         """Sensors found faulty now: named at ERROR at once; while the body flies, their
@@ -771,9 +777,9 @@ class ControllerNode(Node):
             if self.controller.mode is Mode.IDLE:
                 self._stop_fade()
                 return
-            age = self._sample_age_s()
-            if age is not None and age < self._dt:
-                return  # samples are back: their cycles continue the release
+            if (self._answered[1] is not None
+                    and self.clock_catch_up.now_ns() - self._answered[1] < self._dt * 1e9):
+                return  # samples come (usable or not): their cycles continue the release
             self._cycle(None, time.perf_counter())
             if self.controller.mode is Mode.IDLE:
                 self._stop_fade()

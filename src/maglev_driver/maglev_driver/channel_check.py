@@ -44,6 +44,7 @@ class ChannelCheck:
         self.threshold_a, self.relative, self.samples = float(threshold_a), relative, samples
         self.off = np.zeros(n, dtype=np.int64)  # answers in a row off the command
         self.latched = np.zeros(n, dtype=bool)
+        self.any_latched = False
         self.last_command = np.zeros(n)
         self.last_delivered = np.zeros(n)
 
@@ -58,12 +59,8 @@ class ChannelCheck:
         for k in np.nonzero((self.off >= self.samples) & ~self.latched)[0]:
             self.latched[k] = True
             new.append((int(k), "open" if abs(delivered[k]) < OPEN_A else "not following"))
+        self.any_latched = True
         return new
-
-    @property
-    def failed(self) -> np.ndarray:
-        """Indices of the channels found failed."""
-        return np.nonzero(self.latched)[0]
 
     def describe(self, k: int) -> str:
         kind = "open" if abs(self.last_delivered[k]) < OPEN_A else "not following"
@@ -72,4 +69,5 @@ class ChannelCheck:
 
     def clear(self) -> None:
         self.latched[:] = False
+        self.any_latched = False
         self.off[:] = 0

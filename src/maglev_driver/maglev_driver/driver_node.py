@@ -116,14 +116,14 @@ NODE_NAME = "driver"
 _AMP = AmplifierConfig()
 _WD = WatchdogConfig()
 
-#: The driver's parameters (maglev_ros.parameters; the YAML file's ``driver`` section), read at
-#: ``configure`` (a change is refused while active).
 def _fault_name(coil: str) -> str:
     """A coil's name in its fault parameter: A' is ``A_prime`` (a quote in a parameter name
     is trouble on a command line and in YAML)."""
     return coil.replace("'", "_prime")
 
 
+#: The driver's parameters (maglev_ros.parameters; the YAML file's ``driver`` section), read at
+#: ``configure`` (a change is refused while active), but for the injected faults.
 SPEC = ParameterSpec([
     Param("backend", "simulated", "amplifier backend, a name in the amplifier registry "
           "('simulated' built in)", when=STARTUP),
@@ -365,7 +365,8 @@ class DriverNode(LifecycleNode):
                 self._idle(t)
                 out = None
             found = self._check_channels(out)
-            if found and self.clock_catch_up.simulated:
+            if (found and self.clock_catch_up.simulated
+                    and self._faults_pub.get_subscription_count() > 0):
                 self._announce(found, ns, held=out)  # answered once the controller took it
             else:
                 self._publish(out)
@@ -387,6 +388,8 @@ class DriverNode(LifecycleNode):
         accepted = getattr(bank, "command", None)
         if accepted is None:
             return []
+        if self.channel_check.any_latched and not accepted.any():
+            self.channel_check.clear()  # every coil at rest (the body landed): check afresh
         return self.channel_check.update(accepted, out)
 
     def _announce(self, found, ns: Optional[int], held=None) -> None:
@@ -538,6 +541,10 @@ class DriverNode(LifecycleNode):
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         faults = [p for p in params if p.name.startswith(FAULT_PREFIX)]
+        rest = [p for p in params if not p.name.startswith(FAULT_PREFIX)]
+        if faults and rest:  # one request, one answer: the faults with the others' checks
+            result = self._on_set_parameters(rest)
+            return self._inject(faults) if result.successful else result
         if faults:
             return self._inject(faults)
         mine = [p for p in params if p.name in SPEC and p.name != 'realtime_priority']

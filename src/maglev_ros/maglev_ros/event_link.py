@@ -30,10 +30,6 @@ class EventLink:
         self._sub = node.create_subscription(String, contract.SCENARIO_EVENTS, self._on_event,
                                              contract.EVENTS_QOS)
 
-    @property
-    def next_t_ns(self) -> Optional[int]:
-        return self.schedule.next_t_ns
-
     def _say(self, run, event_id, status: str, t_ns=None, reason: str = "") -> None:
         msg = String()
         msg.data = events.status_json(self.schedule.node, run, event_id, status, t_ns, reason)
@@ -71,7 +67,7 @@ class EventLink:
                     raise ValueError(f"{self.schedule.node} does not do {event.kind}")
                 else:
                     self._apply(event)
-            except ValueError as err:
+            except Exception as err:  # noqa: BLE001 -- each event answered; the node goes on
                 self.counts["events_failed"] += 1
                 self.last_problem = f"event {event.id} ({event.kind} {event.name}): {err}"
                 self._say(event.run, event.id, "failed", now_ns, str(err))

@@ -212,7 +212,6 @@ class PlantNode(Node):
         self.rejected = 0
         self.divergences = 0
         self.republished = 0
-        self.answers = 0  # lockstep: answers taken (a forced step needs one first)
         self.stats = diagnostics.LoopStats()
         self.answer_timeout_s = float(p["answer_timeout_s"])
         self.answered = True
@@ -373,7 +372,6 @@ class PlantNode(Node):
         t0 = time.perf_counter()
         self.waiting = False
         self.stalled_reported = False
-        self.answers += 1
         self.held = currents  # for the step after the next: one sample of delay
         self._lockstep_publish()
         self.stats.tick(time.monotonic(), time.perf_counter() - t0)

@@ -6,7 +6,8 @@ it is ``maglev_tools.scenario_run``. No ROS here.
 
 A scenario is a list of events, each at a plant time: ``at: T`` (from the start of the run) or
 ``after: D`` (from the previous event's time). ``wait_until`` holds the timeline until a
-condition on the pose holds (its time is the sample after it first held), ``end`` closes it;
+condition on the pose has held for its ``for`` (its time is the sample after that), ``end``
+closes it;
 ``expect`` bounds the step-table metrics of the recorded run.
 """
 
@@ -19,10 +20,11 @@ from typing import Dict, List, Optional, Tuple
 
 import yaml
 
+from maglev_ros import events
 from maglev_tools import units
 
 AXES = ("x", "y", "z", "roll", "pitch", "yaw")
-NODES = ("plant", "controller", "driver")
+NODES = events.NODES
 ACTIONS = ("levitate", "land", "step", "set", "wait_until", "record", "end")
 #: The step-table metrics ``expect`` may bound (maglev_tools.plot.step_table, plus the largest
 #: delivered coil current over the step's hold).
@@ -229,13 +231,10 @@ def _event(c: _Checker, item, line: int) -> Event:
         value = a["value"]
         if isinstance(value, _Seq):
             value = list(value)
-        if isinstance(value, float) and not math.isfinite(value):
-            c.fail(_line(a, "value"), f"value = {value!r} is not finite")
-        if not (isinstance(value, (bool, int, float, str)) or (
-                isinstance(value, list) and value
-                and all(isinstance(v, (bool, int, float, str)) for v in value))):
-            c.fail(_line(a, "value"), f"value = {value!r} is invalid: allowed a number, a "
-                                      "bool, a string or a list of one of them")
+        try:  # what the node will take: the event's own check (maglev_ros.events)
+            events.Event("check", 0, a["node"], 0, "parameter", a["name"], value)
+        except ValueError as err:
+            c.fail(_line(a, "value" if "value =" in str(err) else "name"), str(err))
         return Event(kind, m.line, at, after, node=a["node"], name=a["name"], value=value)
     # wait_until
     c.keys(a, ("topic", "axis", "within", "of", "for", "timeout"), ("axis", "within", "timeout"),

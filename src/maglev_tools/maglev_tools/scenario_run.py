@@ -417,9 +417,7 @@ class _Run:
         while self.taps:
             topic, data = self.taps.popleft()
             msg = deserialize_message(data, PoseStamped)
-            t_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-            if not self.lockstep:
-                t_ns = time.time_ns() - self.t0_ns
+            t_ns = _stamp_ns(data) if self.lockstep else time.time_ns() - self.t0_ns
             try:
                 pose = cdr.read_pose(msg)
             except ValueError:
@@ -516,6 +514,8 @@ class _Run:
                         self.client.spin_until(lambda: False, 0.05)  # a pose in flight
                         return None
                 else:
+                    if until.judged >= until.deadline_ns:  # judged up to the deadline: no
+                        return None
                     self.set_horizon(until.horizon(self._limit(planned, end_ns, 0)))
             else:
                 if until is None and time.time_ns() >= self.t0_ns + end_ns:
@@ -644,6 +644,8 @@ def run(scenario: sc.Scenario, out_dir="bags", lockstep: bool = False,
                 signal.signal(sig, handler)
             if logs is not None:
                 logs.cleanup()
+    if r.record_error is not None:
+        raise RunError(f"the recorder failed: {r.record_error!r}; the bag may be incomplete")
     if result is None:
         raise RunError("the recorder did not finish; the bag may be incomplete")
     report = Report(scenario.name, str(out), lockstep, events=played, waits=waits,
