@@ -22,6 +22,7 @@
     fault.hall.x1: 'none'
     fault.hall.y1: 'none'
     fault.hall.y2: 'none'
+    fault.clock: 'none'  # lockstep: none, lost (samples without their /clock)
     realtime_priority: 50  # SCHED_FIFO priority of the node's process; 0: normal scheduler
 
 /**/controller:

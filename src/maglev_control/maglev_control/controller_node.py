@@ -80,7 +80,6 @@ from __future__ import annotations
 import collections
 import dataclasses
 import functools
-import json
 import math
 import sys
 import time
@@ -103,7 +102,8 @@ from maglev_control import estimation, sensor_check, supervision
 from maglev_control.controller import (DEFAULT_GAINS, GAIN_RANGES, AxisGains, Controller,
                                        ControllerConfig, ControllerStateError, Mode)
 from maglev_control import controller as controller_core
-from maglev_ros import cdr, contract, diagnostics, event_link, node_main, sim_time
+from maglev_ros import (cdr, coil_faults, contract, diagnostics, event_link, node_main,
+                        sim_time)
 from maglev_ros.parameters import READ_ONLY, STARTUP
 from maglev_ros.parameters import Parameter as Param
 from maglev_ros.parameters import ParameterSpec
@@ -463,7 +463,9 @@ class ControllerNode(Node):
             found = self.sensor_check.update(volts, c.mode in _CLEAR_OF_STOPS)
             if found:
                 self._sensor_failed(found)
-            if c.failed_sensors.any():
+            if c.failed_sensors.any() and c.mode is not Mode.IDLE:
+                # on the stops the sensors' own outputs again: a sensor that recovered makes
+                # the sample usable (levitate checks it afresh), one still failed says why not
                 volts = c.substitute(volts)
             usable = c.cycle(volts, self._dt) == estimation.OK
         cs, mode = c.state, c.mode
@@ -501,11 +503,14 @@ class ControllerNode(Node):
         current limit, or the coils left cannot act on every axis, the body lands. Then the
         acknowledgement (on simulated time the driver holds the answer that showed the failure
         until it comes: the new distribution acts from the next sample on, in every run)."""
-        report = None
         try:
-            report = json.loads(msg.data)
-            coils = [c for c in report.get("coils", ()) if c in COIL_NAMES]
-            text = str(report.get("text", ""))
+            report = coil_faults.decode_report(msg.data, COIL_NAMES)
+        except ValueError as err:  # no acknowledgement: the driver waits for its own report's
+            self.report.refused("coil_faults", str(err),
+                                label=self.resolve_topic_name(contract.COIL_FAULTS))
+            return
+        try:
+            coils, text = list(report.coils), report.text
             c = self.controller
             self.counts["coil_faults"] += len(coils)
             self._coil_faults.append(text)
@@ -529,7 +534,7 @@ class ControllerNode(Node):
             self._callback_failed("coil_faults", exc)
         finally:  # the driver holds an answer back until this comes (simulated time)
             ack = String()
-            ack.data = json.dumps({"id": report.get("id") if isinstance(report, dict) else None})
+            ack.data = coil_faults.encode_ack(report.id)
             self._faults_ack.publish(ack)
 
     def _sensor_failed(self, found) -> None:

@@ -204,6 +204,11 @@ class Stops:
     damping_ns_per_m: float = 200.0  # damping ratio ~0.7
     rot_stiffness_nm_per_rad: float = 225.0
     rot_damping_nms_per_rad: float = 0.45
+    # friction of the body on its z stop: Coulomb mu N, regularised below the slip speed so
+    # that the viscous part resolves in a 1 ms step (time constant slip / (mu g) = 5 ms at rest)
+    friction_coefficient: float = 0.3
+    slip_speed_m_per_s: float = 0.015
+    friction_radius_m: float = 0.02  # lever arm of the friction against yaw
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):

@@ -87,7 +87,6 @@ registers itself), so a hardware package plugs in without touching this node.
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from typing import Dict, Optional, Tuple
@@ -100,7 +99,8 @@ from std_msgs.msg import Float64MultiArray, String
 
 from maglev_driver import amplifier as amplifier_core
 from maglev_driver.channel_check import ChannelCheck
-from maglev_ros import cdr, contract, diagnostics, event_link, node_main, sim_time
+from maglev_ros import (cdr, coil_faults, contract, diagnostics, event_link, node_main,
+                        sim_time)
 from maglev_ros.parameters import READ_ONLY, STARTUP
 from maglev_ros.parameters import Parameter as Param
 from maglev_ros.parameters import ParameterSpec
@@ -399,8 +399,8 @@ class DriverNode(LifecycleNode):
         text = "; ".join(self.channel_check.describe(k) for k, _ in found)
         self.report.problem(text)
         msg = String()
-        msg.data = json.dumps({"id": self._fault_reports, "t_ns": ns,
-                               "coils": [COIL_NAMES[k] for k, _ in found], "text": text})
+        msg.data = coil_faults.encode_report(coil_faults.Report(
+            self._fault_reports, ns, tuple(COIL_NAMES[k] for k, _ in found), text))
         if held is not None:
             self._held_answer = (self._fault_reports, held)
         self._faults_pub.publish(msg)
@@ -408,7 +408,12 @@ class DriverNode(LifecycleNode):
 
     def _on_fault_ack(self, msg) -> None:
         try:
-            ack = json.loads(msg.data).get("id")
+            try:
+                ack = coil_faults.decode_ack(msg.data)
+            except ValueError as err:
+                self.report.refused("coil_faults/ack", str(err),
+                                    label=self.resolve_topic_name(contract.COIL_FAULTS_ACK))
+                return
             held = self._held_answer
             if held is not None and ack == held[0]:
                 self._held_answer = None
@@ -792,6 +797,7 @@ class DriverNode(LifecycleNode):
             "last_error": self._last_error,
         })
         values.update({f"command_{k}": v for k, v in self._stats.values().items()})
+        values.update({k: v for k, v in self.report.counts.items() if k.startswith("rejected.")})
         values.update(self.events.counts)
         values["last_event_problem"] = self.events.last_problem
         return level, message, values, str(values["backend"])

@@ -8,7 +8,8 @@ centre (the paper's assumptions: magnet aligned with its coil axis, no alignment
 voltage drive (the paper's amplifiers) the coil current is i_k = V_k/R_k - (G_k . v_k)/R_k, the
 back-EMF by reciprocity (Eq. 13); under an ideal current drive i_k is the command.
 Mechanical stops (docs/physics.md section 3): one-sided stiff, damped contacts at +-1.5 mm on x, y, z and
-at +-1.5 deg on roll, pitch, yaw. The body rests on the z stop with the coils off.
+at +-1.5 deg on roll, pitch, yaw, with friction on the z stop (regularised Coulomb). The body
+rests on the z stop with the coils off.
 
 The physics are compiled functions over the constants ``PlantK`` and the 13-float state
 (``rigid_body``): ``refresh`` (pose-dependent force per ampere of every coil), ``wrench`` (the
@@ -48,7 +49,7 @@ DONE, OFF_TABLE, DIVERGED = 0, 1, 2
 PlantK = namedtuple("PlantK", (
     "magnet_body", "centre", "axis", "polarity", "s0", "step", "n_intervals", "coef", "inv_r",
     "mass", "inertia", "weight", "voltage_drive", "stops", "stop_lim", "stop_rlim", "stop_k",
-    "stop_d", "stop_kr", "stop_dr", "div_m", "div_rad", "sensor_body", "sensor_dir"))
+    "stop_d", "stop_kr", "stop_dr", "stop_mu", "stop_slip", "stop_r", "div_m", "div_rad", "sensor_body", "sensor_dir"))
 
 #: The scratch arrays of the physics (``Plant.work``): rotation (9), force and torque per
 #: ampere per coil (14 x 6), axial offset and squared radial offset per coil (14 x 2), the
@@ -133,7 +134,13 @@ def wrench(x, pk, rot, geo, cmd, currents, out):
         sign_w = 2.0 if x[3] >= 0 else -2.0
         fx -= contact(x[0], x[7], pk.stop_lim, pk.stop_k, pk.stop_d)
         fy -= contact(x[1], x[8], pk.stop_lim, pk.stop_k, pk.stop_d)
-        fz -= contact(x[2], x[9], pk.stop_lim, pk.stop_k, pk.stop_d)
+        normal = contact(x[2], x[9], pk.stop_lim, pk.stop_k, pk.stop_d)
+        fz -= normal
+        if normal != 0.0:  # friction on the z stop against sliding and yawing
+            push = pk.stop_mu * abs(normal)
+            fx -= push * math.tanh(vx / pk.stop_slip)
+            fy -= push * math.tanh(vy / pk.stop_slip)
+            tz -= push * pk.stop_r * math.tanh(wz * pk.stop_r / pk.stop_slip)
         tx -= contact(sign_w * x[4], wx, pk.stop_rlim, pk.stop_kr, pk.stop_dr)
         ty -= contact(sign_w * x[5], wy, pk.stop_rlim, pk.stop_kr, pk.stop_dr)
         tz -= contact(sign_w * x[6], wz, pk.stop_rlim, pk.stop_kr, pk.stop_dr)
@@ -217,6 +224,7 @@ def constants(machine: Machine, config: "PlantConfig") -> PlantK:
         config.drive == "voltage", bool(config.stops), float(st.translation_m),
         float(st.rotation_rad), float(st.stiffness_n_per_m), float(st.damping_ns_per_m),
         float(st.rot_stiffness_nm_per_rad), float(st.rot_damping_nms_per_rad),
+        float(st.friction_coefficient), float(st.slip_speed_m_per_s), float(st.friction_radius_m),
         float(config.divergence_limit_m), float(config.divergence_limit_rad),
         arr([s.magnet_body_m for s in machine.sensors]),
         arr([s.direction for s in machine.sensors]))

@@ -75,6 +75,9 @@ MODELS = ("nonlinear", "linear", "paper")
 
 #: The plant's parameters (maglev_ros.parameters; the YAML file's ``plant`` section). All are
 #: read at start-up: the node refuses a change at run time.
+#: Values of ``fault.clock``.
+CLOCK_FAULTS = ("none", "lost")
+
 SPEC = ParameterSpec([
     Parameter("mode", "realtime", "realtime (wall-clock timer) | lockstep (publishes /clock, "
               "one step per delivered current message)", choices=MODES, when=STARTUP),
@@ -106,6 +109,9 @@ SPEC = ParameterSpec([
                 "none, stuck (frozen), dead (at the + rail), noisy (10x the noise), jump "
                 f"(+{faults.JUMP_V:g} V); from the next sample on", choices=faults.MODES)
       for name in DEFAULT.sensor_names],
+    Parameter("fault.clock", "none", "lockstep: injected loss of /clock: none, lost (the "
+              "samples go on without their /clock messages; cleared, the unanswered sample is "
+              "published again with its clock)", choices=CLOCK_FAULTS),
     Parameter("sensor_names", list(DEFAULT.sensor_names), "Hall sensors, in the order of "
               "hall_voltages", when=READ_ONLY),
     Parameter("coil_names", list(COIL_NAMES), "coils, in the order of coil_currents",
@@ -219,6 +225,9 @@ class PlantNode(Node):
         self.late_ticks = 0
         self.resent = False
         self.stalls = 0
+        if p["fault.clock"] != "none" and self.mode != "lockstep":
+            raise ValueError(f"fault.clock = {p['fault.clock']!r}: only in lockstep")
+        self.clock_lost = p["fault.clock"] == "lost"  # fault.clock (lockstep)
         self._answer_wait = None
         self._timing_file = os.environ.get("MAGLEV_PLANT_TIMING_FILE") or None
         self.timing = AnswerTiming(self.dt, keep=self._timing_file is not None)
@@ -284,10 +293,32 @@ class PlantNode(Node):
                 SPEC.value(p.name, p.value)
         except (KeyError, ValueError) as err:
             return SetParametersResult(successful=False, reason=str(err))
-        for p in params:
+        clock = [p.value for p in params if p.name == "fault.clock"]
+        if clock and clock[-1] != "none" and self.mode != "lockstep":
+            return SetParametersResult(successful=False, reason=(
+                f"fault.clock = {clock[-1]!r}: only in lockstep (on the system clock the plant "
+                "publishes no /clock)"))
+        hall = [p for p in params if p.name.startswith("fault.hall.")]
+        for p in hall:
             self.faults.set(p.name[len("fault.hall."):], p.value)
-        self.get_logger().warning(f"injected Hall faults: {self.faults.describe()}")
+        if hall:
+            self.get_logger().warning(f"injected Hall faults: {self.faults.describe()}")
+        if clock:
+            self._set_clock_fault(clock[-1])
         return SetParametersResult(successful=True)
+
+    def _set_clock_fault(self, value: str) -> None:
+        """Lockstep: stop publishing /clock ('lost'), or publish it again ('none'); a sample
+        that went out without its clock is published again with it (the same bytes)."""
+        lost, self.clock_lost = self.clock_lost, value == "lost"
+        if self.clock_lost:
+            self.get_logger().warning("injected fault: /clock lost (samples go on without it)")
+        elif lost:
+            self.get_logger().warning("injected fault cleared: /clock published again")
+            if self.waiting and self._shown is not None:
+                self.clock_pub.publish(self._shown.clock)
+                self.hall_pub.publish(self._shown.hall)
+                self.last_publish_wall = time.monotonic()
 
     # --- stepping -------------------------------------------------------------------------
     def _publish_sample(self) -> None:
@@ -405,7 +436,8 @@ class PlantNode(Node):
         self.resent = False
         shown = self._shown = self._next
         self._next = None
-        self.clock_pub.publish(shown.clock)
+        if not self.clock_lost:
+            self.clock_pub.publish(shown.clock)
         self.timing.published(time.time_ns())
         self.hall_pub.publish(shown.hall)
         self.truth_pub.publish(shown.truth)
@@ -431,7 +463,7 @@ class PlantNode(Node):
                     and (self.horizon_ns is None or self.horizon_ns >= 0)):
                 self.started = True
                 self._lockstep_publish()
-            else:
+            elif not self.clock_lost:
                 self.clock_pub.publish(cdr.encode_clock(self.sim_ns))
             return
         if self.waiting and time.monotonic() - self.last_publish_wall > self.stall_s:
@@ -439,7 +471,8 @@ class PlantNode(Node):
                 # the same sample again (same bytes), for a message lost at start-up
                 self.republished += 1
                 self.resent = True
-                self.clock_pub.publish(self._shown.clock)
+                if not self.clock_lost:
+                    self.clock_pub.publish(self._shown.clock)
                 self.hall_pub.publish(self._shown.hall)
                 self.last_publish_wall = time.monotonic()
             elif not self.stalled_reported:

@@ -812,13 +812,14 @@ def _iter_bag(path: PathLike, topics=None) -> Iterator:
             yield (mcap_path,) + tuple(item)
 
 
-def read(path: PathLike, topics: Optional[Iterable[str]] = None, raw: bool = False
-         ) -> Iterator[BagMessage]:
+def read(path: PathLike, topics: Optional[Iterable[str]] = None, raw: bool = False,
+         skip_malformed: bool = False) -> Iterator[BagMessage]:
     """The messages of a bag (a directory or an .mcap file) in log-time order, as
     ``(topic, type_name, log_time_ns, message)``; only ``topics`` if given; ``raw``: the CDR
     bytes instead of the deserialized (rclpy) message. A bag whose recorder was killed reads up
-    to its last complete chunk. ValueError for a type that cannot be imported or a corrupt
-    file."""
+    to its last complete chunk. ValueError for a type that cannot be imported, a corrupt file,
+    or a recorded message whose bytes are not of its topic's type (a bag keeps what was
+    published, malformed messages too: ``skip_malformed`` passes over them instead)."""
     from rclpy.serialization import deserialize_message
 
     wanted = None if topics is None else list(topics)
@@ -834,7 +835,12 @@ def read(path: PathLike, topics: Optional[Iterable[str]] = None, raw: bool = Fal
         try:
             out = deserialize_message(message.data, cls)
         except Exception as err:  # the rmw's own errors for bytes that are not the type
-            raise _corrupt(mcap_path, err) from None
+            if skip_malformed:
+                continue
+            raise ValueError(f"{mcap_path}: the message on {channel.topic} at log time "
+                             f"{message.log_time} ns ({len(message.data)} bytes) is not a "
+                             f"{type_name} ({type(err).__name__}: {err}); "
+                             "skip_malformed reads past it") from None
         yield BagMessage(channel.topic, type_name, message.log_time, out)
 
 

@@ -427,6 +427,38 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
     return _finish_scenario(report, args.json)
 
 
+def _cmd_faults(args: argparse.Namespace) -> int:
+    import tempfile
+
+    from maglev_tools import faults
+
+    if args.realtime:  # the process faults need their own harness (docs/faults.md, "Not yet")
+        raise CliError("--realtime is not built yet: the matrix runs in lockstep "
+                       "(docs/faults.md)", 2)
+    lockstep = True
+    try:
+        rows = faults.select(faults.matrix(lockstep), args.only)
+    except ValueError as err:
+        raise CliError(str(err), 2) from None
+    _stop_on_signals()
+    tmp = tempfile.TemporaryDirectory(prefix="maglev-faults-") if args.output is None else None
+    try:
+        result = faults.run(rows, args.output or tmp.name, lockstep=lockstep,
+                            name=args.name, write=_progress(args.json), log_dir=args.log_dir)
+    except (TimeoutError, RuntimeError, ValueError, OSError) as err:
+        raise CliError(str(err), 2) from None
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
+    if tmp is not None:
+        result.bag = ""  # removed with the temporary directory
+    if args.json:
+        print(json.dumps(result.as_dict(), indent=2), flush=True)
+    else:
+        print(faults.format_result(result), flush=True)
+    return 0 if result.passed else 1
+
+
 def _bench(argv) -> int:
     """``maglev bench``: the harness in the repository's benchmarks/ (measuring code, not part
     of the installed product)."""
@@ -459,6 +491,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="maglev", description="maglev control stack tools.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
+    import pathlib
 
     rep = sub.add_parser("reproduce", help="the paper's numbers recomputed (Table 3, Eq. 53-58, "
                                            "Fig. 13, Fig. 15)")
@@ -607,6 +640,23 @@ def build_parser() -> argparse.ArgumentParser:
     schk = scensub.add_parser("check", help="check a scenario file without running it")
     schk.add_argument("file")
     schk.set_defaults(func=_cmd_scenario)
+
+    fp = sub.add_parser("faults", help="the fault matrix: each injected fault met on one stack, "
+                                       "lockstep by default (exact), its reaction judged "
+                                       "(exit 0 every row meets its criterion, 1 not, 2 not run;"
+                                       " docs/faults.md)")
+    fp.add_argument("--realtime", action="store_true",
+                    help="on the real-time stack, with the process faults (not built yet: "
+                         "refused)")
+    fp.add_argument("--only", nargs="+", default=(), metavar="PATTERN",
+                    help="the rows whose name matches a glob, e.g. 'hall z1 *' 'coil G *'")
+    fp.add_argument("--json", action="store_true", help="the rows as JSON (progress on stderr)")
+    fp.add_argument("-o", "--output", default=None,
+                    help="keep the bag in this directory (default: a temporary one, removed)")
+    fp.add_argument("--name", default="faults", help="the bag's name (faults)")
+    fp.add_argument("--log-dir", default=None, type=pathlib.Path,
+                    help="write each node's output to DIR/<node>.log (default: discarded)")
+    fp.set_defaults(func=_cmd_faults)
 
     benchp = sub.add_parser("bench", add_help=False,
                             help="benchmarks: loop timing against the middleware's own limit, "

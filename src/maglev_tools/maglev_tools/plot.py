@@ -74,7 +74,7 @@ def load(path, period_s: float = 1e-3) -> Responses:
              f"{ns}/{contract.REFERENCE}": "reference"}
     series: Dict[str, List] = {v: [] for v in names.values()}
     stamps, logs = [], {v: [] for v in names.values()}
-    for topic, _, log_ns, msg in bag.read(path, topics=list(names)):
+    for topic, _, log_ns, msg in bag.read(path, topics=list(names), skip_malformed=True):
         key = names[topic]
         try:
             pose = cdr.read_pose(msg)

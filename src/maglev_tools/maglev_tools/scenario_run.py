@@ -41,7 +41,7 @@ import time
 import uuid
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Callable, Dict, List, Optional, Tuple
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -101,6 +101,18 @@ class Report:
 
 
 # --- pure parts: the plan, the record spans, the wait condition ----------------------------
+
+@dataclass(frozen=True)
+class Action:
+    """Something the caller does itself during the run (``maglev faults``: a flood, a refused
+    request, a lost clock): ``do(run)`` is called once the run's time reaches ``t_s`` (lockstep:
+    the recorder's newest truth pose; real time: the wall time since the scenario's 0). It
+    may spin ``run.client``. Lockstep: the plant waits at the step before ``t_s`` while the
+    action runs, so what it does lands between two exact steps."""
+
+    t_s: float
+    do: Callable[["_Run"], None]
+
 
 @dataclass
 class Planned:
@@ -198,7 +210,8 @@ def peak_currents(path, rows: List[Dict[str, object]], lockstep: bool) -> None:
     ns = r.namespace
     currents, logs, truth_logs = [], [], []
     for topic, _, log_ns, msg in bag.read(path, topics=[f"{ns}/{contract.COIL_CURRENTS}",
-                                                         f"{ns}/{contract.POSE_TRUTH}"]):
+                                                         f"{ns}/{contract.POSE_TRUTH}"],
+                                          skip_malformed=True):
         if topic.endswith(contract.COIL_CURRENTS):
             currents.append(np.max(np.abs(np.asarray(msg.data, dtype=float))))
             logs.append(log_ns)
@@ -220,8 +233,11 @@ def peak_currents(path, rows: List[Dict[str, object]], lockstep: bool) -> None:
 
 class _Run:
     def __init__(self, scenario: sc.Scenario, out: pathlib.Path, lockstep: bool,
-                 namespace: str, log_dir: pathlib.Path, write: Callable[[str], None]):
+                 namespace: str, log_dir: pathlib.Path, write: Callable[[str], None],
+                 actions: Sequence[Action] = ()):
         self.s = scenario
+        self.actions = deque(sorted(actions, key=lambda a: a.t_s))
+        self._progress_wall = time.monotonic()
         self.out = out
         self.lockstep = lockstep
         self.ns = "/" + namespace.strip("/")
@@ -329,7 +345,7 @@ class _Run:
             d = ev.status_from_json(msg.data)
         except ValueError:
             return
-        if d.get("run") in (self.token, None):
+        if d.get("run") == self.token:  # not the answers to anyone else's (or malformed) events
             self.statuses[(str(d["node"]), d["id"] if d["id"] is not None else -1,
                            str(d["status"]))] = d
 
@@ -386,6 +402,30 @@ class _Run:
         if plant is not None and plant[0] >= 2 and "stalled" in plant[1]:
             raise RunError(f"plant: {plant[1]}")
         return False
+
+    def now_ns(self) -> int:
+        """The run's time: the newest truth pose taken (lockstep), the wall time since the
+        scenario's 0 (real time) [ns]."""
+        if self.lockstep:
+            return self.truth_ns
+        return time.time_ns() - self.t0_ns if self.t0_ns else -1
+
+    def _action_ns(self) -> Optional[int]:
+        """The plant step of the next action (None: none left)."""
+        return on_grid(self.actions[0].t_s, self.dt_ns) if self.actions else None
+
+    def _do_actions(self) -> None:
+        # lockstep: once the sample before the action's step is in (the horizon holds the plant
+        # there), so an action lands between two exact steps; real time: at its wall time
+        while self.actions and self.now_ns() >= self._action_ns() - (
+                self.dt_ns if self.lockstep else 0):
+            action = self.actions.popleft()
+            action.do(self)
+            self.progress()
+
+    def progress(self) -> None:
+        """Note progress now (an action that held the run must not count as a stall)."""
+        self._progress_wall = time.monotonic()
 
     def send(self, events: List[ev.Event]) -> None:
         from std_msgs.msg import String
@@ -485,6 +525,8 @@ class _Run:
     def _limit(self, planned: List[Planned], stop_ns: int, offset: int) -> int:
         """The newest sample the plant may publish now (lockstep)."""
         limit = min(stop_ns, max(self.truth_ns, 0) + int(LEAD_S * 1e9))
+        if self.actions:
+            limit = min(limit, self._action_ns() - self.dt_ns)
         for p in planned:
             if not self.accepted(p.event):
                 limit = min(limit, p.event.t_ns - offset - self.dt_ns)
@@ -493,7 +535,8 @@ class _Run:
     def _run_to(self, end_ns: int, planned: List[Planned], until) -> Optional[int]:
         """Run until the recorder has every loop message up to ``end_ns`` (exclusive), or
         until ``until(t_ns, pose)`` (fed each pose taken) returns a time."""
-        last = (time.monotonic(), -2)
+        self._progress_wall = time.monotonic()
+        last_truth = -2
         found: List[int] = []
 
         def on_pose(topic, t_ns, pose):
@@ -505,6 +548,7 @@ class _Run:
         while True:
             self._check()
             self.drain_taps(on_pose)
+            self._do_actions()
             if found:
                 return found[0]
             if self.lockstep:
@@ -521,9 +565,10 @@ class _Run:
                 if until is None and time.time_ns() >= self.t0_ns + end_ns:
                     return None
             now = time.monotonic()
-            if self.truth_ns != last[1]:
-                last = (now, self.truth_ns)
-            elif now - last[0] > STALL_S:
+            if self.truth_ns != last_truth:
+                last_truth = self.truth_ns
+                self._progress_wall = now
+            elif now - self._progress_wall > STALL_S:
                 raise RunError(f"no progress for {STALL_S:g} s of wall time at "
                                f"{max(self.truth_ns, 0) * 1e-9:.3f} s of plant time (the "
                                f"nodes' logs are in {self.log_dir})")
@@ -572,6 +617,7 @@ class _Run:
         while not found:
             self._check()
             self.drain_taps(on_pose)
+            self._do_actions()
             if time.time_ns() - self.t0_ns > deadline_ns:
                 return None
             self.client.executor.spin_once(timeout_sec=0.002)
@@ -615,10 +661,11 @@ def _stamp_ns(data: bytes) -> int:
 def run(scenario: sc.Scenario, out_dir="bags", lockstep: bool = False,
         namespace: str = contract.NAMESPACE, name: Optional[str] = None, log_dir=None,
         write: Callable[[str], None] = lambda s: print(s, flush=True),
-        png: bool = True) -> Report:
+        png: bool = True, actions: Sequence[Action] = (), steps: bool = True) -> Report:
     """Play ``scenario`` on a new stack and evaluate it; the bag is ``out_dir/name`` (default
-    ``<scenario>_<time>``). RunError when the run could not complete (the stack is stopped and
-    the bag closed in every case)."""
+    ``<scenario>_<time>``); ``actions`` are done by the caller during the run; ``steps``: the
+    step table (and ``expect``) from the bag. RunError when the
+    run could not complete (the stack is stopped and the bag closed in every case)."""
     import datetime
 
     out = pathlib.Path(out_dir) / (name or datetime.datetime.now().strftime(
@@ -626,7 +673,8 @@ def run(scenario: sc.Scenario, out_dir="bags", lockstep: bool = False,
     if out.exists():
         raise FileExistsError(f"{out} exists already (a bag is never overwritten)")
     logs = tempfile.TemporaryDirectory(prefix="maglev-scenario-") if log_dir is None else None
-    r = _Run(scenario, out, lockstep, namespace, pathlib.Path(log_dir or logs.name), write)
+    r = _Run(scenario, out, lockstep, namespace, pathlib.Path(log_dir or logs.name), write,
+             actions)
     played = waits = None
     end_ns = 0
     try:
@@ -651,7 +699,7 @@ def run(scenario: sc.Scenario, out_dir="bags", lockstep: bool = False,
     report = Report(scenario.name, str(out), lockstep, events=played, waits=waits,
                     counts=result.counts, plant_time_s=end_ns * 1e-9,
                     bounds=len(scenario.expect))
-    if scenario.record != "none":
+    if scenario.record != "none" and steps:
         evaluate(scenario, report, png)
     (out / "scenario.json").write_text(json.dumps(report.as_dict(), indent=2) + "\n")
     return report

@@ -1,0 +1,35 @@
+"""The coil-fault channel's schema (maglev_ros.coil_faults): the driver's reports and the
+controller's acknowledgements go through, anything else is refused with the reason."""
+
+import pytest
+
+from maglev_ros import coil_faults
+
+COILS = ("A", "A'", "G", "H")
+
+
+def test_a_report_and_an_acknowledgement_go_through_unchanged():
+    r = coil_faults.Report(3, 1_000_000, ("G",), "coil G open")
+    assert coil_faults.decode_report(coil_faults.encode_report(r), COILS) == r
+    assert coil_faults.decode_ack(coil_faults.encode_ack(7)) == 7
+
+
+@pytest.mark.parametrize("text, why", [
+    ("not json", "not JSON"), ("[1]", "JSON object"), ('{"coils": "G", "id": 1}', "coils"),
+    ('{"id": 1, "coils": []}', "coils"), ('{"id": 1, "coils": ["Z"]}', "coils"),
+    ('{"id": 1, "coils": [1]}', "coils"), ('{"id": 0, "coils": ["G"]}', "id"),
+    ('{"id": true, "coils": ["G"]}', "id"), ('{"id": 1, "coils": ["G"], "t_ns": -1}', "t_ns"),
+    ('{"id": 1, "coils": ["G"], "text": 5}', "text"), ('{"id": 1, "coils": ["G"], "x": 1}',
+                                                       "unknown"),
+])
+def test_a_malformed_report_is_refused_with_the_reason(text, why):
+    # a string of coil names is not a list of them: "G" must not read as ["G"]
+    with pytest.raises(ValueError, match=why):
+        coil_faults.decode_report(text, COILS)
+
+
+@pytest.mark.parametrize("text", ["", "{}", '{"id": "1"}', '{"id": 1.0}', '{"id": -3}',
+                                  '{"id": 1, "more": 2}', "null"])
+def test_a_malformed_acknowledgement_is_refused(text):
+    with pytest.raises(ValueError):
+        coil_faults.decode_ack(text)
