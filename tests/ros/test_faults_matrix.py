@@ -14,9 +14,9 @@ import pytest
 
 pytestmark = pytest.mark.timeout(600)
 
-ROWS = ["hall z1 dead", "hall y1 stuck", "hall x1 noisy", "hall z2 jump", "coil G open",
-        "coil B stuck", "coil E open", "malformed messages", "set-point beyond range",
-        "/clock lost"]
+ROWS = ["hall z1 dead", "hall z2 jump", "hall x1 noisy", "hall y1 stuck", "coil B stuck",
+        "coil E open", "coil G open", "malformed messages", "set-point beyond range",
+        "/clock lost"]  # in the matrix's order
 FREE_FALL_MM_S = math.sqrt(2 * 9.81 * 1.5e-3) * 1e3  # from 1.5 mm above the stops
 
 

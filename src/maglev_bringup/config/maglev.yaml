@@ -14,6 +14,7 @@
     current_reject_a: 10.0
     lockstep_stall_s: 0.5
     answer_timeout_s: 0.02
+    amplifier_off_s: 0.1
     lockstep_wait_subscribers: 0
     lockstep_horizon: false
     fault.hall.z1: 'none'  # injected fault: none, stuck, dead, noisy, jump

@@ -326,6 +326,7 @@ class ControllerNode(Node):
         self.create_timer(DRIVER_POLL_PERIOD_S, self._housekeeping, clock=steady)
         # stale stream watch (runs only while not idle) and the release fade without samples
         # (created only while needed), both on the node clock
+        self._stale_checked: Optional[float] = None  # wall time of the last stale check
         self._stale_timer = self.create_timer(STALE_CHECK_PERIOD_S, self._check_stale,
                                               autostart=False)
         self._fade_timer = None
@@ -759,6 +760,12 @@ class ControllerNode(Node):
                 self._stale_timer.cancel()  # restarted by levitate
                 return
             if self._fade_timer is not None:
+                return
+            wall, self._stale_checked = self._stale_checked, time.monotonic()
+            if (not self.clock_catch_up.simulated and wall is not None
+                    and self._stale_checked - wall > self._stale_timeout_s):
+                # this process did not run (stopped, starved) for longer than the timeout: the
+                # samples that came meanwhile wait in its queue; judge once they are taken
                 return
             age = self._sample_age_s()
             if age is not None and age <= self._stale_timeout_s:

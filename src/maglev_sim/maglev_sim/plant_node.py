@@ -99,6 +99,9 @@ SPEC = ParameterSpec([
               "delivered-current message) to the last sample at most this long, so the loop "
               "keeps its one sample of delay when the machine is busy", unit="s", low=0.0,
               low_open=True, when=STARTUP),
+    Parameter("amplifier_off_s", 0.1, "realtime: with no delivered-current message for this "
+              "long the amplifiers are off (their driver is gone): the coils carry 0 A",
+              unit="s", low=0.0, low_open=True, when=STARTUP),
     Parameter("lockstep_wait_subscribers", 0, "lockstep: the first step waits until "
               "pose/truth has this many subscribers (a recorder or test probe that must see "
               "every step; 0: only the loop)", low=0, when=STARTUP),
@@ -220,6 +223,9 @@ class PlantNode(Node):
         self.republished = 0
         self.stats = diagnostics.LoopStats()
         self.answer_timeout_s = float(p["answer_timeout_s"])
+        self.amplifier_off_s = float(p["amplifier_off_s"])
+        self.last_answer_wall = time.monotonic()
+        self.amplifiers_off = 0  # times the delivered currents stopped for amplifier_off_s
         self.answered = True
         self.last_sample_wall = 0.0
         self.late_ticks = 0
@@ -372,6 +378,11 @@ class PlantNode(Node):
             self.late_ticks += 1  # the loop has not answered the last sample yet: wait for it
             self._wait_for_answer(self.last_sample_wall + self.answer_timeout_s)
             now = time.monotonic()
+        if now - self.last_answer_wall > self.amplifier_off_s and any(self.held):
+            # no amplifier answers: a driver that died leaves its amplifiers without a command
+            # stream, and they switch off (the currents do not stay where they were)
+            self.held = np.zeros(self.n_coils)
+            self.amplifiers_off += 1
         self.events.apply_due(time.time_ns())  # real time: events at wall time
         self._publish_sample()
         self._advance()
@@ -394,6 +405,7 @@ class PlantNode(Node):
         if self.mode == "realtime":
             self.held = currents
             self.answered = True
+            self.last_answer_wall = time.monotonic()
             if info is not None:
                 self.timing.answered(info["received_timestamp"])
             return True
@@ -503,6 +515,7 @@ class PlantNode(Node):
         values = {"mode": self.mode, "steps": steps, "sim_time_s": f"{sim_ns * 1e-9:.3f}",
                   "rejected_messages": self.rejected, "republished_samples": self.republished,
                   "late_ticks": self.late_ticks, "stalls": self.stalls,
+                  "amplifiers_off": self.amplifiers_off,
                   "max_abs_current_a": f"{float(np.abs(self.held).max()):.4f}",
                   "z_um": f"{pose[2] * 1e6:.2f}", "scheduling": self.scheduling}
         values.update(self.events.counts)

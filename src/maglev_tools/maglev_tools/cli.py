@@ -432,10 +432,7 @@ def _cmd_faults(args: argparse.Namespace) -> int:
 
     from maglev_tools import faults
 
-    if args.realtime:  # the process faults need their own harness (docs/faults.md, "Not yet")
-        raise CliError("--realtime is not built yet: the matrix runs in lockstep "
-                       "(docs/faults.md)", 2)
-    lockstep = True
+    lockstep = not args.realtime
     try:
         rows = faults.select(faults.matrix(lockstep), args.only)
     except ValueError as err:
@@ -444,7 +441,8 @@ def _cmd_faults(args: argparse.Namespace) -> int:
     tmp = tempfile.TemporaryDirectory(prefix="maglev-faults-") if args.output is None else None
     try:
         result = faults.run(rows, args.output or tmp.name, lockstep=lockstep,
-                            name=args.name, write=_progress(args.json), log_dir=args.log_dir)
+                            name=args.name, write=_progress(args.json), log_dir=args.log_dir,
+                            processes=args.realtime)
     except (TimeoutError, RuntimeError, ValueError, OSError) as err:
         raise CliError(str(err), 2) from None
     finally:
@@ -457,6 +455,22 @@ def _cmd_faults(args: argparse.Namespace) -> int:
     else:
         print(faults.format_result(result), flush=True)
     return 0 if result.passed else 1
+
+
+def _cmd_soak(args: argparse.Namespace) -> int:
+    from maglev_tools import soak
+
+    _stop_on_signals()
+    try:
+        report = soak.run(args.minutes, record_dir=args.record, step_s=args.step_s,
+                          write=_progress(args.json), log_dir=args.log_dir)
+    except (TimeoutError, RuntimeError, ValueError, OSError) as err:
+        raise CliError(str(err), 2) from None
+    if args.json:
+        print(json.dumps(report, indent=2), flush=True)
+    else:
+        print(soak.format_report(report), flush=True)
+    return 0 if not soak.passed(report) else 1
 
 
 def _bench(argv) -> int:
@@ -646,8 +660,7 @@ def build_parser() -> argparse.ArgumentParser:
                                        "(exit 0 every row meets its criterion, 1 not, 2 not run;"
                                        " docs/faults.md)")
     fp.add_argument("--realtime", action="store_true",
-                    help="on the real-time stack, with the process faults (not built yet: "
-                         "refused)")
+                    help="on the real-time stack (wall time), with the process faults")
     fp.add_argument("--only", nargs="+", default=(), metavar="PATTERN",
                     help="the rows whose name matches a glob, e.g. 'hall z1 *' 'coil G *'")
     fp.add_argument("--json", action="store_true", help="the rows as JSON (progress on stderr)")
@@ -657,6 +670,19 @@ def build_parser() -> argparse.ArgumentParser:
     fp.add_argument("--log-dir", default=None, type=pathlib.Path,
                     help="write each node's output to DIR/<node>.log (default: discarded)")
     fp.set_defaults(func=_cmd_faults)
+
+    sp = sub.add_parser("soak", help="keep the real-time stack levitated for M minutes with a "
+                                     "set-point step every few seconds; report on-time share, "
+                                     "trips, memory growth (exit 0 goals met, 1 missed, 2 not "
+                                     "run)")
+    sp.add_argument("--minutes", type=float, default=10.0, help="how long (10)")
+    sp.add_argument("--step-s", type=float, default=5.0, help="seconds between steps (5)")
+    sp.add_argument("--record", nargs="?", const="bags", default=None, metavar="DIR",
+                    help="record every topic into DIR/soak_<time> (bags/)")
+    sp.add_argument("--json", action="store_true", help="the report as JSON")
+    sp.add_argument("--log-dir", default=None, type=pathlib.Path,
+                    help="write each node's output to DIR/<node>.log (default: discarded)")
+    sp.set_defaults(func=_cmd_soak)
 
     benchp = sub.add_parser("bench", add_help=False,
                             help="benchmarks: loop timing against the middleware's own limit, "

@@ -50,6 +50,8 @@ TOUCHDOWN_BAND = 20e-6
 LEVITATED_BAND = 20e-6
 #: A set-point beyond the reachable range (the probe's request) [m].
 SETPOINT_BEYOND = 5e-3
+#: Wall time between two payloads of the flood [s] (the nodes' input queues hold 200).
+FLOOD_GAP_S = 0.002
 #: Wall time an action waits for a node's report [s].
 REPORT_WAIT_S = 10.0
 #: The steps of a coil row after the fault, then back: each coil must carry current for its
@@ -74,6 +76,8 @@ class Case:
             return f"hall {self.target} {self.mode}"
         if self.kind == "coil":
             return f"coil {self.target} {self.mode}"
+        if self.kind == "process":
+            return self.target
         return {"flood": "malformed messages", "setpoint": "set-point beyond range",
                 "clock": "/clock lost"}[self.kind]
 
@@ -86,6 +90,10 @@ def matrix(lockstep: bool) -> List[Case]:
     rows = [Case("sensor", s, m) for s in DEFAULT.sensor_names for m in SENSOR_MODES]
     rows += [Case("coil", c, m) for c in COIL_NAMES for m in COIL_MODES]
     rows += [Case("flood"), Case("setpoint")] + ([Case("clock")] if lockstep else [])
+    if not lockstep:
+        from maglev_tools.process_faults import CASES
+
+        rows += [Case("process", c.name) for c in CASES]
     return rows
 
 
@@ -220,7 +228,7 @@ def flood_action(probe: Probe, lockstep: bool):
         for target, pub, payloads in pubs:
             for _, data in payloads:
                 pub.publish(data)  # bytes: published as they are
-                run.client.spin_until(lambda: False, 0.001)
+                time.sleep(FLOOD_GAP_S)
             probe.sent[target.topic] = len(payloads)
         run.client.spin_until(lambda: False, 1.0)  # let every node take its share
         for _, pub, _ in pubs:
@@ -330,8 +338,9 @@ class Data:
     lockstep: bool = True
 
 
-def load(path, lockstep: bool, dt: float = 1e-3) -> Data:
-    """The arrays of the matrix's bag."""
+def load(path, lockstep: bool, dt: float = 1e-3, t0_s: float = 0.0) -> Data:
+    """The arrays of the matrix's bag, on the run's clock: plant time, or in real time the
+    wall time less ``t0_s`` (the scenario's 0)."""
     truth, ref, cmd, cur, diag, reports = [], [], [], [], [], []
     log_truth, log_cmd = [], []
     for topic, _, log_ns, msg in bag.read(path, skip_malformed=True):
@@ -374,6 +383,12 @@ def load(path, lockstep: bool, dt: float = 1e-3) -> Data:
     else:  # by the time each was taken, on the truth poses' clock
         command_t = np.interp(np.array(log_cmd[:n], float), np.array(log_truth, float),
                               truth[:, 0]) if len(truth) else np.zeros(n)
+    if t0_s:
+        truth[:, 0] -= t0_s
+        ref[:, 0] -= t0_s
+        command_t = command_t - t0_s
+        diag = [(d[0] - t0_s,) + tuple(d[1:]) for d in diag]
+        reports = [(t - t0_s, d) for t, d in reports]
     return Data(truth, ref, command_t, np.array(cmd[:n]), np.array(cur[:n]), diag, reports,
                 lockstep)
 
@@ -391,9 +406,11 @@ def _loop_array(msg) -> Optional[float]:
     return float(np.abs(data).max())
 
 
-def touchdown(data: Data, t_from: float, t_to: float, rest_z: float):
+def touchdown(data: Data, t_from: float, t_to: float, rest_z: float, dt: float = 1e-3):
     """(time, speed [m/s]) of the first touchdown in [t_from, t_to) — z within TOUCHDOWN_BAND of
-    the resting height, the speed the largest |dz/dt| over the 10 ms before — or None."""
+    the resting height, the speed the largest |dz| per plant step ``dt`` over the 10 steps
+    before (each truth pose is one step: in real time the plant slows down rather than step
+    without an answer, so the poses' wall stamps can be further apart than a step) — or None."""
     t, z = data.truth[:, 0], data.truth[:, 3]
     hit = np.nonzero((t >= t_from) & (t < t_to) & (z <= rest_z + TOUCHDOWN_BAND))[0]
     if not hit.size:
@@ -402,8 +419,7 @@ def touchdown(data: Data, t_from: float, t_to: float, rest_z: float):
     lo = max(0, k - 10)
     if k - lo < 1:
         return float(t[k]), math.nan
-    v = np.abs(np.diff(z[lo:k + 1]) / np.diff(t[lo:k + 1]))
-    return float(t[k]), float(v.max())
+    return float(t[k]), float(np.abs(np.diff(z[lo:k + 1])).max() / dt)
 
 
 def names_fault(case: Case, message: str) -> bool:
@@ -415,9 +431,12 @@ def names_fault(case: Case, message: str) -> bool:
 
 
 def judge_fault(case: Case, data: Data, t_fault: float, t_end: float, t_land: Optional[float],
-                rest_z: float, limit_a: float, drop: float) -> Row:
+                rest_z: float, limit_a: float, drop: float,
+                t_steps: Optional[float] = None) -> Row:
     """The row of a sensor or coil fault injected at ``t_fault``; the window ends at ``t_end``
-    (the fault cleared); ``t_land`` the planned land (coil rows) or None."""
+    (the fault cleared); ``t_land`` the planned land (coil rows) or None; ``t_steps`` the first
+    commanded step (coil rows: the lateral excursion is measured until then, a step's own
+    transient is not the fault's)."""
     row = Row(case.name)
     named = [(t, lv, m) for t, _, lv, m, _ in data.diag
              if t >= t_fault - 1e-9 and t <= t_end and lv >= 2 and names_fault(case, m)]
@@ -454,6 +473,8 @@ def judge_fault(case: Case, data: Data, t_fault: float, t_end: float, t_land: Op
     down = touchdown(data, t_fault, t_land if t_land is not None else t_end, rest_z)
     t = data.truth[:, 0]
     until = down[0] if down else (t_land if t_land is not None else t_end)
+    if t_steps is not None:
+        until = min(until, t_steps)
     flying = (t >= t_fault) & (t <= until)
     if flying.any():  # off the reference (a coil row steps x and y on purpose)
         r = data.ref
@@ -605,8 +626,27 @@ class Result:
 
 
 def run(rows: Sequence[Case], out_dir, lockstep: bool = True, name: str = "faults",
-        write=lambda s: print(s, flush=True), log_dir=None) -> Result:
-    """Play ``rows`` on one stack and judge each from the bag."""
+        write=lambda s: print(s, flush=True), log_dir=None, processes: bool = False) -> Result:
+    """Play ``rows`` on one stack and judge each from the bag; with ``processes`` (real time)
+    the process faults follow on a stack of their own (maglev_tools.process_faults)."""
+    played = [r for r in rows if r.kind != "process"]
+    result = _run_scenario(played, out_dir, lockstep, name, write, log_dir) if played else \
+        Result("plant" if lockstep else "wall", math.nan, [])
+    chosen = [r.target for r in rows if r.kind == "process"]
+    if processes and chosen and not result.error:
+        from maglev_tools import process_faults
+
+        cases = [c for c in process_faults.CASES if c.name in chosen]
+        try:
+            result.rows += process_faults.run(out_dir, write=write, log_dir=log_dir,
+                                              cases=cases)
+        except (RuntimeError, TimeoutError, ValueError) as err:
+            result.error = f"process faults: {err}"
+    return result
+
+
+def _run_scenario(rows: Sequence[Case], out_dir, lockstep: bool, name: str, write,
+                  log_dir) -> Result:
     from maglev_control.controller import ControllerConfig
 
     cfg = ControllerConfig()
@@ -629,8 +669,9 @@ def run(rows: Sequence[Case], out_dir, lockstep: bool = True, name: str = "fault
                            crashes=crashed) for r in rows]
         return result
     result.bag = report.bag
-    result.rows = judge(rows, report.as_dict(), load(report.bag, lockstep), probes,
-                        cfg.current_limit_a, result)
+    result.rows = judge(rows, report.as_dict(),
+                        load(report.bag, lockstep, t0_s=0.0 if lockstep else report.t0_s),
+                        probes, cfg.current_limit_a, result)
     return result
 
 
@@ -657,10 +698,12 @@ def judge(rows: Sequence[Case], report: Dict[str, object], data: Data,
         k = faults.index(case)
         inject, clear = sets[2 * k], sets[2 * k + 1]
         t_fault, t_end = inject["applied_s"], clear["applied_s"]
-        t_land = None
+        t_land = t_steps = None
         if case.kind == "coil":
             t_land = next(e["applied_s"] for e in lands if e["applied_s"] > t_fault)
-        row = judge_fault(case, data, t_fault, t_end, t_land, rest_z, limit_a, drop)
+            t_steps = next(e["applied_s"] for e in events
+                           if e["action"] == "step" and e["applied_s"] > t_fault)
+        row = judge_fault(case, data, t_fault, t_end, t_land, rest_z, limit_a, drop, t_steps)
         # recovered: the next lift-off held (each row's lift-off is the previous one's)
         row.recovered = any(w["from_s"] > t_end for w in waits)
         if not row.recovered:

@@ -88,6 +88,7 @@ class Report:
     plant_time_s: float = 0.0
     png: str = ""
     bounds: int = 0
+    t0_s: float = 0.0  # real time: the wall time (s since the epoch) of the scenario's 0
 
     @property
     def exit_code(self) -> int:
@@ -97,7 +98,8 @@ class Report:
         return {"scenario": self.scenario, "bag": self.bag, "png": self.png,
                 "lockstep": self.lockstep, "steps": self.steps, "failures": self.failures,
                 "events": self.events, "waits": self.waits, "counts": self.counts,
-                "plant_time_s": self.plant_time_s, "passed": not self.failures}
+                "plant_time_s": self.plant_time_s, "t0_s": self.t0_s,
+                "passed": not self.failures}
 
 
 # --- pure parts: the plan, the record spans, the wait condition ----------------------------
@@ -698,7 +700,7 @@ def run(scenario: sc.Scenario, out_dir="bags", lockstep: bool = False,
         raise RunError("the recorder did not finish; the bag may be incomplete")
     report = Report(scenario.name, str(out), lockstep, events=played, waits=waits,
                     counts=result.counts, plant_time_s=end_ns * 1e-9,
-                    bounds=len(scenario.expect))
+                    bounds=len(scenario.expect), t0_s=r.t0_ns * 1e-9)
     if scenario.record != "none" and steps:
         evaluate(scenario, report, png)
     (out / "scenario.json").write_text(json.dumps(report.as_dict(), indent=2) + "\n")

@@ -1,0 +1,236 @@
+"""Process faults on the real-time stack (``maglev faults --realtime``): a node killed or
+stopped while the body holds, the reaction read from a bag, then the recovery: the harness
+restarts what it killed, re-activates the driver through its lifecycle where it deactivated
+itself, and levitates again, without restarting any other process.
+
+Rows: the controller killed (SIGKILL), the controller stopped for 10 ms (shorter than the
+command timeout), 50 ms and 500 ms (SIGSTOP, then SIGCONT), the driver killed, the plant killed. The driver's command timeout is
+the node's default (20 ms; this process records only what it judges, so it leaves the loop the
+cores): a stall shorter than it changes nothing, a longer one trips the watchdog, which ramps the currents to zero (the body drops:
+its touchdown speed is the baseline the controlled landings are measured against).
+
+Nothing here runs on simulated time: a killed or stopped process has no meaning there.
+"""
+
+from __future__ import annotations
+
+import pathlib
+import signal
+import threading
+import time
+from dataclasses import dataclass
+from typing import Callable, List, Optional
+
+import numpy as np
+
+from maglev_ros import contract
+from maglev_tools import bag, faults, process
+
+#: How long the reaction is watched after the fault [s of wall time].
+WATCH_S = 1.5
+#: Levitated and settled: z within this of the set-point for SETTLE_S [m, s].
+SETTLE_BAND = 5e-6
+SETTLE_S = 0.3
+#: The driver's command timeout (its parameter's default) [s].
+COMMAND_TIMEOUT_S = 0.02
+#: Wall time allowed for a lift-off to settle, for a node to come back [s].
+READY_S = 30.0
+
+
+@dataclass(frozen=True)
+class ProcessCase:
+    name: str
+    node: str
+    stop_s: Optional[float] = None  # None: SIGKILL
+
+
+CASES = (ProcessCase("controller killed", "controller"),
+         ProcessCase("controller stopped 10 ms", "controller", 0.01),
+         ProcessCase("controller stopped 50 ms", "controller", 0.05),
+         ProcessCase("controller stopped 500 ms", "controller", 0.5),
+         ProcessCase("driver killed", "driver"),
+         ProcessCase("plant killed", "plant"))
+
+
+class Harness:
+    """One real-time stack, a recorder of truth, currents and diagnostics, and a client."""
+
+    def __init__(self, out: pathlib.Path, log_dir: pathlib.Path,
+                 write: Callable[[str], None]) -> None:
+        self.out, self.log_dir, self.write = out, log_dir, write
+        self.ns = contract.NAMESPACE
+        domain = process.fresh_domain_id()
+        process.apply_ros_environment(domain)
+        self.stack = process.Stack(domain_id=domain, namespace=self.ns, log_dir=log_dir)
+        self.client = self.recorder = self.thread = None
+        self.truth: List[tuple] = []
+        self.record_error: Optional[BaseException] = None
+
+    def start(self) -> None:
+        import rclpy
+
+        self.stack.start()
+        rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        self.client = process.Client("maglev_faults", namespace=self.ns)
+        topics = [f"{self.ns}/{contract.POSE_TRUTH}", f"{self.ns}/{contract.COIL_CURRENTS}",
+                  f"{self.ns}/{contract.COIL_COMMAND}", contract.DIAGNOSTICS]
+        self.recorder = bag.Recorder(self.out, topics, namespace=self.ns, log=self.write,
+                                     tap=[topics[0]], on_message=self._on_truth)
+        self.thread = threading.Thread(target=self._record, name="recorder", daemon=True)
+        self.thread.start()
+        if not self.client.wait_for_nodes(("plant", "controller", "driver"), READY_S):
+            raise RuntimeError("the nodes did not all join the graph")
+        self.client.activate_driver(timeout_s=60.0)
+
+    def _record(self) -> None:
+        try:
+            self.recorder.run()
+        except BaseException as err:  # noqa: BLE001 -- reported by the main thread
+            self.record_error = err
+
+    def _on_truth(self, topic: str, data: bytes) -> None:
+        z = np.frombuffer(data[-56:], dtype="<f8")[2]  # position.z of the CDR PoseStamped
+        self.truth.append((time.monotonic(), float(z)))
+
+    def stop(self) -> None:
+        import rclpy
+
+        if self.recorder is not None:
+            self.recorder.stop()
+            if self.thread is not None:
+                self.thread.join(timeout=60.0)
+            self.recorder.close()
+        if self.client is not None:
+            self.client.close()
+        rclpy.try_shutdown()
+        self.stack.stop()
+
+    def settled(self) -> bool:
+        """The last SETTLE_S of truth poses within SETTLE_BAND of z = 0."""
+        now = time.monotonic()
+        recent = [z for t, z in self.truth[-2000:] if t >= now - SETTLE_S]
+        return len(recent) > 0.5 * SETTLE_S * 1000 and max(abs(z) for z in recent) <= SETTLE_BAND
+
+    def levitate(self) -> str:
+        """Levitate and wait until settled; '' or why not."""
+        deadline = time.monotonic() + READY_S
+        why = ""
+        while time.monotonic() < deadline:
+            try:
+                state = self.client.lifecycle_state("driver", timeout_s=5.0)
+                if state != "active":
+                    self.client.activate_driver(timeout_s=10.0)
+                res = self.client.trigger("controller/levitate", timeout_s=5.0)
+            except (TimeoutError, RuntimeError) as err:
+                why = str(err)
+                self.client.spin_until(lambda: False, 0.5)
+                continue
+            if res.success:
+                if self.client.spin_until(self.settled, READY_S):
+                    return ""
+                why = "levitated but did not settle"
+            else:
+                why = res.message
+            self.client.spin_until(lambda: False, 0.5)
+        return why or "no answer"
+
+    def inject(self, case: ProcessCase) -> None:
+        p = self.stack.processes[case.node]
+        if case.stop_s is None:
+            self.stack.kill(case.node, signal.SIGKILL)
+        else:
+            p.send_signal(signal.SIGSTOP)
+            time.sleep(case.stop_s)
+            p.send_signal(signal.SIGCONT)
+
+    def recover(self, case: ProcessCase) -> None:
+        if not self.stack.alive()[case.node]:
+            self.stack.start((case.node,))
+            self.client.wait_for_nodes((case.node,), READY_S)
+
+
+def run(out_dir, write=lambda s: print(s, flush=True), log_dir=None,
+        cases=CASES) -> List[faults.Row]:
+    """Play the process faults; one row each."""
+    import tempfile
+
+    from maglev_control.controller import ControllerConfig
+
+    limit = ControllerConfig().current_limit_a
+    out = pathlib.Path(out_dir) / "process_faults"
+    logs = tempfile.TemporaryDirectory(prefix="maglev-faults-") if log_dir is None else None
+    h = Harness(out, pathlib.Path(log_dir or logs.name), write)
+    marks = []
+    try:
+        h.start()
+        why = h.levitate()
+        if why:
+            raise RuntimeError(f"the first lift-off failed: {why}")
+        for case in cases:
+            write(f"{case.name}")
+            t_wall = time.time()
+            before = {n: a for n, a in h.stack.alive().items()}
+            h.inject(case)
+            h.client.spin_until(lambda: False, WATCH_S)
+            crashed = [n for n, a in h.stack.alive().items() if before[n] and not a
+                       and n != case.node]
+            h.recover(case)
+            why = h.levitate()
+            marks.append((case, t_wall, time.time(), why, crashed))
+    finally:
+        try:
+            h.stop()
+        finally:
+            if logs is not None:
+                logs.cleanup()
+    data = faults.load(out, lockstep=False)
+    rows = []
+    # resting on the z stop: the limit less the contact's compression by the weight
+    from maglev_description.machine import DEFAULT, G0
+
+    st = DEFAULT.stops
+    rest_z = -(st.translation_m + DEFAULT.body.mass_kg * G0 / st.stiffness_n_per_m)
+    drop = float(np.sqrt(2 * 9.80665 * abs(rest_z)))
+    for case, t0, t1, why, crashed in marks:
+        rows.append(judge(case, data, t0, t1, why, crashed, rest_z, limit, drop))
+    return rows
+
+
+def judge(case: ProcessCase, data: faults.Data, t0: float, t1: float, why: str,
+          crashed: List[str], rest_z: float, limit: float, drop: float) -> faults.Row:
+    """The row of a process fault injected at wall time ``t0`` (recovered by ``t1``)."""
+    row = faults.Row(case.name, crashes=len(crashed))
+    if crashed:
+        row.failures.append(f"{', '.join(crashed)} exited")
+    found = [(t, name, m) for t, name, lv, m, _ in data.diag if t0 <= t <= t0 + WATCH_S + 1.0
+             and lv >= 1 and not name.endswith(f"/{case.node}")
+             and not name.startswith(f"{contract.NAMESPACE}/{case.node}:")]
+    stall = case.stop_s is not None and case.stop_s < COMMAND_TIMEOUT_S
+    if found:
+        row.detected = True
+        row.detection_ms = round((found[0][0] - t0) * 1e3, 1)
+        row.reaction = f"{found[0][1]}: {found[0][2]}"
+    elif stall:  # shorter than the command timeout: nothing to name, nothing changes
+        row.detected = True
+        row.reaction = "shorter than the driver's command timeout: nothing changes"
+    else:
+        row.failures.append("no node named it in /diagnostics")
+    window = (data.command_t >= t0) & (data.command_t <= t0 + WATCH_S)
+    if window.any():
+        row.max_current_a = round(float(max(data.command_max[window].max(),
+                                            data.current_max[window].max())), 4)
+    if row.max_current_a > limit + 1e-9:
+        row.failures.append(f"{row.max_current_a:g} A beyond the {limit:g} A limit")
+    down = faults.touchdown(data, t0, t0 + WATCH_S, rest_z)
+    if down is not None:
+        row.impact_velocity_mm_s = round(down[1] * 1e3, 1)
+        row.landing = "dropped" if down[1] > min(faults.IMPACT_MAX, faults.DROP_SHARE * drop) \
+            else "controlled"
+    elif case.node == "plant":
+        row.landing = "dropped"  # the simulated body is gone; it restarts on its stops
+    if stall and row.landing != "levitated":
+        row.failures.append("a stall shorter than the command timeout made the body land")
+    row.recovered = not why
+    if why:
+        row.failures.append(f"levitate after the recovery: {why}")
+    return row

@@ -1,0 +1,103 @@
+"""The fault matrix's pure parts (maglev_tools.faults, maglev_tools.soak): the rows, the
+scenario they make, the touchdown speed and the verdict on synthetic trajectories whose answer
+is known from kinematics, and the soak's figures."""
+
+import math
+
+import numpy as np
+import pytest
+
+from maglev_tools import faults, scenario as sc, soak
+
+
+def test_the_matrix_has_every_sensor_mode_and_coil_mode_and_the_probes():
+    rows = faults.matrix(lockstep=True)
+    names = [r.name for r in rows]
+    assert len([r for r in rows if r.kind == "sensor"]) == 6 * 4
+    assert len([r for r in rows if r.kind == "coil"]) == 14 * 2
+    assert names[-3:] == ["malformed messages", "set-point beyond range", "/clock lost"]
+    assert len(set(names)) == len(names)
+    realtime = [r.name for r in faults.matrix(lockstep=False)]
+    assert "/clock lost" not in realtime  # no /clock on the system clock
+    assert {"controller killed", "controller stopped 10 ms", "controller stopped 50 ms",
+            "controller stopped 500 ms",
+            "driver killed", "plant killed"} <= set(realtime)
+
+
+def test_only_selects_by_glob_and_refuses_a_pattern_that_matches_nothing():
+    rows = faults.matrix(lockstep=True)
+    got = faults.select(rows, ["hall z1 *", "coil A' open"])
+    assert [r.name for r in got] == ["hall z1 stuck", "hall z1 dead", "hall z1 noisy",
+                                     "hall z1 jump", "coil A' open"]
+    with pytest.raises(ValueError, match="matches no fault"):
+        faults.select(rows, ["hall q9 *"])
+
+
+def test_the_scenario_of_the_whole_matrix_is_well_formed_and_sets_then_clears_each_fault():
+    rows = faults.matrix(lockstep=True)
+    s = sc.parse(faults.scenario_text(rows), "<matrix>")
+    sets = [e for e in s.events if e.kind == "set"]
+    fault_rows = [r for r in rows if r.kind in ("sensor", "coil")]
+    assert len(sets) == 2 * len(fault_rows)
+    for r, (inject, clear) in zip(fault_rows, zip(sets[::2], sets[1::2])):
+        assert inject.name == clear.name and clear.value == "none" and inject.value == r.mode
+    assert "fault.coil.A_prime" in {e.name for e in sets}  # A' by its parameter name
+    # one lift-off per row plus the last row's recovery, each followed by a settled wait
+    assert len([e for e in s.events if e.kind == "levitate"]) == len(fault_rows) + 2
+
+
+def synthetic(t_land, v_land, rest=-1.5e-3, dt=1e-3, t_end=2.0):
+    """Held at z = 0, then down at constant speed v_land onto the stops at t_land."""
+    t = np.arange(0.0, t_end, dt)
+    z = np.where(t < t_land - abs(rest) / v_land, 0.0, np.maximum(rest, -(t - (
+        t_land - abs(rest) / v_land)) * v_land))
+    z[t < 0.2] = rest
+    truth = np.column_stack([t, 0 * t, 0 * t, z])
+    return faults.Data(truth, truth.copy(), t.copy(), np.full(len(t), 0.8),
+                       np.full(len(t), 0.8), [], [])
+
+
+def test_touchdown_speed_is_the_descent_speed_of_a_constant_speed_landing():
+    data = synthetic(1.5, 0.010)  # 10 mm/s, on the stops at 1.5 s
+    t, v = faults.touchdown(data, 1.0, 2.0, -1.5e-3)
+    # within the 20 um band of the stops: 2 ms before the contact
+    assert t == pytest.approx(1.5 - 20e-6 / 0.010, abs=1.5e-3)
+    assert v == pytest.approx(0.010, rel=1e-6)
+
+
+def test_a_fast_landing_is_judged_a_drop_and_a_slow_one_controlled():
+    drop = math.sqrt(2 * 9.80665 * 1.5e-3)
+    case = faults.Case("sensor", "z1", "dead")
+    diag = [(1.0, "/maglev/controller: control loop", 2, "Hall sensor z1 at a rail", {})]
+    for speed, landing in ((0.010, "controlled"), (0.15, "dropped")):
+        data = synthetic(1.5, speed)
+        data.diag = diag
+        row = faults.judge_fault(case, data, 1.0, 1.9, None, -1.5e-3, 2.0, drop)
+        assert row.landing == landing and row.detected and row.detection_ms == 0.0
+        assert row.passed == (landing == "controlled"), row.failures
+
+
+def test_a_fault_never_named_or_beyond_the_current_limit_fails():
+    data = synthetic(1.5, 0.010)
+    data.command_max[1200] = 2.5
+    row = faults.judge_fault(faults.Case("coil", "G", "open"), data, 1.0, 1.9, 1.8,
+                             -1.5e-3, 2.0, 0.17)
+    assert not row.detected and not row.passed
+    assert any("2.5 A beyond" in f for f in row.failures)
+
+
+def test_rss_growth_is_the_slope_after_the_warm_up():
+    # 3 MiB in the first minute (allocations that settle), then 1 MiB per 10 minutes: 6 MiB/h
+    samples = [(t, 100 + min(t, 60) / 20 + max(0.0, t - 60) / 600) for t in range(0, 3600, 10)]
+    assert soak.growth_mib_per_h(samples) == pytest.approx(6.0, rel=1e-6)
+    assert soak.growth_mib_per_h(samples[:5]) is None
+
+
+def test_the_worst_minute_is_the_share_of_its_own_samples():
+    s = soak.Seconds()
+    for k in range(180):  # three minutes; the second one has 10 late answers per second
+        late = 10 if 60 <= k < 120 else 0
+        s.add(float(k), {"answered_samples": "1000", "unanswered_samples": "0",
+                         "on_time_pct": f"{100 * (1000 - late) / 1000:.2f}"})
+    assert s.worst_minute() == pytest.approx(99.0)
+    assert s.share() == pytest.approx(100 - 10 * 60 / 180_000 * 100)
