@@ -101,3 +101,13 @@ def test_the_worst_minute_is_the_share_of_its_own_samples():
                          "on_time_pct": f"{100 * (1000 - late) / 1000:.2f}"})
     assert s.worst_minute() == pytest.approx(99.0)
     assert s.share() == pytest.approx(100 - 10 * 60 / 180_000 * 100)
+
+
+def test_the_refusal_bound_the_flood_and_the_verdict_assume_is_the_nodes_default():
+    import yaml
+
+    from maglev_bringup.environment import config_path
+
+    cfg = yaml.safe_load(config_path().read_text())
+    assert cfg["/**/driver"]["ros__parameters"]["command_reject_a"] == faults.REJECT_A
+    assert cfg["/**/plant"]["ros__parameters"]["current_reject_a"] == faults.REJECT_A

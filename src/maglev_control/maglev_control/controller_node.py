@@ -489,8 +489,10 @@ class ControllerNode(Node):
             self._last_limited = tuple(a for a, f in zip(AXIS_NAMES, cs.limited) if f)
         if usable:
             self._last_sample_ns = now_ns  # the stale check counts usable samples only
-            if self._rate is not None:
-                self._rate.sample(now_ns * 1e-9)
+        if volts is not None and self._rate is not None:
+            # the rate of the sample stream, usable or not (a failed sensor on the stops makes
+            # samples unusable, not late: the window must not span that stretch)
+            self._rate.sample(now_ns * 1e-9)
         self.counts["cycles"] += 1
         if mode is not self._last_mode:
             self._mode_changed(mode, c.fault)

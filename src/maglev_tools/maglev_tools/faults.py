@@ -10,10 +10,11 @@ flood, a set-point beyond range, a lost ``/clock``) are the runner's actions.
 
 Rows (``Case``): a Hall sensor stuck, dead, noisy or jumping (the plant's ``fault.hall.*``),
 one coil open or its amplifier stuck (the driver's ``fault.coil.*``), the flood, the set-point,
-and in lockstep the clock. Each sensor and coil row: lift-off, hold (z within 2 µm for 0.2 s),
-the fault; a sensor row then waits 0.9 s (the fault landing), a coil row steps z, x, y and yaw
-(COIL_STEPS: every coil then carries current) and back, on the coils left, and lands; then the fault is cleared and the next row lifts off (its
-lift-off is the previous row's recovery; the last row gets one of its own).
+in lockstep the clock, in real time the process faults (maglev_tools.process_faults). Each
+sensor and coil row: lift-off, hold (z within 2 µm for 0.2 s), the fault; a sensor row then
+waits 0.9 s (the fault landing), a coil row steps z, x, y and yaw (COIL_STEPS: every coil then
+carries current) and back, on the coils left, and lands; then the fault is cleared and the next
+row lifts off (its lift-off is the previous row's recovery; the last row gets one of its own).
 
 Criteria (the faults issue, docs/faults.md): detected; named at ERROR in /diagnostics within
 20 ms of the detection; no command beyond the current limit; a sensor or coil fault ends in a
@@ -50,6 +51,9 @@ TOUCHDOWN_BAND = 20e-6
 LEVITATED_BAND = 20e-6
 #: A set-point beyond the reachable range (the probe's request) [m].
 SETPOINT_BEYOND = 5e-3
+#: The nodes' refusal bound for coil arrays (the driver's command_reject_a, the plant's
+#: current_reject_a; their defaults) [A].
+REJECT_A = 10.0
 #: Wall time between two payloads of the flood [s] (the nodes' input queues hold 200).
 FLOOD_GAP_S = 0.002
 #: Wall time an action waits for a node's report [s].
@@ -64,7 +68,8 @@ PROBES_END_S = 2.6
 
 @dataclass(frozen=True)
 class Case:
-    """One row: ``kind`` sensor, coil, flood, setpoint or clock; ``target`` the sensor or coil."""
+    """One row: ``kind`` sensor, coil, flood, setpoint, clock or process; ``target`` the sensor,
+    the coil or the process fault's name; ``mode`` the sensor's or coil's failure."""
 
     kind: str
     target: str = ""
@@ -84,8 +89,7 @@ class Case:
 
 def matrix(lockstep: bool) -> List[Case]:
     """Every row: each sensor in each mode, each coil open and stuck, the probes."""
-    from maglev_description.machine import COIL_NAMES
-    from maglev_description.machine import DEFAULT
+    from maglev_description.machine import COIL_NAMES, DEFAULT
 
     rows = [Case("sensor", s, m) for s in DEFAULT.sensor_names for m in SENSOR_MODES]
     rows += [Case("coil", c, m) for c in COIL_NAMES for m in COIL_MODES]
@@ -130,8 +134,9 @@ def scenario_text(rows: Sequence[Case], name: str = "faults") -> str:
     text = f"scenario: {name}\ndescription: maglev faults ({len(rows)} rows)\nevents:\n"
     text += "  - at: 0.2s\n    levitate: {}\n"
     if probes:
+        # (a long timeout: in real time the probes hold the runner for a few seconds)
         text += (f"  - at: {PROBES_END_S}s\n    wait_until: {{axis: z, within: 2um, for: 0.2s, "
-                 "timeout: 3s}\n")
+                 "timeout: 20s}\n")
         text += "  - after: 0.1s\n    land: {}\n"
         first = "after: 1.0s"
     else:
@@ -193,11 +198,10 @@ def _wait_report(run, node: str, test, timeout_s: float = REPORT_WAIT_S):
 
 
 def _flood_plan(lockstep: bool) -> List[Tuple[flood.Target, List[Tuple[str, bytes]]]]:
-    from maglev_description.machine import COIL_NAMES
-    from maglev_description.machine import DEFAULT
+    from maglev_description.machine import COIL_NAMES, DEFAULT
 
     targets = flood.targets(len(DEFAULT.sensor_names), len(COIL_NAMES), DEFAULT.hall.rail_v,
-                            10.0, 10.0, lockstep)
+                            REJECT_A, REJECT_A, lockstep)
     return [(t, flood.payloads(t)) for t in targets]
 
 
@@ -395,13 +399,13 @@ def load(path, lockstep: bool, dt: float = 1e-3, t0_s: float = 0.0) -> Data:
 
 def _loop_array(msg) -> Optional[float]:
     """The largest |value| of a coil array the loop sends (14 finite values within the nodes'
-    10 A refusal bound, labelled coil); None for anything else."""
+    refusal bound REJECT_A, labelled coil); None for anything else."""
     from maglev_description.machine import COIL_NAMES
 
     data = np.asarray(msg.data, dtype=float)
     dims = msg.layout.dim
     if (len(data) != len(COIL_NAMES) or not np.all(np.isfinite(data))
-            or np.abs(data).max() > 10.0 or len(dims) != 1 or dims[0].label != "coil"):
+            or np.abs(data).max() > REJECT_A or len(dims) != 1 or dims[0].label != "coil"):
         return None
     return float(np.abs(data).max())
 
@@ -525,10 +529,10 @@ def judge_probe(case: Case, probe: Probe, data: Data, t_probe: float, t_end: flo
             row.failures.append("more refusals than messages sent: " + ", ".join(over))
         if errors:
             row.failures.append(f"{errors} callback errors")
-        # nothing was taken for a loop message: no more commands than samples, and in lockstep
-        # no message waited for a /clock of its own (a sample or command at a time already
-        # answered)
-        if len(data.command_max) > len(data.truth):
+        # nothing was taken for a loop message (lockstep, where the loop is one to one): no more
+        # commands than samples, and no message waited for a /clock of its own (a sample or
+        # command at a time already answered)
+        if data.lockstep and len(data.command_max) > len(data.truth):
             row.failures.append(f"{len(data.command_max)} commands for {len(data.truth)} "
                                 "samples: a malformed message was taken for a loop message")
         before = _last_values(data, until_s=PROBES_T["clock"] - 0.05)  # not the clock probe's

@@ -187,7 +187,9 @@ class Stack:
             out = subprocess.DEVNULL
             if self.log_dir is not None:
                 self.log_dir.mkdir(parents=True, exist_ok=True)
-                out = open(self.log_dir / f"{name}.log", "w")
+                # a node started again (a restart after a fault) appends to its log
+                out = open(self.log_dir / f"{name}.log",
+                           "a" if name in self.processes else "w")
             try:
                 self.processes[name] = subprocess.Popen(
                     node_command(package, name, self.args_for(name)), env=env, stdout=out,

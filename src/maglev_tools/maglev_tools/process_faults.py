@@ -190,7 +190,7 @@ def run(out_dir, write=lambda s: print(s, flush=True), log_dir=None,
 
     st = DEFAULT.stops
     rest_z = -(st.translation_m + DEFAULT.body.mass_kg * G0 / st.stiffness_n_per_m)
-    drop = float(np.sqrt(2 * 9.80665 * abs(rest_z)))
+    drop = float(np.sqrt(2 * G0 * abs(rest_z)))
     for case, t0, t1, why, crashed in marks:
         rows.append(judge(case, data, t0, t1, why, crashed, rest_z, limit, drop))
     return rows
@@ -202,19 +202,24 @@ def judge(case: ProcessCase, data: faults.Data, t0: float, t1: float, why: str,
     row = faults.Row(case.name, crashes=len(crashed))
     if crashed:
         row.failures.append(f"{', '.join(crashed)} exited")
-    found = [(t, name, m) for t, name, lv, m, _ in data.diag if t0 <= t <= t0 + WATCH_S + 1.0
-             and lv >= 1 and not name.endswith(f"/{case.node}")
-             and not name.startswith(f"{contract.NAMESPACE}/{case.node}:")]
+    others = [(t, name, lv, m) for t, name, lv, m, _ in data.diag
+              if t0 <= t <= t0 + WATCH_S + 1.0 and not name.endswith(f"/{case.node}")
+              and not name.startswith(f"{contract.NAMESPACE}/{case.node}:")]
+    errors = [(t, name, m) for t, name, lv, m in others if lv >= 2]
     stall = case.stop_s is not None and case.stop_s < COMMAND_TIMEOUT_S
-    if found:
+    if stall:  # shorter than the command timeout: nothing to name, nothing changes
         row.detected = True
-        row.detection_ms = round((found[0][0] - t0) * 1e3, 1)
-        row.reaction = f"{found[0][1]}: {found[0][2]}"
-    elif stall:  # shorter than the command timeout: nothing to name, nothing changes
+        warned = [f"{name}: {m}" for _, name, lv, m in others if lv == 1]
+        row.reaction = ("shorter than the driver's command timeout: nothing changes"
+                        + (f" ({warned[0]})" if warned else ""))
+        if errors:
+            row.failures.append(f"a stall shorter than the command timeout: {errors[0][2]}")
+    elif errors:
         row.detected = True
-        row.reaction = "shorter than the driver's command timeout: nothing changes"
+        row.detection_ms = round((errors[0][0] - t0) * 1e3, 1)
+        row.reaction = f"{errors[0][1]}: {errors[0][2]}"
     else:
-        row.failures.append("no node named it in /diagnostics")
+        row.failures.append("no other node named it at ERROR in /diagnostics")
     window = (data.command_t >= t0) & (data.command_t <= t0 + WATCH_S)
     if window.any():
         row.max_current_a = round(float(max(data.command_max[window].max(),

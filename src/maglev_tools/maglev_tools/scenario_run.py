@@ -416,14 +416,18 @@ class _Run:
         """The plant step of the next action (None: none left)."""
         return on_grid(self.actions[0].t_s, self.dt_ns) if self.actions else None
 
-    def _do_actions(self) -> None:
+    def _do_actions(self) -> bool:
+        """Do the actions that are due; whether any was."""
         # lockstep: once the sample before the action's step is in (the horizon holds the plant
         # there), so an action lands between two exact steps; real time: at its wall time
+        done = False
         while self.actions and self.now_ns() >= self._action_ns() - (
                 self.dt_ns if self.lockstep else 0):
             action = self.actions.popleft()
             action.do(self)
             self.progress()
+            done = True
+        return done
 
     def progress(self) -> None:
         """Note progress now (an action that held the run must not count as a stall)."""
@@ -459,7 +463,8 @@ class _Run:
         while self.taps:
             topic, data = self.taps.popleft()
             msg = deserialize_message(data, PoseStamped)
-            t_ns = _stamp_ns(data) if self.lockstep else time.time_ns() - self.t0_ns
+            # the sample's own time (real time: the plant's wall clock), not when it is drained
+            t_ns = _stamp_ns(data) - (0 if self.lockstep else self.t0_ns)
             try:
                 pose = cdr.read_pose(msg)
             except ValueError:
@@ -619,7 +624,10 @@ class _Run:
         while not found:
             self._check()
             self.drain_taps(on_pose)
-            self._do_actions()
+            if found:
+                break
+            if self._do_actions():
+                continue  # the poses that came meanwhile are judged before the deadline is
             if time.time_ns() - self.t0_ns > deadline_ns:
                 return None
             self.client.executor.spin_once(timeout_sec=0.002)

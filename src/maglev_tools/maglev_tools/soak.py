@@ -1,7 +1,8 @@
 """``maglev soak --minutes M``: the real-time stack kept levitated for M minutes, a set-point
 step every ``step_s`` (z between 0 and +50 µm), watched from a light process: the plant's
 per-second answer timing (``/diagnostics``: answered, unanswered, on time), the driver's
-lifecycle transitions (a watchdog trip deactivates it), and each node's resident memory
+lifecycle transitions (a watchdog trip deactivates it: counted, then the driver is re-activated
+and the body levitated again, so the run goes on), and each node's resident memory
 (``/proc/<pid>/status``, every 10 s). ``--record`` records every topic beside it.
 
 Reported: the on-time share over the run and the worst minute's, unanswered samples, watchdog
@@ -148,6 +149,7 @@ def run(minutes: float, record_dir: Optional[str] = None, step_s: float = 5.0,
         seconds.rows.clear()
         end = t_start + minutes * 60.0
         next_step, next_rss, up = t_start + step_s, t_start, False
+        rearmed = 0
         while time.monotonic() < end:
             now = time.monotonic()
             if now >= next_step:
@@ -168,6 +170,16 @@ def run(minutes: float, record_dir: Optional[str] = None, step_s: float = 5.0,
             for name, alive in stack.alive().items():
                 if not alive:
                     raise RuntimeError(f"the {name} node exited")
+            if len(trips) > rearmed:  # counted; the soak goes on levitated
+                rearmed = len(trips)
+                write(f"soak: watchdog trip at {trips[-1] / 60:.2f} min: the driver is "
+                      "re-activated and the body levitated again")
+                try:
+                    client.activate_driver(timeout_s=10.0)
+                    client.spin_until(lambda: False, 0.5)
+                    client.trigger("controller/levitate", timeout_s=10.0)
+                except (TimeoutError, RuntimeError) as err:
+                    write(f"soak: re-arming failed: {err}")
             client.executor.spin_once(timeout_sec=0.05)
         client.trigger("controller/land", timeout_s=10.0)
     finally:
@@ -201,6 +213,7 @@ def run(minutes: float, record_dir: Optional[str] = None, step_s: float = 5.0,
                                              if a + u), default=None)),
         "unanswered_samples": unanswered,
         "watchdog_trips": len(trips),
+        "watchdog_trips_at_min": [round(t / 60.0, 2) for t in trips],
         "rss_growth_mib_per_h": {n: _round(growth_mib_per_h(v), 2) for n, v in rss.items()},
         "rss_mib_last": {n: _round(v[-1][1], 1) for n, v in rss.items() if v},
         "recorder_error": repr(errors[0]) if errors else "",

@@ -1,0 +1,34 @@
+"""`maglev soak`, short, with real node processes: the stack stays levitated through its
+set-point steps without a watchdog trip, the report has every figure the faults issue names,
+and the recorded bag opens in `rosbags` with messages of the loop in it. (The figures
+themselves are measurements: `maglev soak --minutes 60` for the long run.)"""
+
+import json
+import subprocess
+import sys
+
+import pytest
+from rosbags.rosbag2 import Reader
+
+pytestmark = pytest.mark.timeout(600)
+
+
+def test_a_short_soak_reports_every_figure_and_leaves_a_bag_that_opens(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "maglev_tools.cli", "soak", "--minutes", "0.5",
+                        "--step-s", "2", "--record", str(tmp_path), "--json"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode in (0, 1), r.stdout[-2000:] + r.stderr[-2000:]  # 1: a goal missed
+    report = json.loads(r.stdout)
+    for key in ("on_time_pct", "worst_minute_on_time_pct", "on_time_pct_per_s_min",
+                "unanswered_samples", "watchdog_trips", "rss_growth_mib_per_h", "rss_mib_last",
+                "bag", "bag_mib", "bag_opens"):
+        assert key in report, key
+    print(f"[measured] 30 s soak: {report['on_time_pct']} % on time, "
+          f"{report['unanswered_samples']} unanswered, {report['watchdog_trips']} trips")
+    assert report["watchdog_trips"] == 0  # the stack never stops itself
+    assert report["seconds"] >= 25  # the plant reported every second of the run
+    assert set(report["rss_mib_last"]) == {"plant", "controller", "driver"}
+    assert report["bag_opens"]
+    with Reader(report["bag"]) as reader:
+        topics = {c.topic for c in reader.connections}
+        assert "/maglev/pose/truth" in topics and reader.message_count > 10_000
