@@ -48,7 +48,9 @@ def test_each_death_is_named_by_the_node_that_sees_it(matrix):
     rows = {row["name"]: row for row in result["faults"]}
     assert rows["controller killed"]["reaction"].startswith("/maglev/driver")  # its watchdog
     assert "watchdog" in rows["controller killed"]["reaction"]
-    assert rows["plant killed"]["reaction"].startswith("/maglev/controller")  # stale stream
+    # no samples: no commands; the driver's 20 ms watchdog or the controller's 50 ms stale check,
+    # whichever sees it first
+    assert rows["plant killed"]["reaction"].startswith(("/maglev/driver", "/maglev/controller"))
     assert rows["driver killed"]["reaction"].startswith("/maglev/controller")
 
 
