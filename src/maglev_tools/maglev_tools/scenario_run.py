@@ -463,8 +463,7 @@ class _Run:
         while self.taps:
             topic, data = self.taps.popleft()
             msg = deserialize_message(data, PoseStamped)
-            # the sample's own time (real time: the plant's wall clock), not when it is drained
-            t_ns = _stamp_ns(data) - (0 if self.lockstep else self.t0_ns)
+            t_ns = _stamp_ns(data) if self.lockstep else time.time_ns() - self.t0_ns
             try:
                 pose = cdr.read_pose(msg)
             except ValueError:
