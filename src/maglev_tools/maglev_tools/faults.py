@@ -187,7 +187,7 @@ def _wait_report(run, node: str, test, timeout_s: float = REPORT_WAIT_S):
     found = []
 
     def ready():
-        d = run._report_of(node)
+        d = run.report_of(node)
         if d is not None and test(*d):
             found.append(d)
             return True

@@ -330,7 +330,7 @@ class _Run:
         self.client.spin_until(lambda: False, 0.3)  # the writers' side of the matches
         if not self._spin(lambda: self._value("controller", "driver_state") == "active", 30.0):
             raise RunError("the controller did not see the driver active within 30 s (its "
-                           f"last report: {self._report_of('controller')})")
+                           f"last report: {self.report_of('controller')})")
         self.say(f"recording into {self.out}")
 
     def _full(self, topic: str) -> str:
@@ -351,7 +351,7 @@ class _Run:
             self.statuses[(str(d["node"]), d["id"] if d["id"] is not None else -1,
                            str(d["status"]))] = d
 
-    def _report_of(self, node: str) -> Optional[Tuple[int, str, Dict[str, str]]]:
+    def report_of(self, node: str) -> Optional[Tuple[int, str, Dict[str, str]]]:
         """The node's last /diagnostics status (named by its full name, maybe ``: <part>``)."""
         fqn = f"{self.ns}/{node}"
         for name, d in list(self.diag.items()):
@@ -365,7 +365,7 @@ class _Run:
             self.diag[st.name] = (level, st.message, {kv.key: kv.value for kv in st.values})
 
     def _value(self, node: str, key: str) -> Optional[str]:
-        d = self._report_of(node)
+        d = self.report_of(node)
         return None if d is None else d[2].get(key)
 
     def _on_tap(self, topic: str, data: bytes) -> None:
@@ -400,7 +400,7 @@ class _Run:
         for (node, event_id, status), d in self.statuses.items():
             if status in ("refused", "failed"):
                 raise RunError(f"{node} {status} event {event_id}: {d.get('reason')}")
-        plant = self._report_of("plant")
+        plant = self.report_of("plant")
         if plant is not None and plant[0] >= 2 and "stalled" in plant[1]:
             raise RunError(f"plant: {plant[1]}")
         return False
