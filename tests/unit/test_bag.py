@@ -512,6 +512,36 @@ def test_info_of_a_missing_bag_says_so(tmp_path):
         bag.info(tmp_path / "empty")
 
 
+def test_a_chunk_index_pointing_past_any_file_is_a_corrupt_bag_not_an_os_error(recorded,
+                                                                              tmp_path):
+    """A damaged chunk offset in the summary (2**60: the reader's seek fails with EINVAL, an
+    OSError the file system never caused) is a ValueError naming the file, as any damage is.
+    MCAP layout: the footer record (opcode 0x02) holds the summary's start and its CRC (0: not
+    checked); a chunk index record (opcode 0x08) holds the chunk's offset after two times."""
+    import shutil
+    import struct
+    path = recorded[0]
+    bad = tmp_path / path.name
+    shutil.copytree(path, bad)
+    mcap = bad / f"{path.name}_0.mcap"
+    b = bytearray(mcap.read_bytes())
+    footer = len(b) - 8 - (1 + 8 + 20)
+    assert b[footer] == 0x02
+    (summary_start,) = struct.unpack_from("<Q", b, footer + 9)
+    struct.pack_into("<I", b, footer + 9 + 16, 0)
+    pos, damaged = summary_start, 0
+    while pos < footer:
+        (length,) = struct.unpack_from("<Q", b, pos + 1)
+        if b[pos] == 0x08:
+            struct.pack_into("<Q", b, pos + 9 + 16, 2 ** 60)
+            damaged += 1
+        pos += 9 + length
+    assert damaged >= 1
+    mcap.write_bytes(bytes(b))
+    with pytest.raises(ValueError, match="corrupt MCAP"):
+        list(bag.read(bad))
+
+
 def test_a_corrupt_bag_is_a_value_error_never_a_crash(recorded, tmp_path):
     """Damaged chunks (zstd, record framing, channel ids) give one clear error for
     `maglev bag info`, `maglev plot` and the demo's report, whatever the damage."""

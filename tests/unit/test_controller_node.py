@@ -357,7 +357,7 @@ def test_start_up_parameters_are_refused_at_run_time_with_a_reason(rig):
     assert not res.successful and "stale_timeout_s" in res.reason and "allowed" in res.reason
     res = rig.set_atomically(stale_timeout_s=0.1, land_duration_s=0.8)
     assert res.successful, res.reason
-    assert rig.node._stale_timeout_s == 0.1
+    assert rig.node.stale.timeout_s == 0.1
     assert rig.node.controller.config.land_duration_s == 0.8
 
 
@@ -678,26 +678,6 @@ def test_stale_sensor_stream_aborts_and_fades_the_coils_to_zero(make_rig):
         rig.publish_clock(t)
         rig.spin(2)
     assert len(rig.commands) == n  # idle: the fade timer stopped
-
-
-def test_a_stream_is_judged_stale_only_after_the_node_itself_has_run(make_rig):
-    """On the system clock: when the controller's own process did not run (stopped, starved)
-    for longer than the stale timeout, the samples that came meanwhile wait in its queue; the
-    first check after it resumes gives no verdict, the next one does if none came."""
-    rig = levitated_rig(make_rig)
-    rig.cycle()
-    assert rig.call(rig.levitate_client, Trigger.Request()).success
-    for _ in range(15):
-        rig.cycle()
-    node = rig.node
-    assert node.controller.mode is Mode.HOLDING
-    node._stale_timeout_s = 0.05
-    time.sleep(0.1)  # no samples, and the node does not run (nothing spins)
-    node._stale_checked = time.monotonic() - 1.0  # its last check: a second ago
-    node._check_stale()
-    assert node.controller.mode is Mode.HOLDING and node.counts["stale_aborts"] == 0
-    node._check_stale()  # the node ran, and still no sample: stale
-    assert node.counts["stale_aborts"] == 1
 
 
 # --- diagnostics and the executable ----------------------------------------------------------

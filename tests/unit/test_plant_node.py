@@ -25,9 +25,9 @@ def test_currents_the_model_refuses_put_the_body_back_instead_of_crashing(contex
     node = PlantNode(context=context, parameter_overrides=[
         Parameter("mode", value="lockstep"), Parameter("current_reject_a", value=1e300)])
     try:
-        node.waiting = True  # as if a sample were waiting for its answer
+        node.lockstep.waiting = True  # as if a sample were waiting for its answer
         node.on_currents(cdr.ArrayMessage("coil", 14).encode([1e299] * 14))
-        node.waiting = True
+        node.lockstep.waiting = True
         assert node.on_currents(cdr.ArrayMessage("coil", 14).encode([0.0] * 14))
         assert node.divergences == 1 and node.steps == 2
     finally:
@@ -46,7 +46,7 @@ def test_lockstep_look_ahead_publishes_what_stepping_on_each_answer_would(contex
         for name in sent:
             pub = getattr(node, f"{name}_pub")
             pub.publish = sent[name].append
-        node.started = True
+        node.lockstep.started = True
         node._lockstep_publish()  # as on_lockstep_watch starts the loop
         answers = [[0.2 * math.sin(0.3 * k + c) for c in range(14)] for k in range(n)]
         for a in answers:
@@ -88,11 +88,11 @@ def test_lockstep_time_never_goes_on_without_an_answer_a_stall_is_reported(conte
         node.hall_pub.publish = hall.append
         statuses = []
         node.report.publisher.publish = statuses.append
-        node.started = True
+        node.lockstep.started = True
         node._lockstep_publish()
 
         def stall():  # lockstep_stall_s of wall time without an answer
-            node.last_publish_wall -= 2 * node.stall_s
+            node.lockstep.last_publish_s -= 2 * node.stall_s
             node.on_lockstep_watch()
         for _ in range(3):
             stall()

@@ -1,4 +1,5 @@
-"""Tests of maglev_driver.watchdog: timeout, latched trip, linear ramp-down, re-arming.
+"""Tests of maglev_driver.watchdog: timeout, latched trip, linear ramp-down, re-arming, and
+the driver's response to a trip (report once at the trip, latch once when the ramp is over).
 
 Deterministic: every time is passed explicitly; no wall clock.
 """
@@ -9,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from maglev_driver.watchdog import CommandWatchdog, WatchdogConfig
+from maglev_driver.watchdog import CommandWatchdog, TripResponse, WatchdogConfig
 
 N = 14
 MS = 1e-3
@@ -258,3 +259,29 @@ def test_apply_rejects_non_finite_or_malformed_commands_naming_commands_a(bad):
     w.feed(0.0)
     with pytest.raises(ValueError, match=r"commands_a = .* is invalid"):
         w.apply(bad, 0.0)
+
+
+# --- the driver's response to a trip -----------------------------------------------------------
+
+def test_a_trip_is_reported_once_at_the_trip_and_latched_once_when_the_ramp_is_over():
+    """Default config: trip at 20.5 ms, 100 ms ramp; the ramp ends at 120.5 ms (where apply
+    first returns exact zeros)."""
+    w = _tripped_at(0.0205)
+    r = TripResponse()
+    assert r.to_report(w) and not r.to_report(w)  # once
+    assert not r.to_latch(w, 0.1204)  # still ramping: the outputs are not zero yet
+    assert np.abs(w.apply(HELD, 0.1204)).max() > 0
+    assert r.to_latch(w, 0.1205) and not r.to_latch(w, 0.2)  # the ramp is over, once
+    np.testing.assert_array_equal(w.apply(HELD, 0.1205), np.zeros(N))
+    r.reset()
+    w.rearm(0.3)
+    assert not r.to_report(w) and not r.to_latch(w, 1.0)  # re-armed: nothing to respond to
+
+
+def test_an_untripped_watchdog_needs_no_response():
+    w = CommandWatchdog()
+    w.feed(0.0)
+    w.apply(HELD, 0.0)
+    r = TripResponse()
+    assert not r.to_report(w) and not r.to_latch(w, 0.01)
+    assert not w.ramp_over(0.01)

@@ -203,7 +203,7 @@ _LIFECYCLE_LABELS = {
     State.TRANSITION_STATE_DEACTIVATING: "deactivating",
     State.TRANSITION_STATE_ERRORPROCESSING: "errorprocessing",
 }
-_ACTIVE = "active"
+_ACTIVE = supervision.DRIVER_ACTIVE
 _FLYING = (Mode.LEVITATING, Mode.HOLDING, Mode.LANDING)
 #: Modes in which the body flies clear of its stops (the noise and jump checks run).
 _CLEAR_OF_STOPS = (Mode.LEVITATING, Mode.HOLDING)
@@ -239,7 +239,7 @@ class ControllerNode(Node):
         self.controller = Controller(config)
         self.controller.set_setpoint({a: p[f"setpoint.{a}"] for a in AXIS_NAMES})
         self._dt = config.period_s
-        self._stale_timeout_s = self._check_stale_timeout(p["stale_timeout_s"])
+        self.stale = supervision.StaleStream(self._check_stale_timeout(p["stale_timeout_s"]))
         self._levitate_after = int(p["levitate_after_cycles"])
         self._rate = (supervision.LoopRate(self._dt, p["rate_check_cycles"])
                       if p["rate_check_cycles"] else None)
@@ -313,12 +313,11 @@ class ControllerNode(Node):
         # scenario events (maglev_ros.events): levitate, land and parameters at a node time
         self.events = event_link.EventLink(self, "controller", self._apply_event)
 
-        # driver state cache
-        self.driver_state = "unknown"
+        # the driver's lifecycle state (supervision.DriverState), polled and from its events
+        self.driver = supervision.DriverState(self._driver_fqn(), DRIVER_ANSWER_TIMEOUT_S)
         self._state_client = self.create_client(GetState, DRIVER_GET_STATE)
         self._state_future = None
-        self._state_sent = 0.0
-        self._state_epoch = 0
+        self._driver_label = self.driver.label  # the last one logged
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         # one steady housekeeping timer: driver poll every tick, diagnostics every 4th
         self._ticks = 0
@@ -326,7 +325,6 @@ class ControllerNode(Node):
         self.create_timer(DRIVER_POLL_PERIOD_S, self._housekeeping, clock=steady)
         # stale stream watch (runs only while not idle) and the release fade without samples
         # (created only while needed), both on the node clock
-        self._stale_checked: Optional[float] = None  # wall time of the last stale check
         self._stale_timer = self.create_timer(STALE_CHECK_PERIOD_S, self._check_stale,
                                               autostart=False)
         self._fade_timer = None
@@ -361,7 +359,7 @@ class ControllerNode(Node):
         if config_changes:
             c.set_timing(**config_changes)
         if stale is not None:
-            self._stale_timeout_s = stale
+            self.stale.timeout_s = stale
         names = ", ".join(p.name for p in params)
         self.get_logger().info(f"parameters set: {names}")
         return SetParametersResult(successful=True)
@@ -611,7 +609,7 @@ class ControllerNode(Node):
                                     f"e.g. `maglev up` or change_state on {self._driver_fqn()}")
                 return response
             age = self._sample_age_s()
-            if age is None or age > self._stale_timeout_s:
+            if age is None or age > self.stale.timeout_s:
                 response.success = False
                 why = (f" (the last one: {self._last_invalid_reason})"
                        if self._last_invalid_reason else "")
@@ -700,49 +698,48 @@ class ControllerNode(Node):
 
     def _poll_driver(self) -> None:
         try:
-            fut = self._state_future
-            if fut is not None:
-                if not fut.done():
-                    if time.monotonic() - self._state_sent < DRIVER_ANSWER_TIMEOUT_S:
-                        return
-                    self._state_client.remove_pending_request(fut)
-                    fut.cancel()
-                    self._set_driver_state(f"unknown (no answer from "
-                                           f"{self._driver_fqn()}/get_state)", definite=False)
-                self._state_future = None
-            if not self._state_client.service_is_ready():
-                self._set_driver_state(f"not running (no {self._driver_fqn()}/get_state "
-                                       "service)", definite=True)
-                return
-            epoch = self._state_epoch
-            fut = self._state_client.call_async(GetState.Request())
-            self._state_future, self._state_sent = fut, time.monotonic()
-            fut.add_done_callback(lambda f, e=epoch: self._on_driver_state(f, e))
+            token = self.driver.poll(time.monotonic(), self._state_client.service_is_ready())
+            if token is not None:
+                old = self._state_future
+                if old is not None and not old.done():  # given up: its answer is dropped
+                    self._state_client.remove_pending_request(old)
+                    old.cancel()
+                fut = self._state_future = self._state_client.call_async(GetState.Request())
+                fut.add_done_callback(lambda f, k=token: self._on_driver_state(f, k))
+            self._driver_state_known()
         except Exception as exc:
             self._callback_failed("driver_poll", exc)
 
-    def _on_driver_state(self, fut, epoch: int) -> None:
+    def _on_driver_state(self, fut, token: int) -> None:
         try:
-            if fut.cancelled() or epoch != self._state_epoch:
-                return  # a transition event arrived since the request was sent: it is newer
+            if fut.cancelled():
+                return
             res = fut.result()
-            if res is not None:
-                self._set_driver_state(_state_label(res.current_state), definite=True)
+            self.driver.answered(token, None if res is None else _state_label(res.current_state))
+            self._driver_state_known()
         except Exception as exc:
             self._callback_failed("driver_state", exc)
 
     def _on_transition_event(self, msg: TransitionEvent) -> None:
         try:
-            self._state_epoch += 1
-            self._set_driver_state(_state_label(msg.goal_state), definite=True)
+            self.driver.transition(_state_label(msg.goal_state))
+            self._driver_state_known()
         except Exception as exc:
             self._callback_failed("transition_event", exc)
 
-    def _set_driver_state(self, label: str, definite: bool) -> None:
-        if label != self.driver_state:
-            self.get_logger().info(f"driver state: {self.driver_state} -> {label}")
-        self.driver_state = label
-        if definite and label != _ACTIVE and self.controller.mode in _FLYING:
+    @property
+    def driver_state(self) -> str:
+        """The driver's lifecycle state as far as the controller knows it."""
+        return self.driver.label
+
+    def _driver_state_known(self) -> None:
+        """Log a new driver state; release the coils while flying if the driver is definitely
+        not active."""
+        label = self.driver.label
+        if label != self._driver_label:
+            self.get_logger().info(f"driver state: {self._driver_label} -> {label}")
+            self._driver_label = label
+        if self.driver.releases() and self.controller.mode in _FLYING:
             reason = f"driver is {label}"
             self.controller.abort(reason)
             self.counts["driver_aborts"] += 1
@@ -763,24 +760,16 @@ class ControllerNode(Node):
                 return
             if self._fade_timer is not None:
                 return
-            wall, self._stale_checked = self._stale_checked, time.monotonic()
-            if (not self.clock_catch_up.simulated and wall is not None
-                    and self._stale_checked - wall > self._stale_timeout_s):
-                # this process did not run (stopped, starved) for longer than the timeout: the
-                # samples that came meanwhile wait in its queue; judge once they are taken
-                return
-            age = self._sample_age_s()
-            if age is not None and age <= self._stale_timeout_s:
+            reason = self.stale.check(time.monotonic(), self._sample_age_s(),
+                                       own_gap_counts=not self.clock_catch_up.simulated)
+            if reason is None:
                 return
             if mode is not Mode.RELEASING:
-                what = "no usable Hall sample received" if age is None else \
-                    f"no usable Hall sample for {age * 1e3:.0f} ms"
-                reason = f"stale sensor stream: {what}"
                 self.controller.abort(reason)
                 self.counts["stale_aborts"] += 1
                 self._last_fault_logged = reason
                 self.get_logger().error(f"{reason} (stale_timeout_s = "
-                                        f"{self._stale_timeout_s:g}): releasing the coils")
+                                        f"{self.stale.timeout_s:g}): releasing the coils")
             self._fade_timer = self.create_timer(self._dt, self._fade_cycle)
         except Exception as exc:
             self._callback_failed("stale_check", exc)
@@ -875,7 +864,7 @@ class ControllerNode(Node):
                        "last_event_problem": self.events.last_problem,
                        "last_limited_axes": " ".join(self._last_limited),
                        "setpoint": " ".join(f"{v:.6g}" for v in c.setpoint.tolist()),
-                       "stale_timeout_s": f"{self._stale_timeout_s:g}",
+                       "stale_timeout_s": f"{self.stale.timeout_s:g}",
                        "clock_waits": self.clock_catch_up.waits,
                        "clock_wait_timeouts": self.clock_catch_up.timeouts,
                        "scheduling": self.scheduling})

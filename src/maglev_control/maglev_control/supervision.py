@@ -54,3 +54,104 @@ class LoopRate:
                     "waits for answers that do not reach it: the middleware is still "
                     "discovering the nodes, or the machine is too busy)")
         return ""
+
+
+#: The driver's lifecycle label in which the controller may drive the coils.
+DRIVER_ACTIVE = "active"
+
+
+class DriverState:
+    """What the controller knows of the driver's lifecycle state, from two sources: a
+    ``get_state`` request every poll, and the driver's transition events, which are newer
+    than any answer to a request sent before them.
+
+    ``poll(t_s, service_ready)`` says whether to send a request now (a token for its answer,
+    else None); a request without an answer after ``answer_timeout_s`` is given up (the state
+    is then unknown) and a new one sent; ``answered(token, label)`` takes an answer,
+    ``transition(label)`` an event. ``label`` is what is known; ``definite`` is False while it
+    is only a guess (no answer), so a missing answer alone never makes the controller release
+    the coils. ``changed`` counts every new label, for the node's log."""
+
+    def __init__(self, driver_name: str, answer_timeout_s: float = 1.0) -> None:
+        if not (math.isfinite(answer_timeout_s) and answer_timeout_s > 0):
+            raise ValueError(f"answer_timeout_s = {answer_timeout_s!r} is invalid: allowed "
+                             "(0, inf) s")
+        self.driver_name = driver_name
+        self.answer_timeout_s = answer_timeout_s
+        self.label = "unknown"
+        self.definite = False
+        self._token = 0          # the last request's
+        self._sent_s: Optional[float] = None  # when the request in flight was sent
+        self._superseded = False  # a transition event came after it was sent
+
+    @property
+    def active(self) -> bool:
+        return self.label == DRIVER_ACTIVE
+
+    def releases(self) -> bool:
+        """Whether what is known obliges the controller to release the coils now: the driver
+        is definitely not active."""
+        return self.definite and not self.active
+
+    def _set(self, label: str, definite: bool) -> None:
+        self.label, self.definite = label, definite
+
+    def poll(self, t_s: float, service_ready: bool) -> Optional[int]:
+        """One poll at ``t_s``: the token of a request to send now, or None (one is in flight
+        and not late yet, or the driver has no ``get_state`` service: it does not run). A
+        request given up for lateness is superseded by the new one (drop its answer)."""
+        if self._sent_s is not None:
+            if t_s - self._sent_s < self.answer_timeout_s:
+                return None
+            self._sent_s = None
+            self._set(f"unknown (no answer from {self.driver_name}/get_state)", False)
+        if not service_ready:
+            self._set(f"not running (no {self.driver_name}/get_state service)", True)
+            return None
+        self._token += 1
+        self._sent_s, self._superseded = t_s, False
+        return self._token
+
+    def answered(self, token: int, label: Optional[str]) -> None:
+        """The answer to request ``token``: the driver's state ``label`` (None: the request
+        came back without one). Ignored for a request given up, and as a state when a
+        transition event came after the request was sent (the event is newer)."""
+        if token != self._token or self._sent_s is None:
+            return
+        self._sent_s = None
+        if label is not None and not self._superseded:
+            self._set(label, True)
+
+    def transition(self, label: str) -> None:
+        """A transition event: the driver's new state ``label``."""
+        self._superseded = True
+        self._set(label, True)
+
+
+class StaleStream:
+    """Whether the Hall sample stream has gone stale while the body is flying: no usable sample
+    for longer than ``timeout_s``.
+
+    ``check(t_wall_s, age_s, own_gap_counts)`` at each check: ``age_s`` is the age of the last
+    usable sample on the node clock (None: none yet); on the system clock a check that comes
+    more than ``timeout_s`` of wall time after the previous one (this process was stopped or
+    starved) judges nothing once: the samples that came meanwhile still wait in its queue.
+    On simulated time (``own_gap_counts`` False) wall time says nothing about the stream."""
+
+    def __init__(self, timeout_s: float) -> None:
+        if not (math.isfinite(timeout_s) and timeout_s > 0):
+            raise ValueError(f"stale_timeout_s = {timeout_s!r} is invalid: allowed (0, inf) s")
+        self.timeout_s = timeout_s
+        self._last_check_s: Optional[float] = None
+
+    def check(self, t_wall_s: float, age_s: Optional[float],
+              own_gap_counts: bool = True) -> Optional[str]:
+        """None while the stream is fresh (or this check cannot tell), else why it is stale."""
+        last, self._last_check_s = self._last_check_s, t_wall_s
+        if own_gap_counts and last is not None and t_wall_s - last > self.timeout_s:
+            return None
+        if age_s is not None and age_s <= self.timeout_s:
+            return None
+        what = ("no usable Hall sample received" if age_s is None
+                else f"no usable Hall sample for {age_s * 1e3:.0f} ms")
+        return f"stale sensor stream: {what}"

@@ -109,7 +109,7 @@ from maglev_ros.contract import COIL_COMMAND, COIL_CURRENTS, NAMESPACE, QOS
 from maglev_ros.diagnostics import ERROR, OK, WARN, LoopStats
 from maglev_driver.amplifier import (AmplifierBank, AmplifierConfig, backends, create,
                                      register)
-from maglev_driver.watchdog import CommandWatchdog, WatchdogConfig
+from maglev_driver.watchdog import CommandWatchdog, TripResponse, WatchdogConfig
 
 NODE_NAME = "driver"
 
@@ -263,8 +263,8 @@ class DriverNode(LifecycleNode):
         self._nonfinite_outputs = 0
         self._delivered_max = 0.0
         self._delivered_peak = 0.0
-        self._trip_reported = False
-        self._latched_off = False  # tripped and ramped down: bank disabled until re-activation
+        # a trip is reported once, then latched off when its ramp is over (until re-activation)
+        self.trip_response = TripResponse()
         self._last_error = ""
         self._stats = LoopStats()
 
@@ -463,13 +463,12 @@ class DriverNode(LifecycleNode):
                                    "outputs stay at 0 A and the next command arms the watchdog")
         bank = self._bank
         if wd.tripped:
-            if not self._trip_reported:
+            if self.trip_response.to_report(wd):
                 self._report_trip()
-            if not self._latched_off and t >= wd.trip_time_s + wd.config.ramp_down_s - 1e-9:
+            if self.trip_response.to_latch(wd, t):
                 # The ramp is over: switch the outputs off, so they are exactly 0 A (not the
                 # current loop's exponential tail) until deactivate + activate.
                 bank.disable()
-                self._latched_off = True
                 self.get_logger().warning("watchdog ramp finished: amplifier outputs disabled; "
                                           "the driver deactivates itself until activated again")
                 # the lifecycle state tells everyone (the controller refuses to levitate with
@@ -515,7 +514,6 @@ class DriverNode(LifecycleNode):
                             consequence="the last good command stays active")
 
     def _report_trip(self) -> None:
-        self._trip_reported = True
         self.get_logger().error(
             f"watchdog tripped: {self._watchdog.reason}; currents ramp to 0 A within "
             f"{self._watchdog.config.ramp_down_s} s and stay off until the driver is deactivated "
@@ -531,7 +529,7 @@ class DriverNode(LifecycleNode):
         try:
             if self._active and self._watchdog is not None:
                 self._watchdog.trip(t, f"internal error: {self._last_error}")
-                if not self._trip_reported:
+                if self.trip_response.to_report(self._watchdog):
                     self._report_trip()
             if self._bank is not None and self._active:
                 self._bank.disable()
@@ -668,8 +666,7 @@ class DriverNode(LifecycleNode):
             self._bank.disable()
             return self._fail("activate", e)
         self._command = np.zeros(_N)
-        self._trip_reported = False
-        self._latched_off = False
+        self.trip_response.reset()
         self._active = True
         self._lifecycle = "active"
         self._last_error = ""
@@ -762,8 +759,7 @@ class DriverNode(LifecycleNode):
         values["last_zero_command_gap"] = wd.last_zero_gap if wd is not None else ""
         values["scheduling"] = self.scheduling
         if wd is not None and wd.tripped:
-            if not self._trip_reported:
-                self._trip_reported = True
+            if self.trip_response.to_report(wd):
                 self.get_logger().error(f"watchdog tripped: {wd.reason}; outputs off until "
                                         "deactivate + activate")
             level = ERROR

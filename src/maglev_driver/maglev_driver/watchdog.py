@@ -167,6 +167,11 @@ class CommandWatchdog:
         self._trip_t = t
         self._ramp_end_t = t + self._config.ramp_down_s
 
+    def ramp_over(self, t_s: float) -> bool:
+        """Tripped, and the ramp to zero has ended at ``t_s``: ``apply`` returns zeros from
+        here on (to the time resolution)."""
+        return self._state == TRIPPED and t_s >= self._ramp_end_t - TIME_RESOLUTION_S
+
     def rearm(self, t_s: float) -> None:
         """Clear a trip (or reset an idle/armed watchdog) at ``t_s``: back to idle, outputs zero
         until the next ``feed``."""
@@ -211,3 +216,30 @@ class CommandWatchdog:
         if remaining <= TIME_RESOLUTION_S:
             return np.zeros_like(held)
         return held * (remaining / self._config.ramp_down_s)
+
+
+class TripResponse:
+    """The driver's response to a trip of its watchdog, each step once and in order:
+    ``to_report`` is True once, as soon as the watchdog has tripped (name the trip at ERROR);
+    ``to_latch(t_s)`` once, when its ramp is over (switch the outputs off, so they are exactly
+    0 A rather than the current loop's tail, and deactivate until activated again). ``reset``
+    on activation, when the watchdog is re-armed."""
+
+    def __init__(self) -> None:
+        self.reported = False
+        self.latched = False
+
+    def to_report(self, watchdog: CommandWatchdog) -> bool:
+        if watchdog.tripped and not self.reported:
+            self.reported = True
+            return True
+        return False
+
+    def to_latch(self, watchdog: CommandWatchdog, t_s: float) -> bool:
+        if not self.latched and watchdog.ramp_over(t_s):
+            self.latched = True
+            return True
+        return False
+
+    def reset(self) -> None:
+        self.reported = self.latched = False

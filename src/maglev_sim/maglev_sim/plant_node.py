@@ -62,7 +62,7 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 from geometry_msgs.msg import PoseStamped
 
-from maglev_sim import faults
+from maglev_sim import faults, lockstep
 from maglev_sim import plant as plant_core
 from maglev_ros import cdr, contract, diagnostics, event_link, node_main, rclpy_adapter
 from maglev_ros.parameters import READ_ONLY, STARTUP, Parameter, ParameterSpec
@@ -229,7 +229,6 @@ class PlantNode(Node):
         self.answered = True
         self.last_sample_wall = 0.0
         self.late_ticks = 0
-        self.resent = False
         self.stalls = 0
         if p["fault.clock"] != "none" and self.mode != "lockstep":
             raise ValueError(f"fault.clock = {p['fault.clock']!r}: only in lockstep")
@@ -268,13 +267,9 @@ class PlantNode(Node):
         else:
             self.periodic = []
             self.clock_pub = self.create_publisher(Clock, "/clock", 10)
-            self.waiting = False
-            self.started = False
-            self.stalled_reported = False
-            self.last_publish_wall = 0.0
-            # the horizon: no sample later than this plant time (None: no flow control)
-            self.horizon_ns = -1 if p["lockstep_horizon"] else None
-            if self.horizon_ns is not None:
+            # start, wait, horizon (no sample later than its plant time), stall
+            self.lockstep = lockstep.LockstepProtocol(self.stall_s, p["lockstep_horizon"])
+            if self.lockstep.horizon_ns is not None:
                 self.create_subscription(Clock, contract.HORIZON, self._on_horizon,
                                          contract.HORIZON_QOS)
             self._next = None  # the next sample, sensed (None: not yet)
@@ -321,10 +316,10 @@ class PlantNode(Node):
             self.get_logger().warning("injected fault: /clock lost (samples go on without it)")
         elif lost:
             self.get_logger().warning("injected fault cleared: /clock published again")
-            if self.waiting and self._shown is not None:
+            if self.lockstep.waiting and self._shown is not None:
                 self.clock_pub.publish(self._shown.clock)
                 self.hall_pub.publish(self._shown.hall)
-                self.last_publish_wall = time.monotonic()
+                self.lockstep.sent_again(time.monotonic())
 
     # --- stepping -------------------------------------------------------------------------
     def _publish_sample(self) -> None:
@@ -409,12 +404,10 @@ class PlantNode(Node):
             if info is not None:
                 self.timing.answered(info["received_timestamp"])
             return True
-        if not self.waiting:
+        if not self.lockstep.answer():
             return False  # not an answer to a sample: keep the currents of the last answer
         self.timing.answered(time.time_ns())
         t0 = time.perf_counter()
-        self.waiting = False
-        self.stalled_reported = False
         self.held = currents  # for the step after the next: one sample of delay
         self._lockstep_publish()
         self.stats.tick(time.monotonic(), time.perf_counter() - t0)
@@ -433,7 +426,7 @@ class PlantNode(Node):
         """Lockstep: sense the sample of the present time, its events applied first, unless
         the horizon forbids it; True if a sample is ready."""
         if self._next is None:
-            if self.horizon_ns is not None and self.sim_ns > self.horizon_ns:
+            if not self.lockstep.may_sense(self.sim_ns):
                 return False
             self.events.apply_due(self.sim_ns)
             self._next = self._sense()
@@ -443,9 +436,8 @@ class PlantNode(Node):
         """Publish the prepared sample (clock, Hall, truth), then take the next step with the
         currents held (the previous answer's: one sample of delay) and sense the next sample
         (its events applied), where the horizon allows."""
-        if self.waiting or not self._prepare():
+        if self.lockstep.waiting or not self._prepare():
             return
-        self.resent = False
         shown = self._shown = self._next
         self._next = None
         if not self.clock_lost:
@@ -453,51 +445,42 @@ class PlantNode(Node):
         self.timing.published(time.time_ns())
         self.hall_pub.publish(shown.hall)
         self.truth_pub.publish(shown.truth)
-        self.waiting = True
-        self.last_publish_wall = time.monotonic()
+        self.lockstep.published(time.monotonic())
         self._advance()
         self._prepare()
 
     def _on_horizon(self, msg: Clock) -> None:
-        ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
-        if ns > self.horizon_ns:
-            self.horizon_ns = ns
-            if self.started:
-                self._lockstep_publish()  # no-op while a sample waits for its answer
+        if self.lockstep.horizon(msg.clock.sec * 1_000_000_000 + msg.clock.nanosec):
+            self._lockstep_publish()  # no-op while a sample waits for its answer
 
     def on_lockstep_watch(self) -> None:
         """Start once the loop is connected (and a horizon came); publish an unanswered sample
-        again once (without the horizon); report a stall."""
-        if not self.started:
-            if (self.hall_pub.get_subscription_count() > 0
-                    and self.count_publishers(self.resolve_topic_name(contract.COIL_CURRENTS)) > 0
-                    and self.truth_pub.get_subscription_count() >= self.wait_subscribers
-                    and (self.horizon_ns is None or self.horizon_ns >= 0)):
-                self.started = True
-                self._lockstep_publish()
-            elif not self.clock_lost:
+        again once (without the horizon); report a stall (maglev_sim.lockstep)."""
+        lk = self.lockstep
+        connected = not lk.started and (
+            self.hall_pub.get_subscription_count() > 0
+            and self.count_publishers(self.resolve_topic_name(contract.COIL_CURRENTS)) > 0
+            and self.truth_pub.get_subscription_count() >= self.wait_subscribers)
+        action = lk.watch(time.monotonic(), connected)
+        if action == lockstep.START:
+            self._lockstep_publish()
+        elif action == lockstep.CLOCK:
+            if not self.clock_lost:
                 self.clock_pub.publish(cdr.encode_clock(self.sim_ns))
-            return
-        if self.waiting and time.monotonic() - self.last_publish_wall > self.stall_s:
-            if self.horizon_ns is None and not self.resent:
-                # the same sample again (same bytes), for a message lost at start-up
-                self.republished += 1
-                self.resent = True
-                if not self.clock_lost:
-                    self.clock_pub.publish(self._shown.clock)
-                self.hall_pub.publish(self._shown.hall)
-                self.last_publish_wall = time.monotonic()
-            elif not self.stalled_reported:
-                # time never goes on without the loop's answer: the run stops here, and says so
-                self.stalls += 1
-                self.stalled_reported = True
-                self.report.problem(
-                    f"stalled: no answer to the sample at {self._shown.ns * 1e-9:.3f} s of plant "
-                    f"time for {time.monotonic() - self.last_publish_wall:.1f} s of wall time "
-                    "(lockstep waits for the loop; a dead or stuck controller or driver)")
-                self.publish_diagnostics()
-        elif not self.waiting:
-            self.stalled_reported = False
+        elif action == lockstep.RESEND:
+            # the same sample again (same bytes), for a message lost at start-up
+            self.republished += 1
+            if not self.clock_lost:
+                self.clock_pub.publish(self._shown.clock)
+            self.hall_pub.publish(self._shown.hall)
+        elif action == lockstep.STALL:
+            # time never goes on without the loop's answer: the run stops here, and says so
+            self.stalls += 1
+            self.report.problem(
+                f"stalled: no answer to the sample at {self._shown.ns * 1e-9:.3f} s of plant "
+                f"time for {time.monotonic() - lk.last_publish_s:.1f} s of wall time "
+                "(lockstep waits for the loop; a dead or stuck controller or driver)")
+            self.publish_diagnostics()
 
     # --- diagnostics ----------------------------------------------------------------------
     def publish_diagnostics(self) -> None:
@@ -506,7 +489,7 @@ class PlantNode(Node):
         pose = self._shown.pose if ahead else self.plant.pose()
         steps, sim_ns = (self.steps - 1, self._shown.ns) if ahead else (self.steps, self.sim_ns)
         level, msg = diagnostics.OK, "running"
-        if self.mode == "lockstep" and self.stalled_reported:
+        if self.mode == "lockstep" and self.lockstep.stalled:
             level, msg = diagnostics.ERROR, self.report.last_problem
         elif self.divergences:
             level, msg = diagnostics.ERROR, f"diverged {self.divergences} times"

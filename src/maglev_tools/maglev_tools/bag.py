@@ -36,6 +36,7 @@ API: :func:`record` / :class:`Recorder` (record), :class:`BagWriter` (write with
 from __future__ import annotations
 
 import datetime
+import errno
 import functools
 import math
 import os
@@ -803,8 +804,11 @@ def _iter_bag(path: PathLike, topics=None) -> Iterator:
         while True:
             try:
                 item = next(messages, None)
-            except OSError:
-                raise
+            except OSError as err:
+                if err.errno != errno.EINVAL:
+                    raise  # the file system's error, not the data's
+                # a damaged offset: the reader seeks before the file's start
+                raise _corrupt(mcap_path, err) from None
             except Exception as err:  # zstd, struct, KeyError, mcap's own errors
                 raise _corrupt(mcap_path, err) from None
             if item is None:
@@ -853,7 +857,11 @@ def _scan(path: pathlib.Path) -> dict:
     ValueError for a corrupt file."""
     try:
         return _scan_file(path)
-    except (OSError, ValueError):
+    except OSError as err:
+        if err.errno != errno.EINVAL:
+            raise
+        raise _corrupt(path, err) from None  # a damaged offset (a seek before the start)
+    except ValueError:
         raise
     except Exception as err:  # zstd, struct, KeyError from a damaged file
         raise _corrupt(path, err) from None
