@@ -37,6 +37,7 @@ from maglev_control import allocation, estimation, pid
 from maglev_control.allocation import Allocation, Allocator
 from maglev_control.estimation import PoseEstimate, PoseEstimator
 from maglev_control.pid import AntiWindup, Pid, PidConfig
+from maglev_description.compiled import Bound
 from maglev_description.machine import AXIS_NAMES, COIL_NAMES, DEFAULT, Machine
 
 #: Allowed ranges of the gains (refused outside, with the range in the message).
@@ -270,10 +271,12 @@ class Controller:
         self._last_estimate: Optional[PoseEstimate] = None
         self._last_reason = "no Hall sample received"
         self.failed_sensors = np.zeros(len(self.estimator.sensor_names), dtype=bool)
+        self.sensors_failed = False  # failed_sensors.any(), kept for the cycle (cheaper)
         self._degraded_plans: dict = {}
         self._nominal_gaps = self.estimator.gaps_from_pose(np.zeros(6))
         #: the compiled cycle applies: six sensors (no redundant subsets to solve)
         self.compiled_cycle = n == 6
+        self._cycle_call = Bound(cycle)  # without numba's per-call dispatch
         self.fault = ""
 
     def _write_timing(self) -> None:
@@ -368,6 +371,7 @@ class Controller:
         cs.scalars[FAULT] = NO_FAULT
         self._write_timing()  # a fault landing's own duration ends with it
         self.failed_sensors[:] = False
+        self.sensors_failed = False
         start = cs.pose.copy()
         for k, p in enumerate(self._pids):
             # bumpless start: u = -kp y + I + D = 0 (the feed-forward alone) at the first sample
@@ -416,6 +420,7 @@ class Controller:
         and the loops go on with the others (a controlled landing instead of a drop). Cleared
         by the next levitate."""
         self.failed_sensors[np.asarray(indices, dtype=np.int64)] = True
+        self.sensors_failed = bool(self.failed_sensors.any())
 
     def _degraded(self, failed: Tuple[int, ...]):
         """For the failed sensors F: N, a basis of the motions the others cannot see (the null
@@ -510,8 +515,8 @@ class Controller:
             est = self.update(voltages_v, dt_s).estimate
             return estimation.OK if est.ok else estimation.INVALID_SAMPLE
         est = self.estimator
-        code = cycle(self.state, self.allocator.consts, est.chain_model.consts, est.plan,
-                     est.method == "linear", voltages_v, dt_s)
+        code = self._cycle_call(self.state, self.allocator.consts, est.chain_model.consts,
+                                est.plan, est.method == "linear", voltages_v, dt_s)
         self._last_estimate = None
         if code != estimation.OK:
             self.note_unusable(code, voltages_v)

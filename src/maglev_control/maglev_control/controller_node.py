@@ -462,7 +462,7 @@ class ControllerNode(Node):
             found = self.sensor_check.update(volts, c.mode in _CLEAR_OF_STOPS)
             if found:
                 self._sensor_failed(found)
-            if c.failed_sensors.any() and c.mode is not Mode.IDLE:
+            if c.sensors_failed and c.mode is not Mode.IDLE:
                 # on the stops the sensors' own outputs again: a sensor that recovered makes
                 # the sample usable (levitate checks it afresh), one still failed says why not
                 volts = c.substitute(volts)
@@ -482,7 +482,7 @@ class ControllerNode(Node):
             self._last_invalid_reason = c.last_reason
         self._ref_pub.publish(self._pose_enc.encode(cs.reference.tolist(), sec, nsec))
         self._eff_pub.publish(self._eff_enc.encode(cs.applied.tolist()))
-        if cs.limited.any():
+        if True in cs.limited.tolist():  # (a numpy any() costs ten times this on 6 flags)
             self.counts["saturated_cycles"] += 1
             self._last_limited = tuple(a for a, f in zip(AXIS_NAMES, cs.limited) if f)
         if usable:

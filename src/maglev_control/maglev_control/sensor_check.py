@@ -40,7 +40,9 @@ def check(volts, flying, rail_hi, sigma_v, stuck_samples, alpha, noisy_ms, jump_
     """One sample ``volts`` [V] of every sensor: the first fault each shows now into ``found``
     (OK when none); ``flying``: the body is clear of the stops (the noise and jump checks run).
     State arrays, updated: ``last``, ``prev`` (the two previous outputs), ``same`` (repeats in a
-    row), ``ms`` (mean square of the second difference), ``seen`` (samples seen, 0-2)."""
+    row), ``ms`` (mean square of the second difference), ``seen`` (samples seen, 0-2).
+    Returns how many sensors show a fault now."""
+    showing = 0
     for i in range(volts.shape[0]):
         v = volts[i]
         f = OK
@@ -64,10 +66,13 @@ def check(volts, flying, rail_hi, sigma_v, stuck_samples, alpha, noisy_ms, jump_
             else:
                 ms[i] = 6.0 * sigma_v * sigma_v  # the healthy value, ready for lift-off
         found[i] = f
+        if f != OK:
+            showing += 1
         prev[i] = last[i]
         last[i] = v
         if seen[i] < 2:
             seen[i] += 1
+    return showing
 
 
 class SensorCheck:
@@ -104,10 +109,9 @@ class SensorCheck:
     def update(self, volts: np.ndarray, flying: bool) -> List[Tuple[int, str]]:
         """Check one sample; the sensors found faulty now for the first time since ``clear``,
         as (index, kind)."""
-        check(volts, flying, self.rail_hi, self.sigma_v, self.stuck_samples, self.alpha,
-              self.noisy_ms, self.jump_v, self.last, self.prev, self.same, self.ms, self.seen,
-              self.found)
-        if not self.found.any():
+        if not check(volts, flying, self.rail_hi, self.sigma_v, self.stuck_samples, self.alpha,
+                     self.noisy_ms, self.jump_v, self.last, self.prev, self.same, self.ms,
+                     self.seen, self.found):
             return []
         new = []
         for i in np.nonzero(self.found)[0]:

@@ -212,6 +212,8 @@ def _bad_commands_message(commands_a: object, cmd: Optional[np.ndarray],
 
 
 def _check_dt(dt_s: float) -> float:
+    if type(dt_s) is float and 0.0 <= dt_s < math.inf:  # the cycle's case, cheaply
+        return dt_s
     _check(_is_number(dt_s), "dt_s", dt_s, "must be a finite number >= 0 [s]")
     dt = float(dt_s)
     _check(math.isfinite(dt) and dt >= 0, "dt_s", dt_s, "must be a finite number >= 0 [s]")
@@ -501,7 +503,10 @@ class SimulatedAmplifierBank(AmplifierBank):
             cmd = np.array(commands_a, dtype=float)
         except (TypeError, ValueError):
             cmd = None
-        if cmd is None or cmd.shape != (n,) or not np.isfinite(cmd).all():
+        # the sum is finite only if every value is (a finite sum that overflowed is checked
+        # value by value): on 14 floats a third of the cost of isfinite().all()
+        if (cmd is None or cmd.shape != (n,)
+                or not (math.isfinite(sum(cmd.tolist())) or np.isfinite(cmd).all())):
             raise ValueError(_bad_commands_message(commands_a, cmd, self.coil_names))
         clamp(self.consts, cmd, self.command, self.limited)
 

@@ -114,6 +114,10 @@ class CommandWatchdog:
     # --- time --------------------------------------------------------------------------------
 
     def _time(self, t_s: float) -> float:
+        if type(t_s) is float and -math.inf < t_s < math.inf and t_s >= self._last_t:
+            # the cycle's case, without the general checks below
+            self._last_t = t_s
+            return t_s
         _check(_is_number(t_s) and math.isfinite(t_s), "t_s", t_s, "must be a finite time [s]")
         t = float(t_s)
         _check(t >= self._last_t, "t_s", t_s,

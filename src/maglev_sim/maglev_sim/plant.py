@@ -31,6 +31,7 @@ from numba import njit
 
 from maglev_description import hall as hall_chain
 from maglev_description import kinematics
+from maglev_description.compiled import Bound
 from maglev_description.hall import HallArray
 from maglev_description.machine import DEFAULT, G0, Machine
 from maglev_sim import magnetics, rigid_body
@@ -291,6 +292,9 @@ class Plant:
         self._gaps = np.zeros(len(machine.sensors))
         self.trim_current_a = magnetics.hover_trim_current_a(machine, config.field_model)
         self._cmd = np.zeros(n)
+        # the compiled sensing, called without numba's per-call dispatch (which types its
+        # records in Python: the step's arguments it types faster than this would check them)
+        self._sense = Bound(sense)
         self.x = rigid_body.state()
         self.time_s = 0.0
         self.reset()
@@ -392,7 +396,7 @@ class Plant:
         """Amplified Hall outputs [V] at the present pose, with the configured seeded noise
         (gaps below hall.MIN_GAP_M read as MIN_GAP_M)."""
         volts = np.empty(len(self.machine.sensors))
-        sense(self.x, self.consts, self._hk, self.hall.noise_v(), np.empty(9), self._gaps, volts)
+        self._sense(self.x, self.consts, self._hk, self.hall.noise_v(), np.empty(9), self._gaps, volts)
         return volts
 
     def kinetic_energy_j(self) -> float:
