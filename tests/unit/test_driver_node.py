@@ -513,3 +513,33 @@ def test_an_injected_fault_takes_effect_at_once_but_carries_no_other_parameter_p
     assert out[G] == 0.0  # the open coil delivers nothing
     r = d.set_parameters([Parameter("fault.coil.G", value="short")])[0]
     assert not r.successful and "'short'" in r.reason
+
+
+def test_a_stall_of_the_driver_itself_is_no_trip_but_silence_while_it_runs_is(context):
+    """On the system clock: the driver's process does not run for 60 ms (the machine stalled;
+    here: nobody spins it) while the controller's next command waits in its queue. Its timers
+    come first when it runs again and see 60 ms without a command, more than the 20 ms timeout;
+    that is the driver's own gap, not the controller's, so it must not trip (the queued command
+    feeds the watchdog). Commands that really stop while the driver runs trip it within the
+    timeout as always."""
+    r = Rig(context, sim_time=False)
+    try:
+        r.activate()
+        good = command(G=0.5)
+        for _ in range(5):
+            out = currents(r.send(good))
+        assert out[G] > 0.1  # energised: a gap is no zero gap
+        time.sleep(0.06)  # the driver does not run ...
+        r.cmd_pub.publish(array_msg(good, "coil"))  # ... while a command waits for it
+        time.sleep(0.03)  # delivered into the driver's queue (loopback)
+        before = r.driver.commands_received
+        r.spin_until(lambda: r.driver.commands_received > before, "the queued command")
+        assert r.driver.own_stalls_skipped >= 1, "the timers came first and judged nothing"
+        assert not r.driver.watchdog.tripped, r.driver.watchdog.reason
+        assert r.driver.watchdog.state == "armed"
+        # silence while the driver runs: tripped within the timeout (+ a watch period)
+        r.spin_until(lambda: r.driver.watchdog.tripped, "the trip")
+        assert "no valid command" in r.driver.watchdog.reason
+        assert r.driver.own_stalls_skipped == 1
+    finally:
+        r.close()

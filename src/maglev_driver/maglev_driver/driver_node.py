@@ -58,7 +58,11 @@ logged once as an error, reported as ERROR in the diagnostics with its reason an
 the ramp is over the bank is disabled, and the outputs stay at exactly zero, even if the commands
 return, until the node is deactivated and activated again. A latched amplifier fault (seen in the
 1 Hz health check; the bank has already switched its outputs off) trips the watchdog the same way,
-and ``activate`` then needs the bank to accept ``clear_fault()`` (coils cooled).
+and ``activate`` then needs the bank to accept ``clear_fault()`` (coils cooled). On the system
+clock a tick that comes after this process itself did not run for ``command_timeout_s``
+(``maglev_ros.own_stall``: the machine stalled, or the process was stopped) judges nothing: the
+commands sent meanwhile wait in its queue behind the timers; the next tick judges
+(``own_stalls`` in the diagnostics counts such wake-ups).
 
 All times come from the node clock (``/clock`` when ``use_sim_time`` is set); a clock that jumps
 back is re-based so the times the watchdog sees stay monotonic. On simulated time a command that
@@ -101,6 +105,7 @@ from maglev_driver import amplifier as amplifier_core
 from maglev_driver.channel_check import ChannelCheck
 from maglev_ros import (cdr, coil_faults, contract, diagnostics, event_link, node_main,
                         sim_time)
+from maglev_ros.own_stall import OwnStall
 from maglev_ros.parameters import READ_ONLY, STARTUP
 from maglev_ros.parameters import Parameter as Param
 from maglev_ros.parameters import ParameterSpec
@@ -234,6 +239,7 @@ class DriverNode(LifecycleNode):
         self._settings: Optional[Settings] = None
         self._bank: Optional[AmplifierBank] = None
         self._watchdog: Optional[CommandWatchdog] = None
+        self._own: Optional[OwnStall] = None  # whether this process itself ran (configure)
         self._timer = None
         self._limit = float(self.get_parameter("current_limit_a").value)
         self._reject_a = float(self.get_parameter("command_reject_a").value)
@@ -258,6 +264,7 @@ class DriverNode(LifecycleNode):
         self.published_count = 0
         self.timer_ticks = 0
         self.timer_publishes = 0
+        self.own_stalls_skipped = 0  # timer ticks that judged nothing after a stall of its own
         self._rejected_since_report = 0
         self._last_reject = ""
         self._nonfinite_outputs = 0
@@ -331,6 +338,7 @@ class DriverNode(LifecycleNode):
     def _on_command(self, msg) -> None:
         """One command: its CDR bytes (the subscription is raw)."""
         c0 = time.perf_counter()
+        self._ran()
         self.commands_received += 1
         t = None
         try:
@@ -421,18 +429,33 @@ class DriverNode(LifecycleNode):
         except Exception as e:  # noqa: BLE001 -- a message never takes the node down
             self.report.failed("coil_faults/ack", e)
 
+    def _ran(self) -> bool:
+        """Whether this process ran within the command timeout before this wake-up (on the
+        system clock; on simulated time the gaps the watchdog judges are simulated too)."""
+        own = self._own
+        return own is None or own.ran(time.monotonic()) or self.clock_catch_up.simulated
+
     def _on_watch(self) -> None:
         """Start the fast timer when commands have stopped (it stops itself when they return)."""
+        ran = self._ran()
         t = self._now()
         if self._timer.is_canceled() and (self._t_msg is None or t - self._t_msg >= self._silence_s):
             self._timer.reset()
-            self._on_timer()
+            self._on_timer(ran)
 
-    def _on_timer(self) -> None:
+    def _on_timer(self, ran: Optional[bool] = None) -> None:
+        if ran is None:
+            ran = self._ran()
         t = self._now()
         self.timer_ticks += 1
         if self._t_msg is not None and t - self._t_msg < self._silence_s:
             self._timer.cancel()  # commands are flowing: each one is answered by its callback
+            return
+        if self._active and not ran:
+            # This process was stopped or starved for longer than the timeout (the machine
+            # stalled): the commands sent meanwhile still wait in its queue, and the executor
+            # serves timers first. Judged at the next tick, after they were taken.
+            self.own_stalls_skipped += 1
             return
         try:
             out = self._drive(t) if self._active else self._idle(t)
@@ -632,6 +655,7 @@ class DriverNode(LifecycleNode):
         self._settings = settings
         self._bank = bank
         self._watchdog = watchdog
+        self._own = OwnStall(settings.watchdog.timeout_s)
         if isinstance(bank, amplifier_core.SimulatedAmplifierBank):
             for c in COIL_NAMES:
                 bank.inject(c, self.get_parameter(FAULT_PREFIX + _fault_name(c)).value)
@@ -783,6 +807,7 @@ class DriverNode(LifecycleNode):
             "time_since_command_s": f"{since:.4f}",
             "published": self.published_count,
             "timer_publishes": self.timer_publishes,
+            "own_stalls": self._own.stalls if self._own is not None else 0,
             "clock_waits": self.clock_catch_up.waits,
             "clock_wait_timeouts": self.clock_catch_up.timeouts,
             "clock_lost": self.clock_lost,
