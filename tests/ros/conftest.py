@@ -2,6 +2,7 @@
 (tests/conftest.py), localhost only; a client node in a dedicated rclpy Context."""
 
 import os
+import time
 
 import numpy as np
 import pytest
@@ -80,6 +81,33 @@ class Probe:
             self._take()
             self._taps.destroy_subscription(self._delivered_sub)
             self._delivered_sub = None
+
+    def rates_hz(self, topics, n_samples=2000):
+        """Messages per second [Hz] on each of ``topics`` (Float64MultiArray, relative to the
+        namespace), counted over the next ``n_samples`` truth samples by subscriptions on the
+        unspun helper node (taken, as the recorders are: a spun callback per message falls
+        behind 1 kHz)."""
+        subs = {t: self._taps.create_subscription(
+            Float64MultiArray, f"{self.ns}/{t}", lambda msg: None, OBSERVER_QOS) for t in topics}
+        counts = dict.fromkeys(topics, 0)
+
+        def take():
+            for t, sub in subs.items():
+                counts[t] += sum(1 for _ in rclpy_adapter.take_all(sub))
+        try:
+            self.samples(300)  # subscriptions matched
+            take()
+            before, t0 = dict(counts), time.monotonic()
+            start = len(self.truth)
+            assert self.client.spin_until(
+                lambda: take() or len(self.truth) >= start + n_samples, 120.0), \
+                f"only {len(self.truth) - start} of {n_samples} truth samples in 120 s"
+            take()
+            dt = time.monotonic() - t0
+        finally:
+            for sub in subs.values():
+                self._taps.destroy_subscription(sub)
+        return {t: (counts[t] - before[t]) / dt for t in topics}
 
     def samples(self, n, timeout_s=120.0):
         """Spin until n more truth samples arrived; returns them (n x 6)."""

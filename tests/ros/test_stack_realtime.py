@@ -22,18 +22,7 @@ pytestmark = pytest.mark.timeout(600)
 
 def test_realtime_rates_on_the_hall_and_command_topics_are_reported(realtime_stack, capsys):
     _, probe = realtime_stack
-    counts = {contract.HALL_VOLTAGES: 0, contract.COIL_COMMAND: 0}
-    subs = [probe.node.create_subscription(
-        Float64MultiArray, f"{probe.ns}/{topic}",
-        lambda m, t=topic: counts.__setitem__(t, counts[t] + 1), contract.INPUT_QOS)
-        for topic in counts]
-    probe.samples(300)  # subscriptions matched
-    before, t0 = dict(counts), time.monotonic()
-    probe.samples(2000)
-    dt = time.monotonic() - t0
-    rates = {t: (counts[t] - before[t]) / dt for t in counts}
-    for sub in subs:
-        probe.node.destroy_subscription(sub)
+    rates = probe.rates_hz((contract.HALL_VOLTAGES, contract.COIL_COMMAND))
     with capsys.disabled():
         print("\n[measured] real-time rates: " + ", ".join(
             f"{t} {r:.0f} Hz" for t, r in rates.items()) + " (nominal 1000 Hz)")

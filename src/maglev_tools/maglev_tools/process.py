@@ -340,5 +340,8 @@ class Client:
         return {n: parameter_value_to_python(v) for n, v in zip(names, res.values)}
 
     def close(self) -> None:
+        """Destroy the node and the executor (its guard conditions belong to the context:
+        left to the garbage collector after the context shut down, they fail to destroy)."""
         self.executor.remove_node(self.node)
         self.node.destroy_node()
+        self.executor.shutdown(timeout_sec=0)

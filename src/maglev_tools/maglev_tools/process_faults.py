@@ -4,10 +4,11 @@ restarts what it killed, re-activates the driver through its lifecycle where it 
 itself, and levitates again, without restarting any other process.
 
 Rows: the controller killed (SIGKILL), the controller stopped for 10 ms (shorter than the
-command timeout), 50 ms and 500 ms (SIGSTOP, then SIGCONT), the driver killed, the plant killed. The driver's command timeout is
-the node's default (20 ms; this process records only what it judges, so it leaves the loop the
-cores): a stall shorter than it changes nothing, a longer one trips the watchdog, which ramps the currents to zero (the body drops:
-its touchdown speed is the baseline the controlled landings are measured against).
+command timeout), 50 ms and 500 ms (SIGSTOP, then SIGCONT, timed by ``maglev_tools.stopper``),
+the driver killed, the plant killed. The driver's command timeout is the node's default (20 ms;
+this process records only what it judges, so it leaves the loop the cores): a stall shorter than
+it changes nothing, a longer one trips the watchdog, which ramps the currents to zero (the body
+drops: its touchdown speed is the baseline the controlled landings are measured against).
 
 Nothing here runs on simulated time: a killed or stopped process has no meaning there.
 """
@@ -16,6 +17,8 @@ from __future__ import annotations
 
 import pathlib
 import signal
+import subprocess
+import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -134,14 +137,18 @@ class Harness:
             self.client.spin_until(lambda: False, 0.5)
         return why or "no answer"
 
-    def inject(self, case: ProcessCase) -> None:
+    def inject(self, case: ProcessCase) -> Optional[float]:
+        """Kill or stop the case's node; the stop's length as measured [s] (None: a kill)."""
         p = self.stack.processes[case.node]
         if case.stop_s is None:
             self.stack.kill(case.node, signal.SIGKILL)
-        else:
-            p.send_signal(signal.SIGSTOP)
-            time.sleep(case.stop_s)
-            p.send_signal(signal.SIGCONT)
+            return None
+        # timed by a process of its own (maglev_tools.stopper): this one's sleep ends late
+        done = subprocess.run([sys.executable, "-m", "maglev_tools.stopper", str(p.pid),
+                               repr(case.stop_s)], capture_output=True, text=True, timeout=60.0)
+        if done.returncode != 0:
+            raise RuntimeError(f"stopping the {case.node} node failed: {done.stderr.strip()}")
+        return float(done.stdout)
 
     def recover(self, case: ProcessCase) -> None:
         if not self.stack.alive()[case.node]:
@@ -170,13 +177,13 @@ def run(out_dir, write=lambda s: print(s, flush=True), log_dir=None,
             write(f"{case.name}")
             t_wall = time.time()
             before = {n: a for n, a in h.stack.alive().items()}
-            h.inject(case)
+            stopped_s = h.inject(case)
             h.client.spin_until(lambda: False, WATCH_S)
             crashed = [n for n, a in h.stack.alive().items() if before[n] and not a
                        and n != case.node]
             h.recover(case)
             why = h.levitate()
-            marks.append((case, t_wall, time.time(), why, crashed))
+            marks.append((case, t_wall, time.time(), why, crashed, stopped_s))
     finally:
         try:
             h.stop()
@@ -191,17 +198,22 @@ def run(out_dir, write=lambda s: print(s, flush=True), log_dir=None,
     st = DEFAULT.stops
     rest_z = -(st.translation_m + DEFAULT.body.mass_kg * G0 / st.stiffness_n_per_m)
     drop = float(np.sqrt(2 * G0 * abs(rest_z)))
-    for case, t0, t1, why, crashed in marks:
-        rows.append(judge(case, data, t0, t1, why, crashed, rest_z, limit, drop))
+    for case, t0, t1, why, crashed, stopped_s in marks:
+        rows.append(judge(case, data, t0, t1, why, crashed, rest_z, limit, drop, stopped_s))
     return rows
 
 
 def judge(case: ProcessCase, data: faults.Data, t0: float, t1: float, why: str,
-          crashed: List[str], rest_z: float, limit: float, drop: float) -> faults.Row:
-    """The row of a process fault injected at wall time ``t0`` (recovered by ``t1``)."""
+          crashed: List[str], rest_z: float, limit: float, drop: float,
+          stopped_s: Optional[float] = None) -> faults.Row:
+    """The row of a process fault injected at wall time ``t0`` (recovered by ``t1``);
+    ``stopped_s``: how long a stopped node was stopped, as measured [s]."""
     row = faults.Row(case.name, crashes=len(crashed))
     if crashed:
         row.failures.append(f"{', '.join(crashed)} exited")
+    if stopped_s is not None and case.stop_s < COMMAND_TIMEOUT_S <= stopped_s:
+        row.failures.append(f"the harness stopped the {case.node} for {stopped_s * 1e3:.1f} ms, "
+                            f"not {case.stop_s * 1e3:g} ms (beyond the command timeout)")
     others = [(t, name, lv, m) for t, name, lv, m, _ in data.diag
               if t0 <= t <= t0 + WATCH_S + 1.0 and not name.endswith(f"/{case.node}")
               and not name.startswith(f"{contract.NAMESPACE}/{case.node}:")]
@@ -220,6 +232,8 @@ def judge(case: ProcessCase, data: faults.Data, t0: float, t1: float, why: str,
         row.reaction = f"{errors[0][1]}: {errors[0][2]}"
     else:
         row.failures.append("no other node named it at ERROR in /diagnostics")
+    if stopped_s is not None:
+        row.reaction += f" (stopped for {stopped_s * 1e3:.1f} ms)"
     window = (data.command_t >= t0) & (data.command_t <= t0 + WATCH_S)
     if window.any():
         row.max_current_a = round(float(max(data.command_max[window].max(),

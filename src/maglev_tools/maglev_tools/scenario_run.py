@@ -463,7 +463,9 @@ class _Run:
         while self.taps:
             topic, data = self.taps.popleft()
             msg = deserialize_message(data, PoseStamped)
-            t_ns = _stamp_ns(data) if self.lockstep else time.time_ns() - self.t0_ns
+            # the pose's own time: its stamp (plant time; in real time the nodes stamp with the
+            # system clock, the run's clock too), not when this process got to it
+            t_ns = _stamp_ns(data) if self.lockstep else _stamp_ns(data) - self.t0_ns
             try:
                 pose = cdr.read_pose(msg)
             except ValueError:
@@ -599,19 +601,27 @@ class _Run:
         judge = Judge(topic, axis, start_ns, hold, gap_ns, deadline, self.dt_ns)
         self.say(f"wait_until {e.topic} {e.axis} within {e.within:g} of {target:g} "
                  f"for {e.hold_s:g} s (from {start_ns * 1e-9:.3f} s)")
-        got = (self._run_to(deadline + self.dt_ns, planned, judge) if self.lockstep
-               else self._run_realtime_wait(judge, deadline))
+        if self.lockstep:
+            got = went = self._run_to(deadline + self.dt_ns, planned, judge)
+        else:
+            got, went = self._run_realtime_wait(judge, deadline)
         if got is None or got > deadline:
             raise RunError(f"wait_until (line {e.line}): {e.topic} {e.axis} was not within "
                            f"{e.within:g} of {target:g} for {e.hold_s:g} s by "
                            f"{deadline * 1e-9:.3f} s (timeout {e.timeout_s:g} s)")
-        done = got + self.dt_ns
+        done = went + self.dt_ns
         waits.append({"line": e.line, "axis": e.axis, "from_s": start_ns * 1e-9,
                       "held_at_s": got * 1e-9, "next_s": done * 1e-9})
         self.say(f"wait_until (line {e.line}) held at {got * 1e-9:.3f} s")
         return done
 
-    def _run_realtime_wait(self, until, deadline_ns: int) -> Optional[int]:
+    def _run_realtime_wait(self, until, deadline_ns: int) -> Tuple[Optional[int], int]:
+        """Judge the poses as they come: (the pose time the wait held at, None if not by the
+        deadline; the time the run goes on from). The verdict is the poses' own time: a runner
+        that takes them late (its recorder shares the two cores with the loop) does not fail a
+        wait that held in time, and does not give up before it has judged the poses up to the
+        deadline (unless they stop coming for STALL_S of wall time). A pose's time is its
+        stamp (``drain_taps``)."""
         found: List[int] = []
 
         def on_pose(topic, t_ns, pose):
@@ -627,11 +637,12 @@ class _Run:
                 break
             if self._do_actions():
                 continue  # the poses that came meanwhile are judged before the deadline is
-            if time.time_ns() - self.t0_ns > deadline_ns:
-                return None
+            late_ns = time.time_ns() - self.t0_ns - deadline_ns
+            if late_ns > 0 and (until.judged >= deadline_ns or late_ns > STALL_S * 1e9):
+                return None, 0
             self.client.executor.spin_once(timeout_sec=0.002)
         # the next events go out now: they are late by at least the hop from here
-        return max(found[0], time.time_ns() - self.t0_ns)
+        return found[0], max(found[0], time.time_ns() - self.t0_ns)
 
     def _setpoint(self, axis: str, before: int) -> float:
         value = 0.0
