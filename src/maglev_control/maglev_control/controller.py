@@ -515,8 +515,8 @@ class Controller:
             est = self.update(voltages_v, dt_s).estimate
             return estimation.OK if est.ok else estimation.INVALID_SAMPLE
         est = self.estimator
-        code = cycle(self.state, self.allocator.consts, est.chain_model.consts,
-                     est.plan, est.method == "linear", voltages_v, dt_s)
+        code = self._cycle_call(self.state, self.allocator.consts, est.chain_model.consts,
+                                est.plan, est.method == "linear", voltages_v, dt_s)
         self._last_estimate = None
         if code != estimation.OK:
             self.note_unusable(code, voltages_v)
