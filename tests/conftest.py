@@ -9,8 +9,6 @@ unless the caller already chose one.
 import os
 import tempfile
 
-import maglev_description.target  # noqa: F401 -- before any test imports numba
-
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
 # `maglev up` records its stack in $XDG_RUNTIME_DIR: the session's own, so that a stack of the

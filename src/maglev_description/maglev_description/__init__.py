@@ -1,3 +1,1 @@
 """Physical parameters and model description of the maglev rig."""
-
-from maglev_description import target  # noqa: F401 -- before numba: the compiled code's target
