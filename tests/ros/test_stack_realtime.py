@@ -12,7 +12,6 @@ import time
 import numpy as np
 import pytest
 import rclpy
-from std_msgs.msg import Float64MultiArray
 
 from maglev_ros import contract
 from maglev_ros import scheduling
