@@ -2,7 +2,8 @@
 scenario, maglev_bringup/scenarios/demo.yaml). It exits 0 (every bound of the scenario's
 `expect` holds), leaves a bag that the independent `rosbags` library opens and decodes, with
 every loop topic at one message per plant step, the step table and the PNG, and it reproduces
-the committed bags/reference_demo: `maglev bag diff` finds every loop topic byte-identical."""
+the committed bags/reference_demo: `maglev bag diff --tolerance 1e-9` finds every loop topic equal
+(floats within 1e-9 in SI units, every integer, stamp and length exact)."""
 
 import json
 import pathlib
@@ -60,12 +61,22 @@ def test_demo_bag_opens_with_rosbags_and_every_loop_topic_has_one_message_per_st
     assert counts == {t: truth for t in LOOP}
 
 
+# The committed bag reproduces bit for bit only on a CPU whose compiled code rounds as that of the
+# machine that made it: numba compiles for the host, and FMA or AVX-512 change the last bits
+# (with AVX2 and FMA but no AVX-512 the loop topics differ by at most 1e-11 over the whole run).
+# Byte identity is what two runs on one machine give (tests/ros/test_scenario.py); against the
+# reference the run must agree to 1e-9: 100x that rounding, and well under what any change of the
+# loop gives (the Hall noise alone is 3.33 mV, a step 100 um), at every one of its 8030 steps.
+TOLERANCE = 1e-9
+
+
 def test_demo_reproduces_the_committed_reference_bag(demo):
     _, bag = demo
     r = subprocess.run([sys.executable, "-m", "maglev_tools.cli", "bag", "diff", str(REFERENCE),
-                        str(bag), "--topic", *LOOP], capture_output=True, text=True, timeout=300)
+                        str(bag), "--tolerance", str(TOLERANCE), "--topic", *LOOP],
+                       capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert f"{len(LOOP)} topics identical" in r.stdout
+    assert f"{len(LOOP)} topics equal within {TOLERANCE:g}" in r.stdout
 
 
 def test_demo_writes_the_png_next_to_the_bag(demo):

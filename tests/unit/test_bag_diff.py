@@ -110,7 +110,8 @@ def test_the_tolerance_accepts_float_differences_within_it_and_nothing_else(a, t
     b = write(tmp_path / "tiny", tiny)
     code, lines, _ = run(capsys, a, b)
     assert code == 1 and lines[HALL].startswith("message 1 differs: data[0]: 0.1 vs 0.1000000")
-    assert run(capsys, a, b, "--tolerance", "1e-9")[0] == 0
+    code, lines, _ = run(capsys, a, b, "--tolerance", "1e-9")
+    assert code == 0 and lines[HALL] == f"equal within 1e-09 ({N} messages)"
 
     def big(name, i, msg):
         if name == HALL and i == 7:

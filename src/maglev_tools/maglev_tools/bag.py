@@ -1299,7 +1299,10 @@ class TopicDiff:
         return (self.count_a == self.count_b and self.type_a == self.type_b
                 and self.index is None)
 
-    def describe(self) -> str:
+    def describe(self, tolerance: Optional[float] = None) -> str:
+        """One line: what differs first, or that every message is the same (byte for byte, or
+        float for float within ``tolerance`` when one was given)."""
+        same = "identical" if tolerance is None else f"equal within {tolerance:g}"
         if self.count_b == 0 and not self.type_b:
             return f"only in A ({self.count_a} messages)"
         if self.count_a == 0 and not self.type_a:
@@ -1310,10 +1313,10 @@ class TopicDiff:
         if self.count_a != self.count_b:
             common = min(self.count_a, self.count_b)
             return (f"counts differ: {self.count_a} vs {self.count_b}"
-                    + (f"; {first}" if first else f" (the first {common} identical)"))
+                    + (f"; {first}" if first else f" (the first {common} {same})"))
         if first:
             return first
-        return f"identical ({self.count_a} messages)"
+        return f"{same} ({self.count_a} messages)"
 
 
 @dataclass
@@ -1328,9 +1331,10 @@ class DiffResult:
 
     def format(self) -> str:
         width = max((len(t.topic) for t in self.topics), default=0)
-        lines = [f"{t.topic:<{width}}  {t.describe()}" for t in self.topics]
+        lines = [f"{t.topic:<{width}}  {t.describe(self.tolerance)}" for t in self.topics]
         differ = sum(not t.identical for t in self.topics)
-        lines.append(f"{len(self.topics)} topics identical" if not differ
+        same = "identical" if self.tolerance is None else f"equal within {self.tolerance:g}"
+        lines.append(f"{len(self.topics)} topics {same}" if not differ
                      else f"{differ} of {len(self.topics)} topics differ")
         return "\n".join(lines)
 
