@@ -36,6 +36,8 @@ SETTLE_BAND = 5e-6
 SETTLE_S = 0.3
 #: The driver's command timeout (its parameter's default) [s].
 COMMAND_TIMEOUT_S = 0.02
+#: After the watch, how long /diagnostics is still read for the row's reaction [s].
+DIAG_GRACE_S = 1.0
 #: Wall time allowed for a lift-off to settle, for a node to come back [s].
 READY_S = 30.0
 
@@ -206,16 +208,20 @@ def run(out_dir, write=lambda s: print(s, flush=True), log_dir=None,
 def judge(case: ProcessCase, data: faults.Data, t0: float, t1: float, why: str,
           crashed: List[str], rest_z: float, limit: float, drop: float,
           stopped_s: Optional[float] = None) -> faults.Row:
-    """The row of a process fault injected at wall time ``t0`` (recovered by ``t1``);
-    ``stopped_s``: how long a stopped node was stopped, as measured [s]."""
+    """The row of a process fault injected at wall time ``t0`` (recovered by ``t1``, when the
+    next row's fault may follow); ``stopped_s``: how long a stopped node was stopped, as
+    measured [s]. What the nodes name is read from ``t0`` until DIAG_GRACE_S after the watch,
+    and never past ``t1``: a stall that changes nothing recovers at once, and the next fault
+    (a 50 ms stop after the 10 ms one) came inside that grace and was counted as its trip."""
     row = faults.Row(case.name, crashes=len(crashed))
     if crashed:
         row.failures.append(f"{', '.join(crashed)} exited")
     if stopped_s is not None and case.stop_s < COMMAND_TIMEOUT_S <= stopped_s:
         row.failures.append(f"the harness stopped the {case.node} for {stopped_s * 1e3:.1f} ms, "
                             f"not {case.stop_s * 1e3:g} ms (beyond the command timeout)")
+    until = min(t0 + WATCH_S + DIAG_GRACE_S, t1)
     others = [(t, name, lv, m) for t, name, lv, m, _ in data.diag
-              if t0 <= t <= t0 + WATCH_S + 1.0 and not name.endswith(f"/{case.node}")
+              if t0 <= t <= until and not name.endswith(f"/{case.node}")
               and not name.startswith(f"{contract.NAMESPACE}/{case.node}:")]
     errors = [(t, name, m) for t, name, lv, m in others if lv >= 2]
     stall = case.stop_s is not None and case.stop_s < COMMAND_TIMEOUT_S
