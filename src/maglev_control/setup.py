@@ -21,7 +21,7 @@ setup(
     python_requires='>=3.10',
     entry_points={
         'console_scripts': [
-            'controller = maglev_control.controller_node:main',
+            'controller = maglev_control.controller_node:run',
         ],
     },
 )

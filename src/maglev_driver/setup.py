@@ -21,7 +21,7 @@ setup(
     python_requires='>=3.10',
     entry_points={
         'console_scripts': [
-            'driver = maglev_driver.driver_node:main',
+            'driver = maglev_driver.driver_node:run',
         ],
     },
 )

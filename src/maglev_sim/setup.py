@@ -21,7 +21,7 @@ setup(
     python_requires='>=3.10',
     entry_points={
         'console_scripts': [
-            'plant = maglev_sim.plant_node:main',
+            'plant = maglev_sim.plant_node:run',
         ],
     },
 )

@@ -1,7 +1,8 @@
 """`maglev faults --realtime`, process faults, with real node processes on wall time: a node
 killed while the body holds is named by another node, the currents never exceed the limit, no
 other node crashes, and once the harness has restarted it (and re-activated the driver)
-`levitate` succeeds again without restarting anything else. A killed controller leaves the
+`levitate` succeeds again without restarting anything else; at the end every node, restarted
+ones too, exits 0 when stopped with SIGINT. A killed controller leaves the
 driver's watchdog to ramp the currents to zero: the body drops (its touchdown speed is
 reported, bounded by free fall from the levitation height, sqrt(2 g h))."""
 
@@ -37,7 +38,7 @@ def test_every_process_fault_is_met_and_recovered(matrix):
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     assert result["clock"] == "wall"
     rows = {row["name"]: row for row in result["faults"]}
-    assert sorted(rows) == sorted(ROWS)
+    assert sorted(rows) == sorted(ROWS + ["stack stopped"])  # then every node exits cleanly
     for row in rows.values():
         assert row["detected"] and row["recovered"] and row["crashes"] == 0, row
         assert row["max_current_a"] <= 2.0 + 1e-9, row

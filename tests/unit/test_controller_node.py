@@ -710,7 +710,7 @@ def test_diagnostics_report_counters_mode_and_driver_state(rig):
 
 def test_console_script_is_registered():
     eps = importlib.metadata.entry_points(group="console_scripts", name="controller")
-    assert [ep.value for ep in eps] == ["maglev_control.controller_node:main"]
+    assert [ep.value for ep in eps] == ["maglev_control.controller_node:run"]
 
 
 def test_main_spins_and_shuts_down_cleanly():

@@ -60,3 +60,11 @@ def test_a_kill_is_detected_from_what_the_others_name_and_when():
     # named only after the row had recovered: not this row's detection
     row = judge(kill, [(WATCH_S + 0.5, TRIP)], WATCH_S + 0.2)
     assert row.failures == ["no other node named it at ERROR in /diagnostics"]
+
+
+def test_a_node_that_crashes_while_it_stops_fails_the_stack_row():
+    row = process_faults.shutdown_row({"plant": 0, "controller": 0, "driver": 0})
+    assert row.passed and row.crashes == 0
+    row = process_faults.shutdown_row({"plant": 0, "controller": 0, "driver": -11})
+    assert not row.passed and row.crashes == 1
+    assert row.failures == ["the driver node ended by SIGSEGV when stopped with SIGINT"]

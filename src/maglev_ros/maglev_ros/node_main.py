@@ -72,7 +72,7 @@ def run_node(factory, args=None, warm=None) -> int:
         except KeyboardInterrupt:
             return 0
     rclpy.init(args=args)
-    node = None
+    node = executor = None
     try:
         try:
             node = factory()
@@ -101,7 +101,29 @@ def run_node(factory, args=None, warm=None) -> int:
         if rclpy.ok():
             raise  # a real error; after shutdown began it is only the race
     finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        try:
+            if node is not None:
+                node.destroy_node()  # its participant goes with it: its peers see it leave
+        finally:
+            if executor is not None:
+                executor.shutdown()
+            rclpy.try_shutdown()
     return 0
+
+
+def exit_process(code) -> None:
+    """End a node's process with ``code`` (what its ``main`` returned) without running the C
+    exit handlers: at ``exit()`` Fast DDS's participant factory (a static object) deletes what
+    is left of the middleware while its threads still run, and a node that had shut down cleanly
+    died there now and then with SIGSEGV or SIGABRT (a heap corrupted in ~UDPChannelResource,
+    called from ~DomainParticipantFactory under exit(): a core of the driver). Everything the
+    node owns has been destroyed by then (``run_node``); stdout and stderr are flushed first."""
+    import os
+    import sys
+
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code if isinstance(code, int) else (0 if code is None else 1))

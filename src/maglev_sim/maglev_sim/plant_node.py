@@ -512,5 +512,11 @@ def main(args=None) -> int:
     return node_main.run_node(PlantNode, args, warm=plant_core.warm)
 
 
+def run() -> None:
+    """The console script (`ros2 run`, the launch file): ``main``, then the end of the process
+    without the C exit handlers (maglev_ros.node_main.exit_process)."""
+    node_main.exit_process(main())
+
+
 if __name__ == "__main__":
-    main()
+    run()

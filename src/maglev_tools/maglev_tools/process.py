@@ -142,10 +142,12 @@ def entry_point(package: str, executable: str) -> metadata.EntryPoint:
 def node_command(package: str, executable: str, ros_args: Sequence[str] = ()) -> List[str]:
     ep = entry_point(package, executable)
     # the starter is watched before the node's imports (seconds on a cold cache); a Ctrl-C
-    # that arrives while the node is still importing ends it quietly too
-    code = (f"import sys\ntry:\n    from maglev_ros import lifeline\n    lifeline.watch()\n"
-            f"    from {ep.module} import {ep.attr}\n"
-            f"    sys.exit({ep.attr}())\nexcept KeyboardInterrupt:\n    sys.exit(0)")
+    # that arrives while the node is still importing ends it quietly too; the process ends
+    # without the C exit handlers (maglev_ros.node_main.exit_process: a crash in Fast DDS's)
+    code = (f"try:\n    from maglev_ros import lifeline\n    lifeline.watch()\n"
+            f"    from {ep.module} import {ep.attr}\n    code = {ep.attr}()\n"
+            f"except KeyboardInterrupt:\n    code = 0\n"
+            f"from maglev_ros import node_main\nnode_main.exit_process(code)")
     return [sys.executable, "-c", code, *(["--ros-args", *ros_args] if ros_args else [])]
 
 

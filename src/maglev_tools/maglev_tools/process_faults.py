@@ -5,7 +5,7 @@ itself, and levitates again, without restarting any other process.
 
 Rows: the controller killed (SIGKILL), the controller stopped for 10 ms (shorter than the
 command timeout), 50 ms and 500 ms (SIGSTOP, then SIGCONT, timed by ``maglev_tools.stopper``),
-the driver killed, the plant killed. The driver's command timeout is the node's default (20 ms;
+the driver killed, the plant killed; then "stack stopped": SIGINT to every node, each exits 0. The driver's command timeout is the node's default (20 ms;
 this process records only what it judges, so it leaves the loop the cores): a stall shorter than
 it changes nothing, a longer one trips the watchdog, which ramps the currents to zero (the body
 drops: its touchdown speed is the baseline the controlled landings are measured against).
@@ -36,6 +36,8 @@ SETTLE_BAND = 5e-6
 SETTLE_S = 0.3
 #: The driver's command timeout (its parameter's default) [s].
 COMMAND_TIMEOUT_S = 0.02
+#: The row that follows the cases: the stack stopped with SIGINT, every node exits cleanly.
+SHUTDOWN_ROW = "stack stopped"
 #: After the watch, how long /diagnostics is still read for the row's reaction [s].
 DIAG_GRACE_S = 1.0
 #: Wall time allowed for a lift-off to settle, for a node to come back [s].
@@ -97,7 +99,8 @@ class Harness:
         z = np.frombuffer(data[-56:], dtype="<f8")[2]  # position.z of the CDR PoseStamped
         self.truth.append((time.monotonic(), float(z)))
 
-    def stop(self) -> None:
+    def stop(self) -> dict:
+        """Stop the recorder, the client and the stack; the nodes' exit codes."""
         import rclpy
 
         if self.recorder is not None:
@@ -108,7 +111,7 @@ class Harness:
         if self.client is not None:
             self.client.close()
         rclpy.try_shutdown()
-        self.stack.stop()
+        return self.stack.stop()
 
     def settled(self) -> bool:
         """The last SETTLE_S of truth poses within SETTLE_BAND of z = 0."""
@@ -170,6 +173,7 @@ def run(out_dir, write=lambda s: print(s, flush=True), log_dir=None,
     logs = tempfile.TemporaryDirectory(prefix="maglev-faults-") if log_dir is None else None
     h = Harness(out, pathlib.Path(log_dir or logs.name), write)
     marks = []
+    codes: dict = {}
     try:
         h.start()
         why = h.levitate()
@@ -188,7 +192,7 @@ def run(out_dir, write=lambda s: print(s, flush=True), log_dir=None,
             marks.append((case, t_wall, time.time(), why, crashed, stopped_s))
     finally:
         try:
-            h.stop()
+            codes = h.stop()
         finally:
             if logs is not None:
                 logs.cleanup()
@@ -202,7 +206,26 @@ def run(out_dir, write=lambda s: print(s, flush=True), log_dir=None,
     drop = float(np.sqrt(2 * G0 * abs(rest_z)))
     for case, t0, t1, why, crashed, stopped_s in marks:
         rows.append(judge(case, data, t0, t1, why, crashed, rest_z, limit, drop, stopped_s))
+    rows.append(shutdown_row(codes))
     return rows
+
+
+def shutdown_row(codes: dict) -> faults.Row:
+    """The last row: every node of the stack (restarted ones too) ends cleanly when the harness
+    stops it with SIGINT; a node ended by a signal (a crash while shutting down) fails it."""
+    row = faults.Row(SHUTDOWN_ROW, detected=True, recovered=True, landing="dropped")
+    crashed = {n: c for n, c in codes.items() if c is None or c < 0}
+    row.crashes = len(crashed)
+    for name, code in crashed.items():
+        try:
+            sig = signal.Signals(-code).name
+        except (TypeError, ValueError):
+            sig = f"exit code {code}"
+        row.failures.append(f"the {name} node ended by {sig} when stopped with SIGINT")
+    row.reaction = ("the driver switched its outputs off; the nodes exited "
+                    + ", ".join(f"{n} {c}" for n, c in codes.items())
+                    if codes else "no node was running")
+    return row
 
 
 def judge(case: ProcessCase, data: faults.Data, t0: float, t1: float, why: str,
