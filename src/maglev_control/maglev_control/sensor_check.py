@@ -8,9 +8,12 @@ by comparing sensors; each one is checked on its own, sample by sample:
 - **stuck**: the same output, to the bit, ``stuck_samples`` times in a row while the chain has
   noise of sigma ``sigma_v`` (healthy outputs then never repeat exactly);
 - **noisy**: the second difference v[k] - 2 v[k-1] + v[k-2], whose noise is sqrt(6) sigma and
-  to which the body's motion adds little (an acceleration of 1 m/s^2 is 10 uV at 10 V/mm),
-  averaged as an exponentially weighted mean square over ``noisy_window`` samples and beyond
-  ``noisy_factor`` times its healthy value;
+  to which the body's motion adds a T^2 times the chain's slope (1 m/s^2 is 10 mV at 10 V/mm
+  and 1 ms: the loop's steps stay below 0.3 m/s^2), averaged as an exponentially weighted mean
+  square over ``noisy_window`` samples and beyond ``noisy_factor`` times its healthy value. A
+  body that falls freely (g: about 0.1 V) shows as noisy on the sensors that see it fall: when
+  the coils lose their current (a driver gone, a watchdog's ramp) the controller names those
+  sensors before it learns why;
 - **jump**: a second difference beyond ``jump_v``: a step no motion of the body can make in one
   period (the stops themselves stop it within about a period, so this check, like the noise
   check, runs only while the body flies clear of them).
