@@ -81,7 +81,6 @@ import collections
 import dataclasses
 import functools
 import math
-import sys
 import time
 from typing import Dict, List, Optional
 

@@ -5,10 +5,11 @@ itself, and levitates again, without restarting any other process.
 
 Rows: the controller killed (SIGKILL), the controller stopped for 10 ms (shorter than the
 command timeout), 50 ms and 500 ms (SIGSTOP, then SIGCONT, timed by ``maglev_tools.stopper``),
-the driver killed, the plant killed; then "stack stopped": SIGINT to every node, each exits 0. The driver's command timeout is the node's default (20 ms;
-this process records only what it judges, so it leaves the loop the cores): a stall shorter than
-it changes nothing, a longer one trips the watchdog, which ramps the currents to zero (the body
-drops: its touchdown speed is the baseline the controlled landings are measured against).
+the driver killed, the plant killed; then "stack stopped": SIGINT to every node, each exits 0.
+The driver's command timeout is the node's default (20 ms; this process records only what it
+judges, so it leaves the loop the cores): a stall shorter than it changes nothing, a longer one
+trips the watchdog, which ramps the currents to zero (the body drops: its touchdown speed is the
+baseline the controlled landings are measured against).
 
 Nothing here runs on simulated time: a killed or stopped process has no meaning there.
 """
