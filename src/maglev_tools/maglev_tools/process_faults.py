@@ -215,15 +215,15 @@ def shutdown_row(codes: dict) -> faults.Row:
     """The last row: every node of the stack (restarted ones too) ends cleanly when the harness
     stops it with SIGINT; a node ended by a signal (a crash while shutting down) fails it."""
     row = faults.Row(SHUTDOWN_ROW, detected=True, recovered=True, landing="dropped")
-    crashed = {n: c for n, c in codes.items() if c is None or c < 0}
+    crashed = {n: c for n, c in codes.items() if c < 0}
     row.crashes = len(crashed)
     for name, code in crashed.items():
         try:
             sig = signal.Signals(-code).name
-        except (TypeError, ValueError):
-            sig = f"exit code {code}"
+        except ValueError:
+            sig = f"signal {-code}"
         row.failures.append(f"the {name} node ended by {sig} when stopped with SIGINT")
-    row.reaction = ("the driver switched its outputs off; the nodes exited "
+    row.reaction = ("SIGINT to every node; exit codes "
                     + ", ".join(f"{n} {c}" for n, c in codes.items())
                     if codes else "no node was running")
     return row
