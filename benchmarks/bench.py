@@ -7,7 +7,12 @@ in one run on one machine, the stack against the best the middleware and the num
 - ``ring``: the baseline, three rclpy processes passing one 14-double Float64MultiArray around a
   ring (``ring``) the leanest way rclpy allows, as CDR bytes (what the stack's
   nodes do on the loop path): round trips per second, latency p50 / p99; for comparison
-  ``ring_messages`` (the same wait with message objects) and ``ring_stock_executor``;
+  ``ring_messages`` (the same wait with message objects) and ``ring_stock_executor``; what
+  bounds the stack's figures: the ring carrying the stack's per-cycle topics
+  (``ring_stack_topics``) and the lockstep stack's topics and clock (``ring_lockstep_topics``),
+  free running, and the stack-shaped ring paced at 1 and 2 kHz, alone
+  (``paced_stack_topics_1khz`` / ``_2khz``: on-time share and the CPU of its three processes
+  per cycle) -- the stack's cycle without its numerics and its own Python (``ring.py``);
 - ``realtime_1khz``, ``realtime_2khz``: the three-node stack in real time (plant, controller and
   driver ``rate_hz``), levitating: achieved sample rate, ``on_time_pct`` (share of Hall samples
   whose delivered-current answer arrived less than one period after the sample, i.e. before the
@@ -17,7 +22,7 @@ in one run on one machine, the stack against the best the middleware and the num
   message after it) and writes every sample to ``MAGLEV_PLANT_TIMING_FILE``; no 1 kHz observer
   process steals CPU;
 - ``lockstep``: cycles per second of the three-node stack in lockstep mode and ``ratio_to_raw``
-  against the ring;
+  against the ring (``bound_ratio_to_raw``: the lockstep-shaped ring's);
 - ``offline``: ``maglev_sim.closed_loop.ClosedLoop`` (nonlinear plant, 1 kHz, its compiled
   driver) ``realtime_factor`` and ``speedup_vs_solve_ivp`` against scipy's solve_ivp
   integrating the same closed loop (continuous plant between samples on the same compiled force
@@ -531,6 +536,37 @@ def run_stack(rate_hz: float = 1000.0, seconds: float = 10.0, lockstep: bool = F
     return out
 
 
+def run_paced_alone(rate_hz: float, seconds: float, shape: str,
+                    warmup_s: float = 2.0) -> Dict[str, object]:
+    """The paced ring (``ring.paced``) alone, in ``shape`` (``ring.SHAPES``), for ``seconds``
+    after it connected: the on-time figures and the CPU of its three processes per cycle. In
+    the "stack" shape it is the stack's cycle without its numerics and its own Python (the
+    same seven publishes, three takes, three wake-ups at the nodes' scheduling): what the
+    middleware alone costs, the bound of ``nodes_cpu_ms_per_cycle`` and of the 2 kHz share."""
+    import ring
+    from maglev_tools import process
+    with tempfile.TemporaryDirectory(prefix="maglev_paced_") as tmp:
+        timing = str(pathlib.Path(tmp) / "timing.npy")
+        # the window starts ``warmup_s`` after the ticks began and ends before they do
+        run = ring.PacedRing(seconds + warmup_s + 1.0, rate_hz, timing, node_main_priority(),
+                             process.ros_environment(process.fresh_domain_id()), shape=shape)
+        try:
+            run.wait_ticking()
+            time.sleep(warmup_s)
+            cpu0, t0 = _pids_cpu_s(run.pids()), time.time_ns()
+            time.sleep(seconds)
+            cpu1, t1 = _pids_cpu_s(run.pids()), time.time_ns()
+        finally:
+            run.collect(timeout_s=120.0)
+        w = _window_figures(np.load(timing), t0, t1, 1e9 / rate_hz)
+    return {"shape": shape, "rate_hz": rate_hz, "seconds": w["seconds"],
+            "samples": w["samples"], "on_time_pct": w["on_time_pct"],
+            "latency_p50_us": w["latency_p50_us"], "latency_p99_us": w["latency_p99_us"],
+            "cpu_ms_per_cycle": (round(1e3 * (cpu1 - cpu0) / w["samples"], 3)
+                                 if w["samples"] and cpu0 is not None and cpu1 is not None
+                                 else None)}
+
+
 def node_main_priority() -> int:
     """The nodes' default realtime_priority (the paced ring runs with it)."""
     from maglev_ros import node_main
@@ -720,6 +756,17 @@ def run_all(quick: bool = False, seconds: Optional[float] = None, parts=None,
             _log("ring with rclpy's SingleThreadedExecutor")
             results["ring_stock_executor"] = ring.run_ring(seconds=min(rt_s, 5.0),
                                                            executor="stock")
+        # what bounds the stack's figures: the ring with the stack's topics, free running
+        # (lockstep's bound) and paced at 1 and 2 kHz (CPU per cycle, the 2 kHz share)
+        for shape in ("stack", "lockstep"):
+            _log(f"ring in the {shape} shape (the {shape}'s topics, no numerics)")
+            results[f"ring_{shape}_topics"] = ring.run_ring(
+                seconds=1.0 if quick else min(rt_s, 10.0), warmup_s=0.3 if quick else 1.0,
+                shape=shape)
+        for rate in (1000.0, 2000.0):
+            _log(f"paced ring alone in the stack shape at {rate:g} Hz")
+            results[f"paced_stack_topics_{int(rate / 1000)}khz"] = run_paced_alone(
+                rate, 1.0 if quick else min(rt_s, 30.0), "stack", 0.2 if quick else 2.0)
     for name, rate in (("realtime_1khz", 1000.0), ("realtime_2khz", 2000.0)):
         if name in parts:
             # the paced ring beside the 1 kHz run only: at 2 kHz the ring alone takes 0.8 of a
@@ -735,6 +782,10 @@ def run_all(quick: bool = False, seconds: Optional[float] = None, parts=None,
                       settle_s=0.5 if quick else 1.0)
         ring_rate = _get(results, "ring.round_trips_per_s")
         r["ratio_to_raw"] = round(r["cycles_per_s"] / ring_rate, 3) if ring_rate else None
+        shaped = _get(results, "ring_lockstep_topics.round_trips_per_s")
+        # the same ratio for the ring that carries the lockstep stack's topics and clock:
+        # the bound of ratio_to_raw with free numerics and free Python
+        r["bound_ratio_to_raw"] = round(shaped / ring_rate, 3) if shaped and ring_rate else None
         results["lockstep"] = r
     if "offline" in parts:
         _log("offline: ClosedLoop against solve_ivp")
@@ -799,6 +850,31 @@ def figures_markdown(r: dict) -> str:
                          f"{_f(g['round_trips_per_s'], '{:.0f}')} | "
                          f"{_f(g['latency_p50_us'], '{:.0f}')} | {_f(g['latency_p99_us'], '{:.0f}')} | "
                          f"{_f(g['latency_max_us'], '{:.0f}')} | {g['lost']} |")
+    shaped = [(k, r[k]) for k in ("ring_stack_topics", "ring_lockstep_topics") if k in r]
+    paced = [(k, r[k]) for k in ("paced_stack_topics_1khz", "paced_stack_topics_2khz") if k in r]
+    if shaped or paced:
+        base = _get(r, "ring.round_trips_per_s")
+        lines += ["", "The ring carrying the stack's topics, without the stack's numerics and "
+                  "Python (`benchmarks/ring.py` shapes; each process publishes what the node "
+                  "in its place publishes every cycle, to topics nobody subscribes to; "
+                  "`lockstep`: and a clock to both relays, which they take first): what the "
+                  "middleware alone costs the stack's cycle.", "",
+                  "| ring | round trips/s | ratio to `ring` | p50 µs | p99 µs |",
+                  "|---|---|---|---|---|"]
+        for k, g in shaped:
+            ratio = g["round_trips_per_s"] / base if base else None
+            lines.append(f"| `{k}` (free running) | {_f(g['round_trips_per_s'], '{:.0f}')} | "
+                         f"{_f(ratio, '{:.3f}')} | {_f(g['latency_p50_us'], '{:.0f}')} | "
+                         f"{_f(g['latency_p99_us'], '{:.0f}')} |")
+        if paced:
+            lines += ["", "| paced, alone | on time % | p50 µs | p99 µs | CPU ms per cycle |",
+                      "|---|---|---|---|---|"]
+            for k, g in paced:
+                lines.append(f"| `{k}` ({g['seconds']:.0f} s) | "
+                             f"{_f(g['on_time_pct'], '{:.2f}')} | "
+                             f"{_f(g['latency_p50_us'], '{:.0f}')} | "
+                             f"{_f(g['latency_p99_us'], '{:.0f}')} | "
+                             f"{_f(g['cpu_ms_per_cycle'], '{:.3f}')} |")
     stacks = [(k, r[k]) for k in ("realtime_1khz", "realtime_2khz", "lockstep") if k in r]
     if stacks:
         lines += ["", "The three-node stack (plant → controller → driver → plant; figures from the "
@@ -850,7 +926,9 @@ def figures_markdown(r: dict) -> str:
                              f"{_f(g.get('baseline_cpu_ms_per_cycle'), '{:.3f}')} |")
         if "lockstep" in r:
             lines += ["", f"Lockstep: {_f(r['lockstep']['cycles_per_s'])} cycles/s, "
-                      f"ratio to the raw ring {_f(r['lockstep'].get('ratio_to_raw'), '{:.3f}')}."]
+                      f"ratio to the raw ring {_f(r['lockstep'].get('ratio_to_raw'), '{:.3f}')} "
+                      f"(the ring with the lockstep stack's topics and clock: "
+                      f"{_f(r['lockstep'].get('bound_ratio_to_raw'), '{:.3f}')})."]
     if "offline" in r:
         o = r["offline"]
         d = o["max_deviation_from_reference"]

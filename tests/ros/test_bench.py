@@ -33,6 +33,12 @@ def test_quick_bench_prints_every_key_and_writes_the_markdown(tmp_path):
         assert key in res["machine"], key
     for key in ("round_trips_per_s", "latency_p50_us", "latency_p99_us"):
         assert res["ring"][key] is not None, key
+    # the ring in the stack's and the lockstep stack's shapes (what bounds the figures): a
+    # lockstep-shaped round trip completes only when both relays took the clock
+    for name in ("ring_stack_topics", "ring_lockstep_topics"):
+        assert res[name]["round_trips"] > 0, name
+    for name in ("paced_stack_topics_1khz", "paced_stack_topics_2khz"):
+        assert res[name]["samples"] > 0 and res[name]["cpu_ms_per_cycle"] is not None, name
     for run in ("realtime_1khz", "realtime_2khz"):
         for key in STACK_KEYS + (BASELINE_KEYS if run == "realtime_1khz" else ()):
             assert key in res[run], (run, key)
@@ -44,7 +50,7 @@ def test_quick_bench_prints_every_key_and_writes_the_markdown(tmp_path):
         assert set(res[run]["scheduling"]) == {"plant", "controller", "driver"}
     assert res["lockstep"]["cycles_per_s"] > 0
     assert set(res["lockstep"]["scheduling"].values()) == {"SCHED_OTHER"}  # simulated time
-    assert "ratio_to_raw" in res["lockstep"]
+    assert "ratio_to_raw" in res["lockstep"] and res["lockstep"]["bound_ratio_to_raw"] > 0
     for key in ("realtime_factor", "speedup_vs_solve_ivp", "solve_ivp_rtol",
                 "max_deviation_closed_loop_vs_solve_ivp"):
         assert key in res["offline"], key
@@ -52,4 +58,5 @@ def test_quick_bench_prints_every_key_and_writes_the_markdown(tmp_path):
     text = out_md.read_text()
     assert "bench:begin" in text and "bench:end" in text and "realtime_1khz" in text
     assert "realtime_1khz.nodes_cpu_ms_per_cycle" in text and "ring on time %" in text
+    assert "`ring_lockstep_topics` (free running)" in text and "`paced_stack_topics_2khz`" in text
     print(f"\n[measured, --quick] bench ran in {res['bench_wall_s']} s")
