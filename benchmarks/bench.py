@@ -7,7 +7,8 @@ in one run on one machine, the stack against the best the middleware and the num
 - ``ring``: the baseline, three rclpy processes passing one 14-double Float64MultiArray around a
   ring (``ring``) the leanest way rclpy allows, as CDR bytes (what the stack's
   nodes do on the loop path): round trips per second, latency p50 / p99; for comparison
-  ``ring_messages`` (the same wait with message objects) and ``ring_stock_executor``; what
+  ``ring_messages`` (the same wait with message objects), ``ring_stock_executor`` and
+  ``ring_events_executor`` (rclpy's experimental EventsExecutor, CDR bytes); what
   bounds the stack's figures: the ring carrying the stack's per-cycle topics
   (``ring_stack_topics``) and the lockstep stack's topics and clock (``ring_lockstep_topics``),
   free running, and the stack-shaped ring paced at 1 and 2 kHz, alone
@@ -756,6 +757,9 @@ def run_all(quick: bool = False, seconds: Optional[float] = None, parts=None,
             _log("ring with rclpy's SingleThreadedExecutor")
             results["ring_stock_executor"] = ring.run_ring(seconds=min(rt_s, 5.0),
                                                            executor="stock")
+            _log("ring with rclpy's EventsExecutor (experimental)")
+            results["ring_events_executor"] = ring.run_ring(seconds=min(rt_s, 5.0),
+                                                            executor="events")
         # what bounds the stack's figures: the ring with the stack's topics, free running
         # (lockstep's bound) and paced at 1 and 2 kHz (CPU per cycle, the 2 kHz share)
         for shape in ("stack", "lockstep"):
@@ -836,11 +840,14 @@ def figures_markdown(r: dict) -> str:
                and abs(g["value"]) < 10 else "{:.1f}")  # 99.96 % must not read 100.0
         lines.append(f"| `{k}` | {_f(g['value'], fmt)} "
                      f"| {g['goal']} | {'yes' if g['met'] else ('no' if g['met'] is False else '–')} |")
-    rings = [(k, r[k]) for k in ("ring", "ring_messages", "ring_stock_executor") if k in r]
+    rings = [(k, r[k]) for k in ("ring", "ring_messages", "ring_stock_executor",
+                                 "ring_events_executor") if k in r]
     if rings:
         kinds = {"raw": "`ring`: lean wait, CDR bytes (the baseline)",
                  "lean": "`ring_messages`: lean wait, message objects",
-                 "stock": "`ring_stock_executor`: SingleThreadedExecutor, message objects"}
+                 "stock": "`ring_stock_executor`: SingleThreadedExecutor, message objects",
+                 "events": "`ring_events_executor`: rclpy.experimental.EventsExecutor, "
+                           "CDR bytes"}
         lines += ["", "Baseline ring (3 processes, 3 hops, one Float64MultiArray of 14 doubles, "
                   "reliable keep-last 10):", "",
                   "| ring | round trips/s | p50 µs | p99 µs | max µs | lost |",

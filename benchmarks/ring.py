@@ -8,7 +8,7 @@ publishes again at once: one round trip = three publishes, three takes, three wa
 same as one control cycle of the stack (sample -> command -> delivered current) without the
 numerics and without the stack's extra topics.
 
-Three ways to pass it (``--executor``):
+Four ways to pass it (``--executor``):
 - ``raw`` (default, the baseline): the leanest rclpy path, one ``WaitSet`` with one raw
   subscription, ``wait``, ``take_message`` of the CDR bytes, ``publish`` of those bytes -- what
   the stack's nodes do on the loop path (``maglev_ros.rclpy_adapter`` per callback,
@@ -16,7 +16,9 @@ Three ways to pass it (``--executor``):
 - ``lean``: the same wait, with message objects (rclpy deserializes each message it takes and
   serializes each one it publishes);
 - ``stock``: ``rclpy.executors.SingleThreadedExecutor.spin_once`` with a subscription callback,
-  message objects.
+  message objects;
+- ``events``: ``rclpy.experimental.EventsExecutor.spin_once`` with a callback of a raw
+  subscription (the CDR bytes, as ``raw``).
 
 Three shapes of one round trip (``--shape``), to measure what bounds the stack's figures:
 - ``ring`` (default): the three hops alone;
@@ -47,6 +49,7 @@ from typing import Dict, List, Optional
 N_VALUES = 14
 TOPICS = ("ring0", "ring1", "ring2")
 SHAPES = ("ring", "stack", "lockstep")
+EXECUTORS = ("raw", "lean", "stock", "events")
 CLOCK_TOPIC = "ring_clock"
 #: The paced origin's first line on stdout: connected, the ticks begin.
 TICKING = "ticking"
@@ -129,10 +132,14 @@ class _Waiter:
         self.sub = node.create_subscription(
             msg_type or Float64MultiArray, topic, self._got.append, contract.QOS,
             event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False),
-            raw=executor == "raw")  # raw: take_message returns the CDR bytes
+            raw=executor in ("raw", "events"))  # raw: the CDR bytes
         if executor in ("lean", "raw"):
             self.wait = rclpy_adapter.SubscriptionWait(self.sub, context)
             self._take = rclpy_adapter.take
+        elif executor == "events":
+            from rclpy.experimental import EventsExecutor
+            self.executor = EventsExecutor(context=context)
+            self.executor.add_node(node)
         else:
             from rclpy.executors import SingleThreadedExecutor
             self.executor = SingleThreadedExecutor(context=context)
@@ -432,7 +439,7 @@ def main(argv=None) -> int:
     sub = parser.add_subparsers(dest="role")
     r = sub.add_parser("relay")
     r.add_argument("index", type=int, choices=(1, 2))
-    r.add_argument("--executor", choices=("raw", "lean", "stock"), default="raw")
+    r.add_argument("--executor", choices=EXECUTORS, default="raw")
     r.add_argument("--priority", type=int, default=0)
     r.add_argument("--shape", choices=SHAPES, default="ring")
     pc = sub.add_parser("paced")
@@ -444,11 +451,11 @@ def main(argv=None) -> int:
     o = sub.add_parser("origin")
     o.add_argument("--seconds", type=float, default=5.0)
     o.add_argument("--warmup", type=float, default=1.0)
-    o.add_argument("--executor", choices=("raw", "lean", "stock"), default="raw")
+    o.add_argument("--executor", choices=EXECUTORS, default="raw")
     o.add_argument("--shape", choices=SHAPES, default="ring")
     b = sub.add_parser("run", help="all three processes (the default)")
     b.add_argument("--seconds", type=float, default=5.0)
-    b.add_argument("--executor", choices=("raw", "lean", "stock"), default="raw")
+    b.add_argument("--executor", choices=EXECUTORS, default="raw")
     b.add_argument("--shape", choices=SHAPES, default="ring")
     args = parser.parse_args(argv)
     from maglev_ros import lifeline

@@ -146,21 +146,24 @@ def lockstep_stack(tmp_path_factory):
 
 @pytest.fixture
 def run_scripted(tmp_path_factory):
-    """run(name, seed, cycles=1500, namespace=None): a lockstep run whose controller levitates by
-    itself at cycle 50; returns the stamps [ns] and truth poses of its first ``cycles`` steps."""
+    """run(name, seed, cycles=1500, namespace=None, env=None): a lockstep run whose controller
+    levitates by itself at cycle 50; returns the stamps [ns] and truth poses of its first
+    ``cycles`` steps. ``env``: variables set for the nodes; ``run.log_dir``: the last run's
+    node logs."""
 
-    def run(name, seed, cycles=1500, namespace=None):
+    def run(name, seed, cycles=1500, namespace=None, env=None):
         namespace = namespace or f"/{name}"  # never two stacks on one namespace in one domain
         # the plant's first step waits for the probe: it records every step of the run
         params = {"plant": {"noise.seed": seed, "lockstep_wait_subscribers": 1},
                   "controller": {"levitate_after_cycles": 50}}
         stack = start_stack(tmp_path_factory, name, lockstep=True, namespace=namespace,
                             params=params)
-        stack.start(("controller", "driver"))
+        run.log_dir = stack.log_dir
+        stack.start(("controller", "driver"), env=env)
         probe = Probe(namespace)
         try:
             probe.client.activate_driver(timeout_s=60.0)
-            stack.start(("plant",))
+            stack.start(("plant",), env=env)
             probe.samples(cycles)
             return np.array(probe.stamps[:cycles]), np.array(probe.truth[:cycles])
         finally:

@@ -29,3 +29,21 @@ def test_the_whole_stack_runs_in_another_namespace(run_scripted):
     t, q = run_scripted("ns", seed=1, namespace="/other")
     assert np.abs(q[-200:, :3]).max() < 20e-6
     assert process.Stack(namespace="/other").args_for("plant")[2:4] == ["-r", "__ns:=/other"]
+
+
+def test_the_stock_executor_runs_the_same_loop(run_scripted):
+    """rclpy's stock SingleThreadedExecutor, the fallback when the installed rclpy is not the one
+    the lean executor is pinned to (maglev_ros.rclpy_adapter; MAGLEV_EXECUTOR=stock asks for
+    it), runs the same nodes: a lockstep run with one seed gives the same pose sequence with it
+    as with the lean executor, step for step."""
+    t1, q1 = run_scripted("lean", seed=5, cycles=1500)
+    t2, q2 = run_scripted("stock", seed=5, cycles=1500, env={"MAGLEV_EXECUTOR": "stock"})
+    for name in ("plant", "controller", "driver"):
+        assert "executor: stock SingleThreadedExecutor (MAGLEV_EXECUTOR=stock)" in (
+            run_scripted.log_dir / f"{name}.log").read_text(), name
+    common = np.intersect1d(t1, t2)
+    assert common.size >= 1000
+    a = q1[np.isin(t1, common)]
+    b = q2[np.isin(t2, common)]
+    np.testing.assert_array_equal(a, b)
+    assert np.abs(a[-200:, :3]).max() < 20e-6  # and it did levitate

@@ -1,4 +1,4 @@
-"""The paper's misprints 4, 6, 8 and 11 (docs/physics.md section 7, README "The paper's misprints"),
+"""The paper's misprints 4, 6, 8 and 11 (docs/physics.md section 7, "The paper's misprints"),
 each stated as a property of the project's model that would be false if the printed version were
 the physics. The others are tested where their numbers live:
 
@@ -20,7 +20,7 @@ the physics. The others are tested where their numbers live:
 - 8  Eq. 49 prints delta i_C for delta i_G; Eq. 25-34 lack the angle rates: here, test_erratum8_*
 - 9  Eq. 4 prints (l + 2z): tests/unit/test_magnetics.py::
      test_eq4_as_printed_is_60_percent_low_at_the_levitating_offset
-- 10 Eq. 14 row 1: tests/unit/test_rigid_body.py::
+- 10 Eq. 14 row 1: tests/unit/test_kinematics.py::
      test_eq14_as_printed_is_not_a_rotation_matrix_craigs_is
 - 11 Table 3's N/m, Fig. 8's A/m: here, test_erratum11_*
 - 12 K_bc, i0, N: tests/unit/test_magnetics.py::

@@ -77,6 +77,7 @@ from maglev_description import hall as hall_chain
 from maglev_description import kinematics
 from maglev_description.hall import HallChainModel, gap_map
 from maglev_description.machine import DEFAULT, HallChain, HallSensor
+from maglev_description.validation import fail
 
 __all__ = ["METHODS", "PoseEstimate", "PoseEstimator", "PlanK", "solve", "estimate",
            "OK", "INVALID_SAMPLE", "NOT_CONVERGED"]
@@ -89,10 +90,6 @@ _BOUND_SAFETY = 2.0
 _CACHE_LIMIT = 256
 #: What ``estimate`` found.
 OK, INVALID_SAMPLE, NOT_CONVERGED = 0, 1, 2
-
-
-def _fail(name: str, value: object, allowed: str) -> None:
-    raise ValueError(f"{name} = {value!r} is invalid: {allowed}")
 
 
 # --- the solve (compiled) ------------------------------------------------------------------------
@@ -307,23 +304,23 @@ class PoseEstimator:
                  max_condition: float = 1e3) -> None:
         if (not isinstance(sensors, (tuple, list)) or len(sensors) < 6
                 or not all(isinstance(s, HallSensor) for s in sensors)):
-            _fail("sensors", sensors, "must be a tuple of >= 6 maglev_description.machine."
+            fail("sensors", sensors, "must be a tuple of >= 6 maglev_description.machine."
                   "HallSensor")
         names = tuple(s.name for s in sensors)
         if len(set(names)) != len(names):
-            _fail("sensors", names, "sensor names must be unique")
+            fail("sensors", names, "sensor names must be unique")
         if not isinstance(chain, HallChain):
-            _fail("chain", chain, "must be a maglev_description.machine.HallChain")
+            fail("chain", chain, "must be a maglev_description.machine.HallChain")
         if not isinstance(method, str) or method not in METHODS:
-            _fail("method", method, f"allowed values are {METHODS}")
+            fail("method", method, f"allowed values are {METHODS}")
         if (isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer))
                 or max_iterations < 1):
-            _fail("max_iterations", max_iterations, "must be an integer >= 1")
+            fail("max_iterations", max_iterations, "must be an integer >= 1")
         for name, v, low in (("tolerance_m", tolerance_m, 0.0), ("max_condition", max_condition,
                                                                   1.0)):
             if (isinstance(v, bool) or not isinstance(v, (int, float, np.floating))
                     or not math.isfinite(v) or v <= low):
-                _fail(name, v, f"must be a finite number > {low:g}")
+                fail(name, v, f"must be a finite number > {low:g}")
 
         self._sensors: Tuple[HallSensor, ...] = tuple(sensors)
         self._names = names
@@ -356,7 +353,7 @@ class PoseEstimator:
         self._plans: Dict[bytes, _Plan] = {}
         self._full = self._build_plan(np.arange(self._n))
         if not self._full.usable:
-            _fail("sensors", names, f"the layout's map: {self._full.why}")
+            fail("sensors", names, f"the layout's map: {self._full.why}")
         self._iterations = 0
 
     # -- properties --
@@ -450,9 +447,9 @@ class PoseEstimator:
         try:
             q = np.asarray(pose, dtype=float)
         except (TypeError, ValueError):
-            _fail("pose", pose, "must be 6 finite numbers [x, y, z, roll, pitch, yaw]")
+            fail("pose", pose, "must be 6 finite numbers [x, y, z, roll, pitch, yaw]")
         if q.shape != (6,) or not np.all(np.isfinite(q)):
-            _fail("pose", pose, "must be 6 finite numbers [x, y, z, roll, pitch, yaw]")
+            fail("pose", pose, "must be 6 finite numbers [x, y, z, roll, pitch, yaw]")
         return q
 
     def gaps_from_pose(self, pose) -> np.ndarray:
@@ -485,10 +482,10 @@ class PoseEstimator:
             except (TypeError, ValueError):
                 v = None
             if v is None or v.dtype.kind not in "iuf":
-                _fail("voltages_v", voltages_v, f"must be {self._n} real numbers [V]")
+                fail("voltages_v", voltages_v, f"must be {self._n} real numbers [V]")
             v = v.astype(float)
         if v.shape != (self._n,):
-            _fail("voltages_v", voltages_v,
+            fail("voltages_v", voltages_v,
                   f"must have shape ({self._n},) (one voltage per sensor {self._names})")
         return v
 

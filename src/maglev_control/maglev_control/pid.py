@@ -62,6 +62,8 @@ from typing import Optional, Tuple
 import numpy as np
 from numba import njit
 
+from maglev_description.validation import fail
+
 __all__ = ["AntiWindup", "PidConfig", "Pid", "update", "parameters", "reset", "PID_STATE",
            "PID_PARAMETERS"]
 
@@ -165,10 +167,6 @@ def _number(name: str, value: object, allowed: str) -> float:
     return float(value)
 
 
-def _fail(name: str, value: object, allowed: str) -> None:
-    raise ValueError(f"{name} = {value!r} is invalid: allowed {allowed}")
-
-
 @dataclass(frozen=True)
 class PidConfig:
     """Gains, filter, set-point weights, output limits and anti-windup of one loop.
@@ -196,29 +194,30 @@ class PidConfig:
         for name in ("kp", "ki", "kd", "tau_s"):
             v = _number(name, getattr(self, name), "[0, inf)")
             if not (math.isfinite(v) and v >= 0.0):
-                _fail(name, getattr(self, name), "[0, inf)")
+                fail(name, getattr(self, name), "allowed [0, inf)")
             put(name, v)
         for name in ("setpoint_weight_p", "setpoint_weight_d"):
             v = _number(name, getattr(self, name), "[0, 1]")
             if not 0.0 <= v <= 1.0:
-                _fail(name, getattr(self, name), "[0, 1]")
+                fail(name, getattr(self, name), "allowed [0, 1]")
             put(name, v)
         lo = _number("output_min", self.output_min, "[-inf, output_max)")
         if math.isnan(lo) or lo == math.inf:
-            _fail("output_min", self.output_min, "[-inf, output_max)")
+            fail("output_min", self.output_min, "allowed [-inf, output_max)")
         hi = _number("output_max", self.output_max, f"({_fmt(lo)}, inf]")
         if math.isnan(hi) or not hi > lo:
-            _fail("output_max", self.output_max, f"(output_min = {_fmt(lo)}, inf]")
+            fail("output_max", self.output_max, f"allowed (output_min = {_fmt(lo)}, inf]")
         put("output_min", lo)
         put("output_max", hi)
         try:
             put("antiwindup", AntiWindup(self.antiwindup))
         except ValueError:
-            _fail("antiwindup", self.antiwindup, ", ".join(repr(a.value) for a in AntiWindup))
+            fail("antiwindup", self.antiwindup,
+                 "allowed " + ", ".join(repr(a.value) for a in AntiWindup))
         if self.tracking_time_s is not None:
             tt = _number("tracking_time_s", self.tracking_time_s, "(0, inf) or None")
             if not (math.isfinite(tt) and tt > 0.0):
-                _fail("tracking_time_s", self.tracking_time_s, "(0, inf) or None")
+                fail("tracking_time_s", self.tracking_time_s, "allowed (0, inf) or None")
             put("tracking_time_s", tt)
 
     def with_gains(self, **changes: object) -> "PidConfig":

@@ -42,6 +42,7 @@ import numpy as np
 from numba import njit
 
 from maglev_description.machine import HallChain, HallSensor
+from maglev_description.validation import fail
 
 __all__ = [
     "HallArray", "HallChainModel", "field_gradient_t_per_m", "field_t", "gap_map",
@@ -62,13 +63,9 @@ _MAX_NEWTON = 8
 
 # --- validation --------------------------------------------------------------------------------
 
-def _fail(name: str, value: object, allowed: str) -> None:
-    raise ValueError(f"{name} = {value!r} is invalid: {allowed}")
-
-
 def _check_chain(chain: object, name: str = "chain") -> HallChain:
     if not isinstance(chain, HallChain):
-        _fail(name, chain, "must be a maglev_description.machine.HallChain")
+        fail(name, chain, "must be a maglev_description.machine.HallChain")
     return chain
 
 
@@ -76,9 +73,9 @@ def _finite_array(value: object, name: str) -> np.ndarray:
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        _fail(name, value, "must be a real number or an array of real numbers")
+        fail(name, value, "must be a real number or an array of real numbers")
     if not np.all(np.isfinite(arr)):
-        _fail(name, value, "must be finite (no NaN or inf)")
+        fail(name, value, "must be finite (no NaN or inf)")
     return arr
 
 
@@ -86,17 +83,17 @@ def _positive_gaps(value: object, name: str) -> np.ndarray:
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        _fail(name, value, "must be a real number or an array of real numbers")
+        fail(name, value, "must be a real number or an array of real numbers")
     if not np.all((arr > 0.0) & (arr < math.inf)):  # one pass; NaN fails both comparisons
         _finite_array(arr, name)
-        _fail(name, value, "gaps must be > 0 m (the on-axis formula holds outside the magnet)")
+        fail(name, value, "gaps must be > 0 m (the on-axis formula holds outside the magnet)")
     return arr
 
 
 def _check_sensors(sensors: object, name: str = "sensors") -> Tuple[HallSensor, ...]:
     if (not isinstance(sensors, (tuple, list)) or len(sensors) == 0
             or not all(isinstance(s, HallSensor) for s in sensors)):
-        _fail(name, sensors, "must be a non-empty tuple of maglev_description.machine.HallSensor")
+        fail(name, sensors, "must be a non-empty tuple of maglev_description.machine.HallSensor")
     return tuple(sensors)
 
 
@@ -285,20 +282,20 @@ class HallChainModel:
         max_gap = MAX_GAP_FACTOR * d0 if self.max_gap_m is None else self.max_gap_m
         if (not isinstance(max_gap, (int, float)) or not math.isfinite(max_gap)
                 or max_gap <= d0):
-            _fail("max_gap_m", self.max_gap_m, f"must be a finite number > nominal gap {d0} m")
+            fail("max_gap_m", self.max_gap_m, f"must be a finite number > nominal gap {d0} m")
         if (not isinstance(self.rail_margin_v, (int, float))
                 or not math.isfinite(self.rail_margin_v) or not 0 <= self.rail_margin_v < 1e-2):
-            _fail("rail_margin_v", self.rail_margin_v, "must be a finite number in [0, 0.01) V")
+            fail("rail_margin_v", self.rail_margin_v, "must be a finite number in [0, 0.01) V")
         if (isinstance(self.table_size, bool) or not isinstance(self.table_size, int)
                 or self.table_size < 16):
-            _fail("table_size", self.table_size, "must be an integer >= 16")
+            fail("table_size", self.table_size, "must be an integer >= 16")
         put = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
 
         r2 = (c.magnet_diameter_m / 2.0) ** 2
         length = c.magnet_length_m
         raw0 = c.null_v + c.sensitivity_v_per_t * float(field_t(d0, c))
         if not 0.0 < raw0 < c.supply_v:
-            _fail("chain", c, f"raw Hall output at the nominal gap ({raw0:.4g} V) must "
+            fail("chain", c, f"raw Hall output at the nominal gap ({raw0:.4g} V) must "
                   f"lie inside (0, supply_v = {c.supply_v}) V")
         gain = c.amplifier_gain
         k = gain * c.sensitivity_v_per_t * 0.5 * c.magnet_remanence_t
@@ -322,7 +319,7 @@ class HallChainModel:
         if off + k * (1.0 - float(_one_minus_cos(length, r2))) < v_max:
             v_max = float(curve(d_tiny))
         if not v_min < 0.0 < v_max:
-            _fail("chain", c, f"no usable output range around the nominal gap "
+            fail("chain", c, f"no usable output range around the nominal gap "
                   f"(v_min = {v_min:.4g} V, v_max = {v_max:.4g} V)")
         d_lo = float(_bisect(curve, np.array([v_max]), d_tiny, d0)[0])
         d_hi = float(_bisect(curve, np.array([v_min]), d0, max_gap)[0])
@@ -352,7 +349,7 @@ class HallChainModel:
             if np.max(np.abs(_elementwise(_gaps_n, v_chk, hk, n) - d_ref)) <= INVERSE_TOL_M:
                 break
         else:
-            _fail("chain", c, f"the inverse did not converge to {INVERSE_TOL_M} m in "
+            fail("chain", c, f"the inverse did not converge to {INVERSE_TOL_M} m in "
                   f"{_MAX_NEWTON} Newton steps (increase table_size)")
         put("newton_iterations", n)
         put("consts", hk)
@@ -444,13 +441,13 @@ class HallArray:
         chain = _check_chain(chain)
         if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))
                                  or seed < 0):
-            _fail("seed", seed, "must be None or an integer >= 0")
+            fail("seed", seed, "must be None or an integer >= 0")
         if not isinstance(noise, (bool, np.bool_)):
-            _fail("noise", noise, "must be True or False")
+            fail("noise", noise, "must be True or False")
         if model is None:
             model = HallChainModel(chain)
         elif not isinstance(model, HallChainModel) or model.chain != chain:
-            _fail("model", model, "must be None or a HallChainModel of the same chain")
+            fail("model", model, "must be None or a HallChainModel of the same chain")
         self._chain = chain
         self._model = model
         self._seed = seed
@@ -507,7 +504,7 @@ class HallArray:
         n = len(self._sensors)
         g = _positive_gaps(gaps_m, "gaps_m")
         if g.shape != (n,):
-            _fail("gaps_m", gaps_m, f"must be a real array of shape ({n},)")
+            fail("gaps_m", gaps_m, f"must be a real array of shape ({n},)")
         out = np.empty(n)
         _voltages(self._model.consts, np.ascontiguousarray(g), self.noise_v(), out)
         return out
@@ -570,6 +567,6 @@ def pose_to_gaps_small_angle(q, sensors: Sequence[HallSensor], chain: HallChain)
     """
     qa = _finite_array(q, "q")
     if qa.shape != (6,):
-        _fail("q", q, "must be a real array of shape (6,)")
+        fail("q", q, "must be a real array of shape (6,)")
     chain = _check_chain(chain)
     return chain.nominal_gap_m + gap_map(sensors) @ qa

@@ -8,10 +8,15 @@ import math
 import numpy as np
 
 
+def fail(name: str, value: object, allowed: str) -> None:
+    """Raise ValueError "<name> = <value> is invalid: <allowed>"."""
+    raise ValueError(f"{name} = {value!r} is invalid: {allowed}")
+
+
 def check(cond: bool, name: str, value: object, allowed: str) -> None:
     """ValueError "<name> = <value> is invalid: <allowed>" unless ``cond``."""
     if not cond:
-        raise ValueError(f"{name} = {value!r} is invalid: {allowed}")
+        fail(name, value, allowed)
 
 
 def is_number(value: object) -> bool:

@@ -65,9 +65,10 @@ class AfterCycle:
     """A periodic report (diagnostics) run right after a control cycle instead of when its timer
     fires: ``timer()`` (the timer's callback) only marks it due while the loop runs, and the
     node calls ``cycle_done()`` after a cycle's publish, in the idle time before the next
-    sample. Its ~0.2-0.5 ms of Python then no longer delays a sample that arrives meanwhile
-    (measured: a third of the late answers at 1 kHz fell on the nodes' 1 Hz diagnostics). With
-    no cycle for ``idle_s``, the timer runs the report itself."""
+    sample. Its Python (building and publishing a DiagnosticArray: several cycles' worth) then
+    no longer delays a sample that arrives meanwhile (late answers at 1 kHz used to cluster on
+    the nodes' 1 Hz diagnostics). With no cycle for ``idle_s``, the timer runs the report
+    itself."""
 
     def __init__(self, report: Callable[[], None], idle_s: float = 0.05) -> None:
         self.report = report

@@ -19,6 +19,8 @@ import math
 from dataclasses import dataclass
 from typing import Dict, List, Optional
 
+from maglev_description.validation import fail
+
 #: What an event does. ``parameter``: set a parameter of the node (its own checks apply);
 #: ``levitate`` / ``land``: the controller's services of the same names.
 KINDS = ("parameter", "levitate", "land")
@@ -51,10 +53,6 @@ class Event:
                           sort_keys=True, allow_nan=False)
 
 
-def _fail(what: str, value, allowed: str) -> None:
-    raise ValueError(f"{what} = {value!r} is invalid: {allowed}")
-
-
 def _is_int(v) -> bool:
     return isinstance(v, int) and not isinstance(v, bool)
 
@@ -73,26 +71,26 @@ def _valid_value(v) -> bool:
 def check(e: Event) -> None:
     """ValueError naming the field and what is allowed, for an event that is not well formed."""
     if not (isinstance(e.run, str) and 0 < len(e.run) <= 64 and e.run.isprintable()):
-        _fail("run", e.run, "allowed a printable token of 1-64 characters")
+        fail("run", e.run, "allowed a printable token of 1-64 characters")
     if not (_is_int(e.id) and e.id >= 0):
-        _fail("id", e.id, "allowed an integer >= 0")
+        fail("id", e.id, "allowed an integer >= 0")
     if e.node not in NODES:
-        _fail("node", e.node, f"allowed one of {NODES}")
+        fail("node", e.node, f"allowed one of {NODES}")
     if not (_is_int(e.t_ns) and 0 <= e.t_ns <= MAX_T_NS):
-        _fail("t_ns", e.t_ns, f"allowed an integer in [0, {MAX_T_NS}] (node-clock ns)")
+        fail("t_ns", e.t_ns, f"allowed an integer in [0, {MAX_T_NS}] (node-clock ns)")
     if e.kind not in KINDS:
-        _fail("kind", e.kind, f"allowed one of {KINDS}")
+        fail("kind", e.kind, f"allowed one of {KINDS}")
     if e.kind == "parameter":
         if not (isinstance(e.name, str) and e.name.strip() == e.name and e.name):
-            _fail("name", e.name, "allowed the non-empty name of a parameter of the node")
+            fail("name", e.name, "allowed the non-empty name of a parameter of the node")
         if not _valid_value(e.value):
-            _fail("value", e.value, "allowed a finite number, a bool, a string or a non-empty "
+            fail("value", e.value, "allowed a finite number, a bool, a string or a non-empty "
                   "list of one of them")
     else:
         if e.node != "controller":
-            _fail("kind", e.kind, "levitate and land are the controller's")
+            fail("kind", e.kind, "levitate and land are the controller's")
         if e.name != "" or e.value is not None:
-            _fail("name/value", (e.name, e.value), f"{e.kind} takes none")
+            fail("name/value", (e.name, e.value), f"{e.kind} takes none")
 
 
 def from_json(text: str) -> Event:
@@ -137,7 +135,7 @@ class Schedule:
 
     def __init__(self, node: str) -> None:
         if node not in NODES:
-            _fail("node", node, f"allowed one of {NODES}")
+            fail("node", node, f"allowed one of {NODES}")
         self.node = node
         self.run: Optional[str] = None
         self._pending: List[Event] = []
@@ -154,14 +152,14 @@ class Schedule:
     def add(self, event: Event) -> bool:
         """True if ``event`` is new; False if it is a copy of one already known."""
         if event.node != self.node:
-            _fail("node", event.node, f"this schedule is {self.node!r}'s")
+            fail("node", event.node, f"this schedule is {self.node!r}'s")
         if event.run != self.run:
             self.clear()
             self.run = event.run
         known = self._known.get(event.id)
         if known is not None:
             if known != event:
-                _fail("id", event.id, "already used by another event of this run")
+                fail("id", event.id, "already used by another event of this run")
             return False
         self._known[event.id] = event
         self._pending.append(event)

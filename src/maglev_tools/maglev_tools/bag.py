@@ -1,5 +1,5 @@
 """rosbag2 bags on well-kept libraries: a light recorder, ``info``, a reader, ``reindex`` and
-``diff`` (README "Bags").
+``diff`` (README "The verbs": ``maglev bag``).
 
 A bag is a directory ``NAME/`` with ``metadata.yaml`` (rosbag2 metadata version 9, as Jazzy's
 rosbag2 writes it) and ``NAME_0.mcap``: MCAP profile ``ros2``, one schema per type (encoding
@@ -70,7 +70,7 @@ MCAP_MAGIC = b"\x89MCAP0\r\n"
 DEFAULT_DEPTH = 10000
 _COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
                 "none": CompressionType.NONE, "": CompressionType.NONE}
-_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)  # libyaml: ~6x faster than pure Python
+_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)  # libyaml's C dumper where there is one
 
 
 def _yaml(data) -> str:

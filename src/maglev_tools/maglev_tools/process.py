@@ -18,7 +18,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from importlib import metadata
-from typing import Dict, List, Optional, Sequence
+from typing import Dict, List, Mapping, Optional, Sequence
 
 from maglev_bringup.environment import FASTDDS_PROFILE, config_path, localhost_transport
 from maglev_ros import lifeline
@@ -179,10 +179,12 @@ class Stack:
             args += ["-p", f"{key}:={_param_text(value)}"]
         return args
 
-    def start(self, which: Sequence[str] = ("plant", "controller", "driver")) -> None:
-        """Start the nodes of ``which``; each ends when this process ends, however it ends
+    def start(self, which: Sequence[str] = ("plant", "controller", "driver"),
+              env: Optional[Mapping[str, str]] = None) -> None:
+        """Start the nodes of ``which`` (``env``: variables set for them beside this process's
+        environment); each ends when this process ends, however it ends
         (maglev_ros.lifeline)."""
-        env = {**ros_environment(self.domain_id), **lifeline.environment()}
+        env = {**ros_environment(self.domain_id), **(env or {}), **lifeline.environment()}
         for package, name in NODES:
             if name not in which:
                 continue

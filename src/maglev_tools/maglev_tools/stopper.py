@@ -3,7 +3,7 @@ the highest SCHED_FIFO priority where the system permits it.
 
 The fault harness cannot time a short stop itself: its main thread, woken from the sleep,
 waits for the GIL behind its recorder thread and on a loaded machine behind the nodes' FIFO
-threads (a 10 ms stop from the harness lasted 60 ms). Run as
+threads, so a short stop timed from it lasts several times its length. Run as
 ``python -m maglev_tools.stopper PID SECONDS``; prints the stop's length [s], measured from
 before the SIGSTOP to after the SIGCONT."""
 
