@@ -5,7 +5,7 @@ a horizon) and then its stall reported once."""
 
 import pytest
 
-from maglev_sim.lockstep import CLOCK, RESEND, STALL, START, LockstepProtocol
+from maglev_sim.lockstep import CLOCK, RESEND, STALL, START, LockstepProtocol, loop_links
 
 
 def test_it_publishes_its_clock_until_the_loop_is_connected_then_starts_once():
@@ -60,3 +60,41 @@ def test_with_a_horizon_a_stall_is_reported_without_sending_again():
 def test_a_bad_stall_time_is_refused_naming_it():
     with pytest.raises(ValueError, match="lockstep_stall_s = 0"):
         LockstepProtocol(0)
+
+
+# --- the start: the loop's links (lockstep.loop_links) -------------------------------------
+
+CTRL, DRV, REC = "/maglev/controller", "/maglev/driver", "/rec/recorder"
+
+
+def links(hall_readers=(CTRL, REC), hall_matched=2, command_writers=(CTRL,),
+          command_readers=(DRV, REC), current_writers=(DRV,), currents_matched=1,
+          truth_matched=1, truth_wanted=0):
+    return loop_links(hall_readers, hall_matched, command_writers, command_readers,
+                      current_writers, currents_matched, truth_matched, truth_wanted)
+
+
+def test_the_loop_starts_when_controller_driver_and_every_reader_and_writer_are_matched():
+    assert links() == (True, "")
+
+
+def test_a_recorder_matched_before_the_controller_does_not_start_the_loop():
+    """The failure this guards against: the plant's sample writer had matched one reader (the
+    recorder's) and published sample 0, which the controller never got; with a horizon it is
+    not sent again and the run stalls."""
+    ok, why = links(hall_matched=1)
+    assert not ok and "1 of the 2 readers of hall_voltages" in why
+    ok, why = links(hall_readers=(REC,), hall_matched=1)
+    assert not ok and "no node reads hall_voltages and writes coil_currents/command" in why
+
+
+def test_the_driver_and_its_answer_must_be_there_and_matched():
+    ok, why = links(current_writers=(), currents_matched=0)
+    assert not ok and "no node reads coil_currents/command and writes coil_currents" in why
+    ok, why = links(currents_matched=0)
+    assert not ok and "0 of the 1 writers of coil_currents" in why
+
+
+def test_the_probe_readers_of_the_true_pose_are_waited_for():
+    ok, why = links(truth_matched=0, truth_wanted=1)
+    assert not ok and "0 of 1 readers of pose/truth" in why

@@ -16,13 +16,44 @@ never what is computed.
 from __future__ import annotations
 
 import math
-from typing import Optional
+from typing import Collection, Optional, Tuple
 
 #: What ``LockstepProtocol.watch`` asks the plant to do.
 START = "start"    # publish the first sample
 CLOCK = "clock"    # not started: publish the clock of time 0 again
 RESEND = "resend"  # publish the unanswered sample again (the same bytes)
 STALL = "stall"    # report the stall at ERROR
+
+
+def loop_links(hall_readers: Collection[str], hall_matched: int, command_writers: Collection[str],
+               command_readers: Collection[str], current_writers: Collection[str],
+               currents_matched: int, truth_matched: int,
+               truth_wanted: int) -> Tuple[bool, str]:
+    """Whether the loop is connected so that no message of the first cycle can be lost (the
+    lockstep start), and what is missing ("" when it is). The graph says who is there: the
+    nodes (namespace/name) reading ``hall_voltages``, writing and reading
+    ``coil_currents/command``, writing ``coil_currents``; the plant's own endpoints say how
+    many of them have matched. Any reader of the samples is not enough (a recorder's may
+    match before the controller's, and a sample published then never reaches the
+    controller): a node that reads the samples and writes the command (the controller) and
+    one that reads the command and writes the currents (the driver) must be there, every
+    sample reader and every current writer in the graph matched, and ``truth_wanted`` readers
+    of the true pose (``lockstep_wait_subscribers``)."""
+    controllers = set(hall_readers) & set(command_writers)
+    drivers = set(command_readers) & set(current_writers)
+    if not controllers:
+        return False, "no node reads hall_voltages and writes coil_currents/command"
+    if not drivers:
+        return False, "no node reads coil_currents/command and writes coil_currents"
+    if hall_matched < len(hall_readers):
+        return False, (f"{hall_matched} of the {len(hall_readers)} readers of hall_voltages "
+                       f"matched ({', '.join(sorted(set(hall_readers)))})")
+    if currents_matched < len(current_writers):
+        return False, (f"{currents_matched} of the {len(current_writers)} writers of "
+                       f"coil_currents matched")
+    if truth_matched < truth_wanted:
+        return False, f"{truth_matched} of {truth_wanted} readers of pose/truth matched"
+    return True, ""
 
 
 class LockstepProtocol:

@@ -52,7 +52,7 @@ from __future__ import annotations
 import os
 import time
 from array import array
-from typing import NamedTuple
+from typing import NamedTuple, Optional
 
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
@@ -73,11 +73,15 @@ from maglev_sim.plant import DivergenceError, Plant, PlantConfig
 MODES = ("realtime", "lockstep")
 MODELS = ("nonlinear", "linear", "paper")
 
-#: The plant's parameters (maglev_ros.parameters; the YAML file's ``plant`` section). All are
-#: read at start-up: the node refuses a change at run time.
 #: Values of ``fault.clock``.
 CLOCK_FAULTS = ("none", "lost")
+#: Lockstep start: how long the loop may take to connect before the plant says what it waits
+#: for [s] of wall time (a start-up takes about a second; a reader whose QoS cannot match
+#: holds the start for good).
+LINKS_QUIET_S = 3.0
 
+#: The plant's parameters (maglev_ros.parameters; the YAML file's ``plant`` section). All are
+#: read at start-up: the node refuses a change at run time.
 SPEC = ParameterSpec([
     Parameter("mode", "realtime", "realtime (wall-clock timer) | lockstep (publishes /clock, "
               "one step per delivered current message)", choices=MODES, when=STARTUP),
@@ -230,6 +234,8 @@ class PlantNode(Node):
         self.last_sample_wall = 0.0
         self.late_ticks = 0
         self.stalls = 0
+        self._links_missing = ""  # what the lockstep start last said was missing
+        self._links_since: Optional[float] = None  # when the lockstep start began to wait
         if p["fault.clock"] != "none" and self.mode != "lockstep":
             raise ValueError(f"fault.clock = {p['fault.clock']!r}: only in lockstep")
         self.clock_lost = p["fault.clock"] == "lost"  # fault.clock (lockstep)
@@ -453,15 +459,36 @@ class PlantNode(Node):
         if self.lockstep.horizon(msg.clock.sec * 1_000_000_000 + msg.clock.nanosec):
             self._lockstep_publish()  # no-op while a sample waits for its answer
 
+    def _loop_links(self):
+        """lockstep.loop_links from the graph and this node's matched endpoints."""
+        def nodes(infos):
+            return [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos]
+        command = self.resolve_topic_name(contract.COIL_COMMAND)
+        hall = nodes(self.get_subscriptions_info_by_topic(self.hall_pub.topic_name))
+        currents = nodes(self.get_publishers_info_by_topic(self._polled.topic_name))
+        return lockstep.loop_links(
+            hall, self.hall_pub.get_subscription_count(),
+            nodes(self.get_publishers_info_by_topic(command)),
+            nodes(self.get_subscriptions_info_by_topic(command)), currents,
+            self._polled.get_publisher_count(), self.truth_pub.get_subscription_count(),
+            self.wait_subscribers)
+
     def on_lockstep_watch(self) -> None:
         """Start once the loop is connected (and a horizon came); publish an unanswered sample
         again once (without the horizon); report a stall (maglev_sim.lockstep)."""
         lk = self.lockstep
-        connected = not lk.started and (
-            self.hall_pub.get_subscription_count() > 0
-            and self.count_publishers(self.resolve_topic_name(contract.COIL_CURRENTS)) > 0
-            and self.truth_pub.get_subscription_count() >= self.wait_subscribers)
-        action = lk.watch(time.monotonic(), connected)
+        connected = False
+        now = time.monotonic()
+        if not lk.started:
+            connected, missing = self._loop_links()
+            if self._links_since is None:
+                self._links_since = now
+            if (not connected and missing != self._links_missing
+                    and now - self._links_since > LINKS_QUIET_S):
+                self._links_missing = missing  # said once per change, after a quiet while
+                self.get_logger().warning(f"lockstep: waiting for the loop to connect: "
+                                          f"{missing}")
+        action = lk.watch(now, connected)
         if action == lockstep.START:
             self._lockstep_publish()
         elif action == lockstep.CLOCK:
