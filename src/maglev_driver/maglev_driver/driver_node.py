@@ -104,7 +104,7 @@ from std_msgs.msg import Float64MultiArray, String
 from maglev_driver import amplifier as amplifier_core
 from maglev_driver.channel_check import ChannelCheck
 from maglev_ros import (cdr, coil_faults, contract, diagnostics, event_link, node_main,
-                        sim_time)
+                        rclpy_adapter, sim_time)
 from maglev_ros.own_stall import OwnStall
 from maglev_ros.parameters import READ_ONLY, STARTUP
 from maglev_ros.parameters import Parameter as Param
@@ -280,8 +280,8 @@ class DriverNode(LifecycleNode):
         self._zero_bytes = self._enc.encode([0.0] * _N)
         self._pub = self.create_publisher(Float64MultiArray, COIL_CURRENTS, QOS)
         self.report = diagnostics.Reporter(self, self.get_fully_qualified_name(), "simulated")
-        self.create_subscription(Float64MultiArray, COIL_COMMAND, self._on_command, contract.INPUT_QOS,
-                                 raw=True)
+        self._commands = self.create_subscription(Float64MultiArray, COIL_COMMAND, self._on_command,
+                                                  contract.INPUT_QOS, raw=True)
         # scenario events (maglev_ros.events): parameters at a node time
         self.events = event_link.EventLink(self, "driver")
         # failed channels (channel_check): announced to the controller on coil_faults; on
@@ -454,8 +454,12 @@ class DriverNode(LifecycleNode):
         if self._active and not ran:
             # This process was stopped or starved for longer than the timeout (the machine
             # stalled): the commands sent meanwhile still wait in its queue, and the executor
-            # serves timers first. Judged at the next tick, after they were taken.
+            # serves timers first, all of them that are due (another timer would judge with
+            # the queue still full). Taken here, each as its callback takes it; judged at the
+            # next tick.
             self.own_stalls_skipped += 1
+            for msg, _ in rclpy_adapter.take_all(self._commands):
+                self._on_command(msg)
             return
         try:
             out = self._drive(t) if self._active else self._idle(t)
