@@ -460,9 +460,12 @@ class PlantNode(Node):
             self._lockstep_publish()  # no-op while a sample waits for its answer
 
     def _loop_links(self):
-        """lockstep.loop_links from the graph and this node's matched endpoints."""
+        """lockstep.loop_links from the graph and this node's matched endpoints (the graph is
+        asked only once both of the plant's links have matched something)."""
         def nodes(infos):
             return [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos]
+        if self.hall_pub.get_subscription_count() == 0 or self._polled.get_publisher_count() == 0:
+            return False, "hall_voltages has no matched reader or coil_currents no matched writer"
         command = self.resolve_topic_name(contract.COIL_COMMAND)
         hall = nodes(self.get_subscriptions_info_by_topic(self.hall_pub.topic_name))
         currents = nodes(self.get_publishers_info_by_topic(self._polled.topic_name))
