@@ -454,13 +454,15 @@ class _Run:
             self._horizon_pub.publish(msg)
 
     def drain_taps(self, on_pose: Callable[[str, int, np.ndarray], None]) -> None:
-        """Hand the poses the recorder took to ``on_pose(topic, t_ns, pose6)``."""
+        """Hand the poses the recorder took to ``on_pose(topic, t_ns, pose6)``: those taken
+        before this call (the recorder's thread goes on adding; draining until the queue is
+        empty could then never end, and the caller would never look at what it found)."""
         from geometry_msgs.msg import PoseStamped
         from rclpy.serialization import deserialize_message
 
         from maglev_ros import cdr
 
-        while self.taps:
+        for _ in range(len(self.taps)):
             topic, data = self.taps.popleft()
             msg = deserialize_message(data, PoseStamped)
             # the pose's own time: its stamp (plant time; in real time the nodes stamp with the
