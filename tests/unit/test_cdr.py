@@ -108,3 +108,43 @@ def test_huge_finite_values_within_the_limit_are_accepted():
     """Their sum overflows to inf; still none is refused."""
     vals = [1.7e308, 1.7e308, -1.0]
     assert cdr.read_raw_array(_msg([("coil", 3)], vals), 3, "x") == vals
+
+
+def _pose_bytes(frame, stamp, pos, quat_xyzw):
+    from geometry_msgs.msg import PoseStamped
+
+    m = PoseStamped()
+    m.header.stamp = stamp
+    m.header.frame_id = frame
+    m.pose.position.x, m.pose.position.y, m.pose.position.z = pos
+    o = m.pose.orientation
+    o.x, o.y, o.z, o.w = quat_xyzw
+    return serialize_message(m)
+
+
+@pytest.mark.parametrize("frame", ["maglev_base", "", "a", "abc", "abcdefgh", "x" * 13])
+def test_read_raw_pose_reads_the_stamp_and_pose_rclpy_wrote(frame):
+    """The stamp and position are the message's; roll, pitch, yaw are scipy's Z-Y-X Euler angles
+    of its quaternion (an independent conversion), for every alignment of the frame_id."""
+    from scipy.spatial.transform import Rotation
+
+    q = Rotation.from_euler("ZYX", [0.3, -0.2, 0.1]).as_quat()  # x, y, z, w
+    raw = _pose_bytes(frame, Time(sec=7, nanosec=123_456_789), (1e-4, -2e-5, 3e-6), q)
+    t_ns, pose = cdr.read_raw_pose(raw)
+    assert t_ns == 7_123_456_789
+    assert list(pose[:3]) == [1e-4, -2e-5, 3e-6]
+    yaw, pitch, roll = Rotation.from_quat(q).as_euler("ZYX")
+    assert pose[3:] == pytest.approx([roll, pitch, yaw], abs=1e-12)
+
+
+@pytest.mark.parametrize("raw, why", [
+    (_pose_bytes("f", Time(), (0.0, math.nan, 0.0), (0.0, 0.0, 0.0, 1.0)), "non-finite"),
+    (_pose_bytes("f", Time(), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 2.0)), "unit quaternion"),
+    (_pose_bytes("f", Time(), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))[:-1], "too few"),
+    (b"\x00\x01\x00\x00\x01\x00", "not a PoseStamped"),
+    (b"\x07\x01\x00\x00" + bytes(60), "encapsulation"),
+    (b"", "not a PoseStamped"),
+])
+def test_read_raw_pose_refuses_what_is_not_a_valid_pose(raw, why):
+    with pytest.raises(ValueError, match=why):
+        cdr.read_raw_pose(raw)

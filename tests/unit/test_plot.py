@@ -17,8 +17,9 @@ from maglev_ros import cdr, contract
 TAU_S = 0.02  # first-order lag of the synthetic truth: rise 2.2 tau, 2 % settling 3.9 tau
 
 
-def synthetic_bag(path, lockstep=True):
-    """2.6 s at 1 kHz: x steps +100 um at 1.0 s and back at 1.5 s; z ramps down from 2.0 s."""
+def synthetic_bag(path, lockstep=True, batch=1):
+    """2.6 s at 1 kHz: x steps +100 um at 1.0 s and back at 1.5 s; z ramps down from 2.0 s;
+    ``batch``: the recorder takes that many samples at once (one receive time for them all)."""
     n = 2600
     t = np.arange(n) * 1e-3
     ref = np.zeros((n, 6))
@@ -37,7 +38,7 @@ def synthetic_bag(path, lockstep=True):
         if lockstep:
             clock = w.add_topic("/clock", "rosgraph_msgs/msg/Clock")
         for k in range(n):
-            log = t0_ns + k * 1_000_000 + 123_456  # receive times: the same 1 ms grid
+            log = t0_ns + (k // batch) * batch * 1_000_000 + 123_456  # receive times
             ns = k * 10**6 + (0 if lockstep else int(rng.integers(0, 300_000)))  # wall jitter
             stamp = Time(sec=ns // 10**9, nanosec=ns % 10**9)
             for name, pose in ((contract.POSE_TRUTH, truth[k]), (contract.POSE, estimate[k]),
@@ -97,6 +98,18 @@ def test_a_real_time_bag_uses_sample_count_times_the_plant_period(tmp_path):
     assert not r.lockstep and r.t[-1] == pytest.approx(2599 * 2e-3)
 
 
+def test_a_real_time_bag_places_the_steps_by_their_stamps_not_by_when_they_were_taken(tmp_path):
+    """A recorder that fell behind took 300 samples at a time (one receive time each batch): the
+    steps are still found at 1.0 s and 1.5 s to within the stamps' jitter, and the rise is the
+    first-order lag's 2.2 tau."""
+    path = tmp_path / "late"
+    synthetic_bag(path, lockstep=False, batch=300)
+    rows = plot.step_table(plot.load(path))
+    assert [r["t_s"] for r in rows] == pytest.approx([1.0, 1.5], abs=1e-3)
+    for row in rows:
+        assert row["rise_ms"] == pytest.approx(2.2 * TAU_S * 1e3, abs=2.0)
+
+
 def test_plot_writes_a_png_into_the_bag_and_refuses_a_bag_without_truth(lockstep_bag, tmp_path):
     out = plot.plot(lockstep_bag)
     assert out == lockstep_bag / "synthetic.png"
@@ -106,3 +119,16 @@ def test_plot_writes_a_png_into_the_bag_and_refuses_a_bag_without_truth(lockstep
         w.add_topic("/other", "geometry_msgs/msg/PoseStamped")
     with pytest.raises(ValueError, match="no pose/truth topic"):
         plot.load(empty)
+
+
+def test_a_step_with_no_sample_in_its_hold_is_measured_as_nan_not_an_error():
+    """A set-point change followed at once by the next (a run whose events came bunched): the
+    step's metrics are NaN, which every expect bound refuses, instead of an exception that
+    loses the whole step table."""
+    from maglev_sim import closed_loop
+
+    t = np.arange(100) * 1e-3
+    m = closed_loop.step_metrics(t, np.zeros(100), 0.0, 1.0, 0.05, measured=np.zeros(100),
+                                 hold_s=1e-7)
+    assert set(m) == {"rise_ms", "settling_ms", "overshoot_pct", "precision_true", "precision"}
+    assert all(math.isnan(v) for v in m.values())

@@ -190,11 +190,35 @@ def read_pose(msg: PoseStamped) -> np.ndarray:
     """[x, y, z, roll, pitch, yaw] of a PoseStamped; ValueError for non-finite values or an
     orientation that is not a unit quaternion (|q| off 1 by more than 1e-3)."""
     p, o = msg.pose.position, msg.pose.orientation
-    vals = (p.x, p.y, p.z, o.x, o.y, o.z, o.w)
+    return _pose6((p.x, p.y, p.z, o.x, o.y, o.z, o.w))
+
+
+def read_raw_pose(raw: bytes):
+    """(header stamp [ns], [x, y, z, roll, pitch, yaw]) of a CDR PoseStamped, read from the bytes
+    (no message object: a recorder's tap takes thousands a second), checked as
+    :func:`read_pose`; ValueError for bytes that are not one."""
+    try:
+        if raw[0] != 0 or raw[1] not in (0, 1):
+            raise ValueError(f"unknown CDR encapsulation {raw[:2].hex()}")
+        e = "<" if raw[1] == 1 else ">"
+        sec, nsec, n = struct.unpack_from(e + "iII", raw, 4)
+        o = 16 + n
+        o += _pad(o, 8)
+        if n < 1 or o + 56 > len(raw):
+            raise ValueError(f"{len(raw)} bytes, too few for a frame_id of {n} with a pose")
+        vals = struct.unpack_from(e + "7d", raw, o)
+    except (struct.error, IndexError) as err:
+        raise ValueError(f"not a PoseStamped: {err}") from None
+    return sec * 1_000_000_000 + nsec, _pose6(vals)
+
+
+def _pose6(vals) -> np.ndarray:
+    """[x, y, z, roll, pitch, yaw] of (x, y, z, qx, qy, qz, qw), checked as :func:`read_pose`."""
     if not all(math.isfinite(v) for v in vals):
         raise ValueError("pose: non-finite value")
-    norm = math.sqrt(o.x * o.x + o.y * o.y + o.z * o.z + o.w * o.w)
+    x, y, z, qx, qy, qz, qw = vals
+    norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
     if abs(norm - 1.0) > 1e-3:
         raise ValueError(f"pose: orientation is not a unit quaternion (|q| = {norm:g})")
-    return np.array((p.x, p.y, p.z) + kinematics.rpy_from_quaternion(
-        o.w / norm, o.x / norm, o.y / norm, o.z / norm))
+    return np.array((x, y, z) + kinematics.rpy_from_quaternion(
+        qw / norm, qx / norm, qy / norm, qz / norm))

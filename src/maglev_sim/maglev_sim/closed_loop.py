@@ -259,10 +259,15 @@ def step_metrics(t, y, ref_before: float, ref_after: float, t_step: float,
                  measured=None, hold_s: float = 0.5, window_s: float = 0.2) -> Dict[str, float]:
     """Rise (10-90 %) and 2 % settling time [ms], overshoot [%] of the true response ``y`` to a
     step from ref_before to ref_after at t_step; precision: +-3 sigma of the true and (if given)
-    measured error over the last ``window_s`` of the ``hold_s`` hold [same unit as y]."""
+    measured error over the last ``window_s`` of the ``hold_s`` hold [same unit as y]; all NaN
+    for a hold without a sample (the next change came at once: nothing to measure)."""
     t, y = np.asarray(t), np.asarray(y)
     sel = (t > t_step) & (t <= t_step + hold_s + 1e-9)
     tt, yy = t[sel] - t_step, y[sel]
+    if not yy.size:
+        names = ("rise_ms", "settling_ms", "overshoot_pct", "precision_true") + (
+            () if measured is None else ("precision",))
+        return dict.fromkeys(names, math.nan)
     step = ref_after - ref_before
     rel = (yy - ref_before) / step
     i10 = int(np.argmax(rel >= 0.1))

@@ -73,28 +73,29 @@ def load(path, period_s: float = 1e-3) -> Responses:
     names = {f"{ns}/{contract.POSE_TRUTH}": "truth", f"{ns}/{contract.POSE}": "estimate",
              f"{ns}/{contract.REFERENCE}": "reference"}
     series: Dict[str, List] = {v: [] for v in names.values()}
-    stamps, logs = [], {v: [] for v in names.values()}
-    for topic, _, log_ns, msg in bag.read(path, topics=list(names), skip_malformed=True):
+    stamps: Dict[str, List] = {v: [] for v in names.values()}
+    for topic, _, _, msg in bag.read(path, topics=list(names), skip_malformed=True):
         key = names[topic]
         try:
             pose = cdr.read_pose(msg)
         except ValueError:
             continue
         series[key].append(pose)
-        logs[key].append(log_ns)
-        if key == "truth":
-            stamps.append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
+        stamps[key].append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
     if len(series["truth"]) < 2:
         raise ValueError(f"{path}: fewer than two truth poses")
     # sim time: the truth stamps advance by exactly one period (wall-clock stamps never do)
-    lockstep = len(set(np.diff(stamps).tolist())) == 1
-    n = len(series["truth"])
-    t = (np.array(stamps) - stamps[0]) * 1e-9 if lockstep else np.arange(n) * period_s
-    log_truth = np.array(logs["truth"], dtype=float)
+    truth_ns = np.array(stamps["truth"], dtype=np.int64)
+    lockstep = len(set(np.diff(truth_ns).tolist())) == 1
+    n = len(truth_ns)
+    t = (truth_ns - truth_ns[0]) * 1e-9 if lockstep else np.arange(n) * period_s
+    # the other streams by their stamps, not by when the recorder took them: a recorder that
+    # takes hundreds of messages at once gives them all one receive time
+    rel_truth = (np.maximum.accumulate(truth_ns) - truth_ns[0]).astype(float)
 
     def on_timeline(key):
-        lt = np.array(logs[key], dtype=float)
-        return np.interp(lt, log_truth, t) if lt.size else lt
+        rel = (np.array(stamps[key], dtype=np.int64) - truth_ns[0]).astype(float)
+        return np.interp(rel, rel_truth, t) if rel.size else rel
     return Responses(t=t, truth=np.array(series["truth"]),
                      t_estimate=on_timeline("estimate"),
                      estimate=np.array(series["estimate"]).reshape(-1, 6),

@@ -55,6 +55,10 @@ REALTIME_START_S = 1.0
 #: Real time: the driver's watchdog timeout (the node's default is 0.02 s): the recorder shares
 #: the two cores with the loop (docs/interface.md).
 REALTIME_COMMAND_TIMEOUT_S = 0.1
+#: How long the runner's thread waits for its own messages between looks at the poses [s]:
+#: lockstep, short (each look may let the plant run on); real time, longer (the events go out
+#: ahead with their times, and each wait of rclpy's executor costs CPU the recorder needs).
+LOOK_S = {True: 0.002, False: 0.01}
 #: Wall time without progress after which a run is given up (the reason is reported) [s].
 STALL_S = 30.0
 #: The loop topics (relative): one message per sample each in lockstep, except the pose (one
@@ -282,6 +286,11 @@ class _Run:
         from rosgraph_msgs.msg import Clock
         from std_msgs.msg import String
 
+        from maglev_ros import cdr
+
+        # the compiled pose conversions load before the nodes start, not in the first wait
+        # (seconds of CPU with the interpreter held, while the recorder must keep up)
+        cdr.read_raw_pose(cdr.PoseEncoder().encode((0.0,) * 6, 0, 0))
         mode = ("lockstep" if self.lockstep else
                 f"real time, driver watchdog {REALTIME_COMMAND_TIMEOUT_S * 1e3:.0f} ms")
         self.say(f"scenario {self.s.name}: plant, controller, driver in {self.ns} ({mode}), "
@@ -308,8 +317,7 @@ class _Run:
             set() if record == "none" else {self._full(t) for t in record})
         self.recorder = bag.Recorder(self.out, topics, all_topics=record == "all",
                                      namespace=self.ns, log=self.say,
-                                     tap=[self.topic[contract.POSE_TRUTH],
-                                          self.topic[contract.POSE]],
+                                     tap=self._tapped(),
                                      on_message=self._on_tap, gate=self._gate)
         self.thread = threading.Thread(target=self._record, name="recorder", daemon=True)
         self.thread.start()
@@ -332,6 +340,12 @@ class _Run:
             raise RunError("the controller did not see the driver active within 30 s (its "
                            f"last report: {self.report_of('controller')})")
         self.say(f"recording into {self.out}")
+
+    def _tapped(self) -> List[str]:
+        """The topics whose poses the runner reads: the truth (the run's progress; lockstep:
+        its time) and those a ``wait_until`` judges."""
+        waits = {self.topic[e.topic] for e in self.s.events if e.kind == "wait_until"}
+        return sorted({self.topic[contract.POSE_TRUTH]} | waits)
 
     def _full(self, topic: str) -> str:
         return topic if topic.startswith("/") else f"{self.ns}/{topic}"
@@ -453,28 +467,35 @@ class _Run:
             msg.clock.sec, msg.clock.nanosec = divmod(ns, 1_000_000_000)
             self._horizon_pub.publish(msg)
 
-    def drain_taps(self, on_pose: Callable[[str, int, np.ndarray], None]) -> None:
-        """Hand the poses the recorder took to ``on_pose(topic, t_ns, pose6)``: those taken
-        before this call (the recorder's thread goes on adding; draining until the queue is
-        empty could then never end, and the caller would never look at what it found)."""
-        from geometry_msgs.msg import PoseStamped
-        from rclpy.serialization import deserialize_message
-
+    def drain_taps(self, on_pose: Callable[[str, int, np.ndarray], None],
+                   judged: Optional[str] = None) -> None:
+        """Hand the poses of topic ``judged`` the recorder took to ``on_pose(topic, t_ns,
+        pose6)`` (of the others only the truth's time is kept): those taken before this call
+        (the recorder's thread goes on adding; draining until the queue is empty could then
+        never end, and the caller would never look at what it found). The bytes are read as
+        they are (``cdr.read_raw_pose``): on two cores shared with the 1 kHz loop a runner
+        that built a message object for each pose fell behind its recorder."""
         from maglev_ros import cdr
 
+        truth = self.topic[contract.POSE_TRUTH]
+        offset = 0 if self.lockstep else self.t0_ns
         for _ in range(len(self.taps)):
             topic, data = self.taps.popleft()
-            msg = deserialize_message(data, PoseStamped)
             # the pose's own time: its stamp (plant time; in real time the nodes stamp with the
             # system clock, the run's clock too), not when this process got to it
-            t_ns = _stamp_ns(data) if self.lockstep else _stamp_ns(data) - self.t0_ns
-            try:
-                pose = cdr.read_pose(msg)
-            except ValueError:
-                continue
-            if topic == self.topic[contract.POSE_TRUTH]:
+            pose = None
+            if topic == judged:
+                try:
+                    stamp, pose = cdr.read_raw_pose(data)
+                except ValueError:
+                    continue
+            else:
+                stamp = _stamp_ns(data)
+            t_ns = stamp - offset
+            if topic == truth:
                 self.truth_ns = max(self.truth_ns, t_ns)
-            on_pose(topic, t_ns, pose)
+            if pose is not None:
+                on_pose(topic, t_ns, pose)
 
     def stop(self) -> Optional[bag.RecordResult]:
         import rclpy
@@ -557,7 +578,7 @@ class _Run:
 
         while True:
             self._check()
-            self.drain_taps(on_pose)
+            self.drain_taps(on_pose, None if until is None else until.topic)
             self._do_actions()
             if found:
                 return found[0]
@@ -582,7 +603,7 @@ class _Run:
                 raise RunError(f"no progress for {STALL_S:g} s of wall time at "
                                f"{max(self.truth_ns, 0) * 1e-9:.3f} s of plant time (the "
                                f"nodes' logs are in {self.log_dir})")
-            self.client.executor.spin_once(timeout_sec=0.002)
+            self.client.executor.spin_once(timeout_sec=LOOK_S[self.lockstep])
 
     def _complete(self, end_ns: int) -> bool:
         n = end_ns // self.dt_ns
@@ -634,7 +655,7 @@ class _Run:
 
         while not found:
             self._check()
-            self.drain_taps(on_pose)
+            self.drain_taps(on_pose, until.topic)
             if found:
                 break
             if self._do_actions():
@@ -642,7 +663,7 @@ class _Run:
             late_ns = time.time_ns() - self.t0_ns - deadline_ns
             if late_ns > 0 and (until.judged >= deadline_ns or late_ns > STALL_S * 1e9):
                 return None, 0
-            self.client.executor.spin_once(timeout_sec=0.002)
+            self.client.executor.spin_once(timeout_sec=LOOK_S[self.lockstep])
         # the next events go out now: they are late by at least the hop from here
         return found[0], max(found[0], time.time_ns() - self.t0_ns)
 
