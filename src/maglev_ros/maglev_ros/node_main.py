@@ -66,12 +66,9 @@ def run_node(factory, args=None, warm=None) -> int:
     except ValueError as err:
         print(f"{getattr(factory, '__name__', 'node')}: {err}", file=sys.stderr)
         return 1
-    if warm is not None:
-        try:
-            warm()
-        except KeyboardInterrupt:
-            return 0
-    rclpy.init(args=args)
+    if warm is not None and warm_until_signal(warm):
+        return 0
+    rclpy.init(args=args)  # from here on rclpy's handlers shut the context down on a signal
     node = executor = None
     try:
         try:
@@ -109,6 +106,32 @@ def run_node(factory, args=None, warm=None) -> int:
                 executor.shutdown()
             rclpy.try_shutdown()
     return 0
+
+
+def warm_until_signal(warm) -> bool:
+    """Run ``warm()``; True if SIGINT or SIGTERM came meanwhile (it is cut short then).
+
+    A Ctrl-C during the compiler's work may raise its KeyboardInterrupt inside one of the C
+    library's callbacks into Python (llvmlite's object cache), where Python prints "Exception
+    ignored on calling ctypes callback function" and goes on: the node then started and ran
+    until it was killed. The signal is noted here before it is raised, so it is never lost."""
+    import signal
+
+    came = []
+
+    def handler(signum, frame):
+        came.append(signum)
+        raise KeyboardInterrupt
+
+    previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        warm()
+    except KeyboardInterrupt:
+        return True
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+    return bool(came)
 
 
 def exit_process(code) -> None:

@@ -1,0 +1,59 @@
+"""A Ctrl-C (or SIGTERM) while a node compiles its numerics ends the node before it starts, even
+when its KeyboardInterrupt is raised inside a C library's callback into Python, where Python
+swallows it (llvmlite's object cache calls back into Python while numba loads compiled code: a
+node that got Ctrl-C there started anyway and ran until it was killed). Each case runs in a child
+process: a ``warm()`` that is a ctypes callback which receives the signal, then a factory that
+would build the node."""
+
+import subprocess
+import sys
+
+import pytest
+
+CHILD = """
+import ctypes, os, signal, sys
+from maglev_ros import node_main
+
+def inside():  # the signal arrives while Python code runs inside a C callback
+    os.kill(os.getpid(), signal.{sig})
+    for _ in range(100000):
+        pass
+callback = ctypes.CFUNCTYPE(None)(inside)
+
+def factory():
+    print("node built", flush=True)
+    raise SystemExit(5)
+
+{body}
+"""
+
+
+def child(sig: str, body: str):
+    return subprocess.run([sys.executable, "-c", CHILD.format(sig=sig, body=body)],
+                          capture_output=True, text=True, timeout=60)
+
+
+def test_python_swallows_a_keyboard_interrupt_raised_inside_a_ctypes_callback():
+    """The premise: with Python's own handler the callback's KeyboardInterrupt is printed and
+    dropped, and the code after the callback runs on."""
+    r = child("SIGINT", "callback()\nprint('went on', flush=True)")
+    assert r.returncode == 0, r.stderr
+    assert "went on" in r.stdout
+    assert "KeyboardInterrupt" in r.stderr and "ctypes callback" in r.stderr
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_a_signal_during_the_warm_up_ends_run_node_before_the_node_is_built(sig):
+    r = child(sig, "code = node_main.run_node(factory, warm=callback)\n"
+                   "print('run_node returned', code, flush=True)")
+    assert r.returncode == 0, r.stderr
+    assert "run_node returned 0" in r.stdout
+    assert "node built" not in r.stdout
+
+
+def test_without_a_signal_the_warm_up_lets_the_node_be_built():
+    """The check is not always true: a warm-up without a signal goes on to the factory."""
+    r = child("SIGINT", "print(node_main.warm_until_signal(lambda: None), flush=True)\n"
+                        "node_main.run_node(factory, warm=lambda: None)")
+    assert r.stdout.splitlines()[0] == "False"
+    assert "node built" in r.stdout and r.returncode == 5, r.stderr
