@@ -57,3 +57,18 @@ def test_without_a_signal_the_warm_up_lets_the_node_be_built():
                         "node_main.run_node(factory, warm=lambda: None)")
     assert r.stdout.splitlines()[0] == "False"
     assert "node built" in r.stdout and r.returncode == 5, r.stderr
+
+
+def test_outside_the_main_thread_the_warm_up_just_runs():
+    """Signal handlers can only be set in the main thread: a run_node in a thread (a test's
+    main()) warms up without them."""
+    import threading
+
+    from maglev_ros import node_main
+
+    ran, got = [], []
+    t = threading.Thread(target=lambda: got.append(node_main.warm_until_signal(
+        lambda: ran.append(True))))
+    t.start()
+    t.join(timeout=30)
+    assert ran == [True] and got == [False]

@@ -114,9 +114,15 @@ def warm_until_signal(warm) -> bool:
     A Ctrl-C during the compiler's work may raise its KeyboardInterrupt inside one of the C
     library's callbacks into Python (llvmlite's object cache), where Python prints "Exception
     ignored on calling ctypes callback function" and goes on: the node then started and ran
-    until it was killed. The signal is noted here before it is raised, so it is never lost."""
+    until it was killed. The signal is noted here before it is raised, so it is never lost.
+    Outside the main thread (a test's ``main()`` in a thread) no signal reaches Python code,
+    and ``warm()`` simply runs."""
     import signal
+    import threading
 
+    if threading.current_thread() is not threading.main_thread():
+        warm()
+        return False
     came = []
 
     def handler(signum, frame):
