@@ -137,6 +137,20 @@ def test_read_raw_pose_reads_the_stamp_and_pose_rclpy_wrote(frame):
     assert pose[3:] == pytest.approx([roll, pitch, yaw], abs=1e-12)
 
 
+def test_read_raw_stamp_reads_the_header_stamp_rclpy_wrote():
+    """The stamp of a PoseStamped and of a Clock (both begin with a time) as rclpy wrote them;
+    bytes too short for one are refused."""
+    from rosgraph_msgs.msg import Clock
+
+    raw = _pose_bytes("maglev_base", Time(sec=3, nanosec=999_999_999), (0.0,) * 3,
+                      (0.0, 0.0, 0.0, 1.0))
+    assert cdr.read_raw_stamp(raw) == 3_999_999_999
+    assert cdr.read_raw_stamp(serialize_message(Clock(clock=Time(sec=-2, nanosec=5)))) == (
+        -2 * 10**9 + 5)
+    with pytest.raises(ValueError, match="no header stamp"):
+        cdr.read_raw_stamp(raw[:10])
+
+
 @pytest.mark.parametrize("raw, why", [
     (_pose_bytes("f", Time(), (0.0, math.nan, 0.0), (0.0, 0.0, 0.0, 1.0)), "non-finite"),
     (_pose_bytes("f", Time(), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 2.0)), "unit quaternion"),

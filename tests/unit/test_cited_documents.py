@@ -16,7 +16,6 @@ def repository_files():
     for path in ROOT.rglob("*"):
         rel = path.relative_to(ROOT)
         if (path.is_file() and not SKIP.intersection(rel.parts)
-                and path != pathlib.Path(__file__).resolve()  # its example of a missing one
                 and not rel.parts[0].startswith("bags_")
                 and (path.suffix in SUFFIXES or path.name == "Makefile")
                 and path.stat().st_size < 2_000_000):
@@ -48,9 +47,11 @@ def test_every_cited_markdown_document_is_in_the_repository():
 
 
 def test_the_check_finds_a_document_that_is_not_here():
-    """The check can fail: a citation of a design note kept outside the repository."""
+    """The check can fail: a citation of a design note kept outside the repository (the name
+    is put together here, so that this file cites nothing itself)."""
     citing = ROOT / "docs" / "README.md"
+    absent = "DESIGN" + ".md"
     assert resolves("physics.md", citing)
-    assert not resolves("DESIGN.md", citing)
-    assert not resolves("../shared/DESIGN.md", citing)  # beside the repository, not in it
-    assert CITED.findall("see ../shared/DESIGN.md, section 3") == ["../shared/DESIGN.md"]
+    assert not resolves(absent, citing)
+    assert not resolves("../shared/" + absent, citing)  # beside the repository, not in it
+    assert CITED.findall(f"see ../shared/{absent}, section 3") == ["../shared/" + absent]

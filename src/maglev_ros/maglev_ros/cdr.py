@@ -193,6 +193,16 @@ def read_pose(msg: PoseStamped) -> np.ndarray:
     return _pose6((p.x, p.y, p.z, o.x, o.y, o.z, o.w))
 
 
+def read_raw_stamp(raw: bytes) -> int:
+    """The header stamp [ns] of a CDR message that begins with a std_msgs/Header (PoseStamped,
+    Clock's time too), read from the bytes; ValueError for bytes too short to hold one."""
+    try:
+        sec, nsec = struct.unpack_from("<iI" if raw[1] == 1 else ">iI", raw, 4)
+    except (struct.error, IndexError) as err:
+        raise ValueError(f"no header stamp: {err}") from None
+    return sec * 1_000_000_000 + nsec
+
+
 def read_raw_pose(raw: bytes):
     """(header stamp [ns], [x, y, z, roll, pitch, yaw]) of a CDR PoseStamped, read from the bytes
     (no message object: a recorder's tap takes thousands a second), checked as
@@ -201,7 +211,7 @@ def read_raw_pose(raw: bytes):
         if raw[0] != 0 or raw[1] not in (0, 1):
             raise ValueError(f"unknown CDR encapsulation {raw[:2].hex()}")
         e = "<" if raw[1] == 1 else ">"
-        sec, nsec, n = struct.unpack_from(e + "iII", raw, 4)
+        (n,) = struct.unpack_from(e + "I", raw, 12)
         o = 16 + n
         o += _pad(o, 8)
         if n < 1 or o + 56 > len(raw):
@@ -209,7 +219,7 @@ def read_raw_pose(raw: bytes):
         vals = struct.unpack_from(e + "7d", raw, o)
     except (struct.error, IndexError) as err:
         raise ValueError(f"not a PoseStamped: {err}") from None
-    return sec * 1_000_000_000 + nsec, _pose6(vals)
+    return read_raw_stamp(raw), _pose6(vals)
 
 
 def _pose6(vals) -> np.ndarray:

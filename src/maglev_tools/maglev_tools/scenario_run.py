@@ -45,7 +45,7 @@ from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from maglev_ros import contract, events as ev
+from maglev_ros import cdr, contract, events as ev
 from maglev_tools import bag, plot, process, scenario as sc
 
 #: Lockstep: how far the plant may run ahead of the recorder's last truth pose [s].
@@ -286,8 +286,6 @@ class _Run:
         from rosgraph_msgs.msg import Clock
         from std_msgs.msg import String
 
-        from maglev_ros import cdr
-
         # the compiled pose conversions load before the nodes start, not in the first wait
         # (seconds of CPU with the interpreter held, while the recorder must keep up)
         cdr.read_raw_pose(cdr.PoseEncoder().encode((0.0,) * 6, 0, 0))
@@ -390,7 +388,10 @@ class _Run:
             return time.time_ns() - self.t0_ns if self.t0_ns else 0
         rel = topic[len(self.ns) + 1:] if topic.startswith(self.ns + "/") else topic
         if rel in STAMPED:
-            return _stamp_ns(data)
+            try:
+                return cdr.read_raw_stamp(data)
+            except ValueError:  # bytes too short for a header: placed as the unstamped are
+                return self.truth_ns
         if rel in PER_SAMPLE:
             return index * self.dt_ns
         return self.truth_ns
@@ -475,8 +476,6 @@ class _Run:
         never end, and the caller would never look at what it found). The bytes are read as
         they are (``cdr.read_raw_pose``): on two cores shared with the 1 kHz loop a runner
         that built a message object for each pose fell behind its recorder."""
-        from maglev_ros import cdr
-
         truth = self.topic[contract.POSE_TRUTH]
         offset = 0 if self.lockstep else self.t0_ns
         for _ in range(len(self.taps)):
@@ -484,13 +483,13 @@ class _Run:
             # the pose's own time: its stamp (plant time; in real time the nodes stamp with the
             # system clock, the run's clock too), not when this process got to it
             pose = None
-            if topic == judged:
-                try:
+            try:
+                if topic == judged:
                     stamp, pose = cdr.read_raw_pose(data)
-                except ValueError:
-                    continue
-            else:
-                stamp = _stamp_ns(data)
+                else:
+                    stamp = cdr.read_raw_stamp(data)
+            except ValueError:
+                continue
             t_ns = stamp - offset
             if topic == truth:
                 self.truth_ns = max(self.truth_ns, t_ns)
@@ -692,13 +691,6 @@ class _Run:
                         "applied_s": None if applied is None else (applied - offset) * 1e-9,
                         "late_ms": late})
         return out
-
-
-def _stamp_ns(data: bytes) -> int:
-    """The header stamp of a CDR std_msgs/Header-first message (PoseStamped) [ns]."""
-    sec = int.from_bytes(data[4:8], "little", signed=True)
-    nsec = int.from_bytes(data[8:12], "little", signed=False)
-    return sec * 1_000_000_000 + nsec
 
 
 def run(scenario: sc.Scenario, out_dir="bags", lockstep: bool = False,
