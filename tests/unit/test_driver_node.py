@@ -516,29 +516,36 @@ def test_an_injected_fault_takes_effect_at_once_but_carries_no_other_parameter_p
 
 
 def test_a_stall_of_the_driver_itself_is_no_trip_but_silence_while_it_runs_is(context):
-    """On the system clock: the driver's process does not run for 60 ms (the machine stalled;
-    here: nobody spins it) while the controller's next command waits in its queue. Its timers
-    come first when it runs again and see 60 ms without a command, more than the 20 ms timeout;
+    """On the system clock: the driver's process does not run for twice its command timeout
+    (the machine stalled; here: nobody spins it) while the controller's next command waits in
+    its queue. Its timers come first when it runs again and see a gap longer than the timeout;
     that is the driver's own gap, not the controller's, so it must not trip (the queued command
     feeds the watchdog). Commands that really stop while the driver runs trip it within the
-    timeout as always."""
-    r = Rig(context, sim_time=False)
+    timeout as always. The timeout is 0.5 s here, not the default 20 ms: on the system clock a
+    loaded machine that delays the rig's own commands by 20 ms would trip the driver
+    legitimately before the stall this test is about (seen once in CI)."""
+    timeout_s = 0.5
+    r = Rig(context, sim_time=False,
+            overrides=[Parameter("command_timeout_s", value=timeout_s)])
     try:
         r.activate()
         good = command(G=0.5)
         for _ in range(5):
             out = currents(r.send(good))
         assert out[G] > 0.1  # energised: a gap is no zero gap
-        time.sleep(0.06)  # the driver does not run ...
+        assert not r.driver.watchdog.tripped, r.driver.watchdog.reason  # before the stall
+        time.sleep(2 * timeout_s)  # the driver does not run ...
         r.cmd_pub.publish(array_msg(good, "coil"))  # ... while a command waits for it
-        time.sleep(0.03)  # delivered into the driver's queue (loopback)
+        time.sleep(0.2)  # delivered into the driver's queue (loopback)
         before = r.driver.commands_received
         r.spin_until(lambda: r.driver.commands_received > before, "the queued command")
         assert r.driver.own_stalls_skipped >= 1, "the timers came first and judged nothing"
         assert not r.driver.watchdog.tripped, r.driver.watchdog.reason
         assert r.driver.watchdog.state == "armed"
         # silence while the driver runs: tripped within the timeout (+ a watch period)
-        r.spin_until(lambda: r.driver.watchdog.tripped, "the trip")
+        # (each spin_once returns after one callback, and the 1 kHz timer runs: 0.5 s is some
+        # 500 of them)
+        r.spin_until(lambda: r.driver.watchdog.tripped, "the trip", max_iterations=40_000)
         assert "no valid command" in r.driver.watchdog.reason
         assert r.driver.own_stalls_skipped == 1
     finally:
