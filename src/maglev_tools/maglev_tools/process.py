@@ -153,6 +153,9 @@ def node_command(package: str, executable: str, ros_args: Sequence[str] = ()) ->
 
 # --- a stack of node processes ---------------------------------------------------------------
 
+#: How long ``Stack.stop`` gives the driver to exit before it signals the other nodes [s].
+DRIVER_FIRST_S = 2.0
+
 @dataclass
 class Stack:
     """The three nodes as processes. ``start()``, then ``activate_driver()`` (from a client
@@ -210,10 +213,23 @@ class Stack:
         self.processes[name].wait(timeout=10)
 
     def stop(self, timeout_s: float = 10.0) -> Dict[str, int]:
-        for p in self.processes.values():
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
+        """SIGINT to every node, the driver first: its outputs end with it (0 A), and only
+        then do its commands stop. Signalled together, a driver that took longer to wind down
+        than its command timeout saw the commands stop first and tripped (an ERROR for a
+        normal stop; a node takes tens of milliseconds to leave after SIGINT). The others
+        follow once it has exited, or after DRIVER_FIRST_S; SIGKILL for any still running
+        after ``timeout_s``. The exit codes by node."""
         deadline = time.monotonic() + timeout_s
+        first = self.processes.get("driver")
+        if first is not None and first.poll() is None:
+            first.send_signal(signal.SIGINT)
+            try:
+                first.wait(timeout=max(0.1, min(DRIVER_FIRST_S, deadline - time.monotonic())))
+            except subprocess.TimeoutExpired:
+                pass  # the others are stopped anyway; it is waited for (or killed) below
+        for p in self.processes.values():
+            if p is not first and p.poll() is None:
+                p.send_signal(signal.SIGINT)
         codes = {}
         for name, p in self.processes.items():
             try:
