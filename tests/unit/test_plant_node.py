@@ -107,3 +107,36 @@ def test_lockstep_time_never_goes_on_without_an_answer_a_stall_is_reported(conte
         assert (node.republished, node.stalls, node._shown.ns) == (2, 2, 1_000_000)
     finally:
         node.destroy_node()
+
+
+def test_realtime_ticks_publish_what_stepping_after_each_sample_would(context):
+    """In real time each tick publishes the sample (and truth) of the present state, then the
+    period after it is integrated with the currents held then: the answer to sample k acts from
+    the step after sample k + 1 (one sample of delay), noise draws in the same order as a plant
+    stepped by hand."""
+    seed, n = 5, 40
+    node = PlantNode(context=context, parameter_overrides=[Parameter("noise.seed", value=seed)])
+    sent = {"hall": [], "truth": []}
+    try:
+        assert node.mode == "realtime"
+        for name in sent:
+            getattr(node, f"{name}_pub").publish = sent[name].append
+        answers = [[0.2 * math.sin(0.3 * k + c) for c in range(14)] for k in range(n)]
+        for a in answers:
+            node.on_tick()  # publishes sample k
+            assert node.on_currents(cdr.ArrayMessage("coil", 14).encode(a))  # its answer
+        node.on_tick()
+    finally:
+        node.destroy_node()
+
+    ref = make_plant("nonlinear", "coaxial", "voltage", True, seed)
+    hall, truth = cdr.ArrayMessage("hall", len(DEFAULT.sensors)), cdr.PoseEncoder()
+    held = [0.0] * 14
+    assert len(sent["hall"]) == len(sent["truth"]) == n + 1
+    for k in range(n + 1):
+        assert sent["hall"][k] == hall.encode(ref.hall_voltages().tolist()), k
+        ns = cdr.read_raw_stamp(sent["truth"][k])  # the wall clock's: taken from the message
+        assert sent["truth"][k] == truth.encode(ref.pose(), *divmod(ns, 10**9)), k
+        ref.step(held, 1e-3)  # the period after sample k, with the currents held at it
+        if k < n:
+            held = answers[k]  # taken at the next tick: acts from the step after it
