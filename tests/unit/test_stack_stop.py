@@ -33,9 +33,22 @@ while True:
 """
 
 
-def stand_in(tmp_path: pathlib.Path, name: str, linger_s: float, ignore: bool = False):
-    return subprocess.Popen([sys.executable, "-c", CHILD, str(tmp_path / name), str(linger_s),
-                             "ignore" if ignore else "obey"])
+@pytest.fixture
+def stand_in(tmp_path):
+    """``stand_in(name, linger_s, ignore=False)``: a stand-in node process; any still running
+    when the test ends (a failed test) is killed, so that none outlives it."""
+    started = []
+
+    def start(name: str, linger_s: float, ignore: bool = False):
+        p = subprocess.Popen([sys.executable, "-c", CHILD, str(tmp_path / name), str(linger_s),
+                              "ignore" if ignore else "obey"])
+        started.append(p)
+        return p
+    yield start
+    for p in started:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
 
 
 def wait_ready(tmp_path, names):
@@ -49,12 +62,12 @@ def read(tmp_path, name, what):
     return float((tmp_path / f"{name}.{what}").read_text())
 
 
-def test_the_driver_is_stopped_first_and_the_others_only_after_it_left(tmp_path):
+def test_the_driver_is_stopped_first_and_the_others_only_after_it_left(tmp_path, stand_in):
     stack = process.Stack(domain_id=1)
     # the driver takes 0.3 s to leave: signalled together, the others would be gone by then
-    stack.processes = {"plant": stand_in(tmp_path, "plant", 0.0),
-                       "controller": stand_in(tmp_path, "controller", 0.0),
-                       "driver": stand_in(tmp_path, "driver", 0.3)}
+    stack.processes = {"plant": stand_in("plant", 0.0),
+                       "controller": stand_in("controller", 0.0),
+                       "driver": stand_in("driver", 0.3)}
     wait_ready(tmp_path, stack.processes)
     codes = stack.stop(timeout_s=10.0)
     assert codes == {"plant": 0, "controller": 0, "driver": 0}
@@ -65,13 +78,14 @@ def test_the_driver_is_stopped_first_and_the_others_only_after_it_left(tmp_path)
         assert read(tmp_path, name, "int") > read(tmp_path, "driver", "int")
 
 
-def test_a_driver_that_does_not_leave_holds_the_others_only_for_a_while(tmp_path, monkeypatch):
+def test_a_driver_that_does_not_leave_holds_the_others_only_for_a_while(tmp_path, monkeypatch,
+                                                                          stand_in):
     """A driver that ignores SIGINT: the others are stopped after DRIVER_FIRST_S anyway, and the
     driver is killed at the stop's timeout."""
     monkeypatch.setattr(process, "DRIVER_FIRST_S", 0.3)
     stack = process.Stack(domain_id=1)
-    stack.processes = {"plant": stand_in(tmp_path, "plant", 0.0),
-                       "driver": stand_in(tmp_path, "driver", 0.0, ignore=True)}
+    stack.processes = {"plant": stand_in("plant", 0.0),
+                       "driver": stand_in("driver", 0.0, ignore=True)}
     wait_ready(tmp_path, stack.processes)
     codes = stack.stop(timeout_s=1.5)
     assert codes["plant"] == 0  # stopped by its SIGINT, before the driver was killed
@@ -81,17 +95,17 @@ def test_a_driver_that_does_not_leave_holds_the_others_only_for_a_while(tmp_path
 
 
 @pytest.mark.parametrize("which", [("plant", "controller"), ("driver",)])
-def test_a_stack_without_a_driver_or_with_only_it_stops(tmp_path, which):
+def test_a_stack_without_a_driver_or_with_only_it_stops(tmp_path, stand_in, which):
     stack = process.Stack(domain_id=1)
-    stack.processes = {n: stand_in(tmp_path, n, 0.0) for n in which}
+    stack.processes = {n: stand_in(n, 0.0) for n in which}
     wait_ready(tmp_path, stack.processes)
     assert stack.stop(timeout_s=10.0) == {n: 0 for n in which}
 
 
-def test_a_driver_already_gone_is_not_waited_for(tmp_path):
+def test_a_driver_already_gone_is_not_waited_for(tmp_path, stand_in):
     stack = process.Stack(domain_id=1)
-    stack.processes = {"plant": stand_in(tmp_path, "plant", 0.0),
-                       "driver": stand_in(tmp_path, "driver", 0.0)}
+    stack.processes = {"plant": stand_in("plant", 0.0),
+                       "driver": stand_in("driver", 0.0)}
     wait_ready(tmp_path, stack.processes)
     stack.processes["driver"].kill()
     stack.processes["driver"].wait()
