@@ -4,6 +4,7 @@ same message, and the decoder reads any Float64MultiArray rclpy writes (other la
 dimensions, empty) and refuses what is not one."""
 
 import math
+import struct
 
 import pytest
 from builtin_interfaces.msg import Time
@@ -130,8 +131,8 @@ def test_read_raw_pose_reads_the_stamp_and_pose_rclpy_wrote(frame):
 
     q = Rotation.from_euler("ZYX", [0.3, -0.2, 0.1]).as_quat()  # x, y, z, w
     raw = _pose_bytes(frame, Time(sec=7, nanosec=123_456_789), (1e-4, -2e-5, 3e-6), q)
-    t_ns, pose = cdr.read_raw_pose(raw)
-    assert t_ns == 7_123_456_789
+    pose = cdr.read_raw_pose(raw)
+    assert cdr.read_raw_stamp(raw) == 7_123_456_789
     assert list(pose[:3]) == [1e-4, -2e-5, 3e-6]
     yaw, pitch, roll = Rotation.from_quat(q).as_euler("ZYX")
     assert pose[3:] == pytest.approx([roll, pitch, yaw], abs=1e-12)
@@ -149,6 +150,32 @@ def test_read_raw_stamp_reads_the_header_stamp_rclpy_wrote():
         -2 * 10**9 + 5)
     with pytest.raises(ValueError, match="no header stamp"):
         cdr.read_raw_stamp(raw[:10])
+
+
+def test_big_endian_bytes_are_read_in_their_byte_order():
+    """A PoseStamped in big-endian CDR (encapsulation 00 00), laid out by hand after the IDL
+    (stamp, frame_id with its NUL, padding to 8 counted from the end of the header, position,
+    orientation x y z w): rclpy writes only little endian, so this is the branch's one check."""
+    frame = b"ab\x00"
+    head = b"\x00\x00\x00\x00" + struct.pack(">iI", -3, 250_000_000)
+    head += struct.pack(">I", len(frame)) + frame
+    head += bytes(-(len(head) - 4) % 8)
+    pose = (1e-4, -2e-5, 3e-6, 0.0, 0.0, math.sin(0.05), math.cos(0.05))  # yaw 0.1 rad
+    raw = head + struct.pack(">7d", *pose)
+    assert cdr.read_raw_stamp(raw) == -3 * 10**9 + 250_000_000
+    assert list(cdr.read_raw_pose(raw)) == pytest.approx([1e-4, -2e-5, 3e-6, 0.0, 0.0, 0.1],
+                                                         abs=1e-15)
+    little = b"\x00\x01" + raw[2:]  # the same bytes read as little endian are something else
+    assert cdr.read_raw_stamp(little) != cdr.read_raw_stamp(raw)
+
+
+@pytest.mark.parametrize("reader", [cdr.read_raw_stamp, cdr.read_raw_pose, cdr.decode_array])
+@pytest.mark.parametrize("raw", [b"\x00\x02\x00\x00" + bytes(60),
+                                 b"\x01\x01\x00\x00" + bytes(60), b"\x00\x01"])
+def test_an_unknown_encapsulation_or_a_short_header_is_refused_by_every_reader(reader, raw):
+    """XCDR2 (00 02), a nonzero first byte, two bytes: no reader guesses a byte order."""
+    with pytest.raises(ValueError, match="CDR"):
+        reader(raw)
 
 
 @pytest.mark.parametrize("raw, why", [

@@ -36,6 +36,17 @@ _CDR_LE = b"\x00\x01\x00\x00"  # encapsulation: plain CDR, little endian
 _U32 = {True: struct.Struct("<I"), False: struct.Struct(">I")}
 
 
+def _byte_order(raw: bytes, what: str) -> str:
+    """The struct byte order ("<" or ">") of the CDR bytes of a ``what``, from their
+    encapsulation header (plain CDR, little or big endian); ValueError for any other header or
+    too few bytes."""
+    if len(raw) < 4:
+        raise ValueError(f"not a {what}: {len(raw)} bytes, too few for a CDR header")
+    if raw[0] != 0 or raw[1] not in (0, 1):
+        raise ValueError(f"not a {what}: unknown CDR encapsulation {bytes(raw[:2]).hex()}")
+    return "<" if raw[1] == 1 else ">"
+
+
 def _pad(offset: int, align: int) -> int:
     """Padding before a field at ``offset`` (from the start, encapsulation included): CDR aligns
     relative to the end of the 4-byte encapsulation header."""
@@ -79,10 +90,8 @@ class ArrayMessage:
 def decode_array(raw: bytes):
     """(label of the first dimension or "", values) of a CDR Float64MultiArray; ValueError for
     bytes that are not one (truncated, unknown encapsulation)."""
+    little = _byte_order(raw, "Float64MultiArray") == "<"
     try:
-        if raw[0] != 0 or raw[1] not in (0, 1):
-            raise ValueError(f"unknown CDR encapsulation {raw[:2].hex()}")
-        little = raw[1] == 1
         u32 = _U32[little].unpack_from
         o = 4
         (ndim,) = u32(raw, o)
@@ -195,31 +204,31 @@ def read_pose(msg: PoseStamped) -> np.ndarray:
 
 def read_raw_stamp(raw: bytes) -> int:
     """The header stamp [ns] of a CDR message that begins with a std_msgs/Header (PoseStamped,
-    Clock's time too), read from the bytes; ValueError for bytes too short to hold one."""
+    Clock's time too), read from the bytes; ValueError for bytes too short to hold one or
+    with an unknown encapsulation."""
+    e = _byte_order(raw, "message with a header")
     try:
-        sec, nsec = struct.unpack_from("<iI" if raw[1] == 1 else ">iI", raw, 4)
-    except (struct.error, IndexError) as err:
+        sec, nsec = struct.unpack_from(e + "iI", raw, 4)
+    except struct.error as err:
         raise ValueError(f"no header stamp: {err}") from None
     return sec * 1_000_000_000 + nsec
 
 
-def read_raw_pose(raw: bytes):
-    """(header stamp [ns], [x, y, z, roll, pitch, yaw]) of a CDR PoseStamped, read from the bytes
-    (no message object: a recorder's tap takes thousands a second), checked as
+def read_raw_pose(raw: bytes) -> np.ndarray:
+    """[x, y, z, roll, pitch, yaw] of a CDR PoseStamped, read from the bytes (no message object:
+    a recorder's tap takes thousands a second; its stamp: :func:`read_raw_stamp`), checked as
     :func:`read_pose`; ValueError for bytes that are not one."""
+    e = _byte_order(raw, "PoseStamped")
     try:
-        if raw[0] != 0 or raw[1] not in (0, 1):
-            raise ValueError(f"unknown CDR encapsulation {raw[:2].hex()}")
-        e = "<" if raw[1] == 1 else ">"
         (n,) = struct.unpack_from(e + "I", raw, 12)
         o = 16 + n
         o += _pad(o, 8)
         if n < 1 or o + 56 > len(raw):
             raise ValueError(f"{len(raw)} bytes, too few for a frame_id of {n} with a pose")
         vals = struct.unpack_from(e + "7d", raw, o)
-    except (struct.error, IndexError) as err:
+    except struct.error as err:
         raise ValueError(f"not a PoseStamped: {err}") from None
-    return read_raw_stamp(raw), _pose6(vals)
+    return _pose6(vals)
 
 
 def _pose6(vals) -> np.ndarray:

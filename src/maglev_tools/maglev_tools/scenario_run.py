@@ -482,18 +482,17 @@ class _Run:
             topic, data = self.taps.popleft()
             # the pose's own time: its stamp (plant time; in real time the nodes stamp with the
             # system clock, the run's clock too), not when this process got to it
-            pose = None
             try:
-                if topic == judged:
-                    stamp, pose = cdr.read_raw_pose(data)
-                else:
-                    stamp = cdr.read_raw_stamp(data)
+                t_ns = cdr.read_raw_stamp(data) - offset
             except ValueError:
                 continue
-            t_ns = stamp - offset
             if topic == truth:
                 self.truth_ns = max(self.truth_ns, t_ns)
-            if pose is not None:
+            if topic == judged:
+                try:
+                    pose = cdr.read_raw_pose(data)
+                except ValueError:
+                    continue
                 on_pose(topic, t_ns, pose)
 
     def stop(self) -> Optional[bag.RecordResult]:
