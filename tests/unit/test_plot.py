@@ -130,5 +130,7 @@ def test_a_step_with_no_sample_in_its_hold_is_measured_as_nan_not_an_error():
     t = np.arange(100) * 1e-3
     m = closed_loop.step_metrics(t, np.zeros(100), 0.0, 1.0, 0.05, measured=np.zeros(100),
                                  hold_s=1e-7)
-    assert set(m) == {"rise_ms", "settling_ms", "overshoot_pct", "precision_true", "precision"}
+    y = (t > 0.05).astype(float)  # a step with samples in its hold: the same figures, measured
+    full = closed_loop.step_metrics(t, y, 0.0, 1.0, 0.05, measured=y, hold_s=0.04)
+    assert set(m) == set(full) and not any(math.isnan(v) for v in full.values())
     assert all(math.isnan(v) for v in m.values())

@@ -264,25 +264,27 @@ def step_metrics(t, y, ref_before: float, ref_after: float, t_step: float,
     t, y = np.asarray(t), np.asarray(y)
     sel = (t > t_step) & (t <= t_step + hold_s + 1e-9)
     tt, yy = t[sel] - t_step, y[sel]
-    if not yy.size:
-        names = ("rise_ms", "settling_ms", "overshoot_pct", "precision_true") + (
-            () if measured is None else ("precision",))
-        return dict.fromkeys(names, math.nan)
-    step = ref_after - ref_before
-    rel = (yy - ref_before) / step
-    i10 = int(np.argmax(rel >= 0.1))
-    i90 = int(np.argmax(rel >= 0.9))
-    rise = (tt[i90] - tt[i10]) if rel.max() >= 0.9 else math.nan
-    outside = np.nonzero(np.abs(rel - 1.0) > 0.02)[0]
-    settling = tt[outside[-1] + 1] if outside.size and outside[-1] + 1 < tt.size else (
-        0.0 if not outside.size else math.nan)
-    overshoot = max(0.0, (rel.max() - 1.0) * 100.0)
-    win = tt > hold_s - window_s
+    rise = settling = overshoot = precision_true = precision = math.nan
+    if yy.size:
+        rel = (yy - ref_before) / (ref_after - ref_before)
+        i10 = int(np.argmax(rel >= 0.1))
+        i90 = int(np.argmax(rel >= 0.9))
+        if rel.max() >= 0.9:
+            rise = tt[i90] - tt[i10]
+        outside = np.nonzero(np.abs(rel - 1.0) > 0.02)[0]
+        if not outside.size:
+            settling = 0.0
+        elif outside[-1] + 1 < tt.size:
+            settling = tt[outside[-1] + 1]
+        overshoot = max(0.0, (rel.max() - 1.0) * 100.0)
+        win = tt > hold_s - window_s
+        precision_true = 3.0 * float(np.std(yy[win] - ref_after))
+        if measured is not None:
+            precision = 3.0 * float(np.std(np.asarray(measured)[sel][win] - ref_after))
     out = {"rise_ms": rise * 1e3, "settling_ms": settling * 1e3, "overshoot_pct": overshoot,
-           "precision_true": 3.0 * float(np.std(yy[win] - ref_after))}
+           "precision_true": precision_true}
     if measured is not None:
-        mm = np.asarray(measured)[sel]
-        out["precision"] = 3.0 * float(np.std(mm[win] - ref_after))
+        out["precision"] = precision
     return out
 
 
