@@ -10,6 +10,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 SKIP = {".venv", ".git", "build", "install", "log", "__pycache__", ".pytest_cache"}
 SUFFIXES = {".py", ".md", ".yaml", ".yml", ".toml", ".txt", ".cfg", ".xml", ".sh", ""}
 CITED = re.compile(r"[A-Za-z0-9_./-]*[A-Za-z0-9_-]+\.md\b")
+URL = re.compile(r"[A-Za-z][A-Za-z0-9+.-]*://\S+")  # a web address names no file here
 
 
 def repository_files():
@@ -38,9 +39,7 @@ def test_every_cited_markdown_document_is_in_the_repository():
             text = path.read_text()
         except UnicodeDecodeError:
             continue
-        for name in set(CITED.findall(text)):
-            if "://" in name or name.startswith("/"):
-                continue
+        for name in set(CITED.findall(URL.sub(" ", text))):
             if not resolves(name, path):
                 missing.append(f"{path.relative_to(ROOT)} cites {name}")
     assert not missing, "\n".join(sorted(missing))
@@ -55,3 +54,6 @@ def test_the_check_finds_a_document_that_is_not_here():
     assert not resolves(absent, citing)
     assert not resolves("../shared/" + absent, citing)  # beside the repository, not in it
     assert CITED.findall(f"see ../shared/{absent}, section 3") == ["../shared/" + absent]
+    assert not resolves("/work/shared/" + absent, citing)  # an absolute path counts too
+    text = f"https://example.org/{absent} and /work/shared/{absent}"
+    assert CITED.findall(URL.sub(" ", text)) == ["/work/shared/" + absent]
