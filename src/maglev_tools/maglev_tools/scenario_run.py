@@ -211,7 +211,9 @@ class Judge:
 def peak_currents(path, rows: List[Dict[str, object]], lockstep: bool) -> None:
     """Add ``peak_current_a`` to each step row: the largest |delivered coil current| from the
     step to the end of its hold (the k-th coil_currents message is sample k's in lockstep; in
-    real time its place comes from the time it was taken)."""
+    real time its place comes from the time the recorder took it, mapped onto the truth's stamps
+    through the truth's own receive times: the message has no stamp, so it is placed only as
+    closely as the recorder took messages, which it does in batches)."""
     r = plot.load(path)
     ns = r.namespace
     currents, logs, truth_logs = [], [], []
