@@ -111,9 +111,7 @@ class Rig:
                         and self.node._cmd_pub.get_subscription_count() > 0, "topics matched")
 
     def publish_hall(self, values):
-        msg = Float64MultiArray()
-        msg.data = [float(v) for v in values]
-        self.hall_pub.publish(msg)
+        self.hall_pub.publish(cdr.array_msg(values, "hall"))  # the plant's layout
 
     def cycle(self, values=REST):
         """One Hall sample -> wait for its command."""
@@ -400,6 +398,8 @@ def test_one_cycle_per_hall_sample(rig):
     assert rig.poses[-1].header.frame_id == contract.FRAME_ID
     assert pose[2] == pytest.approx(-1.52e-3, abs=2e-5)  # on the stops
     assert rig.node.counts["cycles"] == 5
+    # samples in the plant's layout run the node's cycle in one compiled call (node_cycle)
+    assert rig.node.compiled_cycles == 5
 
 
 def test_a_sample_published_again_at_the_same_time_is_not_answered_twice(make_rig):
@@ -489,16 +489,16 @@ def test_wrong_length_and_nan_hall_messages_do_not_crash_and_are_counted(rig):
 
 
 def test_an_exception_in_a_callback_is_logged_and_counted_not_fatal(rig, monkeypatch):
-    cycle = rig.node.controller.cycle  # the node's cycle
+    arguments = rig.node.controller.cycle_arguments  # what every cycle of the node asks for
     calls = []
 
     def broken(*a, **k):
         calls.append(1)
         if len(calls) == 1:
             raise RuntimeError("boom")
-        return cycle(*a, **k)
+        return arguments(*a, **k)
 
-    monkeypatch.setattr(rig.node.controller, "cycle", broken)
+    monkeypatch.setattr(rig.node.controller, "cycle_arguments", broken)
     rig.connected()
     rig.publish_hall(REST)
     rig.spin_until(lambda: rig.node.counts["callback_errors"] == 1, "the error counted")

@@ -79,6 +79,13 @@ ControllerState = namedtuple("ControllerState", (
 
 
 @njit(cache=True)
+def clear_of_stops(mode):
+    """Whether the body flies clear of its stops in the mode code ``mode`` (levitating or
+    holding): the sensor checks that need a free body run then."""
+    return mode == LEVITATING or mode == HOLDING
+
+
+@njit(cache=True)
 def _smoothstep(s):
     """Quintic 0 -> 1 with zero velocity and acceleration at both ends."""
     s = min(max(s, 0.0), 1.0)
@@ -514,13 +521,29 @@ class Controller:
         if not self.compiled_cycle:
             est = self.update(voltages_v, dt_s).estimate
             return estimation.OK if est.ok else estimation.INVALID_SAMPLE
+        code = self._cycle_call(*self.cycle_arguments(), voltages_v, dt_s)
+        self.note_cycle(code, voltages_v)
+        return code
+
+    def cycle_arguments(self) -> tuple:
+        """What ``cycle`` (the compiled function) takes before the voltages: the state record,
+        the allocation's and the Hall chain's constants, the estimate's plan, whether it is
+        linear (the current ones: the plan changes when a sensor fails)."""
         est = self.estimator
-        code = self._cycle_call(self.state, self.allocator.consts, est.chain_model.consts,
-                                est.plan, est.method == "linear", voltages_v, dt_s)
+        return (self.state, self.allocator.consts, est.chain_model.consts, est.plan,
+                est.method == "linear")
+
+    @property
+    def clear_of_stops(self) -> bool:
+        """Whether the body flies clear of its stops (levitating or holding)."""
+        return clear_of_stops(int(self.state.scalars[MODE]))
+
+    def note_cycle(self, code: int, voltages_v) -> None:
+        """A compiled cycle (``cycle``, or a caller's that contains it) ran on ``voltages_v``
+        with the estimate's ``code``: keep why an unusable sample gave no pose."""
         self._last_estimate = None
         if code != estimation.OK:
             self.note_unusable(code, voltages_v)
-        return code
 
     def note_unusable(self, code: int, voltages_v) -> None:
         """A compiled cycle found the sample ``voltages_v`` unusable (``code``): keep why, and

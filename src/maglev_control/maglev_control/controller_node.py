@@ -6,11 +6,14 @@ core and publishes what the core returns.
 
 Topics (QoS ``contract.QOS``; see docs/interface.md)
   sub ``hall_voltages`` (Float64MultiArray, one value per sensor of ``sensor_names``): one sample
-      = one control cycle, ``Controller.update(volts, 1 / rate_hz)``, then publish
+      = one control cycle (``node_cycle``: one compiled call from the sample's bytes to the
+      command's when they have the plant's layout; else ``Controller.cycle``), then publish
       ``coil_currents/command`` (14 currents [A], label "coil"), ``pose`` (the estimate; not
       published for a cycle whose estimate is not ok), ``reference`` and ``axis_efforts`` (label
       "axis"). A message no sensor chain can produce (the wrong length, non-numeric, NaN, inf,
-      beyond the +-18 V rails) is refused and counted (throttled warning) and gets no command; a
+      beyond the +-18 V rails) is refused and counted (throttled warning) and gets no command
+      (values in the plant's layout are checked in the compiled call, after the duplicate,
+      clock and subscriber checks below; a message of another layout before them); a
       well-formed unusable sample (a sensor at its rail) is answered with the efforts the core
       holds. Each sample is checked for sensor faults (``sensor_check``) before the cycle.
       Lockstep determinism: a cycle runs only while ``coil_currents/command`` has a matched
@@ -97,10 +100,9 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
-from maglev_control import estimation, sensor_check, supervision
+from maglev_control import estimation, node_cycle, sensor_check, supervision
 from maglev_control.controller import (DEFAULT_GAINS, GAIN_RANGES, AxisGains, Controller,
                                        ControllerConfig, ControllerStateError, Mode)
-from maglev_control import controller as controller_core
 from maglev_ros import (cdr, coil_faults, contract, diagnostics, event_link, node_main,
                         sim_time)
 from maglev_ros.parameters import READ_ONLY, STARTUP
@@ -204,8 +206,6 @@ _LIFECYCLE_LABELS = {
 }
 _ACTIVE = supervision.DRIVER_ACTIVE
 _FLYING = (Mode.LEVITATING, Mode.HOLDING, Mode.LANDING)
-#: Modes in which the body flies clear of its stops (the noise and jump checks run).
-_CLEAR_OF_STOPS = (Mode.LEVITATING, Mode.HOLDING)
 
 
 def _state_label(state: State) -> str:
@@ -240,6 +240,8 @@ class ControllerNode(Node):
         self._dt = config.period_s
         self.stale = supervision.StaleStream(self._check_stale_timeout(p["stale_timeout_s"]))
         self._levitate_after = int(p["levitate_after_cycles"])
+        self._scripted_levitate_done = False
+        self.compiled_cycles = 0  # cycles node_cycle ran whole (the others ran in Python)
         self._rate = (supervision.LoopRate(self._dt, p["rate_check_cycles"])
                       if p["rate_check_cycles"] else None)
         self._n_sensors = len(self.controller.estimator.sensor_names)
@@ -287,6 +289,10 @@ class ControllerNode(Node):
         self._hall_layout = cdr.ArrayMessage("hall", self._n_sensors)  # what the plant sends
         self._rail_v = float(self.controller.estimator.chain_model.consts.rail)
         self._pose_enc = cdr.PoseEncoder()
+        # the usual sample's cycle in one compiled call, bytes to bytes (node_cycle)
+        self._sample_to_command = node_cycle.SampleToCommand(
+            self.controller, self.sensor_check, self._hall_layout.head, self._rail_v,
+            self._cmd_enc.buffer())
 
         sub = functools.partial(self.create_subscription, qos_profile=contract.QOS,
                                 event_callbacks=SubscriptionEventCallbacks(
@@ -412,13 +418,10 @@ class ControllerNode(Node):
         """One Hall sample: its CDR bytes (the subscription is raw)."""
         try:
             t0 = time.perf_counter()
-            try:  # a message no sensor chain can produce is refused: no answer
-                data = cdr.read_raw_array(msg, self._n_sensors, "hall_voltages",
-                                          max_abs=self._rail_v, layout=self._hall_layout)
-            except ValueError as err:
-                self._reject("hall_voltages", f"{err} (one value per sensor "
-                             f"{self._sensor_names}, within the output rails "
-                             f"+-{self._rail_v:g} V)")
+            # the plant's layout: its values are read and checked by the compiled cycle
+            compiled = self._sample_to_command.applies() and self._hall_layout.matches(msg)
+            data = None if compiled else self._read_hall(msg)
+            if data is False:
                 return
             # simulated time: the sample's time (its /clock message may come after it, see
             # ClockCatchUp); None on the system clock, read after the command is out
@@ -433,32 +436,74 @@ class ControllerNode(Node):
                                  f"{sim_time.CLOCK_WAIT_S:g} s of wall time")
                 return
             self.events.apply_due(now_ns if now_ns is not None else time.time_ns())
-            volts = np.array(data, dtype=np.float64)
             if self._cmd_pub.get_subscription_count() == 0:
                 self.counts["samples_dropped_no_subscriber"] += 1
                 return
-            answered_ns = self._cycle(volts, t0, now_ns)
+            if compiled:
+                answered_ns = self._compiled_cycle(msg, t0, now_ns)
+            else:
+                answered_ns = self._cycle(np.array(data, dtype=np.float64), t0, now_ns)
             if answered_ns is not None:
                 self._answered = (msg, answered_ns)
         except Exception as exc:
             self._callback_failed("hall_voltages", exc)
 
-    def _cycle(self, volts, t0: float, now_ns: Optional[int] = None) -> Optional[int]:
-        """One control cycle at node time ``now_ns`` (None: read the clock), which stamps the
-        pose and the reference; returns it if a command was published (None: none)."""
-        if self._levitate_after and self.counts["cycles"] == self._levitate_after:
+    def _read_hall(self, msg):
+        """The values of a Hall message, or False when it is refused (counted, warned: no
+        sensor chain can produce it, and it gets no answer)."""
+        try:
+            return cdr.read_raw_array(msg, self._n_sensors, "hall_voltages",
+                                      max_abs=self._rail_v, layout=self._hall_layout)
+        except ValueError as err:
+            self._reject("hall_voltages", f"{err} (one value per sensor "
+                         f"{self._sensor_names}, within the output rails "
+                         f"+-{self._rail_v:g} V)")
+            return False
+
+    def _levitate_if_scripted(self) -> None:
+        """``levitate_after_cycles``: levitate before that cycle (once: a sample refused after
+        it does not run the script again)."""
+        if (self._levitate_after and self.counts["cycles"] == self._levitate_after
+                and not self._scripted_levitate_done):
+            self._scripted_levitate_done = True
             try:  # scripted: at a cycle count, not a time, so lockstep runs repeat exactly
                 self.controller.levitate()
                 self.get_logger().info(f"levitating at cycle {self._levitate_after} "
                                        "(levitate_after_cycles)")
             except ControllerStateError as err:
                 self.get_logger().error(f"levitate_after_cycles: {err}")
+
+    def _compiled_cycle(self, msg: bytes, t0: float, now_ns: Optional[int]) -> Optional[int]:
+        """``_cycle`` of a sample in the plant's layout: its bytes to the command's in one
+        compiled call (``node_cycle``); what that hands back goes on in Python."""
+        self._levitate_if_scripted()
+        code = self._sample_to_command(msg, self._dt)
+        if code == node_cycle.REFUSED:  # a value beyond the rails or not finite
+            data = self._read_hall(msg)
+            if data is False:
+                return None
+            return self._cycle(np.array(data, dtype=np.float64), t0, now_ns, scripted=False)
+        if code == node_cycle.NEW_SENSOR_FAULT:  # checked: latched and named in Python
+            return self._cycle(self._sample_to_command.volts.copy(), t0, now_ns,
+                               scripted=False, found=self.sensor_check.latch_new())
+        self._cmd_pub.publish(self._sample_to_command.command_bytes())
+        self.compiled_cycles += 1
+        return self._after_command(code == estimation.OK, True, t0, now_ns)
+
+    def _cycle(self, volts, t0: float, now_ns: Optional[int] = None, scripted: bool = True,
+               found=None) -> Optional[int]:
+        """One control cycle at node time ``now_ns`` (None: read the clock), which stamps the
+        pose and the reference; returns it if a command was published (None: none).
+        ``found``: the sample's sensor check ran and found these (not run again)."""
+        if scripted:
+            self._levitate_if_scripted()
         c = self.controller
         if volts is None:  # a cycle without a sample (the release fade of a stale stream)
             c.update(None, self._dt)
             usable = False
         else:  # one compiled call: estimate, loops, allocation (results in c.state)
-            found = self.sensor_check.update(volts, c.mode in _CLEAR_OF_STOPS)
+            if found is None:
+                found = self.sensor_check.update(volts, c.clear_of_stops)
             if found:
                 self._sensor_failed(found)
             if c.sensors_failed and c.mode is not Mode.IDLE:
@@ -466,17 +511,24 @@ class ControllerNode(Node):
                 # the sample usable (levitate checks it afresh), one still failed says why not
                 volts = c.substitute(volts)
             usable = c.cycle(volts, self._dt) == estimation.OK
-        cs, mode = c.state, c.mode
         # Every well-formed sample is answered, one command each (the lockstep loop stays
         # one-to-one): an unusable one with the efforts the core holds; the stale check releases
         # the coils if no usable sample comes.
-        self._cmd_pub.publish(self._cmd_enc.encode(cs.currents.tolist()))
+        self._cmd_pub.publish(self._cmd_enc.encode(c.state.currents.tolist()))
+        return self._after_command(usable, volts is not None, t0, now_ns)
+
+    def _after_command(self, usable: bool, sampled: bool, t0: float,
+                       now_ns: Optional[int]) -> int:
+        """The rest of a cycle once its command is out: the pose, reference and efforts, the
+        counters; ``sampled``: the cycle had a sample. Returns the node time of the cycle."""
+        c = self.controller
+        cs, mode = c.state, c.mode
         if now_ns is None:
             now_ns = self.clock_catch_up.now_ns()
         sec, nsec = divmod(now_ns, 1_000_000_000)
         if usable:
             self._pose_pub.publish(self._pose_enc.encode(cs.pose.tolist(), sec, nsec))
-        elif volts is not None:
+        elif sampled:
             self.counts["invalid_estimates"] += 1
             self._last_invalid_reason = c.last_reason
         self._ref_pub.publish(self._pose_enc.encode(cs.reference.tolist(), sec, nsec))
@@ -486,7 +538,7 @@ class ControllerNode(Node):
             self._last_limited = tuple(a for a, f in zip(AXIS_NAMES, cs.limited) if f)
         if usable:
             self._last_sample_ns = now_ns  # the stale check counts usable samples only
-        if volts is not None and self._rate is not None:
+        if sampled and self._rate is not None:
             # the rate of the sample stream, usable or not (a failed sensor on the stops makes
             # samples unusable, not late: the window must not span that stretch)
             self._rate.sample(now_ns * 1e-9)
@@ -872,7 +924,7 @@ class ControllerNode(Node):
 
 
 def main(args=None) -> int:
-    return node_main.run_node(ControllerNode, args, warm=controller_core.warm)
+    return node_main.run_node(ControllerNode, args, warm=node_cycle.warm)
 
 
 def run() -> None:

@@ -28,6 +28,7 @@ turns its findings into text. A found fault stays latched until ``clear``.
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from typing import List, Sequence, Tuple
 
 import numpy as np
@@ -78,6 +79,29 @@ def check(volts, flying, rail_hi, sigma_v, stuck_samples, alpha, noisy_ms, jump_
     return showing
 
 
+#: The check's constants and state as one record, for compiled callers (``check_record``):
+#: ``consts`` [rail_hi, sigma_v, stuck_samples, alpha, noisy_ms, jump_v], then ``check``'s state
+#: arrays and ``found``, and ``latched`` (the first fault of each sensor, kept until cleared).
+CheckRecord = namedtuple("CheckRecord", ("consts", "last", "prev", "same", "ms", "seen",
+                                         "found", "latched"))
+RAIL_HI, SIGMA_V, STUCK_SAMPLES, ALPHA, NOISY_MS, JUMP_V = range(6)
+
+
+@njit(cache=True)
+def check_record(volts, flying, rec):
+    """``check`` over the record ``rec``; True if a sensor shows a fault now that is not
+    latched yet (``SensorCheck.latch_new`` names it)."""
+    k = rec.consts
+    if not check(volts, flying, k[RAIL_HI], k[SIGMA_V], int(k[STUCK_SAMPLES]), k[ALPHA],
+                 k[NOISY_MS], k[JUMP_V], rec.last, rec.prev, rec.same, rec.ms, rec.seen,
+                 rec.found):
+        return False
+    for i in range(rec.found.shape[0]):
+        if rec.found[i] != OK and rec.latched[i] == OK:
+            return True
+    return False
+
+
 class SensorCheck:
     """The checks of the module docstring for the sensors ``names``. ``rail_v`` - ``margin_v``
     is where a rail begins; ``sigma_v`` the chain's noise (0: no stuck and no noisy check: a
@@ -108,6 +132,11 @@ class SensorCheck:
         self.seen = np.zeros(n, dtype=np.int64)
         self.found = np.zeros(n, dtype=np.int64)
         self.latched = np.zeros(n, dtype=np.int64)  # the first fault of each sensor, kept
+        consts = np.array([self.rail_hi, self.sigma_v, self.stuck_samples, self.alpha,
+                           self.noisy_ms, self.jump_v])
+        #: the same arrays (changed in place only) with the constants, for compiled callers
+        self.record = CheckRecord(consts, self.last, self.prev, self.same, self.ms, self.seen,
+                                  self.found, self.latched)
 
     def update(self, volts: np.ndarray, flying: bool) -> List[Tuple[int, str]]:
         """Check one sample; the sensors found faulty now for the first time since ``clear``,
@@ -116,6 +145,10 @@ class SensorCheck:
                      self.noisy_ms, self.jump_v, self.last, self.prev, self.same, self.ms,
                      self.seen, self.found):
             return []
+        return self.latch_new()
+
+    def latch_new(self) -> List[Tuple[int, str]]:
+        """Latch what the last check found that was not latched yet; it, as (index, kind)."""
         new = []
         for i in np.nonzero(self.found)[0]:
             if not self.latched[i]:

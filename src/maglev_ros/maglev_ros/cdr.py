@@ -75,6 +75,22 @@ class ArrayMessage:
         self._pack = struct.Struct(f"<{size}d").pack
         self._unpack = struct.Struct(f"<{size}d").unpack_from
 
+    @property
+    def head(self) -> np.ndarray:
+        """The bytes before the values (uint8, a copy), for compiled code
+        (``maglev_ros.cdr_compiled``)."""
+        return np.frombuffer(self._head, dtype=np.uint8).copy()
+
+    def matches(self, raw: bytes) -> bool:
+        """Whether ``raw`` has exactly this message's layout (its values unread)."""
+        return len(raw) == len(self._head) + 8 * self.size and raw.startswith(self._head)
+
+    def buffer(self) -> np.ndarray:
+        """A message's bytes to fill (uint8): the head, then zeros where the values go."""
+        buf = np.zeros(len(self._head) + 8 * self.size, dtype=np.uint8)
+        buf[:len(self._head)] = self.head
+        return buf
+
     def encode(self, values) -> bytes:
         """The CDR bytes of the message with ``values`` (exactly ``size`` of them)."""
         return self._head + self._pack(*values)
@@ -82,7 +98,7 @@ class ArrayMessage:
     def values(self, raw: bytes) -> tuple:
         """The values of a CDR Float64MultiArray (``decode_array``'s); when ``raw`` has exactly
         this message's layout (label, size, little endian), read at the known offset."""
-        if len(raw) == len(self._head) + 8 * self.size and raw.startswith(self._head):
+        if self.matches(raw):
             return self._unpack(raw, len(self._head))
         return decode_array(raw)[1]
 

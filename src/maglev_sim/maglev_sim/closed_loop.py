@@ -318,12 +318,12 @@ def warm() -> None:
     """Compile every numerical function of the stack into numba's cache (``make venv`` runs
     this once, so that nodes starting together load instead of compiling on shared cores):
     the three nodes' entry points and the offline loop."""
-    from maglev_control import controller as control_core
+    from maglev_control import node_cycle
     from maglev_driver import amplifier as amplifier_core
     from maglev_sim import plant as plant_core
 
     plant_core.warm()
-    control_core.warm()
+    node_cycle.warm()  # the controller's too
     amplifier_core.warm()
     loop = ClosedLoop()
     loop.levitate(settle_s=0.01)
