@@ -293,6 +293,9 @@ def test_a_command_is_reached_within_a_few_cycles_and_clamped_at_the_limit(rig):
     out = settle(rig, command(G=5.0, A=-3.0))  # beyond the 2 A limit, below command_reject_a
     assert out[G] == pytest.approx(2.0, abs=1e-9) and out[0] == pytest.approx(-2.0, abs=1e-9)
     assert rig.driver.commands_rejected == 0
+    # commands in the controller's layout are answered by the compiled cycle (driver_cycle)
+    d = rig.driver
+    assert d.compiled_cycles == d.published_count - d.timer_publishes > 4
 
 
 # --- garbage commands ---------------------------------------------------------------------------

@@ -228,6 +228,11 @@ class AmplifierBank(abc.ABC):
     thread-safe: call it from one executor thread.
     """
 
+    #: The bank's state as a record its compiled step takes (``write_and_advance``): the
+    #: simulated bank's ``BankRecord``; None for a backend without one (the driver then calls
+    #: ``write``, ``advance`` and ``read``).
+    record = None
+
     def __init__(self, config: Optional[AmplifierConfig] = None) -> None:
         if config is None:
             config = AmplifierConfig()
@@ -392,6 +397,22 @@ def advance_bank(mk, driving, command, current, rise, dt, fault, held):
     return hot
 
 
+#: The simulated bank's constants and state arrays as one record, for a compiled caller (the
+#: driver's cycle, ``maglev_driver.driver_cycle``); ``write`` and ``advance`` change the arrays
+#: in place.
+BankRecord = namedtuple("BankRecord", ("consts", "command", "limited", "current", "rise", "fault",
+                                       "held"))
+
+
+@njit(cache=True)
+def write_and_advance(rec, driving, commands, dt):
+    """``write(commands)`` (finite [A]) then ``advance(dt)`` [s] on a bank's record; what
+    ``advance_bank`` returns (a channel that faulted on over-temperature, or -1)."""
+    clamp(rec.consts, commands, rec.command, rec.limited)
+    return advance_bank(rec.consts, driving, rec.command, rec.current, rec.rise, dt, rec.fault,
+                        rec.held)
+
+
 def amplifier_constants(config: AmplifierConfig) -> AmpK:
     return AmpK(np.array(config.channel_limit_a, dtype=float), 2.0 * math.pi * config.bandwidth_hz,
                 float(config.slew_rate_a_per_s),
@@ -421,6 +442,8 @@ class SimulatedAmplifierBank(AmplifierBank):
         self._written = np.zeros(n)
         self.fault = np.zeros(n, dtype=np.int64)  # injected channel faults (CHANNEL_FAULTS)
         self.held = np.zeros(n)  # a stuck channel's current
+        self.record = BankRecord(self.consts, self.command, self.limited, self.current,
+                                 self.rise, self.fault, self.held)
 
     # --- state machine -----------------------------------------------------------------------
 

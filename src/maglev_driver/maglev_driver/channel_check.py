@@ -10,6 +10,7 @@ Pure: arrays in, findings out; a finding stays latched until ``clear``.
 
 from __future__ import annotations
 
+from collections import namedtuple
 from typing import List, Sequence, Tuple
 
 import numpy as np
@@ -34,6 +35,17 @@ def check(command, delivered, threshold_a, relative, samples, off, latched):
     return found
 
 
+#: The check's constants [threshold_a, relative, samples] and state, for compiled callers.
+ChannelRecord = namedtuple("ChannelRecord", ("consts", "off", "latched"))
+
+
+@njit(cache=True)
+def check_record(command, delivered, rec):
+    """``check`` over the record ``rec``."""
+    k = rec.consts
+    return check(command, delivered, k[0], k[1], int(k[2]), rec.off, rec.latched)
+
+
 class ChannelCheck:
     def __init__(self, names: Sequence[str], threshold_a: float = 0.1, relative: float = 0.05,
                  samples: int = 5) -> None:
@@ -47,6 +59,9 @@ class ChannelCheck:
         self.any_latched = False
         self.last_command = np.zeros(n)
         self.last_delivered = np.zeros(n)
+        #: the same arrays (changed in place only) with the constants, for compiled callers
+        self.record = ChannelRecord(np.array([self.threshold_a, relative, samples], dtype=float),
+                                    self.off, self.latched)
 
     def update(self, command: np.ndarray, delivered: np.ndarray) -> List[Tuple[int, str]]:
         """One answer: ``delivered`` [A] for ``command`` [A] (float64 arrays); the channels
@@ -55,6 +70,12 @@ class ChannelCheck:
         if not check(command, delivered, self.threshold_a, self.relative, self.samples,
                      self.off, self.latched):
             return []
+        return self.latch_new(command, delivered)
+
+    def latch_new(self, command: np.ndarray, delivered: np.ndarray) -> List[Tuple[int, str]]:
+        """After a check of this answer found a channel failed now: latch and name them, as
+        ``update`` returns them."""
+        self.last_command, self.last_delivered = command, delivered
         new = []
         for k in np.nonzero((self.off >= self.samples) & ~self.latched)[0]:
             self.latched[k] = True

@@ -102,6 +102,7 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from std_msgs.msg import Float64MultiArray, String
 
 from maglev_driver import amplifier as amplifier_core
+from maglev_driver import driver_cycle
 from maglev_driver.channel_check import ChannelCheck
 from maglev_ros import (cdr, coil_faults, contract, diagnostics, event_link, node_main,
                         rclpy_adapter, sim_time)
@@ -278,6 +279,9 @@ class DriverNode(LifecycleNode):
         # CDR bytes in and out on the 1 kHz path (maglev_ros.cdr)
         self._enc = cdr.ArrayMessage("coil", _N)
         self._zero_bytes = self._enc.encode([0.0] * _N)
+        # the usual command's cycle in compiled code, bytes to bytes (driver_cycle)
+        self._compiled = driver_cycle.CommandToAnswer(self._enc.head, self._enc.buffer(), _N)
+        self.compiled_cycles = 0  # commands answered by it (the others in Python)
         self._pub = self.create_publisher(Float64MultiArray, COIL_CURRENTS, QOS)
         self.report = diagnostics.Reporter(self, self.get_fully_qualified_name(), "simulated")
         self._commands = self.create_subscription(Float64MultiArray, COIL_COMMAND, self._on_command,
@@ -342,14 +346,18 @@ class DriverNode(LifecycleNode):
         self.commands_received += 1
         t = None
         try:
-            try:
-                cmd = np.array(cdr.read_raw_array(msg, _N, COIL_COMMAND, max_abs=self._reject_a,
-                                                  layout=self._enc))
-            except ValueError as e:
-                # Dropped without an answer: a delivered-current message answers a command, and
-                # the lockstep plant steps once per answer, so junk must not clock the loop.
-                self._reject(str(e))
-                return
+            # the controller's layout: read and checked in compiled code
+            cmd = self._compiled.read(msg, self._reject_a) if self._enc.matches(msg) else None
+            if cmd is None:
+                try:
+                    cmd = np.array(cdr.read_raw_array(msg, _N, COIL_COMMAND,
+                                                      max_abs=self._reject_a, layout=self._enc))
+                except ValueError as e:
+                    # Dropped without an answer: a delivered-current message answers a command,
+                    # and the lockstep plant steps once per answer, so junk must not clock the
+                    # loop.
+                    self._reject(str(e))
+                    return
             # simulated time: the /clock of this command's sample may arrive after it (junk
             # above never waits for it)
             ns = self.clock_catch_up.now_after(self._command_clock_ns)  # None: system clock
@@ -365,19 +373,19 @@ class DriverNode(LifecycleNode):
             self.events.apply_due(ns if ns is not None else time.time_ns())
             t = self._now(ns)
             self._t_msg = t  # the timer stays silent while good commands flow
+            answer = None
             if self._active:
                 self._command = cmd
                 self._watchdog.feed(t)
-                out = self._drive(t)
+                out, found, answer = self._drive_and_check(t)
             else:
                 self._idle(t)
-                out = None
-            found = self._check_channels(out)
+                out, found = None, []
             if (found and self.clock_catch_up.simulated
                     and self._faults_pub.get_subscription_count() > 0):
                 self._announce(found, ns, held=out)  # answered once the controller took it
             else:
-                self._publish(out)
+                self._publish(out, answer)
                 if found:
                     self._announce(found, ns)
             self._deactivate_if_tripped()
@@ -475,13 +483,53 @@ class DriverNode(LifecycleNode):
             self.trigger_deactivate()
 
     def _advance(self, t: float) -> None:
+        self._bank.advance(self._advance_dt(t))
+
+    def _advance_dt(self, t: float) -> float:
+        """The time [s] the bank advances by to reach ``t`` (from its last advance; at most
+        MAX_DT_S); taken: the next is counted from ``t``."""
         dt = 0.0 if self._t_advance is None else min(max(t - self._t_advance, 0.0), MAX_DT_S)
         self._t_advance = t
-        self._bank.advance(dt)
+        return dt
+
+    def _drive_and_check(self, t: float):
+        """Active, a command's cycle: ``_drive`` and the channel check. Returns the delivered
+        currents, the channels found failed now, and the answer's bytes when the compiled cycle
+        wrote them (``driver_cycle``: a bank with a record, the watchdog passing, no channel
+        latched), else None."""
+        bank, check = self._bank, self.channel_check
+        if bank.record is None or check.any_latched:
+            out = self._drive(t)
+            return out, self._check_channels(out), None
+        out = self._watchdog_output(t)
+        if self._watchdog.tripped:
+            out = self._write_and_advance(out, t)
+            return out, self._check_channels(out), None
+        fast = self._compiled
+        code = fast.drive(bank, check, out, self._advance_dt(t), self._limit)
+        if code == driver_cycle.ANSWERED:
+            self.compiled_cycles += 1
+            return fast.delivered, [], fast.answer_bytes()
+        if code == driver_cycle.OVER_TEMPERATURE:  # as bank.advance does
+            bank.over_temperature(int(fast.info[driver_cycle.HOT]))
+            out = bank.read()
+            return out, self._check_channels(out), None
+        out = bank.read()  # CHANNEL_FAULT: checked, latched here
+        return out, check.latch_new(bank.command, out), None
 
     def _drive(self, t: float) -> np.ndarray:
         """Active: the last good command through the watchdog and the bank; the delivered
         currents."""
+        return self._write_and_advance(self._watchdog_output(t), t)
+
+    def _write_and_advance(self, out: np.ndarray, t: float) -> np.ndarray:
+        bank = self._bank
+        bank.write(out)
+        self._advance(t)
+        return bank.read()
+
+    def _watchdog_output(self, t: float) -> np.ndarray:
+        """The last good command through the watchdog at ``t``; a trip's report and latch."""
         wd = self._watchdog
         out = wd.apply(self._command, t)
         if wd.zero_gaps != self._zero_gaps_logged:
@@ -501,9 +549,7 @@ class DriverNode(LifecycleNode):
                 # the lifecycle state tells everyone (the controller refuses to levitate with
                 # an inactive driver); activate clears the trip
                 self._deactivate_after_trip = True
-        bank.write(out)
-        self._advance(t)
-        return bank.read()
+        return out
 
     def _idle(self, t: float) -> None:
         """Inactive: outputs off; the (open) bank still advances, so the coils cool."""
@@ -511,8 +557,17 @@ class DriverNode(LifecycleNode):
             self._advance(t)
         return None
 
-    def _publish(self, out: Optional[np.ndarray]) -> None:
-        if out is None:
+    def _publish(self, out: Optional[np.ndarray], answer: Optional[bytes] = None) -> None:
+        """Answer with the delivered currents ``out`` (None: outputs off), or with the bytes
+        ``answer`` the compiled cycle wrote for them (made finite and clipped there)."""
+        if answer is not None:
+            data = answer
+            info = self._compiled.info
+            self._nonfinite_outputs += int(info[driver_cycle.NONFINITE])
+            m = self._delivered_max = float(info[driver_cycle.DELIVERED_MAX])
+            if m > self._delivered_peak:
+                self._delivered_peak = m
+        elif out is None:
             data = self._zero_bytes
             self._delivered_max = 0.0
         else:
@@ -829,7 +884,7 @@ class DriverNode(LifecycleNode):
 
 
 def main(args=None) -> int:
-    return node_main.run_node(DriverNode, args, warm=amplifier_core.warm)
+    return node_main.run_node(DriverNode, args, warm=driver_cycle.warm)
 
 
 def run() -> None:

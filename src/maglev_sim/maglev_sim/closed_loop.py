@@ -319,12 +319,12 @@ def warm() -> None:
     this once, so that nodes starting together load instead of compiling on shared cores):
     the three nodes' entry points and the offline loop."""
     from maglev_control import node_cycle
-    from maglev_driver import amplifier as amplifier_core
+    from maglev_driver import driver_cycle
     from maglev_sim import plant as plant_core
 
     plant_core.warm()
     node_cycle.warm()  # the controller's too
-    amplifier_core.warm()
+    driver_cycle.warm()  # the amplifiers' too
     loop = ClosedLoop()
     loop.levitate(settle_s=0.01)
     loop.land(timeout_s=0.01)
