@@ -9,7 +9,9 @@ Node ``driver`` in namespace ``/maglev`` by default; every name it uses is relat
 
 Topics (docs/interface.md): subscribes ``coil_currents/command`` (14 commanded currents [A], label
 ``"coil"``), publishes ``coil_currents`` (the 14 currents the amplifiers deliver [A], label
-``"coil"``) and ``/diagnostics``.
+``"coil"``) and ``/diagnostics``. A command in the controller's layout on the simulated bank is
+answered in compiled code (``driver_cycle``: its values read from the bytes, the watchdog in
+Python, then the bank, the channel check, the clip and the answer's bytes in one call).
 
 Lifecycle (only an active driver energises coils)::
 
