@@ -111,8 +111,8 @@ def test_the_compiled_cycle_commands_what_the_python_path_commands_byte_for_byte
             fast.levitate()
             slow.levitate()
             levitated = True
-        assert stc.applies()
-        code = stc(LAYOUT.encode(v.tolist()), fast.config.period_s)
+        assert stc.applies() and stc.read(LAYOUT.encode(v.tolist()))
+        code = stc(fast.config.period_s)
         assert slow_chk.update(v, slow.clear_of_stops) == []
         want = slow.cycle(v, slow.config.period_s)
         assert code == want
@@ -123,37 +123,40 @@ def test_the_compiled_cycle_commands_what_the_python_path_commands_byte_for_byte
     assert np.abs(fast.state.currents).max() > 0.1  # the coils carry current: a real test
 
 
+def run(stc, v, dt=1e-3):
+    assert stc.read(LAYOUT.encode(v.tolist()))
+    return stc(dt)
+
+
 @pytest.mark.parametrize("bad", [float("nan"), 30.0])
-def test_a_refused_sample_changes_nothing(bad):
+def test_a_refused_sample_is_not_read_and_changes_nothing(bad):
     c, chk, stc = make()
     for v in samples(c, 30):
-        stc(LAYOUT.encode(v.tolist()), 1e-3)
+        run(stc, v)
     before, command = state_copy(c, chk), stc.command_bytes()
     v = samples(c, 1, seed=3)[0]
     v[1] = bad
-    assert stc(LAYOUT.encode(v.tolist()), 1e-3) == node_cycle.REFUSED
+    assert not stc.read(LAYOUT.encode(v.tolist()))
+    assert not stc.read(cdr.ArrayMessage("hall", 5).encode([0.0] * 5))
     assert_same_state(before, state_copy(c, chk))
     assert stc.command_bytes() == command
-    other = cdr.ArrayMessage("hall", 5).encode([0.0] * 5)
-    assert stc(other, 1e-3) == node_cycle.REFUSED
-    assert_same_state(before, state_copy(c, chk))
 
 
 def test_a_sensor_found_faulty_is_handed_back_before_the_cycle_runs():
     c, chk, stc = make()
     for v in samples(c, 30):
-        stc(LAYOUT.encode(v.tolist()), 1e-3)
+        run(stc, v)
     c_before = copy.deepcopy(list(c.state))
     v = samples(c, 1, seed=4)[0]
     v[2] = c.estimator.chain_model.consts.rail  # a dead sensor at its rail
-    assert stc(LAYOUT.encode(v.tolist()), 1e-3) == node_cycle.NEW_SENSOR_FAULT
+    assert run(stc, v) == node_cycle.NEW_SENSOR_FAULT
     for x, y in zip(c_before, c.state):  # the controller's state: untouched
         np.testing.assert_array_equal(x, y)
     assert chk.found[2] == RAIL_KIND and chk.latched[2] == 0  # found, left to latch
     assert stc.volts.tolist() == v.tolist()
     assert chk.latch_new() == [(2, "rail")]
     # latched, the same sample is no new fault: the cycle runs on it
-    assert stc(LAYOUT.encode(v.tolist()), 1e-3) >= 0
+    assert run(stc, v) >= 0
 
 
 def test_it_does_not_apply_with_a_failed_sensor():

@@ -12,8 +12,7 @@ Topics (QoS ``contract.QOS``; see docs/interface.md)
       published for a cycle whose estimate is not ok), ``reference`` and ``axis_efforts`` (label
       "axis"). A message no sensor chain can produce (the wrong length, non-numeric, NaN, inf,
       beyond the +-18 V rails) is refused and counted (throttled warning) and gets no command
-      (values in the plant's layout are checked in the compiled call, after the duplicate,
-      clock and subscriber checks below; a message of another layout before them); a
+      (before anything else: it never waits for a /clock of its own); a
       well-formed unusable sample (a sensor at its rail) is answered with the efforts the core
       holds. Each sample is checked for sensor faults (``sensor_check``) before the cycle.
       Lockstep determinism: a cycle runs only while ``coil_currents/command`` has a matched
@@ -240,7 +239,6 @@ class ControllerNode(Node):
         self._dt = config.period_s
         self.stale = supervision.StaleStream(self._check_stale_timeout(p["stale_timeout_s"]))
         self._levitate_after = int(p["levitate_after_cycles"])
-        self._scripted_levitate_done = False
         self.compiled_cycles = 0  # cycles node_cycle ran whole (the others ran in Python)
         self._rate = (supervision.LoopRate(self._dt, p["rate_check_cycles"])
                       if p["rate_check_cycles"] else None)
@@ -418,8 +416,9 @@ class ControllerNode(Node):
         """One Hall sample: its CDR bytes (the subscription is raw)."""
         try:
             t0 = time.perf_counter()
-            # the plant's layout: its values are read and checked by the compiled cycle
-            compiled = self._sample_to_command.applies() and self._hall_layout.matches(msg)
+            # the plant's layout: read and checked in compiled code, for the compiled cycle
+            stc = self._sample_to_command
+            compiled = stc.applies() and self._hall_layout.matches(msg) and stc.read(msg)
             data = None if compiled else self._read_hall(msg)
             if data is False:
                 return
@@ -440,7 +439,7 @@ class ControllerNode(Node):
                 self.counts["samples_dropped_no_subscriber"] += 1
                 return
             if compiled:
-                answered_ns = self._compiled_cycle(msg, t0, now_ns)
+                answered_ns = self._compiled_cycle(t0, now_ns)
             else:
                 answered_ns = self._cycle(np.array(data, dtype=np.float64), t0, now_ns)
             if answered_ns is not None:
@@ -461,11 +460,8 @@ class ControllerNode(Node):
             return False
 
     def _levitate_if_scripted(self) -> None:
-        """``levitate_after_cycles``: levitate before that cycle (once: a sample refused after
-        it does not run the script again)."""
-        if (self._levitate_after and self.counts["cycles"] == self._levitate_after
-                and not self._scripted_levitate_done):
-            self._scripted_levitate_done = True
+        """``levitate_after_cycles``: levitate before that cycle."""
+        if self._levitate_after and self.counts["cycles"] == self._levitate_after:
             try:  # scripted: at a cycle count, not a time, so lockstep runs repeat exactly
                 self.controller.levitate()
                 self.get_logger().info(f"levitating at cycle {self._levitate_after} "
@@ -473,16 +469,11 @@ class ControllerNode(Node):
             except ControllerStateError as err:
                 self.get_logger().error(f"levitate_after_cycles: {err}")
 
-    def _compiled_cycle(self, msg: bytes, t0: float, now_ns: Optional[int]) -> Optional[int]:
-        """``_cycle`` of a sample in the plant's layout: its bytes to the command's in one
-        compiled call (``node_cycle``); what that hands back goes on in Python."""
+    def _compiled_cycle(self, t0: float, now_ns: Optional[int]) -> Optional[int]:
+        """``_cycle`` of a sample in the plant's layout, its values read: to the command's
+        bytes in one compiled call (``node_cycle``); what that hands back goes on in Python."""
         self._levitate_if_scripted()
-        code = self._sample_to_command(msg, self._dt)
-        if code == node_cycle.REFUSED:  # a value beyond the rails or not finite
-            data = self._read_hall(msg)
-            if data is False:
-                return None
-            return self._cycle(np.array(data, dtype=np.float64), t0, now_ns, scripted=False)
+        code = self._sample_to_command(self._dt)
         if code == node_cycle.NEW_SENSOR_FAULT:  # checked: latched and named in Python
             return self._cycle(self._sample_to_command.volts.copy(), t0, now_ns,
                                scripted=False, found=self.sensor_check.latch_new())

@@ -1,20 +1,22 @@
-"""The controller node's cycle in one compiled call: a Hall sample's CDR bytes in, the
-command's CDR bytes out.
+"""The controller node's cycle in compiled code: a Hall sample's CDR bytes in, the command's
+CDR bytes out.
 
 The node's part of the 1 kHz chain was mostly Python between the numerics (BENCHMARKS.md, "Why
 the loop was late"): reading the sample, the sensor check, the cycle and the command's bytes
-were four calls with Python floats and arrays between them. ``sample_to_command`` does the same
-in one: the values from the message's bytes, the sensor check (``sensor_check.check_record``),
-the cycle (``controller.cycle``: estimate, loops, allocation) and the currents into the command's
-bytes. It calls the functions the node's Python path calls; what it does not handle it hands
-back as a code, and the node goes on in Python:
+were four calls with Python floats and arrays between them. Here they are two:
+``SampleToCommand.read`` reads and checks the values from the message's bytes
+(``cdr_compiled.read_values``: the plant's layout, every value finite and within the rails), first,
+as the node's Python path reads a message before anything else; then, after the node's checks
+of the sample (a duplicate, its clock, a command subscriber), ``sample_to_command`` runs the
+sensor check (``sensor_check.check_record``), the cycle (``controller.cycle``: estimate, loops,
+allocation) and writes the currents into the command's bytes. It calls the functions the node's
+Python path calls; what it does not handle it hands back:
 
-- ``REFUSED``: the bytes are not the expected layout, or a value is not finite or lies beyond
-  the rails. Nothing has changed; the node reads the message as it always does (and refuses it
-  with the reason).
+- ``read`` False: not the layout, or a value not finite or beyond the rails. The node reads the
+  message as it always does (and refuses it with the reason).
 - ``NEW_SENSOR_FAULT``: the sensor check found a sensor faulty for the first time. The check's
-  state is updated and the voltages are in ``volts``; the node latches and names the fault,
-  re-plans the estimate and runs the cycle in Python.
+  state is updated, nothing else; the node latches and names the fault, re-plans the estimate
+  and runs the cycle in Python on ``volts``.
 
 Otherwise it returns the estimate's code, as ``controller.cycle`` does. It applies while the
 controller runs its compiled cycle and no sensor is failed (``SampleToCommand.applies``): with a
@@ -30,19 +32,16 @@ from maglev_control import controller, sensor_check
 from maglev_description.compiled import Bound
 from maglev_ros import cdr_compiled
 
-#: Codes below the estimate's (which are >= 0).
-REFUSED, NEW_SENSOR_FAULT = -1, -2
+#: A code below the estimate's (which are >= 0).
+NEW_SENSOR_FAULT = -1
 
 
 @njit(cache=True)
-def sample_to_command(cs, ak, hk, plan, linear_only, check, raw, head, limit, volts, command,
-                      dt):
-    """One cycle from the sample's bytes ``raw`` (uint8; ``head`` the bytes before its values,
-    ``limit`` [V] the rails) to the command's (``command``: uint8, its head filled); ``volts``
-    receives the voltages. The state record ``cs`` and the check's record ``check`` are
-    updated. Returns the estimate's code, or REFUSED / NEW_SENSOR_FAULT (module docstring)."""
-    if not cdr_compiled.read_values(raw, head, limit, volts):
-        return REFUSED
+def sample_to_command(cs, ak, hk, plan, linear_only, check, volts, command, dt):
+    """One cycle from the sample's voltages ``volts`` [V] (read by ``read_values``) to the
+    command's bytes (``command``: uint8, its head filled). The state record ``cs`` and the
+    check's record ``check`` are updated. Returns the estimate's code, or NEW_SENSOR_FAULT
+    (module docstring)."""
     if sensor_check.check_record(volts, controller.clear_of_stops(int(cs.scalars[controller.MODE])),
                                  check):
         return NEW_SENSOR_FAULT
@@ -64,6 +63,7 @@ class SampleToCommand:
         self.limit_v = float(limit_v)
         self.volts = np.zeros(len(check.names))
         self.command = command
+        self._read = Bound(cdr_compiled.read_values)
         self._call = Bound(sample_to_command)
 
     def applies(self) -> bool:
@@ -72,12 +72,17 @@ class SampleToCommand:
         c = self.controller
         return c.compiled_cycle and not c.sensors_failed
 
-    def __call__(self, raw: bytes, dt_s: float) -> int:
-        """One cycle on the sample's bytes ``raw``; the code (module docstring). The
+    def read(self, raw: bytes) -> bool:
+        """Read the sample's bytes ``raw`` into ``volts``; False when they are not the layout
+        or a value is not finite or beyond the rails (``volts`` then holds nothing usable)."""
+        return self._read(np.frombuffer(raw, dtype=np.uint8), self.head, self.limit_v,
+                          self.volts)
+
+    def __call__(self, dt_s: float) -> int:
+        """One cycle on the voltages ``read`` took; the code (module docstring). The
         controller notes an unusable sample's reason."""
-        code = self._call(*self.controller.cycle_arguments(), self.check.record,
-                          np.frombuffer(raw, dtype=np.uint8), self.head, self.limit_v,
-                          self.volts, self.command, dt_s)
+        code = self._call(*self.controller.cycle_arguments(), self.check.record, self.volts,
+                          self.command, dt_s)
         if code >= 0:
             self.controller.note_cycle(code, self.volts)
         return code
@@ -100,4 +105,5 @@ def warm() -> None:
     raw = head.tobytes() + volts.tobytes()
     stc = SampleToCommand(c, check, head, chain.consts.rail,
                           np.zeros(4 + 8 * len(c.state.currents), dtype=np.uint8))
-    stc(raw, c.config.period_s)
+    stc.read(raw)
+    stc(c.config.period_s)
