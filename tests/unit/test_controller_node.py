@@ -398,7 +398,7 @@ def test_one_cycle_per_hall_sample(rig):
     assert rig.poses[-1].header.frame_id == contract.FRAME_ID
     assert pose[2] == pytest.approx(-1.52e-3, abs=2e-5)  # on the stops
     assert rig.node.counts["cycles"] == 5
-    # samples in the plant's layout run the node's cycle in one compiled call (node_cycle)
+    # samples in the plant's layout run the node's cycle in compiled code (node_cycle)
     assert rig.node.compiled_cycles == 5
 
 

@@ -119,3 +119,19 @@ def test_a_non_finite_delivered_current_is_answered_as_zero_and_counted():
     assert cycle.info[driver_cycle.NONFINITE] == 1.0
     assert cycle.delivered[3] == 0.0 and np.isfinite(cycle.delivered).all()
     assert cycle.answer_bytes() == LAYOUT.encode(cycle.delivered.tolist())
+
+
+def test_a_subclass_with_a_model_of_its_own_gets_no_record_and_so_no_compiled_step():
+    class OwnWrite(SimulatedAmplifierBank):
+        def write(self, commands_a):
+            super().write(commands_a)
+
+    class OwnRead(SimulatedAmplifierBank):
+        def read(self):
+            return super().read() * 0.5
+
+    class Same(SimulatedAmplifierBank):
+        pass
+
+    assert OwnWrite().record is None and OwnRead().record is None
+    assert Same().record is not None and SimulatedAmplifierBank().record is not None

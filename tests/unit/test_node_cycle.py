@@ -1,4 +1,4 @@
-"""The controller node's cycle in one compiled call (maglev_control.node_cycle) and the byte
+"""The controller node's cycle in compiled code (maglev_control.node_cycle) and the byte
 helpers it reads and writes with (maglev_ros.cdr_compiled).
 
 The compiled call must be the node's Python path, byte for byte: the same command for every

@@ -85,6 +85,10 @@ def clear_of_stops(mode):
     return mode == LEVITATING or mode == HOLDING
 
 
+#: ``clear_of_stops`` as plain Python (its source; itself under NUMBA_DISABLE_JIT).
+_CLEAR_OF_STOPS_PY = getattr(clear_of_stops, "py_func", clear_of_stops)
+
+
 @njit(cache=True)
 def _smoothstep(s):
     """Quintic 0 -> 1 with zero velocity and acceleration at both ends."""
@@ -535,8 +539,9 @@ class Controller:
 
     @property
     def clear_of_stops(self) -> bool:
-        """Whether the body flies clear of its stops (levitating or holding)."""
-        return clear_of_stops(int(self.state.scalars[MODE]))
+        """Whether the body flies clear of its stops (levitating or holding); the compiled
+        function's Python, without numba's per-call dispatch."""
+        return _CLEAR_OF_STOPS_PY(int(self.state.scalars[MODE]))
 
     def note_cycle(self, code: int, voltages_v) -> None:
         """A compiled cycle (``cycle``, or a caller's that contains it) ran on ``voltages_v``

@@ -6,8 +6,8 @@ core and publishes what the core returns.
 
 Topics (QoS ``contract.QOS``; see docs/interface.md)
   sub ``hall_voltages`` (Float64MultiArray, one value per sensor of ``sensor_names``): one sample
-      = one control cycle (``node_cycle``: one compiled call from the sample's bytes to the
-      command's when they have the plant's layout; else ``Controller.cycle``), then publish
+      = one control cycle (``node_cycle``: compiled from the sample's bytes to the command's
+      when they have the plant's layout; else ``Controller.cycle``), then publish
       ``coil_currents/command`` (14 currents [A], label "coil"), ``pose`` (the estimate; not
       published for a cycle whose estimate is not ok), ``reference`` and ``axis_efforts`` (label
       "axis"). A message no sensor chain can produce (the wrong length, non-numeric, NaN, inf,
@@ -287,7 +287,7 @@ class ControllerNode(Node):
         self._hall_layout = cdr.ArrayMessage("hall", self._n_sensors)  # what the plant sends
         self._rail_v = float(self.controller.estimator.chain_model.consts.rail)
         self._pose_enc = cdr.PoseEncoder()
-        # the usual sample's cycle in one compiled call, bytes to bytes (node_cycle)
+        # the usual sample's cycle in compiled code, bytes to bytes (node_cycle)
         self._sample_to_command = node_cycle.SampleToCommand(
             self.controller, self.sensor_check, self._hall_layout.head, self._rail_v,
             self._cmd_enc.buffer())
@@ -471,7 +471,7 @@ class ControllerNode(Node):
 
     def _compiled_cycle(self, t0: float, now_ns: Optional[int]) -> Optional[int]:
         """``_cycle`` of a sample in the plant's layout, its values read: to the command's
-        bytes in one compiled call (``node_cycle``); what that hands back goes on in Python."""
+        bytes in compiled code (``node_cycle``); what that hands back goes on in Python."""
         self._levitate_if_scripted()
         code = self._sample_to_command(self._dt)
         if code == node_cycle.NEW_SENSOR_FAULT:  # checked: latched and named in Python

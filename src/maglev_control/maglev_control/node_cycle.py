@@ -15,8 +15,9 @@ Python path calls; what it does not handle it hands back:
 - ``read`` False: not the layout, or a value not finite or beyond the rails. The node reads the
   message as it always does (and refuses it with the reason).
 - ``NEW_SENSOR_FAULT``: the sensor check found a sensor faulty for the first time. The check's
-  state is updated, nothing else; the node latches and names the fault, re-plans the estimate
-  and runs the cycle in Python on ``volts``.
+  state is updated, nothing else; the node latches and names the fault (while the body flies,
+  the controller re-plans the estimate without it and lands) and runs the cycle in Python on
+  ``volts``.
 
 Otherwise it returns the estimate's code, as ``controller.cycle`` does. It applies while the
 controller runs its compiled cycle and no sensor is failed (``SampleToCommand.applies``): with a

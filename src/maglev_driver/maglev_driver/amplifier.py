@@ -229,8 +229,9 @@ class AmplifierBank(abc.ABC):
     """
 
     #: The bank's state as a record its compiled step takes (``write_and_advance``): the
-    #: simulated bank's ``BankRecord``; None for a backend without one (the driver then calls
-    #: ``write``, ``advance`` and ``read``).
+    #: simulated bank's ``BankRecord``; None for a backend without one, a subclass of the
+    #: simulated bank with its own ``write``, ``advance`` or ``read`` among them (the driver
+    #: then calls ``write``, ``advance`` and ``read``).
     record = None
 
     def __init__(self, config: Optional[AmplifierConfig] = None) -> None:
@@ -442,8 +443,12 @@ class SimulatedAmplifierBank(AmplifierBank):
         self._written = np.zeros(n)
         self.fault = np.zeros(n, dtype=np.int64)  # injected channel faults (CHANNEL_FAULTS)
         self.held = np.zeros(n)  # a stuck channel's current
-        self.record = BankRecord(self.consts, self.command, self.limited, self.current,
-                                 self.rise, self.fault, self.held)
+        # a subclass that changes the model keeps it: no record, so no compiled step runs
+        # this class's model in its place
+        own = all(getattr(type(self), m) is getattr(SimulatedAmplifierBank, m)
+                  for m in ("write", "advance", "read"))
+        self.record = (BankRecord(self.consts, self.command, self.limited, self.current,
+                                  self.rise, self.fault, self.held) if own else None)
 
     # --- state machine -----------------------------------------------------------------------
 

@@ -44,7 +44,8 @@ def drive_and_answer(bank, driving, commands, dt, channels, limit, delivered, an
     what it delivers, then the delivered currents, a non-finite one as 0 A, clipped to
     +-limit [A] into ``delivered`` and the answer's bytes ``answer`` (uint8, its head filled).
     Returns ANSWERED, OVER_TEMPERATURE or CHANNEL_FAULT (module docstring); ``info`` as named
-    there."""
+    there. The checks ``write`` and ``advance`` make are the caller's: the bank open,
+    ``commands`` finite (the watchdog's ``apply`` refuses others), dt in [0, MAX_DT_S]."""
     hot = amplifier.write_and_advance(bank, driving, commands, dt)
     if hot >= 0:
         info[HOT] = hot

@@ -498,7 +498,8 @@ class DriverNode(LifecycleNode):
         """Active, a command's cycle: ``_drive`` and the channel check. Returns the delivered
         currents, the channels found failed now, and the answer's bytes when the compiled cycle
         wrote them (``driver_cycle``: a bank with a record, the watchdog passing, no channel
-        latched), else None."""
+        latched; the currents returned then are the answer's, made finite and clipped), else
+        None."""
         bank, check = self._bank, self.channel_check
         if bank.record is None or check.any_latched:
             out = self._drive(t)
@@ -511,7 +512,7 @@ class DriverNode(LifecycleNode):
         code = fast.drive(bank, check, out, self._advance_dt(t), self._limit)
         if code == driver_cycle.ANSWERED:
             self.compiled_cycles += 1
-            return fast.delivered, [], fast.answer_bytes()
+            return fast.delivered.copy(), [], fast.answer_bytes()
         if code == driver_cycle.OVER_TEMPERATURE:  # as bank.advance does
             bank.over_temperature(int(fast.info[driver_cycle.HOT]))
             out = bank.read()

@@ -5,7 +5,8 @@ and writes its answer's into a buffer, so that the values never pass through Pyt
 The layouts are ``maglev_ros.cdr.ArrayMessage``'s: a fixed head (encapsulation, the labelled
 dimension, the count, the alignment padding), then the float64 values, little endian. The head
 ends 4 bytes past a multiple of 8, so the values are copied byte by byte, never read through a
-float64 view of the message's (unaligned) memory. No rclpy.
+float64 view of the message's (unaligned) memory. The values' bytes are copied as they are: the
+host is little endian, as the layouts (x86-64, arm64; rclpy writes little endian). No rclpy.
 """
 
 from __future__ import annotations
