@@ -418,7 +418,7 @@ class ControllerNode(Node):
             t0 = time.perf_counter()
             # the plant's layout: read and checked in compiled code, for the compiled cycle
             stc = self._sample_to_command
-            compiled = stc.applies() and self._hall_layout.matches(msg) and stc.read(msg)
+            compiled = stc.applies() and stc.read(msg)  # False for any other layout too
             data = None if compiled else self._read_hall(msg)
             if data is False:
                 return

@@ -349,7 +349,7 @@ class DriverNode(LifecycleNode):
         t = None
         try:
             # the controller's layout: read and checked in compiled code
-            cmd = self._compiled.read(msg, self._reject_a) if self._enc.matches(msg) else None
+            cmd = self._compiled.read(msg, self._reject_a)  # None for any other layout too
             if cmd is None:
                 try:
                     cmd = np.array(cdr.read_raw_array(msg, _N, COIL_COMMAND,
