@@ -447,10 +447,12 @@ def run_stack(rate_hz: float = 1000.0, seconds: float = 10.0, lockstep: bool = F
         if baseline:
             import ring
             ring_file = str(tmp / "ring_timing.npy")
-            ring_run = ring.PacedRing(windows * seconds + settle_s + 8.0, rate_hz, ring_file,
+            # the ring's ticks run from its connection until 1 s after the last window
+            ring_run = ring.PacedRing(windows * seconds + settle_s + 1.5, rate_hz, ring_file,
                                       node_main_priority(), process.ros_environment(
                                           (domain + 49) % 100 + 1))  # a domain of its own
-        time.sleep(settle_s + (0.5 if levitate else 0.0) + (6.0 if baseline else 0.0))
+            ring_run.wait_ticking()  # its start-up is over before the windows begin
+        time.sleep(settle_s + (0.5 if levitate else 0.0))
         pids = {n: p.pid for n, p in stack.processes.items()}
         cpu0 = {n: _proc_cpu_s(pid) for n, pid in pids.items()}
         ring_cpu0 = _pids_cpu_s(ring_run.pids()) if ring_run is not None else None

@@ -170,7 +170,8 @@ def test_topic_verbs_list_echo_with_element_names_and_measure_the_rate(levitated
     assert r.returncode == 0 and "  A': " in r.stdout and "  J: " in r.stdout, r.stderr
     r = maglev("topic", "hz", "/maglev/hall_voltages", "--duration", "3")
     assert r.returncode == 0 and "average rate:" in r.stdout, r.stderr
-    r = maglev("topic", "echo", "/maglev/nope", "--once")
+    # (a short discovery wait: the default waits 10 s for a topic that may still appear)
+    r = maglev("topic", "echo", "/maglev/nope", "--once", "--timeout", "2")
     assert r.returncode == 1 and "unknown topic /maglev/nope" in r.stderr
     assert r.stderr.strip().count("\n") == 0
 

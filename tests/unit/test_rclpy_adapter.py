@@ -198,3 +198,53 @@ def test_subscription_wait_returns_when_a_message_is_ready(node_and_executor):
             break
     assert got and list(got[0][0].data) == [4.0]
     assert rclpy_adapter.take(sub) is None or True  # nothing left is None, never an error
+
+
+# --- lifecycle nodes -----------------------------------------------------------------------------
+
+def _lifecycle_node_left_the_graph(release: bool) -> bool:
+    """Whether a destroyed LifecycleNode (its context shut down, the object still referenced,
+    garbage collection off) is gone from another participant's view of the graph: the node and
+    its get_state service."""
+    import gc
+    from rclpy.lifecycle import LifecycleNode
+
+    observer_ctx, doomed_ctx = rclpy.Context(), rclpy.Context()
+    rclpy.init(context=observer_ctx)
+    rclpy.init(context=doomed_ctx)
+    observer = rclpy.create_node("adapter_observer", context=observer_ctx)
+    name = f"adapter_doomed_{int(release)}"
+
+    def seen() -> bool:
+        nodes = {n for n, _ in observer.get_node_names_and_namespaces()}
+        services = {s for s, _ in observer.get_service_names_and_types()}
+        return name in nodes or f"/{name}/get_state" in services
+
+    def within(condition, timeout_s=10.0) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while not condition():
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.05)
+        return True
+
+    gc.disable()
+    try:
+        doomed = LifecycleNode(name, context=doomed_ctx)
+        assert within(seen), "the lifecycle node never appeared in the graph"
+        doomed.destroy_node()
+        if release:
+            rclpy_adapter.release_state_machine(doomed)
+        rclpy.try_shutdown(context=doomed_ctx)
+        return within(lambda: not seen(), 2.0)
+    finally:
+        gc.enable()
+        observer.destroy_node()
+        rclpy.try_shutdown(context=observer_ctx)
+
+
+def test_a_destroyed_lifecycle_node_leaves_the_graph_once_its_state_machine_is_released():
+    # rclpy 7.1 keeps the state machine, which holds the node: the reason for the function
+    # (this fails when a new rclpy no longer needs it)
+    assert not _lifecycle_node_left_the_graph(release=False)
+    assert _lifecycle_node_left_the_graph(release=True)

@@ -792,7 +792,9 @@ class DriverNode(LifecycleNode):
 
     def destroy_node(self):
         self._close()  # outputs off whatever happens
-        return super().destroy_node()
+        result = super().destroy_node()
+        rclpy_adapter.release_state_machine(self)  # the node leaves the graph now
+        return result
 
     # --- diagnostics -------------------------------------------------------------------------
 

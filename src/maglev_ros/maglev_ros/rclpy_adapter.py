@@ -12,6 +12,9 @@ and wakes twice per callback: on a two-core machine three 1 kHz nodes cannot aff
   change, calls callbacks directly, and waits on services and waitables (QoS events) at most
   every ``SERVICE_POLL_S``; periodic wall-clock callbacks from the wait's timeout
   (``add_periodic``) and subscriptions it leaves to the node to take (``poll_only``);
+- ``release_state_machine``: what rclpy's ``LifecycleNode.destroy_node`` leaves: its state
+  machine, which holds the node, so that a destroyed lifecycle node and its lifecycle services
+  stayed in the graph until a garbage collection (a client then found a dead ``get_state``);
 - ``make_executor``: that executor where this rclpy is the pinned one and has what it uses
   (``problems()`` says what is missing), else rclpy's stock ``SingleThreadedExecutor``, with the
   same ``add_periodic`` / ``poll_only`` calls (as steady timers and served subscriptions);
@@ -121,6 +124,16 @@ class SubscriptionWait:
 
 
 # --- the lean executor ------------------------------------------------------------------------
+
+def release_state_machine(node) -> None:
+    """Destroy the lifecycle state machine of ``node`` (a ``rclpy.lifecycle.LifecycleNode``),
+    after its ``destroy_node``: rclpy 7.1 keeps it, and with it the node's handle, its
+    ``get_state`` / ``change_state`` / ... services and its place in the graph, until the
+    node object is garbage collected. A node without one is left as it is."""
+    machine = getattr(node, "_state_machine", None)
+    if machine is not None:
+        machine.destroy_when_not_in_use()
+
 
 def _live(entities) -> list:
     """(entity, handle pointer) of the entities whose handle is still valid (one destroyed
