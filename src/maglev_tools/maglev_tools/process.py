@@ -155,6 +155,8 @@ def node_command(package: str, executable: str, ros_args: Sequence[str] = ()) ->
 
 #: How long ``Stack.stop`` gives the driver to exit before it signals the other nodes [s].
 DRIVER_FIRST_S = 2.0
+#: How often ``Client.call`` looks whether its service is matched [s].
+SERVICE_READY_POLL_S = 0.005
 
 @dataclass
 class Stack:
@@ -261,6 +263,7 @@ class Client:
         self.node = rclpy.create_node(name + f"_{os.getpid()}", context=context)
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
+        self._clients: Dict[tuple, object] = {}
 
     def spin_until(self, condition, timeout_s: float = 30.0) -> bool:
         """Spin until ``condition()`` holds (True) or ``timeout_s`` of wall time (False)."""
@@ -289,18 +292,29 @@ class Client:
             return relative
         return f"{self.namespace}/{relative}" if self.namespace != "/" else f"/{relative}"
 
+    def _client(self, srv_type, name: str):
+        """The client of service ``name`` (made at its first call, kept: a new client has to be
+        matched with its server again)."""
+        cli = self._clients.get((srv_type, name))
+        if cli is None:
+            cli = self._clients[(srv_type, name)] = self.node.create_client(srv_type, name)
+        return cli
+
     def call(self, srv_type, service: str, request, timeout_s: float = 10.0):
-        cli = self.node.create_client(srv_type, self.name(service))
-        try:
-            if not cli.wait_for_service(timeout_sec=timeout_s):
-                raise TimeoutError(f"service {self.name(service)} is not available")
-            future = cli.call_async(request)
-            self.executor.spin_until_future_complete(future, timeout_sec=timeout_s)
-            if not future.done():
-                raise TimeoutError(f"service {self.name(service)} did not answer in {timeout_s} s")
-            return future.result()
-        finally:
-            self.node.destroy_client(cli)
+        name = self.name(service)
+        cli = self._client(srv_type, name)
+        # rclpy's wait_for_service looks every 0.25 s: each call of a fresh client took that
+        deadline = time.monotonic() + timeout_s
+        while not cli.service_is_ready():
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"service {name} is not available")
+            time.sleep(SERVICE_READY_POLL_S)
+        future = cli.call_async(request)
+        self.executor.spin_until_future_complete(future, timeout_sec=timeout_s)
+        if not future.done():
+            cli.remove_pending_request(future)  # an answer that comes later is dropped
+            raise TimeoutError(f"service {name} did not answer in {timeout_s} s")
+        return future.result()
 
     def lifecycle(self, node: str, transition: str, timeout_s: float = 10.0) -> bool:
         from lifecycle_msgs.msg import Transition

@@ -1,0 +1,85 @@
+"""maglev_tools.process.Client's service calls: one client per service, kept between calls; a
+service nobody offers and one that never answers end in a TimeoutError naming it, within the
+timeout; the answer to a request that timed out is not handed to a later call."""
+
+import contextlib
+import threading
+import time
+
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from std_srvs.srv import Trigger
+
+from maglev_tools import process
+
+
+@pytest.fixture
+def client_and_server(context):
+    """A Client in namespace /pc and a server node beside it (not spun until a test says)."""
+    client = process.Client("pc_test", namespace="/pc", context=context)
+    server = rclpy.create_node("pc_server", namespace="/pc", context=context)
+    yield client, server
+    server.destroy_node()
+    client.close()
+
+
+def _counting_service(server, name):
+    """A Trigger service ``name`` on ``server`` whose answers are numbered; the list of calls."""
+    served = []
+
+    def answer(request, response):
+        served.append(1)
+        response.success, response.message = True, f"answer {len(served)}"
+        return response
+    server.create_service(Trigger, name, answer)
+    return served
+
+
+@contextlib.contextmanager
+def _spinning(server):
+    """Spin ``server`` in a thread of its own while the block runs."""
+    stop = threading.Event()
+
+    def spin():
+        ex = SingleThreadedExecutor(context=server.context)
+        ex.add_node(server)
+        while not stop.is_set():
+            ex.spin_once(timeout_sec=0.01)
+        ex.remove_node(server)
+    thread = threading.Thread(target=spin)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join()
+
+
+def test_calls_reuse_one_client_per_service_and_get_each_answer(client_and_server):
+    client, server = client_and_server
+    _counting_service(server, "/pc/ping")
+    with _spinning(server):
+        messages = [client.trigger("ping", timeout_s=10.0).message for _ in range(3)]
+    assert messages == ["answer 1", "answer 2", "answer 3"]
+    assert len([c for c in client.node.clients if c.srv_name == "/pc/ping"]) == 1
+
+
+def test_a_service_nobody_offers_times_out_naming_it(client_and_server):
+    client, _ = client_and_server
+    t0 = time.monotonic()
+    with pytest.raises(TimeoutError, match="service /pc/nobody is not available"):
+        client.trigger("nobody", timeout_s=0.5)
+    assert time.monotonic() - t0 < 5.0  # the timeout, not a fixed wait of its own
+
+
+def test_a_request_left_unanswered_times_out_and_its_late_answer_reaches_no_later_call(
+        client_and_server):
+    client, server = client_and_server
+    served = _counting_service(server, "/pc/slow")
+    # the server is not spun: the request waits unanswered
+    with pytest.raises(TimeoutError, match="service /pc/slow did not answer in 0.5 s"):
+        client.trigger("slow", timeout_s=0.5)
+    with _spinning(server):  # it answers both requests in order: the call gets its own
+        r = client.trigger("slow", timeout_s=10.0)
+    assert r.message == "answer 2" and len(served) == 2
