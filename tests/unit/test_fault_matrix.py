@@ -111,3 +111,96 @@ def test_the_refusal_bound_the_flood_and_the_verdict_assume_is_the_nodes_default
     cfg = yaml.safe_load(config_path().read_text())
     assert cfg["/**/driver"]["ros__parameters"]["command_reject_a"] == faults.REJECT_A
     assert cfg["/**/plant"]["ros__parameters"]["current_reject_a"] == faults.REJECT_A
+
+
+# --- reading the matrix's bag ----------------------------------------------------------------
+
+def _matrix_bag(path):
+    """A bag as the matrix records it, serialized by rosbags (not by the product): 50 steps of
+    truth, reference, command and delivered currents on /maglev, and what a flood leaves on the
+    loop's topics: a two-dimensional coil array, a coil array with a NaN and one beyond the
+    refusal bound, bytes that are no array, a truth pose whose quaternion is not a unit one;
+    one /diagnostics message and one coil-fault report. Returns what ``load`` must find."""
+    import json as json_
+
+    from rosbags.typesys import Stores, get_typestore
+
+    from maglev_tools import bag
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    T = store.types
+
+    def stamp(k):
+        return T["builtin_interfaces/msg/Time"](sec=k // 1000, nanosec=(k % 1000) * 10**6 + 7)
+
+    def pose(k, z, w=1.0):
+        return T["geometry_msgs/msg/PoseStamped"](
+            header=T["std_msgs/msg/Header"](stamp=stamp(k), frame_id="maglev_base"),
+            pose=T["geometry_msgs/msg/Pose"](
+                position=T["geometry_msgs/msg/Point"](x=1e-6 * k, y=-2e-6 * k, z=z),
+                orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=w)))
+
+    def array(values, labels=("coil",)):
+        dims = [T["std_msgs/msg/MultiArrayDimension"](label=lab, size=len(values),
+                                                      stride=len(values)) for lab in labels]
+        return T["std_msgs/msg/Float64MultiArray"](
+            layout=T["std_msgs/msg/MultiArrayLayout"](dim=dims, data_offset=0),
+            data=np.array(values, dtype=float))
+
+    types = {"/maglev/pose/truth": "geometry_msgs/msg/PoseStamped",
+             "/maglev/reference": "geometry_msgs/msg/PoseStamped",
+             "/maglev/coil_currents/command": "std_msgs/msg/Float64MultiArray",
+             "/maglev/coil_currents": "std_msgs/msg/Float64MultiArray",
+             "/maglev/pose": "geometry_msgs/msg/PoseStamped",
+             "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+             "/maglev/driver/coil_faults": "std_msgs/msg/String"}
+    want = {"truth": [], "ref": [], "cmd": [], "cur": []}
+    with bag.BagWriter(path) as w:
+        topics = {name: w.add_topic(name, typ) for name, typ in types.items()}
+        t = [10**18]
+
+        def put(name, msg=None, raw=None):
+            t[0] += 1000
+            data = raw if raw is not None else bytes(store.serialize_cdr(msg, types[name]))
+            w.write(topics[name], data, t[0])
+        for k in range(50):
+            s = k // 1000 + ((k % 1000) * 10**6 + 7) * 1e-9
+            put("/maglev/pose/truth", pose(k, -1.5e-3 + 1e-6 * k))
+            want["truth"].append((s, 1e-6 * k, -2e-6 * k, -1.5e-3 + 1e-6 * k))
+            put("/maglev/reference", pose(k, 0.0))
+            want["ref"].append((s, 1e-6 * k, -2e-6 * k, 0.0))
+            put("/maglev/pose", pose(k, 5.0))  # not read
+            cmd = [0.01 * k * (-1) ** i for i in range(14)]
+            put("/maglev/coil_currents/command", array(cmd))
+            want["cmd"].append(max(abs(v) for v in cmd))
+            cur = [0.5 + 0.001 * k] + [0.0] * 13
+            put("/maglev/coil_currents", array(cur))
+            want["cur"].append(0.5 + 0.001 * k)
+            if k == 20:  # the flood's junk, which is not the loop's
+                put("/maglev/coil_currents/command", array([0.1] * 14, ("coil", "x")))
+                put("/maglev/coil_currents/command", array([0.1] * 6 + [math.nan] + [0.1] * 7))
+                put("/maglev/coil_currents", array([faults.REJECT_A * 2] + [0.0] * 13))
+                put("/maglev/coil_currents", raw=b"\x00\x01\x00\x00\xff\xff")
+                put("/maglev/pose/truth", pose(k, 1.0, w=0.5))  # read as a message
+                want["truth"].append((s, 1e-6 * k, -2e-6 * k, 1.0))
+        diag = T["diagnostic_msgs/msg/DiagnosticArray"](
+            header=T["std_msgs/msg/Header"](stamp=stamp(30), frame_id=""),
+            status=[T["diagnostic_msgs/msg/DiagnosticStatus"](
+                level=1, name="/maglev/controller: controller", message="warned",
+                hardware_id="", values=[T["diagnostic_msgs/msg/KeyValue"](key="a", value="1")])])
+        put("/diagnostics", diag)
+        report = {"id": 1, "t_ns": 31_000_000, "coils": ["G"], "text": "coil G open"}
+        put("/maglev/driver/coil_faults", T["std_msgs/msg/String"](data=json_.dumps(report)))
+    return want, report
+
+
+def test_the_matrix_bag_reads_every_loop_message_and_no_junk(tmp_path):
+    want, report = _matrix_bag(tmp_path / "m")
+    data = faults.load(tmp_path / "m", lockstep=True)
+    np.testing.assert_array_equal(data.truth, np.array(want["truth"]))
+    np.testing.assert_array_equal(data.ref, np.array(want["ref"]))
+    np.testing.assert_array_equal(data.command_max, np.array(want["cmd"]))
+    np.testing.assert_array_equal(data.current_max, np.array(want["cur"]))
+    assert [(d[1], d[2], d[3], d[4]) for d in data.diag] == [
+        ("/maglev/controller: controller", 1, "warned", {"a": "1"})]
+    assert data.coil_reports == [(report["t_ns"] * 1e-9, report)]  # [s]

@@ -35,7 +35,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from maglev_ros import contract
+from maglev_ros import cdr, contract
 from maglev_tools import bag, flood, scenario as sc, scenario_run
 
 SENSOR_MODES = ("stuck", "dead", "noisy", "jump")
@@ -345,21 +345,30 @@ class Data:
 def load(path, lockstep: bool, dt: float = 1e-3, t0_s: float = 0.0) -> Data:
     """The arrays of the matrix's bag, on the run's clock: plant time, or in real time the
     wall time less ``t0_s`` (the scenario's 0)."""
+    from maglev_description.machine import COIL_NAMES
+
     truth, ref, cmd, cur, diag, reports = [], [], [], [], [], []
     log_truth, log_cmd = [], []
-    for topic, _, log_ns, msg in bag.read(path, skip_malformed=True):
+    coil = cdr.ArrayMessage("coil", len(COIL_NAMES))
+    wanted = [t["name"] for t in bag.info(path)["topics"] if t["name"] == contract.DIAGNOSTICS
+              or t["name"].endswith(_LOADED)]
+    # The loop's messages are read from their bytes (a matrix's bag holds hundreds of
+    # thousands; a message object each cost most of the time to read it); a message in
+    # another layout, and the rare diagnostics and fault reports, are deserialized.
+    for topic, type_name, log_ns, raw in bag.read(path, topics=wanted, raw=True):
         if topic.endswith("/" + contract.POSE_TRUTH) or topic.endswith("/" + contract.REFERENCE):
-            s = msg.header.stamp
-            row = (s.sec + s.nanosec * 1e-9, msg.pose.position.x, msg.pose.position.y,
-                   msg.pose.position.z)
+            row = _stamped_position(raw, type_name)
+            if row is None:
+                continue
             if topic.endswith("truth"):
                 truth.append(row)
                 log_truth.append(log_ns)
             else:
                 ref.append(row)
-        elif topic.endswith("/" + contract.COIL_COMMAND) or topic.endswith(
+            continue
+        if topic.endswith("/" + contract.COIL_COMMAND) or topic.endswith(
                 "/" + contract.COIL_CURRENTS):
-            peak = _loop_array(msg)
+            peak = _loop_array_raw(raw, type_name, coil)
             if peak is None:
                 continue  # a malformed message of the flood: not the loop's
             if topic.endswith("command"):
@@ -367,7 +376,11 @@ def load(path, lockstep: bool, dt: float = 1e-3, t0_s: float = 0.0) -> Data:
                 log_cmd.append(log_ns)
             else:
                 cur.append(peak)
-        elif topic == contract.DIAGNOSTICS:
+            continue
+        msg = _deserialized(raw, type_name)
+        if msg is None:
+            continue
+        if topic == contract.DIAGNOSTICS:
             t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
             for st in msg.status:
                 level = st.level[0] if isinstance(st.level, (bytes, bytearray)) else int(st.level)
@@ -395,6 +408,50 @@ def load(path, lockstep: bool, dt: float = 1e-3, t0_s: float = 0.0) -> Data:
         reports = [(t - t0_s, d) for t, d in reports]
     return Data(truth, ref, command_t, np.array(cmd[:n]), np.array(cur[:n]), diag, reports,
                 lockstep)
+
+
+#: The topics ``load`` reads besides /diagnostics (by their ends: any namespace).
+_LOADED = tuple("/" + t for t in (contract.POSE_TRUTH, contract.REFERENCE, contract.COIL_COMMAND,
+                                  contract.COIL_CURRENTS, contract.COIL_FAULTS))
+
+
+def _deserialized(raw: bytes, type_name: str):
+    """The message of ``raw`` (a ``type_name``), or None for bytes that are not one (a bag
+    keeps malformed messages too)."""
+    from rclpy.serialization import deserialize_message
+
+    from maglev_tools import interfaces
+    try:
+        return deserialize_message(raw, interfaces.message_type(type_name))
+    except Exception:  # noqa: BLE001 -- the rmw's own errors for bytes that are not the type
+        return None
+
+
+def _stamped_position(raw: bytes, type_name: str) -> Optional[Tuple[float, float, float, float]]:
+    """(stamp [s], x, y, z) of a PoseStamped's bytes, None for a malformed one."""
+    try:
+        x, y, z = cdr.read_raw_pose(raw)[:3]
+        sec, nsec = divmod(cdr.read_raw_stamp(raw), 1_000_000_000)
+    except ValueError:  # not the bytes of a pose with a unit quaternion: as a message
+        msg = _deserialized(raw, type_name)
+        if msg is None:
+            return None
+        s, p = msg.header.stamp, msg.pose.position
+        return (s.sec + s.nanosec * 1e-9, p.x, p.y, p.z)
+    return (sec + nsec * 1e-9, float(x), float(y), float(z))
+
+
+def _loop_array_raw(raw: bytes, type_name: str, layout: cdr.ArrayMessage) -> Optional[float]:
+    """``_loop_array`` of a message's bytes: read from them when they are the loop's
+    ``layout`` (one dimension labelled coil, 14 values), else from the deserialized message."""
+    if layout.matches(raw):
+        values = layout.values(raw)
+        if not all(math.isfinite(v) for v in values):
+            return None
+        peak = max(map(abs, values))
+        return float(peak) if peak <= REJECT_A else None
+    msg = _deserialized(raw, type_name)
+    return None if msg is None else _loop_array(msg)
 
 
 def _loop_array(msg) -> Optional[float]:

@@ -74,14 +74,16 @@ def load(path, period_s: float = 1e-3) -> Responses:
              f"{ns}/{contract.REFERENCE}": "reference"}
     series: Dict[str, List] = {v: [] for v in names.values()}
     stamps: Dict[str, List] = {v: [] for v in names.values()}
-    for topic, _, _, msg in bag.read(path, topics=list(names), skip_malformed=True):
-        key = names[topic]
+    # read from the bytes: a demo's bag holds tens of thousands of poses, and a message object
+    # per pose cost most of the time to read it
+    for topic, _, _, raw in bag.read(path, topics=list(names), raw=True):
         try:
-            pose = cdr.read_pose(msg)
-        except ValueError:
+            pose, stamp = cdr.read_raw_pose(raw), cdr.read_raw_stamp(raw)
+        except ValueError:  # a malformed message the bag kept
             continue
+        key = names[topic]
         series[key].append(pose)
-        stamps[key].append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
+        stamps[key].append(stamp)
     if len(series["truth"]) < 2:
         raise ValueError(f"{path}: fewer than two truth poses")
     # sim time: the truth stamps advance by exactly one period (wall-clock stamps never do)
@@ -228,12 +230,13 @@ def figure(r: Responses, title: str = "", window=None):
 
 
 def plot(path, output=None, period_s: float = 1e-3, title: str = "",
-         full: bool = False) -> pathlib.Path:
+         full: bool = False, responses: Optional[Responses] = None) -> pathlib.Path:
     """Write the Fig. 15-style PNG of bag ``path`` (default: ``<bag>/<bag name>.png``): the
-    set-point steps and their surroundings, or the whole bag with ``full`` (or without steps)."""
+    set-point steps and their surroundings, or the whole bag with ``full`` (or without steps).
+    ``responses``: ``load(path, period_s)`` when the caller has it already."""
     import matplotlib.pyplot as plt
 
-    r = load(path, period_s)
+    r = load(path, period_s) if responses is None else responses
     window = None if full else step_window(r)
     bag_path = pathlib.Path(path)
     out = pathlib.Path(output) if output else (

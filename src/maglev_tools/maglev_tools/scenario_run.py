@@ -208,20 +208,26 @@ class Judge:
         return min(limit, self.judged + self.dt_ns + self.gap_ns, self.deadline_ns)
 
 
-def peak_currents(path, rows: List[Dict[str, object]], lockstep: bool) -> None:
+def peak_currents(path, rows: List[Dict[str, object]], lockstep: bool,
+                  responses: Optional[plot.Responses] = None) -> None:
     """Add ``peak_current_a`` to each step row: the largest |delivered coil current| from the
     step to the end of its hold (the k-th coil_currents message is sample k's in lockstep; in
     real time its place comes from the time the recorder took it, mapped onto the truth's stamps
     through the truth's own receive times: the message has no stamp, so it is placed only as
-    closely as the recorder took messages, which it does in batches)."""
-    r = plot.load(path)
+    closely as the recorder took messages, which it does in batches). ``responses``: the bag's
+    ``plot.load`` when the caller has it already."""
+    r = plot.load(path) if responses is None else responses
     ns = r.namespace
     currents, logs, truth_logs = [], [], []
-    for topic, _, log_ns, msg in bag.read(path, topics=[f"{ns}/{contract.COIL_CURRENTS}",
+    for topic, _, log_ns, raw in bag.read(path, topics=[f"{ns}/{contract.COIL_CURRENTS}",
                                                          f"{ns}/{contract.POSE_TRUTH}"],
-                                          skip_malformed=True):
+                                          raw=True):
         if topic.endswith(contract.COIL_CURRENTS):
-            currents.append(np.max(np.abs(np.asarray(msg.data, dtype=float))))
+            try:
+                values = cdr.decode_array(raw)[1]  # from the bytes, as plot.load reads
+            except ValueError:  # a malformed message the bag kept
+                continue
+            currents.append(np.max(np.abs(np.asarray(values, dtype=float))))
             logs.append(log_ns)
         else:
             truth_logs.append(log_ns)
@@ -753,11 +759,11 @@ def evaluate(scenario: sc.Scenario, report: Report, png: bool = True) -> None:
     steps = plot.find_steps(responses)
     for row, st in zip(rows, steps):
         row["hold_s"] = st.hold_s
-    peak_currents(path, rows, report.lockstep)
+    peak_currents(path, rows, report.lockstep, responses)
     report.steps = rows
     report.failures = sc.check_bounds(scenario, rows)
     if png and rows:
-        report.png = str(plot.plot(path))
+        report.png = str(plot.plot(path, responses=responses))
 
 
 def format_report(report: Report) -> str:
