@@ -275,6 +275,8 @@ class _Run:
         self.client = self.recorder = self.thread = None
         self.record_error: Optional[BaseException] = None
         self.statuses: Dict[Tuple[str, int], Dict[str, object]] = {}
+        self._refusals: List[Tuple[str, int, str, Dict[str, object]]] = []  # refused or failed
+        self._bound: Tuple[tuple, int] = ((), 0)  # _limit's bound of the unaccepted events
         self.diag: Dict[str, Tuple[int, str, Dict[str, str]]] = {}
         self.taps: deque = deque()
         self.spans = Spans()
@@ -368,8 +370,10 @@ class _Run:
         except ValueError:
             return
         if d.get("run") == self.token:  # not the answers to anyone else's (or malformed) events
-            self.statuses[(str(d["node"]), d["id"] if d["id"] is not None else -1,
-                           str(d["status"]))] = d
+            key = (str(d["node"]), d["id"] if d["id"] is not None else -1, str(d["status"]))
+            self.statuses[key] = d
+            if key[2] in ("refused", "failed"):
+                self._refusals.append(key + (d,))
 
     def report_of(self, node: str) -> Optional[Tuple[int, str, Dict[str, str]]]:
         """The node's last /diagnostics status (named by its full name, maybe ``: <part>``)."""
@@ -420,9 +424,8 @@ class _Run:
         for name, alive in self.stack.alive().items():
             if not alive:
                 raise RunError(f"the {name} node exited (see its log in {self.log_dir})")
-        for (node, event_id, status), d in self.statuses.items():
-            if status in ("refused", "failed"):
-                raise RunError(f"{node} {status} event {event_id}: {d.get('reason')}")
+        for node, event_id, status, d in self._refusals[:1]:
+            raise RunError(f"{node} {status} event {event_id}: {d.get('reason')}")
         plant = self.report_of("plant")
         if plant is not None and plant[0] >= 2 and "stalled" in plant[1]:
             raise RunError(f"plant: {plant[1]}")
@@ -564,10 +567,13 @@ class _Run:
         limit = min(stop_ns, max(self.truth_ns, 0) + int(LEAD_S * 1e9))
         if self.actions:
             limit = min(limit, self._action_ns() - self.dt_ns)
-        for p in planned:
-            if not self.accepted(p.event):
-                limit = min(limit, p.event.t_ns - offset - self.dt_ns)
-        return limit
+        # the events not yet accepted hold the plant before their time: found again only when
+        # an event was planned or a status came (the loop asks at every look)
+        key = (id(planned), len(planned), len(self.statuses), offset)
+        if self._bound[0] != key:
+            self._bound = (key, min((p.event.t_ns - offset - self.dt_ns for p in planned
+                                     if not self.accepted(p.event)), default=math.inf))
+        return min(limit, self._bound[1])
 
     def _run_to(self, end_ns: int, planned: List[Planned], until) -> Optional[int]:
         """Run until the recorder has every loop message up to ``end_ns`` (exclusive), or
