@@ -451,7 +451,11 @@ def run_stack(rate_hz: float = 1000.0, seconds: float = 10.0, lockstep: bool = F
             ring_run = ring.PacedRing(windows * seconds + settle_s + 1.5, rate_hz, ring_file,
                                       node_main_priority(), process.ros_environment(
                                           (domain + 49) % 100 + 1))  # a domain of its own
-            ring_run.wait_ticking()  # its start-up is over before the windows begin
+            try:
+                ring_run.wait_ticking()  # its start-up is over before the windows begin
+            except RuntimeError:
+                ring_run = None  # collected: the error says why
+                raise
         time.sleep(settle_s + (0.5 if levitate else 0.0))
         pids = {n: p.pid for n, p in stack.processes.items()}
         cpu0 = {n: _proc_cpu_s(pid) for n, pid in pids.items()}

@@ -23,6 +23,25 @@ STACK_TOPICS = ("hall_voltages", "coil_currents/command", "coil_currents", "pose
                 "reference", "axis_efforts")
 
 
+def _within(condition, timeout_s: float, poll_s: float = 0.05) -> bool:
+    """Whether ``condition()`` holds within ``timeout_s`` of wall time (looked at every
+    ``poll_s``): for what another participant sees of the graph, which discovery updates."""
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(poll_s)
+    return True
+
+
+@pytest.fixture
+def within():
+    """within(condition, timeout_s, poll_s=0.05) -> bool."""
+    return _within
+
+
 @pytest.fixture
 def context():
     """An rclpy Context of the test's own (initialised; shut down after it)."""

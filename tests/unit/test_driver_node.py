@@ -232,6 +232,31 @@ def test_default_name_and_namespace_and_a_remapped_namespace(context):
         d.destroy_node()
 
 
+def test_a_destroyed_driver_leaves_the_graph_with_its_lifecycle_services(context, within):
+    """Another participant (the next stack's client) must not find a destroyed driver's
+    get_state: it would ask it and wait for an answer that never comes."""
+    import gc
+
+    observer_ctx = rclpy.Context()
+    rclpy.init(context=observer_ctx)
+    observer = rclpy.create_node("driver_graph_observer", context=observer_ctx)
+
+    def present():
+        services = {n for n, _ in observer.get_service_names_and_types()}
+        nodes = set(observer.get_node_names_and_namespaces())
+        return "/gone/driver/get_state" in services or ("driver", "/gone") in nodes
+    gc.disable()  # what a garbage collection would release must go without one
+    try:
+        d = DriverNode(context=context, cli_args=["--ros-args", "-r", "__ns:=/gone"])
+        assert within(present, 10.0), "the driver never appeared in the graph"
+        d.destroy_node()
+        assert within(lambda: not present(), 3.0), "the destroyed driver is still in the graph"
+    finally:
+        gc.enable()
+        observer.destroy_node()
+        rclpy.try_shutdown(context=observer_ctx)
+
+
 def test_a_parameter_change_is_validated_and_refused_while_active(rig):
     d = rig.driver
     r = d.set_parameters([Parameter("current_limit_a", value=-1.0)])[0]

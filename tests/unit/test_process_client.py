@@ -8,6 +8,7 @@ import time
 
 import pytest
 import rclpy
+import rclpy.client
 from rclpy.executors import SingleThreadedExecutor
 from std_srvs.srv import Trigger
 
@@ -74,12 +75,21 @@ def test_a_service_nobody_offers_times_out_naming_it(client_and_server):
 
 
 def test_a_request_left_unanswered_times_out_and_its_late_answer_reaches_no_later_call(
-        client_and_server):
+        client_and_server, monkeypatch):
     client, server = client_and_server
     served = _counting_service(server, "/pc/slow")
+    futures = []
+    call_async = rclpy.client.Client.call_async
+
+    def recording(self, request):
+        futures.append(call_async(self, request))
+        return futures[-1]
+    monkeypatch.setattr(rclpy.client.Client, "call_async", recording)
     # the server is not spun: the request waits unanswered
     with pytest.raises(TimeoutError, match="service /pc/slow did not answer in 0.5 s"):
         client.trigger("slow", timeout_s=0.5)
     with _spinning(server):  # it answers both requests in order: the call gets its own
         r = client.trigger("slow", timeout_s=10.0)
     assert r.message == "answer 2" and len(served) == 2
+    # the first request's answer came too, and was dropped: its future was given up
+    assert len(futures) == 2 and not futures[0].done()

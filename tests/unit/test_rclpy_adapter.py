@@ -202,7 +202,7 @@ def test_subscription_wait_returns_when_a_message_is_ready(node_and_executor):
 
 # --- lifecycle nodes -----------------------------------------------------------------------------
 
-def _lifecycle_node_left_the_graph(release: bool) -> bool:
+def _lifecycle_node_left_the_graph(release: bool, within) -> bool:
     """Whether a destroyed LifecycleNode (its context shut down, the object still referenced,
     garbage collection off) is gone from another participant's view of the graph: the node and
     its get_state service."""
@@ -220,18 +220,10 @@ def _lifecycle_node_left_the_graph(release: bool) -> bool:
         services = {s for s, _ in observer.get_service_names_and_types()}
         return name in nodes or f"/{name}/get_state" in services
 
-    def within(condition, timeout_s=10.0) -> bool:
-        deadline = time.monotonic() + timeout_s
-        while not condition():
-            if time.monotonic() > deadline:
-                return False
-            time.sleep(0.05)
-        return True
-
     gc.disable()
     try:
         doomed = LifecycleNode(name, context=doomed_ctx)
-        assert within(seen), "the lifecycle node never appeared in the graph"
+        assert within(seen, 10.0), "the lifecycle node never appeared in the graph"
         doomed.destroy_node()
         if release:
             rclpy_adapter.release_state_machine(doomed)
@@ -243,8 +235,8 @@ def _lifecycle_node_left_the_graph(release: bool) -> bool:
         rclpy.try_shutdown(context=observer_ctx)
 
 
-def test_a_destroyed_lifecycle_node_leaves_the_graph_once_its_state_machine_is_released():
+def test_a_destroyed_lifecycle_node_leaves_the_graph_once_its_state_machine_is_released(within):
     # rclpy 7.1 keeps the state machine, which holds the node: the reason for the function
     # (this fails when a new rclpy no longer needs it)
-    assert not _lifecycle_node_left_the_graph(release=False)
-    assert _lifecycle_node_left_the_graph(release=True)
+    assert not _lifecycle_node_left_the_graph(False, within)
+    assert _lifecycle_node_left_the_graph(True, within)

@@ -123,7 +123,7 @@ class SubscriptionWait:
         ws.wait(max(0, int(timeout_s * 1e9)))
 
 
-# --- the lean executor ------------------------------------------------------------------------
+# --- lifecycle nodes -------------------------------------------------------------------------
 
 def release_state_machine(node) -> None:
     """Destroy the lifecycle state machine of ``node`` (a ``rclpy.lifecycle.LifecycleNode``),
@@ -134,6 +134,8 @@ def release_state_machine(node) -> None:
     if machine is not None:
         machine.destroy_when_not_in_use()
 
+
+# --- the lean executor ------------------------------------------------------------------------
 
 def _live(entities) -> list:
     """(entity, handle pointer) of the entities whose handle is still valid (one destroyed

@@ -417,12 +417,13 @@ _LOADED = tuple("/" + t for t in (contract.POSE_TRUTH, contract.REFERENCE, contr
 
 def _deserialized(raw: bytes, type_name: str):
     """The message of ``raw`` (a ``type_name``), or None for bytes that are not one (a bag
-    keeps malformed messages too)."""
+    keeps malformed messages too); ValueError for a type that cannot be imported."""
     from rclpy.serialization import deserialize_message
 
     from maglev_tools import interfaces
+    cls = interfaces.message_type(type_name)  # outside the try: an unknown type is an error
     try:
-        return deserialize_message(raw, interfaces.message_type(type_name))
+        return deserialize_message(raw, cls)
     except Exception:  # noqa: BLE001 -- the rmw's own errors for bytes that are not the type
         return None
 

@@ -305,8 +305,8 @@ class Client:
         cli = self._client(srv_type, name)
         # rclpy's wait_for_service looks every 0.25 s: each call of a fresh client took that
         deadline = time.monotonic() + timeout_s
-        while not cli.service_is_ready():
-            if time.monotonic() > deadline:
+        while not (self.node.context.ok() and cli.service_is_ready()):
+            if time.monotonic() > deadline or not self.node.context.ok():
                 raise TimeoutError(f"service {name} is not available")
             time.sleep(SERVICE_READY_POLL_S)
         future = cli.call_async(request)
