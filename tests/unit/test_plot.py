@@ -134,3 +134,46 @@ def test_a_step_with_no_sample_in_its_hold_is_measured_as_nan_not_an_error():
     full = closed_loop.step_metrics(t, y, 0.0, 1.0, 0.05, measured=y, hold_s=0.04)
     assert set(m) == set(full) and not any(math.isnan(v) for v in full.values())
     assert all(math.isnan(v) for v in m.values())
+
+
+def test_load_reads_poses_in_either_byte_order_and_skips_what_is_not_a_pose(tmp_path):
+    """Poses serialized by rosbags (not by rclpy or the product), big endian for the truth and
+    little endian for the reference, with junk the bag kept on the truth topic: bytes that are
+    no PoseStamped and a pose whose quaternion is not a unit one."""
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    T = store.types
+
+    def pose(k, yaw):
+        return T["geometry_msgs/msg/PoseStamped"](
+            header=T["std_msgs/msg/Header"](
+                stamp=T["builtin_interfaces/msg/Time"](sec=5, nanosec=k * 10**6),
+                frame_id="maglev_base"),
+            pose=T["geometry_msgs/msg/Pose"](
+                position=T["geometry_msgs/msg/Point"](x=1e-6 * k, y=0.0, z=-2e-6 * k),
+                orientation=T["geometry_msgs/msg/Quaternion"](
+                    x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2))))
+    typ = "geometry_msgs/msg/PoseStamped"
+    with bag.BagWriter(tmp_path / "b") as w:
+        truth = w.add_topic("/maglev/pose/truth", typ)
+        ref = w.add_topic("/maglev/reference", typ)
+        for k in range(20):
+            w.write(truth, bytes(store.serialize_cdr(pose(k, 1e-3 * k), typ,
+                                                     little_endian=False)), 10**18 + 10 * k)
+            w.write(ref, bytes(store.serialize_cdr(pose(k, 0.0), typ)), 10**18 + 10 * k + 1)
+            if k == 7:
+                w.write(truth, b"\x00\x01\x00\x00\x05", 10**18 + 10 * k + 2)
+                bad = pose(k, 0.0)
+                bad.pose.orientation.w = 0.5
+                w.write(truth, bytes(store.serialize_cdr(bad, typ)), 10**18 + 10 * k + 3)
+    r = plot.load(tmp_path / "b")
+    k = np.arange(20)
+    assert r.lockstep and len(r.t) == 20  # the junk is not a pose
+    np.testing.assert_allclose(r.t, k * 1e-3, atol=1e-12)
+    np.testing.assert_array_equal(r.truth[:, 0], 1e-6 * k)
+    np.testing.assert_array_equal(r.truth[:, 2], -2e-6 * k)
+    np.testing.assert_allclose(r.truth[:, 5], 1e-3 * k, atol=1e-12)  # the yaw of each pose
+    np.testing.assert_allclose(r.truth[:, 3:5], 0.0, atol=1e-12)
+    np.testing.assert_allclose(r.reference[:, 5], 0.0, atol=1e-12)
+    assert len(r.reference) == 20
