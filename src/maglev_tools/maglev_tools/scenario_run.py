@@ -59,6 +59,11 @@ REALTIME_COMMAND_TIMEOUT_S = 0.1
 #: lockstep, short (each look may let the plant run on); real time, longer (the events go out
 #: ahead with their times, and each wait of rclpy's executor costs CPU the recorder needs).
 LOOK_S = {True: 0.002, False: 0.01}
+#: Real time: the run starts once the recorder took the truth poses of this much wall time
+#: [s] at least as fast as one every LOOP_RATE_SLACK plant periods (the controller refuses to
+#: levitate a loop slower than 1.5 periods per sample over its last 100 samples).
+LOOP_RATE_WINDOW_S = 0.2
+LOOP_RATE_SLACK = 1.25
 #: Wall time without progress after which a run is given up (the reason is reported) [s].
 STALL_S = 30.0
 #: The loop topics (relative): one message per sample each in lockstep, except the pose (one
@@ -276,6 +281,7 @@ class _Run:
         self.record_error: Optional[BaseException] = None
         self.statuses: Dict[Tuple[str, int], Dict[str, object]] = {}
         self._refusals: List[Tuple[str, int, str, Dict[str, object]]] = []  # refused or failed
+        self._rate_seen: deque = deque()  # (monotonic s, truth poses taken): _loop_at_rate
         self._bound: Tuple[tuple, int] = ((), 0)  # _limit's bound of the unaccepted events
         self.diag: Dict[str, Tuple[int, str, Dict[str, str]]] = {}
         self.taps: deque = deque()
@@ -347,7 +353,30 @@ class _Run:
         if not self._spin(lambda: self._value("controller", "driver_state") == "active", 30.0):
             raise RunError("the controller did not see the driver active within 30 s (its "
                            f"last report: {self.report_of('controller')})")
+        # real time: the plant publishes its samples at its rate only once the loop's own
+        # links are matched (before, each waits for an answer that does not come); a levitate
+        # sent earlier is refused by the controller ("the loop does not run at its rate")
+        if not self.lockstep and not self._spin(self._loop_at_rate, 30.0):
+            raise RunError("the loop did not run at its rate within 30 s: the plant's samples "
+                           "came slower than every "
+                           f"{LOOP_RATE_SLACK * self.dt_ns * 1e-6:.1f} ms (its last report: "
+                           f"{self.report_of('plant')})")
         self.say(f"recording into {self.out}")
+
+    def _loop_at_rate(self) -> bool:
+        """Real time: whether the recorder took the truth poses (one per plant sample) of the
+        last ``LOOP_RATE_WINDOW_S`` of wall time at least as fast as one every
+        ``LOOP_RATE_SLACK`` periods (the controller's own measure for a levitate)."""
+        now = time.monotonic()
+        n = self.recorder.received.get(self.topic[contract.POSE_TRUTH], 0)
+        seen = self._rate_seen
+        seen.append((now, n))
+        while len(seen) > 1 and now - seen[1][0] >= LOOP_RATE_WINDOW_S:
+            seen.popleft()
+        t0, n0 = seen[0]
+        span = now - t0
+        return span >= LOOP_RATE_WINDOW_S and (n - n0) * LOOP_RATE_SLACK * self.dt_ns * 1e-9 \
+            >= span
 
     def _tapped(self) -> List[str]:
         """The topics whose poses the runner reads: the truth (the run's progress; lockstep:
