@@ -282,7 +282,7 @@ class _Run:
         self.statuses: Dict[Tuple[str, int], Dict[str, object]] = {}
         self._refusals: List[Tuple[str, int, str, Dict[str, object]]] = []  # refused or failed
         self._rate_seen: deque = deque()  # (monotonic s, truth poses taken): _loop_at_rate
-        self._bound: Tuple[tuple, int] = ((), 0)  # _limit's bound of the unaccepted events
+        self._bound: Tuple[tuple, float] = ((), 0)  # _limit's bound of the unaccepted events
         self.diag: Dict[str, Tuple[int, str, Dict[str, str]]] = {}
         self.taps: deque = deque()
         self.spans = Spans()
