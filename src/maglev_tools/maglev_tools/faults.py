@@ -446,13 +446,17 @@ def _loop_array_raw(raw: bytes, type_name: str, layout: cdr.ArrayMessage) -> Opt
     """``_loop_array`` of a message's bytes: read from them when they are the loop's
     ``layout`` (one dimension labelled coil, 14 values), else from the deserialized message."""
     if layout.matches(raw):
-        values = layout.values(raw)
-        if not all(math.isfinite(v) for v in values):
-            return None
-        peak = max(map(abs, values))
-        return float(peak) if peak <= REJECT_A else None
+        return _loop_peak(layout.values(raw))
     msg = _deserialized(raw, type_name)
     return None if msg is None else _loop_array(msg)
+
+
+def _loop_peak(values) -> Optional[float]:
+    """The largest |value| of ``values`` if all are finite and within REJECT_A, else None."""
+    data = np.asarray(values, dtype=float)
+    if not np.all(np.isfinite(data)) or np.abs(data).max() > REJECT_A:
+        return None
+    return float(np.abs(data).max())
 
 
 def _loop_array(msg) -> Optional[float]:
@@ -460,12 +464,10 @@ def _loop_array(msg) -> Optional[float]:
     refusal bound REJECT_A, labelled coil); None for anything else."""
     from maglev_description.machine import COIL_NAMES
 
-    data = np.asarray(msg.data, dtype=float)
     dims = msg.layout.dim
-    if (len(data) != len(COIL_NAMES) or not np.all(np.isfinite(data))
-            or np.abs(data).max() > REJECT_A or len(dims) != 1 or dims[0].label != "coil"):
+    if len(msg.data) != len(COIL_NAMES) or len(dims) != 1 or dims[0].label != "coil":
         return None
-    return float(np.abs(data).max())
+    return _loop_peak(msg.data)
 
 
 def touchdown(data: Data, t_from: float, t_to: float, rest_z: float, dt: float = 1e-3):
