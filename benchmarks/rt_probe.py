@@ -42,9 +42,12 @@ def _value(text: str):
     return yaml.safe_load(text)
 
 
-def start_hogs(n: int):
+def start_hogs(n: int, policy: str = "other"):
+    """N busy-loop processes; ``policy`` "idle" puts them on SCHED_IDLE (they run only on a CPU
+    that would otherwise idle: the vCPU never halts, every other thread preempts them)."""
     code = "while True: pass"
-    return [subprocess.Popen([sys.executable, "-c", code]) for _ in range(n)]
+    prefix = ["chrt", "--idle", "0"] if policy == "idle" else []
+    return [subprocess.Popen(prefix + [sys.executable, "-c", code]) for _ in range(n)]
 
 
 SPEED_PROBE = """
@@ -109,11 +112,25 @@ def timehist(perf_data: pathlib.Path):
     return rows
 
 
+def _cpu_s(pids) -> dict:
+    """utime + stime [s] of each node process (all its threads)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    out = {}
+    for name, pid in pids.items():
+        fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+        out[name] = (int(fields[11]) + int(fields[12])) / tick
+    return out
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seconds", type=float, default=20.0)
     parser.add_argument("--hogs", type=int, default=0)
+    parser.add_argument("--hog-policy", choices=("other", "idle"), default="other",
+                        help="the hogs' scheduling: SCHED_OTHER, or SCHED_IDLE")
+    parser.add_argument("--pin", default=None,
+                        help="taskset CPU list for every thread of the three nodes, after lift-off")
     parser.add_argument("--perf", action="store_true")
     parser.add_argument("--speed", action="store_true",
                         help="measure the machine's speed per second beside the stack")
@@ -146,7 +163,7 @@ def main(argv=None) -> int:
     hogs, perf, ros, speed = [], None, None, None
     offset_ns = time.time_ns() - time.monotonic_ns()
     if args.from_start:
-        hogs = start_hogs(args.hogs)
+        hogs = start_hogs(args.hogs, args.hog_policy)
         if args.perf:
             perf = subprocess.Popen(["perf", "sched", "record", "-a", "-k", "CLOCK_MONOTONIC",
                                      "-o", str(out_dir / "perf.data")],
@@ -164,9 +181,13 @@ def main(argv=None) -> int:
                 break
             time.sleep(0.2)
         pids = {n: p.pid for n, p in stack.processes.items()}
+        if args.pin is not None:
+            for pid in pids.values():
+                subprocess.run(["taskset", "-a", "-p", "-c", args.pin, str(pid)], check=True,
+                               stdout=subprocess.DEVNULL)
         if not args.from_start:
             time.sleep(1.5)
-            hogs = start_hogs(args.hogs)
+            hogs = start_hogs(args.hogs, args.hog_policy)
             if args.perf:
                 perf = subprocess.Popen(["perf", "sched", "record", "-a", "-k",
                                          "CLOCK_MONOTONIC", "-o", str(out_dir / "perf.data")],
@@ -175,8 +196,10 @@ def main(argv=None) -> int:
             t0_ns = time.time_ns()
         speed = (start_speed_probe(out_dir / "speed.json", args.seconds + 1.0) if args.speed
                  else None)
+        cpu0 = _cpu_s(pids)
         time.sleep(args.seconds)
         t1_ns = time.time_ns()
+        cpu1 = _cpu_s(pids)
         if perf is not None:
             perf.send_signal(signal.SIGINT)
             perf.wait(timeout=60)
@@ -194,8 +217,12 @@ def main(argv=None) -> int:
     period = 1e6
     lat = rec[:, 1]
     on = np.sum((lat >= 0) & (lat < period))
+    n_cyc = max(1, len(rec))
+    print("CPU ms per cycle (plant / controller / driver): " + " / ".join(
+        f"{1e3 * (cpu1[n] - cpu0[n]) / n_cyc:.3f}" for n in pids))
     print(f"driver after: {state}; samples {len(rec)}; on time {100.0 * on / len(rec):.2f} %; "
-          f"unanswered {int(np.sum(lat < 0))}; p99 {np.percentile(lat[lat >= 0], 99) / 1e3:.0f} us")
+          f"unanswered {int(np.sum(lat < 0))}; "
+          f"p50 {np.percentile(lat[lat >= 0], 50) / 1e3:.0f} us; p99 {np.percentile(lat[lat >= 0], 99) / 1e3:.0f} us")
     secs = per_second(rec, period)
     print("per second on time %: " + " ".join(f"{p:.1f}" for _, _, p in secs))
     log = (out_dir / "driver.log").read_text()

@@ -109,6 +109,18 @@ class Probe:
                 self._taps.destroy_subscription(sub)
         return {t: (counts[t] - before[t]) / dt for t in topics}
 
+    def input_reliability(self):
+        """{loop input topic: (its reader node, the reliability its subscription offers)}, as
+        another participant's graph sees them (the QoS the node really made)."""
+        readers = {contract.HALL_VOLTAGES: "controller", contract.COIL_COMMAND: "driver",
+                   contract.COIL_CURRENTS: "plant"}
+        out = {}
+        for topic, node in readers.items():
+            infos = [i for i in self.node.get_subscriptions_info_by_topic(f"{self.ns}/{topic}")
+                     if i.node_name == node and i.node_namespace == self.ns]
+            out[topic] = (node, [i.qos_profile.reliability for i in infos])
+        return out
+
     def samples(self, n, timeout_s=120.0):
         """Spin until n more truth samples arrived; returns them (n x 6)."""
         start = len(self.truth)

@@ -9,6 +9,7 @@ import time
 import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped
+from rclpy.qos import ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
 
 from maglev_ros import cdr, contract
@@ -38,6 +39,14 @@ def test_lockstep_nodes_stay_on_the_normal_scheduler(lockstep_stack):
     for name, proc in stack.processes.items():
         tasks = os.listdir(f"/proc/{proc.pid}/task")
         assert {scheduling.describe(int(t)) for t in tasks} == {"SCHED_OTHER"}, name
+
+
+def test_the_loop_inputs_are_read_reliably_on_simulated_time(lockstep_stack):
+    """In lockstep the plant steps once per answer: each loop input is one reliable reader (a
+    lost message would hold the loop until the plant's sample came again)."""
+    _, probe = lockstep_stack
+    for topic, (node, reliability) in probe.input_reliability().items():
+        assert reliability == [ReliabilityPolicy.RELIABLE], (topic, node, reliability)
 
 
 def test_levitate_brings_the_true_pose_within_20_um_of_nominal(levitated):

@@ -12,6 +12,7 @@ import time
 import numpy as np
 import pytest
 import rclpy
+from rclpy.qos import ReliabilityPolicy
 
 from maglev_ros import contract
 from maglev_ros import scheduling
@@ -26,6 +27,16 @@ def test_realtime_rates_on_the_hall_and_command_topics_are_reported(realtime_sta
         print("\n[measured] real-time rates: " + ", ".join(
             f"{t} {r:.0f} Hz" for t, r in rates.items()) + " (nominal 1000 Hz)")
     assert all(r > 0 for r in rates.values())
+
+
+def test_the_loop_inputs_are_read_best_effort_on_wall_time(realtime_stack):
+    """On wall time the three loop inputs are best-effort readers (no acknowledgement of each
+    cycle's messages; BENCHMARKS.md), one each, matched by the reliable publishers: the loop
+    runs (samples arrive at the probe) with them."""
+    _, probe = realtime_stack
+    for topic, (node, reliability) in probe.input_reliability().items():
+        assert reliability == [ReliabilityPolicy.BEST_EFFORT], (topic, node, reliability)
+    assert len(probe.samples(100)) == 100
 
 
 def thread_policies(pid: int) -> set:

@@ -295,8 +295,8 @@ class ControllerNode(Node):
         sub = functools.partial(self.create_subscription, qos_profile=contract.QOS,
                                 event_callbacks=SubscriptionEventCallbacks(
                                     use_default_callbacks=False))
-        sub(Float64MultiArray, contract.HALL_VOLTAGES, self._on_hall, qos_profile=contract.INPUT_QOS,
-            raw=True)  # CDR bytes: maglev_ros.cdr
+        sub(Float64MultiArray, contract.HALL_VOLTAGES, self._on_hall, raw=True,  # CDR bytes
+            qos_profile=contract.input_qos(self.get_parameter("use_sim_time").value is True))
         sub(PoseStamped, contract.SETPOINT, self._on_setpoint)
         sub(TransitionEvent, DRIVER_TRANSITION_EVENT, self._on_transition_event)
         # the driver's last report (why it is not active), kept as bytes: parsed only for a

@@ -286,8 +286,9 @@ class DriverNode(LifecycleNode):
         self.compiled_cycles = 0  # commands answered by it (the others in Python)
         self._pub = self.create_publisher(Float64MultiArray, COIL_CURRENTS, QOS)
         self.report = diagnostics.Reporter(self, self.get_fully_qualified_name(), "simulated")
-        self._commands = self.create_subscription(Float64MultiArray, COIL_COMMAND, self._on_command,
-                                                  contract.INPUT_QOS, raw=True)
+        self._commands = self.create_subscription(
+            Float64MultiArray, COIL_COMMAND, self._on_command,
+            contract.input_qos(self.get_parameter("use_sim_time").value is True), raw=True)
         # scenario events (maglev_ros.events): parameters at a node time
         self.events = event_link.EventLink(self, "driver")
         # failed channels (channel_check): announced to the controller on coil_faults; on

@@ -25,11 +25,26 @@ DIAGNOSTICS = "/diagnostics"
 #: reliable default; a lost sample would cost a control cycle).
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                  reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-#: For the loop's inputs: a deep queue, so that a burst of junk on a topic cannot push the
-#: stack's own samples out of it before the callback runs.
-INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
+#: For the loop's three inputs on wall time (real time): best effort, so that no message of the
+#: cycle is acknowledged (a reliable reader answers its writer's heartbeats: more packets and
+#: wake-ups every cycle in every node; BENCHMARKS.md); a sample lost on the way is a late
+#: answer either way, as a retransmission would come after its period. A deep queue, so that a
+#: burst of junk on a topic cannot push the stack's own samples out of it before the callback
+#: runs. It matches the reliable publishers (QOS).
+LOOP_INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
+                            reliability=ReliabilityPolicy.BEST_EFFORT,
+                            durability=DurabilityPolicy.VOLATILE)
+#: The same inputs on simulated time (lockstep): reliable, since the plant steps once per answer
+#: and a lost message would hold the loop until the plant sends its sample again.
+LOCKSTEP_INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
+                                reliability=ReliabilityPolicy.RELIABLE,
+                                durability=DurabilityPolicy.VOLATILE)
+
+
+def input_qos(simulated: bool) -> QoSProfile:
+    """The QoS of a loop input subscription: LOCKSTEP_INPUT_QOS on simulated time, else
+    LOOP_INPUT_QOS (chosen when the subscription is made)."""
+    return LOCKSTEP_INPUT_QOS if simulated else LOOP_INPUT_QOS
 
 #: Scenario events (maglev_ros.events): std_msgs/String JSON, sent ahead of time by
 #: ``maglev scenario run``; each node answers on SCENARIO_STATUS. Transient local and deep, so a

@@ -258,7 +258,8 @@ class PlantNode(Node):
         # that serves it anyway (rclpy's stock one) calls on_currents for each, the same work.
         # Lockstep: each answer steps the plant, from the callback.
         self._polled = self.create_subscription(
-            Float64MultiArray, contract.COIL_CURRENTS, self.on_currents, contract.INPUT_QOS,
+            Float64MultiArray, contract.COIL_CURRENTS, self.on_currents,
+            contract.input_qos(self.mode == "lockstep"),
             raw=True, event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
         self.polled = [self._polled] if self.mode == "realtime" else []
         chain = DEFAULT.hall
