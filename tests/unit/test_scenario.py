@@ -171,3 +171,48 @@ def test_during_a_wait_the_plant_never_passes_the_first_event_after_it():
     assert got == 100 + 7 * dt  # in the band from sample 5 on, held 20 ns at sample 7
     assert got + dt + gap > max(horizons)
     assert judge.horizon(120) == 120  # never past the runner's other limits
+
+
+def _rate_run(rate, hz, t_end_s, look_s=0.002, t_start_s=0.0):
+    """Feed a CountRate the count of a stream of ``hz`` messages/s, read every ``look_s``
+    from ``t_start_s``; returns [(t, verdict)]."""
+    out, t = [], t_start_s
+    while t <= t_end_s + 1e-12:
+        out.append((t, rate.observe(t, int(hz * t))))
+        t += look_s
+    return out
+
+
+def test_a_stream_counts_as_at_rate_once_a_whole_window_came_fast_enough():
+    """1 kHz plant, 0.2-s window, slack 1.25: at rate means at least 800 messages/s over the
+    last 0.2 s of readings; a stream at 850/s is, from the first reading 0.2 s after the first
+    one, and never before; one at 750/s (or the 120/s of a loop whose links are not matched)
+    never is."""
+    fast = _rate_run(sr.CountRate(1e-3, 0.2, 1.25), 850, 1.0)
+    assert not any(v for t, v in fast if t < 0.2 - 1e-9)
+    assert all(v for t, v in fast if t >= 0.2 + 1e-9)
+    for hz in (750, 120):
+        assert not any(v for _, v in _rate_run(sr.CountRate(1e-3, 0.2, 1.25), hz, 1.0))
+
+
+def test_a_stream_that_stops_or_starts_late_is_judged_on_the_last_window_only():
+    """Slow for 0.5 s, then 1 kHz: not at rate until a window of readings after the change;
+    then stopped: not at rate again once the window holds too few messages."""
+    rate = sr.CountRate(1e-3, 0.2, 1.25)
+    t, n, verdicts = 0.0, 0, []
+    while t < 1.5:
+        hz = 100 if t < 0.5 else (1000 if t < 1.0 else 0)
+        n += int(round(hz * 0.002))
+        verdicts.append((t, rate.observe(t, n)))
+        t += 0.002
+    assert not any(v for t, v in verdicts if t < 0.5)
+    assert all(v for t, v in verdicts if 0.75 <= t < 1.0)
+    assert not any(v for t, v in verdicts if t >= 1.2)
+
+
+def test_a_count_rate_refuses_a_period_window_or_slack_that_is_not_positive():
+    for kwargs in ({"period_s": 0.0}, {"window_s": float("nan")}, {"slack": -1.0}):
+        args = {"period_s": 1e-3, "window_s": 0.2, "slack": 1.25, **kwargs}
+        name = next(iter(kwargs))
+        with pytest.raises(ValueError, match=name):
+            sr.CountRate(**args)

@@ -172,6 +172,29 @@ class Spans:
         return on
 
 
+class CountRate:
+    """Whether a stream runs at its rate, from a running count of its messages read at times of
+    one's choosing: ``observe(t_s, count)`` is True once the last ``window_s`` [s] brought at
+    least one message per ``slack`` periods ``period_s``. (The controller's LoopRate judges the
+    times of its own samples; here only counts are known, so the window is one of time.)"""
+
+    def __init__(self, period_s: float, window_s: float, slack: float) -> None:
+        for name, v in (("period_s", period_s), ("window_s", window_s), ("slack", slack)):
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} = {v!r} is invalid: allowed (0, inf)")
+        self.period_s, self.window_s, self.slack = period_s, window_s, slack
+        self._seen: deque = deque()  # (t_s, count)
+
+    def observe(self, t_s: float, count: int) -> bool:
+        seen = self._seen
+        seen.append((t_s, count))
+        while len(seen) > 1 and t_s - seen[1][0] >= self.window_s:
+            seen.popleft()  # the oldest reading that still spans the window stays first
+        t0, n0 = seen[0]
+        span = t_s - t0
+        return span >= self.window_s and (count - n0) * self.slack * self.period_s >= span
+
+
 class Hold:
     """A ``wait_until`` judged sample by sample: ``feed(t_ns, value)`` returns the time the
     condition has held ``for`` without a break (None until then)."""
@@ -281,8 +304,8 @@ class _Run:
         self.record_error: Optional[BaseException] = None
         self.statuses: Dict[Tuple[str, int], Dict[str, object]] = {}
         self._refusals: List[Tuple[str, int, str, Dict[str, object]]] = []  # refused or failed
-        self._rate_seen: deque = deque()  # (monotonic s, truth poses taken): _loop_at_rate
         self._bound: Tuple[tuple, float] = ((), 0)  # _limit's bound of the unaccepted events
+        self._rate: Optional[CountRate] = None  # _loop_at_rate
         self.diag: Dict[str, Tuple[int, str, Dict[str, str]]] = {}
         self.taps: deque = deque()
         self.spans = Spans()
@@ -366,17 +389,11 @@ class _Run:
     def _loop_at_rate(self) -> bool:
         """Real time: whether the recorder took the truth poses (one per plant sample) of the
         last ``LOOP_RATE_WINDOW_S`` of wall time at least as fast as one every
-        ``LOOP_RATE_SLACK`` periods (the controller's own measure for a levitate)."""
-        now = time.monotonic()
-        n = self.recorder.received.get(self.topic[contract.POSE_TRUTH], 0)
-        seen = self._rate_seen
-        seen.append((now, n))
-        while len(seen) > 1 and now - seen[1][0] >= LOOP_RATE_WINDOW_S:
-            seen.popleft()
-        t0, n0 = seen[0]
-        span = now - t0
-        return span >= LOOP_RATE_WINDOW_S and (n - n0) * LOOP_RATE_SLACK * self.dt_ns * 1e-9 \
-            >= span
+        ``LOOP_RATE_SLACK`` periods (CountRate)."""
+        if self._rate is None:
+            self._rate = CountRate(self.dt_ns * 1e-9, LOOP_RATE_WINDOW_S, LOOP_RATE_SLACK)
+        return self._rate.observe(time.monotonic(),
+                                  self.recorder.received.get(self.topic[contract.POSE_TRUTH], 0))
 
     def _tapped(self) -> List[str]:
         """The topics whose poses the runner reads: the truth (the run's progress; lockstep:
