@@ -21,8 +21,9 @@ SETPOINT = "setpoint"
 AXIS_EFFORTS = "axis_efforts"
 DIAGNOSTICS = "/diagnostics"
 
-#: Reliable, volatile, keep-last 10: every cycle's message is delivered in order (REP 2003's
-#: reliable default; a lost sample would cost a control cycle).
+#: Reliable, volatile, keep-last 10, for every publisher (REP 2003's reliable default): a reliable
+#: reader (a recorder) gets every message in order; the loop's own readers choose their QoS
+#: (input_qos).
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                  reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 #: For the loop's three inputs on wall time (real time): best effort, so that no message of the
@@ -30,7 +31,8 @@ QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 #: wake-ups every cycle in every node; BENCHMARKS.md); a sample lost on the way is a late
 #: answer either way, as a retransmission would come after its period. A deep queue, so that a
 #: burst of junk on a topic cannot push the stack's own samples out of it before the callback
-#: runs. It matches the reliable publishers (QOS).
+#: runs. It matches the reliable publishers (QOS), and best-effort ones too (a sensor-data
+#: publisher of another node in the plant's place).
 LOOP_INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
                             reliability=ReliabilityPolicy.BEST_EFFORT,
                             durability=DurabilityPolicy.VOLATILE)
