@@ -196,7 +196,7 @@ def main(argv=None) -> int:
             t0_ns = time.time_ns()
         speed = (start_speed_probe(out_dir / "speed.json", args.seconds + 1.0) if args.speed
                  else None)
-        cpu0 = _cpu_s(pids)
+        cpu0, cpu_t0_ns = _cpu_s(pids), time.time_ns()
         time.sleep(args.seconds)
         t1_ns = time.time_ns()
         cpu1 = _cpu_s(pids)
@@ -217,7 +217,7 @@ def main(argv=None) -> int:
     period = 1e6
     lat = rec[:, 1]
     on = np.sum((lat >= 0) & (lat < period))
-    n_cyc = max(1, len(rec))
+    n_cyc = max(1, int(np.sum(rec[:, 0] >= cpu_t0_ns)))  # the samples of the CPU's window
     print("CPU ms per cycle (plant / controller / driver): " + " / ".join(
         f"{1e3 * (cpu1[n] - cpu0[n]) / n_cyc:.3f}" for n in pids))
     print(f"driver after: {state}; samples {len(rec)}; on time {100.0 * on / len(rec):.2f} %; "

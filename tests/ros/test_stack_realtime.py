@@ -12,6 +12,7 @@ import time
 import numpy as np
 import pytest
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import ReliabilityPolicy
 
 from maglev_ros import contract
@@ -31,12 +32,30 @@ def test_realtime_rates_on_the_hall_and_command_topics_are_reported(realtime_sta
 
 def test_the_loop_inputs_are_read_best_effort_on_wall_time(realtime_stack):
     """On wall time the three loop inputs are best-effort readers (no acknowledgement of each
-    cycle's messages; BENCHMARKS.md), one each, matched by the reliable publishers: the loop
-    runs (samples arrive at the probe) with them."""
+    cycle's messages; BENCHMARKS.md), one each, and each takes what the reliable publisher
+    before it sends: in the nodes' own diagnostics the controller's cycles (its Hall samples),
+    the driver's commands received and the plant's answered samples all grow."""
     _, probe = realtime_stack
     for topic, (node, reliability) in probe.input_reliability().items():
         assert reliability == [ReliabilityPolicy.BEST_EFFORT], (topic, node, reliability)
-    assert len(probe.samples(100)) == 100
+    counters = {f"{probe.ns}/controller: control loop": "cycles",
+                f"{probe.ns}/driver": "commands_received",
+                f"{probe.ns}/plant: plant": "answered_samples"}
+    seen = {}  # status name -> the counter's values, in order
+
+    def on_diag(msg):
+        for st in msg.status:
+            if st.name in counters:
+                values = {kv.key: kv.value for kv in st.values}
+                seen.setdefault(st.name, []).append(int(values[counters[st.name]]))
+    sub = probe.node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, on_diag, 50)
+    try:
+        grown = lambda: all(  # noqa: E731
+            len(v) >= 2 and v[-1] > 0 and (name.endswith("plant") or v[-1] > v[0])
+            for name, v in seen.items()) and len(seen) == len(counters)
+        assert probe.client.spin_until(grown, 30.0), seen
+    finally:
+        probe.node.destroy_subscription(sub)
 
 
 def thread_policies(pid: int) -> set:

@@ -196,18 +196,18 @@ def test_a_stream_counts_as_at_rate_once_a_whole_window_came_fast_enough():
 
 
 def test_a_stream_that_stops_or_starts_late_is_judged_on_the_last_window_only():
-    """Slow for 0.5 s, then 1 kHz: not at rate until a window of readings after the change;
-    then stopped: not at rate again once the window holds too few messages."""
+    """100/s for 0.5 s, then 1000/s, then stopped at 1.0 s, read every 2 ms: the last 0.2 s hold
+    the 160 messages of 800/s from t = 0.5 + (160 - 20) / 900 s ≈ 0.656 s (20 of them at 100/s
+    from t - 0.2 to 0.5) until the stop's window holds fewer than 160, from t = 1.04 s."""
     rate = sr.CountRate(1e-3, 0.2, 1.25)
-    t, n, verdicts = 0.0, 0, []
+    t, n, verdicts = 0.0, 0.0, []
     while t < 1.5:
-        hz = 100 if t < 0.5 else (1000 if t < 1.0 else 0)
-        n += int(round(hz * 0.002))
-        verdicts.append((t, rate.observe(t, n)))
+        verdicts.append((t, rate.observe(t, int(n + 1e-9))))
+        n += 0.002 * (100 if t < 0.5 - 1e-9 else (1000 if t < 1.0 - 1e-9 else 0))
         t += 0.002
-    assert not any(v for t, v in verdicts if t < 0.5)
-    assert all(v for t, v in verdicts if 0.75 <= t < 1.0)
-    assert not any(v for t, v in verdicts if t >= 1.2)
+    assert not any(v for t, v in verdicts if t < 0.64)
+    assert all(v for t, v in verdicts if 0.68 <= t < 1.0)
+    assert not any(v for t, v in verdicts if t >= 1.06)
 
 
 def test_a_count_rate_refuses_a_period_window_or_slack_that_is_not_positive():

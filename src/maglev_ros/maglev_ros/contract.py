@@ -32,7 +32,7 @@ QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 #: answer either way, as a retransmission would come after its period. A deep queue, so that a
 #: burst of junk on a topic cannot push the stack's own samples out of it before the callback
 #: runs. It matches the reliable publishers (QOS), and best-effort ones too (a sensor-data
-#: publisher of another node in the plant's place).
+#: publisher of another node in the plant's, the controller's or the driver's place).
 LOOP_INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
                             reliability=ReliabilityPolicy.BEST_EFFORT,
                             durability=DurabilityPolicy.VOLATILE)
