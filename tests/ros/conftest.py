@@ -109,16 +109,22 @@ class Probe:
                 self._taps.destroy_subscription(sub)
         return {t: (counts[t] - before[t]) / dt for t in topics}
 
-    def input_reliability(self):
+    def input_reliability(self, timeout_s=30.0):
         """{loop input topic: (its reader node, the reliability its subscription offers)}, as
-        another participant's graph sees them (the QoS the node really made)."""
+        another participant's graph sees them (the QoS the node really made), once each reader
+        is in it (a participant learns of the others' endpoints asynchronously, possibly after
+        their messages already flow) or ``timeout_s``."""
         readers = {contract.HALL_VOLTAGES: "controller", contract.COIL_COMMAND: "driver",
                    contract.COIL_CURRENTS: "plant"}
         out = {}
-        for topic, node in readers.items():
-            infos = [i for i in self.node.get_subscriptions_info_by_topic(f"{self.ns}/{topic}")
-                     if i.node_name == node and i.node_namespace == self.ns]
-            out[topic] = (node, [i.qos_profile.reliability for i in infos])
+
+        def look():
+            for topic, node in readers.items():
+                infos = [i for i in self.node.get_subscriptions_info_by_topic(
+                    f"{self.ns}/{topic}") if i.node_name == node and i.node_namespace == self.ns]
+                out[topic] = (node, [i.qos_profile.reliability for i in infos])
+            return all(r for _, r in out.values())
+        self.client.spin_until(look, timeout_s)
         return out
 
     def samples(self, n, timeout_s=120.0):
