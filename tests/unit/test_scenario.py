@@ -173,10 +173,10 @@ def test_during_a_wait_the_plant_never_passes_the_first_event_after_it():
     assert judge.horizon(120) == 120  # never past the runner's other limits
 
 
-def _rate_run(rate, hz, t_end_s, look_s=0.002, t_start_s=0.0):
-    """Feed a CountRate the count of a stream of ``hz`` messages/s, read every ``look_s``
-    from ``t_start_s``; returns [(t, verdict)]."""
-    out, t = [], t_start_s
+def _rate_run(rate, hz, t_end_s, look_s=0.002):
+    """Feed a CountRate the count of a stream of ``hz`` messages/s from t = 0, read every
+    ``look_s``; returns [(t, verdict)]."""
+    out, t = [], 0.0
     while t <= t_end_s + 1e-12:
         out.append((t, rate.observe(t, int(hz * t))))
         t += look_s
@@ -196,9 +196,9 @@ def test_a_stream_counts_as_at_rate_once_a_whole_window_came_fast_enough():
 
 
 def test_a_stream_that_stops_or_starts_late_is_judged_on_the_last_window_only():
-    """100/s for 0.5 s, then 1000/s, then stopped at 1.0 s, read every 2 ms: the last 0.2 s hold
-    the 160 messages of 800/s from t = 0.5 + (160 - 20) / 900 s ≈ 0.656 s (20 of them at 100/s
-    from t - 0.2 to 0.5) until the stop's window holds fewer than 160, from t = 1.04 s."""
+    """100/s for 0.5 s, then 1000/s, then stopped at 1.0 s, read every 2 ms: the last 0.2 s
+    hold 100 (0.7 - t) + 1000 (t - 0.5) messages, the 160 of 800/s from t = 590 / 900 ≈ 0.656 s,
+    until after the stop they hold 1000 (1.2 - t), fewer than 160 from t = 1.04 s."""
     rate = sr.CountRate(1e-3, 0.2, 1.25)
     t, n, verdicts = 0.0, 0.0, []
     while t < 1.5:
