@@ -296,7 +296,7 @@ class ControllerNode(Node):
                                 event_callbacks=SubscriptionEventCallbacks(
                                     use_default_callbacks=False))
         sub(Float64MultiArray, contract.HALL_VOLTAGES, self._on_hall, raw=True,  # CDR bytes
-            qos_profile=contract.input_qos(self.get_parameter("use_sim_time").value is True))
+            qos_profile=contract.input_qos(self.clock_catch_up.simulated))
         sub(PoseStamped, contract.SETPOINT, self._on_setpoint)
         sub(TransitionEvent, DRIVER_TRANSITION_EVENT, self._on_transition_event)
         # the driver's last report (why it is not active), kept as bytes: parsed only for a

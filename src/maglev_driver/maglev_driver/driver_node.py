@@ -288,7 +288,7 @@ class DriverNode(LifecycleNode):
         self.report = diagnostics.Reporter(self, self.get_fully_qualified_name(), "simulated")
         self._commands = self.create_subscription(
             Float64MultiArray, COIL_COMMAND, self._on_command,
-            contract.input_qos(self.get_parameter("use_sim_time").value is True), raw=True)
+            contract.input_qos(self.clock_catch_up.simulated), raw=True)
         # scenario events (maglev_ros.events): parameters at a node time
         self.events = event_link.EventLink(self, "driver")
         # failed channels (channel_check): announced to the controller on coil_faults; on
