@@ -855,7 +855,7 @@ def figures_markdown(r: dict) -> str:
                  "events": "`ring_events_executor`: rclpy.experimental.EventsExecutor, "
                            "CDR bytes"}
         lines += ["", "Baseline ring (3 processes, 3 hops, one Float64MultiArray of 14 doubles, "
-                  "reliable keep-last 10):", "",
+                  "reliable keep-last 10 writers, best-effort readers):", "",
                   "| ring | round trips/s | p50 µs | p99 µs | max µs | lost |",
                   "|---|---|---|---|---|---|"]
         for k, g in rings:

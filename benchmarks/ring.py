@@ -2,7 +2,9 @@
 
 Three processes pass the same 14-double ``std_msgs/Float64MultiArray`` (label "coil", as the
 stack's messages) around a ring ``ring0 -> relay 1 -> ring1 -> relay 2 -> ring2 -> origin``
-with the stack's QoS (``contract.QOS``: reliable, keep-last 10). The origin publishes,
+with the stack's QoS: its publishers' (``contract.QOS``: reliable, keep-last 10) and its loop
+inputs' readers (``contract.input_qos``: best effort on wall time, reliable in the ``lockstep``
+shape, as the lockstep stack reads; ``ring_qos``). The origin publishes,
 waits for the message to come back, records the round trip (``time.perf_counter_ns``) and
 publishes again at once: one round trip = three publishes, three takes, three wake-ups, the
 same as one control cycle of the stack (sample -> command -> delivered current) without the
@@ -60,6 +62,15 @@ def _percentile(sorted_values: List[float], q: float) -> float:
         return float("nan")
     k = min(len(sorted_values) - 1, max(0, int(round(q / 100.0 * (len(sorted_values) - 1)))))
     return sorted_values[k]
+
+
+def ring_qos(shape: str):
+    """The QoS of the ring's readers: the stack's loop inputs' in that shape (best effort on
+    wall time, reliable in lockstep: ``contract.input_qos``)."""
+    from maglev_ros import contract
+    if shape not in SHAPES:
+        raise ValueError(f"shape {shape!r}: one of {SHAPES}")
+    return contract.input_qos(simulated=shape == "lockstep")
 
 
 def _node(name: str, context):
@@ -121,16 +132,16 @@ class _Extras:
 class _Waiter:
     """Take the next message of one subscription (lean wait set or the stock executor)."""
 
-    def __init__(self, node, topic: str, executor: str, context, msg_type=None):
+    def __init__(self, node, topic: str, executor: str, context, qos, msg_type=None):
         from rclpy.event_handler import SubscriptionEventCallbacks
         from std_msgs.msg import Float64MultiArray
 
-        from maglev_ros import contract, rclpy_adapter
+        from maglev_ros import rclpy_adapter
         self.kind = executor
         self.context = context
         self._got: List = []
         self.sub = node.create_subscription(
-            msg_type or Float64MultiArray, topic, self._got.append, contract.QOS,
+            msg_type or Float64MultiArray, topic, self._got.append, qos,
             event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False),
             raw=executor in ("raw", "events"))  # raw: the CDR bytes
         if executor in ("lean", "raw"):
@@ -208,16 +219,17 @@ def relay(index: int, executor: str = "raw", priority: int = 0, shape: str = "ri
     ring(index) (and, by ``shape``, what the stack's node in its place publishes; in
     "lockstep" it takes the origin's clock first)."""
     import rclpy
+    from maglev_ros import contract
     context = rclpy.Context()
     rclpy.init(context=context)
     node = _node(f"ring_relay{index}", context)
     pub = _publisher(node, TOPICS[index])
-    waiter = _Waiter(node, TOPICS[index - 1], executor, context)
+    waiter = _Waiter(node, TOPICS[index - 1], executor, context, ring_qos(shape))
     extras = _Extras(node, index, shape)
     clock = None
     if shape == "lockstep":
         from rosgraph_msgs.msg import Clock
-        clock = _Waiter(node, CLOCK_TOPIC, executor, context, Clock)
+        clock = _Waiter(node, CLOCK_TOPIC, executor, context, contract.QOS, Clock)
     _priority(priority)
     try:
         while context.ok():
@@ -244,7 +256,7 @@ def origin(seconds: float, warmup_s: float = 1.0, executor: str = "raw",
     context = rclpy.Context()
     rclpy.init(context=context)
     node = _node("ring_origin", context)
-    waiter = _Waiter(node, TOPICS[2], executor, context)
+    waiter = _Waiter(node, TOPICS[2], executor, context, ring_qos(shape))
     msg = cdr.array_msg([0.768] * N_VALUES, "coil")
     if executor == "raw":  # the bytes go round: what the relays take is what they publish
         from rclpy.serialization import serialize_message
@@ -301,7 +313,7 @@ def paced(seconds: float, rate_hz: float, timing_file: str, priority: int = 0,
     context = rclpy.Context()
     rclpy.init(context=context)
     node = _node("ring_origin", context)
-    waiter = _Waiter(node, TOPICS[2], "raw", context)
+    waiter = _Waiter(node, TOPICS[2], "raw", context, ring_qos(shape))
     sender = _Sender(node, serialize_message(cdr.array_msg([0.768] * N_VALUES, "coil")), shape)
     period_ns = int(round(1e9 / rate_hz))
     rec: List[tuple] = []

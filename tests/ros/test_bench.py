@@ -60,3 +60,22 @@ def test_quick_bench_prints_every_key_and_writes_the_markdown(tmp_path):
     assert "realtime_1khz.nodes_cpu_ms_per_cycle" in text and "ring on time %" in text
     assert "`ring_lockstep_topics` (free running)" in text and "`paced_stack_topics_2khz`" in text
     print(f"\n[measured, --quick] bench ran in {res['bench_wall_s']} s")
+
+
+def test_the_rings_read_as_the_stacks_loop_inputs_do_in_their_shape():
+    """The baseline is the stack's middleware without its numerics, so its readers have the QoS
+    of the stack's loop inputs (docs/interface.md): best effort on wall time (the free ring, the
+    stack-shaped ring, the paced ring beside the real-time stack), reliable in the lockstep
+    shape, as the lockstep stack reads. A shape the ring does not have is refused."""
+    import pathlib
+    from rclpy.qos import ReliabilityPolicy
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[2] / "benchmarks"))
+    try:
+        import ring
+    finally:
+        sys.path.pop(0)
+    assert ring.ring_qos("ring").reliability == ReliabilityPolicy.BEST_EFFORT
+    assert ring.ring_qos("stack").reliability == ReliabilityPolicy.BEST_EFFORT
+    assert ring.ring_qos("lockstep").reliability == ReliabilityPolicy.RELIABLE
+    with pytest.raises(ValueError, match="'tree'.*one of"):
+        ring.ring_qos("tree")
