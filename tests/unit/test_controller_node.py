@@ -748,3 +748,26 @@ def test_main_spins_and_shuts_down_cleanly():
     finally:
         rclpy.try_shutdown()
         rclpy.try_shutdown(context=observer_context)
+
+
+def test_the_hall_input_follows_use_sim_time_with_its_qos(rig):
+    """docs/interface.md: the loop input reads best effort on the system clock and reliably on
+    simulated time. A use_sim_time set at run time makes the subscription again with the other
+    profile: the graph then shows exactly one reader of hall_voltages from the controller, of
+    the new reliability, and samples still run cycles through it."""
+    from rclpy.qos import ReliabilityPolicy
+    topic = rig.node.resolve_topic_name(contract.HALL_VOLTAGES)
+
+    def readers():
+        return [i.qos_profile.reliability
+                for i in rig.tester.get_subscriptions_info_by_topic(topic)
+                if i.node_name == cn.NODE_NAME]
+
+    rig.spin_until(lambda: readers() == [ReliabilityPolicy.BEST_EFFORT], "a best-effort reader")
+    for simulated, reliability in ((True, ReliabilityPolicy.RELIABLE),
+                                   (False, ReliabilityPolicy.BEST_EFFORT)):
+        assert rig.node.set_parameters([Parameter("use_sim_time", value=simulated)])[0].successful
+        rig.spin_until(lambda: readers() == [reliability], f"one {reliability.name} reader")
+    cycles = rig.node.counts["cycles"]
+    rig.cycle()
+    assert rig.node.counts["cycles"] == cycles + 1

@@ -578,3 +578,32 @@ def test_a_stall_of_the_driver_itself_is_no_trip_but_silence_while_it_runs_is(co
         assert r.driver.own_stalls_skipped == 1
     finally:
         r.close()
+
+
+def test_the_command_input_follows_use_sim_time_with_its_qos(context):
+    """docs/interface.md: the loop input reads best effort on the system clock and reliably on
+    simulated time. A use_sim_time set at run time makes the subscription again with the other
+    profile: the graph then shows exactly one reader of coil_currents/command from the driver,
+    of the new reliability, and commands are still answered through it."""
+    from rclpy.qos import ReliabilityPolicy
+    r = Rig(context, sim_time=False)
+    try:
+        topic = r.driver.resolve_topic_name(COIL_COMMAND)
+
+        def readers():
+            return [i.qos_profile.reliability
+                    for i in r.node.get_subscriptions_info_by_topic(topic)
+                    if i.node_name == r.driver.get_name()]
+
+        r.spin_until(lambda: readers() == [ReliabilityPolicy.BEST_EFFORT], "a best-effort reader")
+        for simulated, reliability in ((True, ReliabilityPolicy.RELIABLE),
+                                       (False, ReliabilityPolicy.BEST_EFFORT)):
+            assert r.driver.set_parameters(
+                [Parameter("use_sim_time", value=simulated)])[0].successful
+            r.spin_until(lambda: readers() == [reliability], f"one {reliability.name} reader")
+        r.spin_until(lambda: r.cmd_pub.get_subscription_count() == 1, "the new reader matched")
+        received = r.driver.commands_received
+        assert currents(r.send(command(G=0.5))).tolist() == [0.0] * N  # unconfigured: off
+        assert r.driver.commands_received == received + 1
+    finally:
+        r.close()

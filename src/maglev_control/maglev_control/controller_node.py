@@ -292,11 +292,13 @@ class ControllerNode(Node):
             self.controller, self.sensor_check, self._hall_layout.head, self._rail_v,
             self._cmd_enc.buffer())
 
+        no_events = SubscriptionEventCallbacks(use_default_callbacks=False)
         sub = functools.partial(self.create_subscription, qos_profile=contract.QOS,
-                                event_callbacks=SubscriptionEventCallbacks(
-                                    use_default_callbacks=False))
-        sub(Float64MultiArray, contract.HALL_VOLTAGES, self._on_hall, raw=True,  # CDR bytes
-            qos_profile=contract.input_qos(self.clock_catch_up.simulated))
+                                event_callbacks=no_events)
+        # the CDR bytes, with the QoS of the node's time (made again when use_sim_time changes)
+        self.hall_input = sim_time.LoopInput(self, self.clock_catch_up, Float64MultiArray,
+                                             contract.HALL_VOLTAGES, self._on_hall,
+                                             event_callbacks=no_events)
         sub(PoseStamped, contract.SETPOINT, self._on_setpoint)
         sub(TransitionEvent, DRIVER_TRANSITION_EVENT, self._on_transition_event)
         # the driver's last report (why it is not active), kept as bytes: parsed only for a

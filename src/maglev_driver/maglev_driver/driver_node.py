@@ -286,9 +286,9 @@ class DriverNode(LifecycleNode):
         self.compiled_cycles = 0  # commands answered by it (the others in Python)
         self._pub = self.create_publisher(Float64MultiArray, COIL_CURRENTS, QOS)
         self.report = diagnostics.Reporter(self, self.get_fully_qualified_name(), "simulated")
-        self._commands = self.create_subscription(
-            Float64MultiArray, COIL_COMMAND, self._on_command,
-            contract.input_qos(self.clock_catch_up.simulated), raw=True)
+        # the CDR bytes, with the QoS of the node's time (made again when use_sim_time changes)
+        self.command_input = sim_time.LoopInput(self, self.clock_catch_up, Float64MultiArray,
+                                                COIL_COMMAND, self._on_command)
         # scenario events (maglev_ros.events): parameters at a node time
         self.events = event_link.EventLink(self, "driver")
         # failed channels (channel_check): announced to the controller on coil_faults; on
@@ -469,7 +469,7 @@ class DriverNode(LifecycleNode):
             # the queue still full). Taken here, each as its callback takes it; judged at the
             # next tick.
             self.own_stalls_skipped += 1
-            for msg, _ in rclpy_adapter.take_all(self._commands):
+            for msg, _ in rclpy_adapter.take_all(self.command_input.subscription):
                 self._on_command(msg)
             return
         try:

@@ -4,8 +4,9 @@ for it."""
 from __future__ import annotations
 
 import time
-from typing import Optional
+from typing import Callable, List, Optional
 
+from maglev_ros import contract
 from maglev_ros.rclpy_adapter import SubscriptionWait, take_all
 
 #: Simulated time: the longest a sample or a command waits (wall time) for the /clock message
@@ -37,15 +38,24 @@ class ClockCatchUp:
         self._timeout_s = float(CLOCK_WAIT_S if timeout_s is None else timeout_s)
         self._wait: Optional[SubscriptionWait] = None
         self.simulated = node.get_parameter("use_sim_time").value is True
+        self._listeners: List[Callable[[bool], None]] = []
         node.add_post_set_parameters_callback(self._on_parameters)
         self.waits = 0
         self.timeouts = 0
         self.timed_out = False
 
+    def on_change(self, listener: Callable[[bool], None]) -> None:
+        """Call ``listener(simulated)`` whenever a set ``use_sim_time`` changes ``simulated``."""
+        self._listeners.append(listener)
+
     def _on_parameters(self, params) -> None:
+        was = self.simulated
         for p in params:
             if p.name == "use_sim_time":
                 self.simulated = p.value is True
+        if self.simulated != was:
+            for listener in self._listeners:
+                listener(self.simulated)
 
     def _clock_wait(self) -> Optional[SubscriptionWait]:
         # looked up when needed: the TimeSource makes a new subscription when use_sim_time is
@@ -91,3 +101,27 @@ class ClockCatchUp:
                 self.timed_out = True
                 return now
             waiter.wait(left)
+
+
+class LoopInput:
+    """A loop input subscription (raw: the CDR bytes) with the QoS of the time the node runs on,
+    ``contract.input_qos(simulated)``: best effort on the system clock, reliable on simulated
+    time (the lockstep plant steps once per answer). Made again, with the other QoS, when a set
+    ``use_sim_time`` changes ``catch_up.simulated``; ``subscription`` is the current one.
+    ``kwargs`` go to ``create_subscription`` (event callbacks)."""
+
+    def __init__(self, node, catch_up: ClockCatchUp, msg_type, topic: str, callback,
+                 **kwargs) -> None:
+        self._node = node
+        self._make_args = (msg_type, topic, callback)
+        self._kwargs = kwargs
+        self.subscription = None
+        self._make(catch_up.simulated)
+        catch_up.on_change(self._make)
+
+    def _make(self, simulated: bool) -> None:
+        old = self.subscription
+        self.subscription = self._node.create_subscription(
+            *self._make_args, contract.input_qos(simulated), raw=True, **self._kwargs)
+        if old is not None:
+            self._node.destroy_subscription(old)
