@@ -472,7 +472,7 @@ def run_stack(rate_hz: float = 1000.0, seconds: float = 10.0, lockstep: bool = F
         ring_cpu1 = _pids_cpu_s(ring_run.pids()) if ring_run is not None else None
         wall = w1 - w0
         out["peak_rss_mib"] = {n: _peak_rss_mib(pid) for n, pid in pids.items()}
-        # the nodes' realtime_priority as applied (SCHED_FIFO 50, or the normal scheduler)
+        # the nodes' realtime_priority as applied (SCHED_FIFO 50 / 51 / 52 by stage, or the normal scheduler)
         out["scheduling"] = {n: scheduling.describe(pid) for n, pid in pids.items()}
         cpu_s = {n: (cpu1[n] - cpu0[n]) if cpu0[n] is not None and cpu1[n] is not None else None
                  for n in pids}
@@ -574,10 +574,12 @@ def run_paced_alone(rate_hz: float, seconds: float, shape: str,
                                  else None)}
 
 
-def node_main_priority() -> int:
-    """The nodes' default realtime_priority (the paced ring runs with it)."""
+def node_main_priority() -> tuple:
+    """The nodes' default realtime_priority, by stage (plant, controller, driver): the paced
+    ring's origin and relays run with them."""
     from maglev_ros import node_main
-    return node_main.REALTIME_PRIORITY
+    p = node_main.REALTIME_PRIORITIES
+    return p["plant"], p["controller"], p["driver"]
 
 
 def _round(v, nd: int = 1):

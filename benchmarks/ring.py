@@ -171,10 +171,11 @@ class _Waiter:
 
 def _priority(priority: int) -> None:
     """The nodes' scheduling (maglev_ros.scheduling): this thread at ``priority``, the
-    middleware's one below (0: the normal scheduler)."""
+    middleware's other threads below the lowest loop (``node_main.middleware_priority``; 0: the
+    normal scheduler)."""
     if priority:
-        from maglev_ros import scheduling
-        ok, what = scheduling.apply_priority(priority)
+        from maglev_ros import node_main, scheduling
+        ok, what = scheduling.apply_priority(priority, node_main.middleware_priority(priority))
         if not ok:
             print(f"ring: {what}", file=sys.stderr)
 
@@ -350,18 +351,21 @@ class PacedRing:
     """The paced baseline as three background processes (``paced``), started before the
     stack's windows and collected after them."""
 
-    def __init__(self, seconds: float, rate_hz: float, timing_file: str, priority: int,
+    def __init__(self, seconds: float, rate_hz: float, timing_file: str, priorities,
                  env: Dict[str, str], shape: str = "ring") -> None:
+        """``priorities``: (origin, relay 1, relay 2), the stages' in the stack (plant,
+        controller, driver)."""
         from maglev_ros import lifeline
         env = {**env, **lifeline.environment()}
-        self.relays = [subprocess.Popen(_command("relay", str(i), "--priority", str(priority),
+        self.relays = [subprocess.Popen(_command("relay", str(i), "--priority",
+                                                 str(priorities[i]),
                                                  "--shape", shape),
                                         env=env, stdout=subprocess.DEVNULL,
                                         stderr=subprocess.DEVNULL, start_new_session=True)
                        for i in (1, 2)]
         self.origin = subprocess.Popen(
             _command("paced", "--seconds", str(seconds), "--rate", str(rate_hz), "--timing",
-                     timing_file, "--priority", str(priority), "--shape", shape), env=env,
+                     timing_file, "--priority", str(priorities[0]), "--shape", shape), env=env,
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
         self.timing_file = timing_file
 

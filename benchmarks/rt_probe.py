@@ -1,7 +1,7 @@
 """Where do the late answers of the real-time loop come from? A probe for the investigation that
 BENCHMARKS.md records ("Why the loop was late").
 
-    python benchmarks/rt_probe.py [--seconds 60] [--hogs N] [--perf] [--speed] [--priority 50]
+    python benchmarks/rt_probe.py [--seconds 60] [--hogs N] [--perf] [--speed] [--priority P]
                                   [--param node.name=value ...] [-o DIR]
 
 Starts the real-time stack (as ``maglev bench`` does: own domain, namespace /bench, the driver
@@ -134,7 +134,9 @@ def main(argv=None) -> int:
     parser.add_argument("--perf", action="store_true")
     parser.add_argument("--speed", action="store_true",
                         help="measure the machine's speed per second beside the stack")
-    parser.add_argument("--priority", type=int, default=50)
+    parser.add_argument("--priority", type=int, default=None,
+                        help="one realtime_priority for all three nodes (default: each node's "
+                             "own, 50 / 51 / 52 by its stage)")
     parser.add_argument("--idle", action="store_true", help="do not levitate")
     parser.add_argument("--from-start", action="store_true",
                         help="hogs and perf from before the stack starts; the window is the "
@@ -152,8 +154,9 @@ def main(argv=None) -> int:
     domain = process.fresh_domain_id()
     timing_file = out_dir / "timing.npy"
     params = {"plant": {}, "controller": {}, "driver": {}}
-    for n in params:
-        params[n]["realtime_priority"] = args.priority
+    if args.priority is not None:
+        for n in params:
+            params[n]["realtime_priority"] = args.priority
     for p in args.param:
         key, value = p.split("=", 1)
         node, name = key.split(".", 1)

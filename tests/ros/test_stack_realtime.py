@@ -73,24 +73,33 @@ def thread_names(pid: int, prefix: str) -> dict:
     return out
 
 
+#: docs/interface.md: the nodes' default realtime_priority, by their stage in the loop's chain
+DEFAULT_PRIORITIES = {"plant": 50, "controller": 51, "driver": 52}
+
+
 def test_every_thread_of_the_realtime_nodes_runs_at_their_realtime_priority(realtime_stack,
                                                                              may_use_fifo):
-    """realtime_priority (default 50): SCHED_FIFO for every thread of the three processes, the
-    loop thread (the main one) and Fast DDS's user-data receive thread at 50 (``dds.udp.<port>``,
-    the port odd by the RTPS port mapping: 7400 + 250 domain + 11 + 2 participant), the rest of
-    the middleware one below (discovery's receive thread on the even port among them); where
-    the system refuses it (decided from this process's capability and rtprio limit) the nodes
-    run on the normal scheduler (and say so in their log and diagnostics)."""
+    """realtime_priority (defaults 50 / 51 / 52 for plant / controller / driver, one step per
+    stage of the chain): SCHED_FIFO for every thread of the three processes, the loop thread
+    (the main one) and Fast DDS's user-data receive thread at the node's priority
+    (``dds.udp.<port>``, the port odd by the RTPS port mapping: 7400 + 250 domain + 11 + 2
+    participant), the rest of the middleware at 49, below every loop (discovery's receive
+    thread on the even port among them); where the system refuses it (decided from this process's capability and
+    rtprio limit) the nodes run on the normal scheduler (and say so in their log and
+    diagnostics)."""
     stack, _ = realtime_stack
-    fifo = may_use_fifo(50)
+    fifo = may_use_fifo(max(DEFAULT_PRIORITIES.values()))
+    assert set(stack.processes) == set(DEFAULT_PRIORITIES)
     for name, proc in stack.processes.items():
         if fifo:
-            assert thread_policies(proc.pid) == {"SCHED_FIFO 50", "SCHED_FIFO 49"}, name
-            assert scheduling.describe(proc.pid) == "SCHED_FIFO 50", name  # the loop thread
+            # the other middleware threads below every loop of the chain
+            top, below = f"SCHED_FIFO {DEFAULT_PRIORITIES[name]}", "SCHED_FIFO 49"
+            assert thread_policies(proc.pid) == {top, below}, name
+            assert scheduling.describe(proc.pid) == top, name  # the loop thread
             udp = thread_names(proc.pid, "dds.udp.")
             odd = {p for n, p in udp.items() if int(n.rsplit(".", 1)[1]) % 2 == 1}
             even = {p for n, p in udp.items() if int(n.rsplit(".", 1)[1]) % 2 == 0}
-            assert odd == {"SCHED_FIFO 50"} and even == {"SCHED_FIFO 49"}, (name, udp)
+            assert odd == {top} and even == {below}, (name, udp)
         else:
             assert thread_policies(proc.pid) == {"SCHED_OTHER"}, name
 

@@ -32,7 +32,7 @@ from std_srvs.srv import Trigger
 
 from maglev_control import controller_node as cn
 from maglev_control.controller import DEFAULT_GAINS, GAIN_RANGES, ControllerConfig, Mode
-from maglev_ros import cdr, contract, diagnostics, node_main, sim_time
+from maglev_ros import cdr, contract, diagnostics, sim_time
 from maglev_ros.parameters import READ_ONLY
 from maglev_description.machine import AXIS_NAMES, COIL_NAMES, DEFAULT
 from maglev_sim.plant import Plant, PlantConfig
@@ -226,7 +226,8 @@ def test_parameter_defaults_are_the_declared_parameters_with_their_values(make_r
                      Parameter("sensor_check.sigma_v", value=DEFAULT.hall.noise_sigma_v)]).node
     declared = set(node.list_parameters([], 0).names) - RCLPY_PARAMETERS
     assert declared == set(cn.SPEC.names())
-    assert node.get_parameter("realtime_priority").value == node_main.REALTIME_PRIORITY
+    # docs/interface.md: one above the plant's 50, the stage before it in the chain
+    assert node.get_parameter("realtime_priority").value == 51
     read_only = set(cn.SPEC.names(READ_ONLY))
     assert read_only == {"axis_names", "coil_names", "sensor_names"}
     defaults = cn.SPEC.defaults()

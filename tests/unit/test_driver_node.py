@@ -202,7 +202,8 @@ def test_parameter_defaults_are_exactly_the_declared_parameters(rig):
     d = rig.driver
     declared = set(d._parameters) - RCLPY_PARAMETERS
     assert declared == set(SPEC.names())
-    assert d.get_parameter("realtime_priority").value == 50
+    # docs/interface.md: one above the controller's 51, the stage before it in the chain
+    assert d.get_parameter("realtime_priority").value == 52
     PARAMETER_DEFAULTS = SPEC.defaults()
     for name, default in PARAMETER_DEFAULTS.items():
         assert d.get_parameter(name).value == default, name

@@ -51,6 +51,36 @@ def test_a_refusal_part_way_puts_the_threads_moved_so_far_back(monkeypatch):
                      (101, os.SCHED_OTHER, 0)]  # 101 back, 103 never touched
 
 
+def test_the_other_middleware_threads_go_to_the_priority_given(monkeypatch):
+    """``below``: the threads that are neither the loop nor a data receive thread take it (the
+    nodes give one below the lowest loop); a value out of range is refused before any change."""
+    calls = []
+    monkeypatch.setattr(scheduling, "_threads", lambda: [101, 102])
+    monkeypatch.setattr(scheduling.threading, "get_native_id", lambda: 101)
+    monkeypatch.setattr(scheduling, "_comm", lambda tid: "dds.ev.0")
+    monkeypatch.setattr(os, "sched_getscheduler", lambda tid: os.SCHED_OTHER)
+    monkeypatch.setattr(os, "sched_getparam", lambda tid: os.sched_param(0))
+    monkeypatch.setattr(os, "sched_setscheduler",
+                        lambda tid, policy, param: calls.append((tid, param.sched_priority)))
+    ok, text = scheduling.apply_priority(52, 49)
+    assert ok and calls == [(101, 52), (102, 49)]
+    assert text.endswith("49 (1 other middleware threads)")
+    calls.clear()
+    with pytest.raises(ValueError, match="allowed an integer in"):
+        scheduling.apply_priority(52, 100)
+    assert calls == []
+
+
+def test_the_nodes_middleware_sits_below_every_loop_of_the_chain():
+    """docs/interface.md: loops at 50 / 51 / 52 (plant / controller / driver); each node's other
+    middleware threads at 49, below all three, so that no node's discovery burst preempts a
+    loop; a node given a lower priority keeps them one below its own, and never below 1."""
+    from maglev_ros import node_main
+    assert node_main.REALTIME_PRIORITIES == {"plant": 50, "controller": 51, "driver": 52}
+    assert [node_main.middleware_priority(p) for p in (50, 51, 52, 80)] == [49, 49, 49, 49]
+    assert [node_main.middleware_priority(p) for p in (10, 1)] == [9, 1]
+
+
 CAP_SYS_NICE = 23  # linux/capability.h
 
 

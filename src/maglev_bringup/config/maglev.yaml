@@ -71,7 +71,7 @@
     gains.yaw.ki: 30510.0
     gains.yaw.kd: 15.32
     gains.yaw.tau: 0.001563
-    realtime_priority: 50  # SCHED_FIFO priority of the node's process; 0: normal scheduler
+    realtime_priority: 51  # SCHED_FIFO priority of the node's process; 0: normal scheduler
 
 /**/driver:
   ros__parameters:
@@ -98,4 +98,4 @@
     fault.coil.H: 'none'
     fault.coil.I: 'none'
     fault.coil.J: 'none'
-    realtime_priority: 50  # SCHED_FIFO priority of the node's process; 0: normal scheduler
+    realtime_priority: 52  # SCHED_FIFO priority of the node's process; 0: normal scheduler

@@ -188,7 +188,7 @@ SPEC = ParameterSpec([
     Param("coil_names", list(COIL_NAMES), "element order of the coil arrays", when=READ_ONLY),
     Param("sensor_names", list(DEFAULT.sensor_names), "element order of the sensor arrays",
           when=READ_ONLY),
-    node_main.REALTIME_PRIORITY_ROW,
+    node_main.realtime_priority_row("controller"),
 ])
 #: Start-up-only parameters (a run-time change is refused).
 FIXED_PARAMETERS = SPEC.names(STARTUP)

@@ -158,7 +158,7 @@ SPEC = ParameterSpec([
             "current); at once", choices=amplifier_core.CHANNEL_FAULTS) for c in COIL_NAMES],
     Param("coil_names", list(COIL_NAMES), "element order of coil_currents and "
           "coil_currents/command", when=READ_ONLY),
-    node_main.REALTIME_PRIORITY_ROW,
+    node_main.realtime_priority_row("driver"),
 ])
 PARAMETER_NAMES = SPEC.names()
 #: The injected channel faults' parameters: ``fault.coil.<coil>``.

@@ -7,13 +7,27 @@ from __future__ import annotations
 from maglev_ros import scheduling
 from maglev_ros.parameters import STARTUP, Parameter
 
-#: Default of every node's ``realtime_priority`` (SCHED_FIFO; ros2_control's default too).
-REALTIME_PRIORITY = 50
-#: The row every node's parameter table has.
-REALTIME_PRIORITY_ROW = Parameter(
-    scheduling.PARAMETER, REALTIME_PRIORITY,
-    scheduling.DESCRIPTION + "; not applied on simulated time (lockstep)",
-    low=0, high=scheduling.MAX_PRIORITY, when=STARTUP)
+#: Defaults of the nodes' ``realtime_priority`` (SCHED_FIFO), by their stage in the loop's
+#: chain plant -> controller -> driver -> plant: each stage one above the stage before it, so
+#: that a sample on its way to its answer preempts what an earlier stage does after its publish
+#: (the plant's step, the controller's other topics) or another loop at the base priority,
+#: instead of waiting behind it on a shared core (SCHED_FIFO does not preempt at one priority;
+#: BENCHMARKS.md, "Why the loop was late"). The base, 50, is ros2_control's default.
+REALTIME_PRIORITIES = {"plant": 50, "controller": 51, "driver": 52}
+
+
+def realtime_priority_row(node_name: str) -> Parameter:
+    """The ``realtime_priority`` row of a node's parameter table, with its stage's default."""
+    return Parameter(scheduling.PARAMETER, REALTIME_PRIORITIES[node_name],
+                     scheduling.DESCRIPTION + "; not applied on simulated time (lockstep)",
+                     low=0, high=scheduling.MAX_PRIORITY, when=STARTUP)
+
+
+def middleware_priority(priority: int) -> int:
+    """The priority of a node's other middleware threads (discovery, events) for a loop at
+    ``priority``: one below the lowest default loop priority, or below ``priority`` if that is
+    lower, so that no node's discovery burst preempts any node's loop."""
+    return max(1, min(priority, min(REALTIME_PRIORITIES.values())) - 1)
 
 
 def realtime_priority(node, priority: int, simulated_time: bool) -> int:
@@ -38,7 +52,7 @@ def apply_realtime_priority(node, priority: int) -> str:
     ``node.scheduling`` for the diagnostics."""
     ok = True
     if priority:
-        ok, node.scheduling = scheduling.apply_priority(priority)
+        ok, node.scheduling = scheduling.apply_priority(priority, middleware_priority(priority))
     (node.get_logger().info if ok else node.get_logger().warning)(
         f"scheduling: {node.scheduling}")
     return node.scheduling

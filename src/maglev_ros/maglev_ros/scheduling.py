@@ -5,7 +5,7 @@ does with its ``thread_priority``, and a warning naming the reason when the syst
 Every thread of the process is moved, the middleware's too: the loop's latency is the Python
 callback plus Fast DDS's receive and send threads, and a sample should not wait behind a batch
 job or a test process for its core. The loop thread and the threads that receive its data run at
-the priority, the rest of the middleware (discovery, events) one below (``apply_priority``;
+the priority, the rest of the middleware (discovery, events) below it (``apply_priority``;
 BENCHMARKS.md, "Why the loop was late"). The kernel's real-time
 throttling (``/proc/sys/kernel/sched_rt_runtime_us``, 95 % by default) keeps a runaway node from
 locking the machine. Needs CAP_SYS_NICE (root has it unless dropped) or an ``rtprio`` limit
@@ -14,7 +14,7 @@ locking the machine. Needs CAP_SYS_NICE (root has it unless dropped) or an ``rtp
 
 import os
 import threading
-from typing import Tuple
+from typing import Optional, Tuple
 
 MAX_PRIORITY = 99
 PARAMETER = "realtime_priority"
@@ -56,10 +56,12 @@ def _comm(tid: int) -> str:
         return ""
 
 
-def apply_priority(priority: int) -> Tuple[bool, str]:
+def apply_priority(priority: int, below: Optional[int] = None) -> Tuple[bool, str]:
     """Put this process on SCHED_FIFO: the calling thread (the node's loop: its executor) and
     the middleware's user-data receive threads (``receives_data``) at ``priority``, every other
-    thread (Fast DDS's discovery receive, event and other threads) one below it. Discovery bursts
+    thread (Fast DDS's discovery receive, event and other threads) at ``below`` (default: one
+    below ``priority``; the nodes give one below the lowest of their loops,
+    ``node_main.middleware_priority``). Discovery bursts
     (a participant joining) then never hold the loop off its core, and the loop thread, woken by
     a sample, does not preempt the receive thread still delivering it (at one priority below,
     it did, then blocked on the reader's lock the receive thread held: four wake-ups per sample
@@ -72,7 +74,7 @@ def apply_priority(priority: int) -> Tuple[bool, str]:
     if not hasattr(os, "sched_setscheduler"):
         return False, "normal scheduler: SCHED_FIFO is not available on this platform"
     loop = threading.get_native_id()
-    below = max(priority - 1, 1)
+    below = max(priority - 1, 1) if below is None else check_priority(below)
     done, receivers = [], 0
     try:
         for tid in _threads():

@@ -123,7 +123,7 @@ SPEC = ParameterSpec([
               "hall_voltages", when=READ_ONLY),
     Parameter("coil_names", list(COIL_NAMES), "coils, in the order of coil_currents",
               when=READ_ONLY),
-    node_main.REALTIME_PRIORITY_ROW,
+    node_main.realtime_priority_row("plant"),
 ])
 
 
