@@ -574,6 +574,15 @@ def run_paced_alone(rate_hz: float, seconds: float, shape: str,
                                  else None)}
 
 
+def _scheduling_column(scheduling_: Dict[str, str], nodes) -> str:
+    """The nodes' scheduling for the table: one value when all are alike, else per node in the
+    table's node order."""
+    values = [scheduling_[n] for n in nodes if n in scheduling_]
+    if not values:
+        return "–"
+    return values[0] if len(set(values)) == 1 else " / ".join(values)
+
+
 def node_main_priority() -> tuple:
     """The nodes' default realtime_priority, by stage (plant, controller, driver): the paced
     ring's origin and relays run with them."""
@@ -909,7 +918,7 @@ def figures_markdown(r: dict) -> str:
                 f"{g['unanswered']} | {' / '.join(_f(cpu.get(n), '{:.0f}') for n in nodes)} | "
                 f"{_f(g.get('machine_busy_pct'), '{:.0f}')} | "
                 f"{' / '.join(_f(rss.get(n), '{:.0f}') for n in nodes)} | "
-                f"{' / '.join(sorted(set(g.get('scheduling', {}).values()))) or '–'} | "
+                f"{_scheduling_column(g.get('scheduling', {}), nodes)} | "
                 f"{g.get('driver_state_after', '–')} |")
         rt = [(k, g) for k, g in stacks if g.get("windows") and k != "lockstep"]
         if rt:

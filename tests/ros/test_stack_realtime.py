@@ -88,10 +88,9 @@ def test_every_thread_of_the_realtime_nodes_runs_at_their_realtime_priority(real
     rtprio limit) the nodes run on the normal scheduler (and say so in their log and
     diagnostics)."""
     stack, _ = realtime_stack
-    fifo = may_use_fifo(max(DEFAULT_PRIORITIES.values()))
     assert set(stack.processes) == set(DEFAULT_PRIORITIES)
     for name, proc in stack.processes.items():
-        if fifo:
+        if may_use_fifo(DEFAULT_PRIORITIES[name]):
             # the other middleware threads below every loop of the chain
             top, below = f"SCHED_FIFO {DEFAULT_PRIORITIES[name]}", "SCHED_FIFO 49"
             assert thread_policies(proc.pid) == {top, below}, name

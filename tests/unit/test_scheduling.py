@@ -66,8 +66,9 @@ def test_the_other_middleware_threads_go_to_the_priority_given(monkeypatch):
     assert ok and calls == [(101, 52), (102, 49)]
     assert text.endswith("49 (1 other middleware threads)")
     calls.clear()
-    with pytest.raises(ValueError, match="allowed an integer in"):
-        scheduling.apply_priority(52, 100)
+    for below in (100, 53, 0, 49.0):  # above the loop, not a FIFO priority, not an integer
+        with pytest.raises(ValueError, match=r"below = .* is invalid: allowed an integer in \[1, 52\]"):
+            scheduling.apply_priority(52, below)
     assert calls == []
 
 

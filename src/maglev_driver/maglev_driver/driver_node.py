@@ -469,7 +469,9 @@ class DriverNode(LifecycleNode):
             # the queue still full). Taken here, each as its callback takes it; judged at the
             # next tick.
             self.own_stalls_skipped += 1
-            for msg, _ in rclpy_adapter.take_all(self.command_input.subscription):
+            # taken first: a command's scenario event may set use_sim_time, and LoopInput then
+            # destroys this subscription
+            for msg, _ in list(rclpy_adapter.take_all(self.command_input.subscription)):
                 self._on_command(msg)
             return
         try:

@@ -25,8 +25,10 @@ def realtime_priority_row(node_name: str) -> Parameter:
 
 def middleware_priority(priority: int) -> int:
     """The priority of a node's other middleware threads (discovery, events) for a loop at
-    ``priority``: one below the lowest default loop priority, or below ``priority`` if that is
-    lower, so that no node's discovery burst preempts any node's loop."""
+    ``priority``: one below the lowest default loop priority, or one below ``priority`` if that
+    is lower, so that with the default priorities no node's discovery burst preempts any
+    node's loop. (It knows the defaults, not the other nodes' settings: with other priorities
+    that holds only where every loop is at 50 or above.)"""
     return max(1, min(priority, min(REALTIME_PRIORITIES.values())) - 1)
 
 

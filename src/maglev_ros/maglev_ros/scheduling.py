@@ -74,7 +74,11 @@ def apply_priority(priority: int, below: Optional[int] = None) -> Tuple[bool, st
     if not hasattr(os, "sched_setscheduler"):
         return False, "normal scheduler: SCHED_FIFO is not available on this platform"
     loop = threading.get_native_id()
-    below = max(priority - 1, 1) if below is None else check_priority(below)
+    if below is None:
+        below = max(priority - 1, 1)
+    elif not (isinstance(below, int) and not isinstance(below, bool) and 1 <= below <= priority):
+        raise ValueError(f"below = {below!r} is invalid: allowed an integer in [1, {priority}] "
+                         "(the middleware's other threads, at most the loop's priority)")
     done, receivers = [], 0
     try:
         for tid in _threads():

@@ -108,7 +108,10 @@ class LoopInput:
     ``contract.input_qos(simulated)``: best effort on the system clock, reliable on simulated
     time (the lockstep plant steps once per answer). Made again, with the other QoS, when a set
     ``use_sim_time`` changes ``catch_up.simulated``; ``subscription`` is the current one.
-    ``kwargs`` go to ``create_subscription`` (event callbacks)."""
+    ``kwargs`` go to ``create_subscription`` (event callbacks). The remake runs in the
+    parameter callback, on the executor's thread (rclpy's parameter services; a
+    ``set_parameters`` from another thread while the executor waits is unsafe, as for any
+    entity rclpy destroys)."""
 
     def __init__(self, node, catch_up: ClockCatchUp, msg_type, topic: str, callback,
                  **kwargs) -> None:
