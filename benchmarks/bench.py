@@ -21,7 +21,10 @@ in one run on one machine, the stack against the best the middleware and the num
   current, CPU and peak RSS per node. The plant measures this itself (``maglev_sim.plant_node``,
   "Loop timing": publish time of sample k, rmw reception time of the first delivered-current
   message after it) and writes every sample to ``MAGLEV_PLANT_TIMING_FILE``; no 1 kHz observer
-  process steals CPU;
+  process steals CPU. Beside them, per window and per second, the host's steal
+  (``host_steal_ms_per_s_windows``, ``per_second_steal_ms``: the time the VM's host took its
+  vCPUs away, ``maglev_tools.host``) and the on-time share of the seconds it stole less than a
+  tick in (``on_time_pct_quiet_host_seconds``, ``quiet_host_seconds``);
 - ``lockstep``: cycles per second of the three-node stack in lockstep mode and ``ratio_to_raw``
   against the ring (``bound_ratio_to_raw``: the lockstep-shaped ring's);
 - ``offline``: ``maglev_sim.closed_loop.ClosedLoop`` (nonlinear plant, 1 kHz, its compiled
@@ -58,6 +61,7 @@ from typing import Callable, Dict, List, Optional
 import numpy as np
 
 from maglev_ros import scheduling
+from maglev_tools import host
 
 GOALS = {
     "realtime_1khz.on_time_pct": (">=", 99.9),
@@ -369,6 +373,18 @@ def _window_figures(rec: np.ndarray, t0_ns: int, t1_ns: int, period_ns: float) -
     return out
 
 
+def _window_steal_ms(t0_ns: int, seconds: float) -> List[Optional[float]]:
+    """Sleep through a window that began at ``t0_ns`` (time.time_ns), reading the host's steal
+    at each whole second of it: the steal of every second [ms, over all CPUs], aligned with
+    ``_window_figures``' seconds."""
+    samples = [host.read_steal_s()]
+    for k in range(1, int(seconds) + 1):
+        time.sleep(max(0.0, (t0_ns + k * 1_000_000_000 - time.time_ns()) * 1e-9))
+        samples.append(host.read_steal_s())
+    time.sleep(max(0.0, (t0_ns + int(seconds * 1e9) - time.time_ns()) * 1e-9))
+    return host.steal_ms_per_interval(samples)
+
+
 def _summary(windows: List[dict], prefix: str = "") -> dict:
     """Figures over the windows: the worst window's on-time share and the worst p99, every
     window's share, and the per-second distribution over all windows."""
@@ -433,15 +449,10 @@ def run_stack(rate_hz: float = 1000.0, seconds: float = 10.0, lockstep: bool = F
             raise RuntimeError(f"the plant did not start stepping (logs in {stack.log_dir})")
         levitated = False
         if levitate and not lockstep:
-            deadline = time.monotonic() + 30.0
-            while time.monotonic() < deadline:
-                r = ros.client.trigger("controller/levitate", timeout_s=10.0)
-                if r.success:
-                    levitated = True
-                    break
-                time.sleep(0.2)  # no sample yet, or the loop not yet at its rate
-            if not levitated:
+            r = ros.client.levitate(timeout_s=30.0)  # asked again while it has no sample yet
+            if not r.success:
                 raise RuntimeError(f"levitate refused: {r.message}")
+            levitated = True
         elif levitate:
             levitated = True  # levitate_after_cycles
         if baseline:
@@ -462,9 +473,10 @@ def run_stack(rate_hz: float = 1000.0, seconds: float = 10.0, lockstep: bool = F
         ring_cpu0 = _pids_cpu_s(ring_run.pids()) if ring_run is not None else None
         sys0 = _cpu_times()
         w0 = time.monotonic()
+        steal = []  # the host's steal per second of each window [ms] (maglev_tools.host)
         for _ in range(windows):
             t0_ns = time.time_ns()
-            time.sleep(seconds)
+            steal.append(_window_steal_ms(t0_ns, seconds))
             spans.append((t0_ns, time.time_ns()))
         w1 = time.monotonic()
         sys1 = _cpu_times()
@@ -509,7 +521,15 @@ def run_stack(rate_hz: float = 1000.0, seconds: float = 10.0, lockstep: bool = F
     rec = np.load(timing_file)
     period_ns = 1e9 / rate_hz
     ws = [_window_figures(rec, a, b, period_ns) for a, b in spans]
+    for w, ms in zip(ws, steal):
+        w["per_second_steal_ms"] = ms
+        known = [v for v in ms if v is not None]
+        w["host_steal_ms_per_s"] = round(sum(known) / len(known), 1) if known else None
     out["windows"] = ws
+    out["host_steal_ms_per_s_windows"] = [w["host_steal_ms_per_s"] for w in ws]
+    out["on_time_pct_quiet_host_seconds"], out["quiet_host_seconds"] = host.share_by_steal(
+        [(p, ms) for w in ws for p, ms in zip(w["per_second_on_time_pct"],
+                                              w["per_second_steal_ms"])])
     for key in ("seconds", "samples", "achieved_rate_hz", "unanswered", "latency_p50_us",
                 "latency_p999_us", "latency_max_us"):
         vals = [w[key] for w in ws if w[key] is not None]
@@ -925,8 +945,9 @@ def figures_markdown(r: dict) -> str:
             lines += ["", "Windows (the goals read the worst); the paced ring (three processes, "
                       "one round trip per tick, no numerics, the nodes' scheduling) ran beside "
                       "the stack in the same windows:", "",
-                      "| run | window | on time % | p99 µs | ring on time % | ring p99 µs |",
-                      "|---|---|---|---|---|---|"]
+                      "| run | window | on time % | p99 µs | ring on time % | ring p99 µs "
+                      "| host steal ms/s |",
+                      "|---|---|---|---|---|---|---|"]
             for k, g in rt:
                 base = g.get("baseline_windows") or [{}] * len(g["windows"])
                 for i, (w, b) in enumerate(zip(g["windows"], base)):
@@ -934,7 +955,8 @@ def figures_markdown(r: dict) -> str:
                                  f"{_f(w['on_time_pct'], '{:.2f}')} | "
                                  f"{_f(w['latency_p99_us'], '{:.0f}')} | "
                                  f"{_f(b.get('on_time_pct'), '{:.2f}')} | "
-                                 f"{_f(b.get('latency_p99_us'), '{:.0f}')} |")
+                                 f"{_f(b.get('latency_p99_us'), '{:.0f}')} | "
+                                 f"{_f(w.get('host_steal_ms_per_s'))} |")
             lines += ["", "| run | per-second on time % min / p5 / median | worst second's p99 µs "
                       "| ring min / p5 / median | ring worst second p99 µs | CPU ms per cycle: "
                       "nodes / ring |", "|---|---|---|---|---|---|"]

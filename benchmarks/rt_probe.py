@@ -179,10 +179,8 @@ def main(argv=None) -> int:
         assert ros.client.wait_for_nodes(("plant", "controller", "driver"), timeout_s=60.0)
         ros.client.activate_driver(timeout_s=60.0)
         assert ros.wait_for_steps("/bench/pose/truth", timeout_s=60.0)
-        for _ in range(0 if args.idle else 150):
-            if ros.client.trigger("controller/levitate", timeout_s=10.0).success:
-                break
-            time.sleep(0.2)
+        if not args.idle:
+            ros.client.levitate(timeout_s=30.0)
         pids = {n: p.pid for n, p in stack.processes.items()}
         if args.pin is not None:
             for pid in pids.values():

@@ -13,7 +13,9 @@ pytestmark = pytest.mark.timeout(300)
 STACK_KEYS = ("achieved_rate_hz", "on_time_pct", "latency_p50_us", "latency_p99_us",
               "peak_rss_mib", "cpu_pct", "samples", "nodes_cpu_ms_per_cycle",
               "on_time_pct_windows", "on_time_pct_per_s_min", "on_time_pct_per_s_p5",
-              "on_time_pct_per_s_median", "worst_second_latency_p99_us")
+              "on_time_pct_per_s_median", "worst_second_latency_p99_us",
+              "host_steal_ms_per_s_windows", "on_time_pct_quiet_host_seconds",
+              "quiet_host_seconds")
 #: the paced ring beside each real-time run (issue: a baseline in the same windows)
 BASELINE_KEYS = ("baseline_on_time_pct", "baseline_latency_p99_us", "baseline_on_time_pct_windows",
                  "baseline_on_time_pct_per_s_min", "baseline_per_second_on_time_pct",
@@ -58,6 +60,11 @@ def test_quick_bench_prints_every_key_and_writes_the_markdown(tmp_path):
     text = out_md.read_text()
     assert "bench:begin" in text and "bench:end" in text and "realtime_1khz" in text
     assert "realtime_1khz.nodes_cpu_ms_per_cycle" in text and "ring on time %" in text
+    assert "host steal ms/s" in text
+    # the host's steal, one figure per second of the window (the machine has /proc/stat)
+    w = res["realtime_1khz"]["windows"][0]
+    assert len(w["per_second_steal_ms"]) == int(w["seconds"] + 1e-6)
+    assert all(v is not None and v >= 0 for v in w["per_second_steal_ms"])
     assert "`ring_lockstep_topics` (free running)" in text and "`paced_stack_topics_2khz`" in text
     print(f"\n[measured, --quick] bench ran in {res['bench_wall_s']} s")
 

@@ -21,11 +21,14 @@ def test_a_short_soak_reports_every_figure_and_leaves_a_bag_that_opens(tmp_path)
     report = json.loads(r.stdout)
     for key in ("on_time_pct", "worst_minute_on_time_pct", "on_time_pct_per_s_min",
                 "unanswered_samples", "watchdog_trips", "rss_growth_mib_per_h", "rss_mib_last",
-                "bag", "bag_mib", "bag_opens"):
+                "bag", "bag_mib", "bag_opens", "relevitations_refused", "host_steal_ms_per_s",
+                "host_steal_ms_per_s_worst_minute", "on_time_pct_quiet_host_seconds",
+                "quiet_host_seconds"):
         assert key in report, key
     print(f"[measured] 30 s soak: {report['on_time_pct']} % on time, "
           f"{report['unanswered_samples']} unanswered, {report['watchdog_trips']} trips")
     assert report["watchdog_trips"] == 0  # the stack never stops itself
+    assert report["host_steal_ms_per_s"] is not None and report["host_steal_ms_per_s"] >= 0
     assert report["seconds"] >= 25  # the plant reported every second of the run
     assert set(report["rss_mib_last"]) == {"plant", "controller", "driver"}
     assert report["bag_opens"]

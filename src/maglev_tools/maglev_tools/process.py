@@ -340,6 +340,17 @@ class Client:
                 "driver", "activate", timeout_s):
             raise RuntimeError("the driver refused to activate (see its log)")
 
+    def levitate(self, timeout_s: float = 30.0, retry_s: float = 0.2):
+        """Ask the controller to levitate until it accepts (it refuses while it has no sample
+        yet, its loop is not yet at its rate, or it is still releasing after a trip);
+        the last answer (``success``, ``message``) after at most ``timeout_s``."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            res = self.trigger("controller/levitate", timeout_s=max(1.0, min(10.0, timeout_s)))
+            if res.success or time.monotonic() + retry_s > deadline:
+                return res
+            self.spin_until(lambda: False, retry_s)
+
     def trigger(self, service: str, timeout_s: float = 10.0):
         from std_srvs.srv import Trigger
         return self.call(Trigger, service, Trigger.Request(), timeout_s)

@@ -1,13 +1,16 @@
 """``maglev soak --minutes M``: the real-time stack kept levitated for M minutes, a set-point
 step every ``step_s`` (z between 0 and +50 µm), watched from a light process: the plant's
-per-second answer timing (``/diagnostics``: answered, unanswered, on time), the driver's
-lifecycle transitions (a watchdog trip deactivates it: counted, then the driver is re-activated
-and the body levitated again, so the run goes on), and each node's resident memory
-(``/proc/<pid>/status``, every 10 s). ``--record`` records every topic beside it.
+per-second answer timing (``/diagnostics``: answered, unanswered, on time) beside the host's
+steal of the same second (``maglev_tools.host``), the driver's lifecycle transitions (a
+watchdog trip deactivates it: counted, then the driver is re-activated and the body levitated
+again, so the run goes on), and each node's resident memory (``/proc/<pid>/status``, every
+10 s). ``--record`` records every topic beside it.
 
 Reported: the on-time share over the run and the worst minute's, unanswered samples, watchdog
-trips, the RSS growth per node in MiB/h (least-squares slope after a 2-minute warm-up), and
-with ``--record`` the bag's size and whether ``rosbags`` opens it.
+trips (and re-levitations the controller refused), the RSS growth per node in MiB/h
+(least-squares slope after a 2-minute warm-up), the host's steal (mean per second, the worst
+minute's, and the on-time share of the seconds it stole less than one tick in), and with
+``--record`` the bag's size and whether ``rosbags`` opens it.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ from typing import Callable, Dict, List, Optional, Tuple
 import numpy as np
 
 from maglev_ros import contract
-from maglev_tools import bag, process
+from maglev_tools import bag, host, process
 
 #: The RSS slope leaves out this much of the start (allocations that settle) [s].
 WARM_UP_S = 120.0
@@ -54,11 +57,12 @@ def growth_mib_per_h(samples: List[Tuple[float, float]], warm_up_s: float = WARM
 
 @dataclass
 class Seconds:
-    """The plant's per-second reports: (t [s], answered, unanswered, on time)."""
+    """The plant's per-second reports: (t [s], answered, unanswered, on time, the host's
+    steal since the report before [ms] or None)."""
 
-    rows: List[Tuple[float, int, int, int]] = field(default_factory=list)
+    rows: List[Tuple[float, int, int, int, Optional[float]]] = field(default_factory=list)
 
-    def add(self, t: float, values: Dict[str, str]) -> None:
+    def add(self, t: float, values: Dict[str, str], steal_ms: Optional[float] = None) -> None:
         try:
             answered = int(values["answered_samples"])
             unanswered = int(values["unanswered_samples"])
@@ -67,21 +71,39 @@ class Seconds:
             return
         n = answered + unanswered
         on_time = int(round(pct * n / 100.0)) if math.isfinite(pct) else 0
-        self.rows.append((t, answered, unanswered, on_time))
+        self.rows.append((t, answered, unanswered, on_time, steal_ms))
 
     def share(self, lo: float = -math.inf, hi: float = math.inf) -> Optional[float]:
-        sel = [(a, u, o) for t, a, u, o in self.rows if lo <= t < hi]
+        sel = [(a, u, o) for t, a, u, o, _ in self.rows if lo <= t < hi]
         n = sum(a + u for a, u, _ in sel)
         return 100.0 * sum(o for _, _, o in sel) / n if n else None
 
-    def worst_minute(self) -> Optional[float]:
+    def steal_ms_per_s(self, lo: float = -math.inf, hi: float = math.inf) -> Optional[float]:
+        """The host's mean steal per reported second in [lo, hi) [ms/s over all CPUs]."""
+        sel = [ms for t, _, _, _, ms in self.rows if lo <= t < hi and ms is not None]
+        return sum(sel) / len(sel) if sel else None
+
+    def minutes(self) -> List[Tuple[float, float]]:
+        """The start [s] and end of every whole minute of the run (the run itself if shorter)."""
         if not self.rows:
-            return None
+            return []
         end = self.rows[-1][0]
-        shares = [self.share(m * 60.0, (m + 1) * 60.0) for m in range(int(end // 60) + 1)
-                  if (m + 1) * 60.0 <= end + 1.0]
-        shares = [s for s in shares if s is not None]
-        return min(shares) if shares else self.share()
+        whole = [(m * 60.0, (m + 1) * 60.0) for m in range(int(end // 60) + 1)
+                 if (m + 1) * 60.0 <= end + 1.0]
+        return whole or [(-math.inf, math.inf)]
+
+    def worst_minute(self) -> Optional[float]:
+        return min((s for s in (self.share(a, b) for a, b in self.minutes()) if s is not None),
+                   default=None)
+
+    def worst_minute_span(self) -> Optional[Tuple[float, float]]:
+        spans = [(self.share(a, b), (a, b)) for a, b in self.minutes()]
+        spans = [x for x in spans if x[0] is not None]
+        return min(spans)[1] if spans else None
+
+    def per_second(self) -> List[Tuple[float, Optional[float]]]:
+        """(on-time share [%], steal [ms]) of every reported second with samples."""
+        return [(100.0 * o / (a + u), ms) for _, a, u, o, ms in self.rows if a + u]
 
 
 def run(minutes: float, record_dir: Optional[str] = None, step_s: float = 5.0,
@@ -100,6 +122,8 @@ def run(minutes: float, record_dir: Optional[str] = None, step_s: float = 5.0,
                           log_dir=pathlib.Path(log_dir) if log_dir else None)
     seconds = Seconds()
     trips: List[float] = []
+    refused: List[str] = []  # re-levitations after a trip that the controller refused
+    steal_last: List[Optional[float]] = [host.read_steal_s()]
     rss: Dict[str, List[Tuple[float, float]]] = {}
     t_start = time.monotonic()
     recorder = thread = None
@@ -113,7 +137,11 @@ def run(minutes: float, record_dir: Optional[str] = None, step_s: float = 5.0,
     def on_diag(msg) -> None:
         for st in msg.status:
             if st.name.startswith(plant_name):
-                seconds.add(time.monotonic() - t_start, {kv.key: kv.value for kv in st.values})
+                now_steal = host.read_steal_s()
+                steal_ms = host.steal_ms_per_interval([steal_last[0], now_steal])[0]
+                steal_last[0] = now_steal
+                seconds.add(time.monotonic() - t_start, {kv.key: kv.value for kv in st.values},
+                            steal_ms)
 
     def on_transition(msg) -> None:
         if msg.goal_state.label == "inactive" and msg.start_state.label == "deactivating":
@@ -141,7 +169,7 @@ def run(minutes: float, record_dir: Optional[str] = None, step_s: float = 5.0,
             raise RuntimeError("the nodes did not all join the graph within 60 s")
         client.activate_driver(timeout_s=60.0)
         client.spin_until(lambda: False, 1.0)
-        res = client.trigger("controller/levitate", timeout_s=10.0)
+        res = client.levitate(timeout_s=30.0)
         if not res.success:
             raise RuntimeError(f"levitate refused: {res.message}")
         write(f"soak: levitated; {minutes:g} min, a z step every {step_s:g} s")
@@ -174,11 +202,16 @@ def run(minutes: float, record_dir: Optional[str] = None, step_s: float = 5.0,
                 rearmed = len(trips)
                 write(f"soak: watchdog trip at {trips[-1] / 60:.2f} min: the driver is "
                       "re-activated and the body levitated again")
+                # the controller refuses to levitate until its release after the trip is
+                # over: asked again until it accepts, or the refusal is counted
                 try:
                     client.activate_driver(timeout_s=10.0)
-                    client.spin_until(lambda: False, 0.5)
-                    client.trigger("controller/levitate", timeout_s=10.0)
+                    res = client.levitate(timeout_s=30.0)
+                    if not res.success:
+                        refused.append(res.message)
+                        write(f"soak: levitating again was refused: {res.message}")
                 except (TimeoutError, RuntimeError) as err:
+                    refused.append(str(err))
                     write(f"soak: re-arming failed: {err}")
             client.executor.spin_once(timeout_sec=0.05)
         client.trigger("controller/land", timeout_s=10.0)
@@ -204,16 +237,25 @@ def run(minutes: float, record_dir: Optional[str] = None, step_s: float = 5.0,
         except Exception as err:  # noqa: BLE001 -- reported
             out["bag_opens"] = False
             out["bag_error"] = repr(err)
-    unanswered = sum(u for _, _, u, _ in seconds.rows)
+    unanswered = sum(u for _, _, u, _, _ in seconds.rows)
+    per_s = seconds.per_second()
+    quiet_pct, quiet_n = host.share_by_steal(per_s)
+    worst = seconds.worst_minute_span()
     out.update({
         "on_time_pct": _round(seconds.share()),
         "worst_minute_on_time_pct": _round(seconds.worst_minute()),
         "seconds": len(seconds.rows),
-        "on_time_pct_per_s_min": _round(min((100.0 * o / (a + u) for _, a, u, o in seconds.rows
-                                             if a + u), default=None)),
+        "on_time_pct_per_s_min": _round(min((p for p, _ in per_s), default=None)),
         "unanswered_samples": unanswered,
         "watchdog_trips": len(trips),
         "watchdog_trips_at_min": [round(t / 60.0, 2) for t in trips],
+        "relevitations_refused": len(refused),
+        # the host's steal: what a VM's guest cannot hold its deadlines through
+        "host_steal_ms_per_s": _round(seconds.steal_ms_per_s(), 1),
+        "host_steal_ms_per_s_worst_minute": _round(
+            seconds.steal_ms_per_s(*worst) if worst else None, 1),
+        "on_time_pct_quiet_host_seconds": _round(quiet_pct),
+        "quiet_host_seconds": quiet_n,
         "rss_growth_mib_per_h": {n: _round(growth_mib_per_h(v), 2) for n, v in rss.items()},
         "rss_mib_last": {n: _round(v[-1][1], 1) for n, v in rss.items() if v},
         "recorder_error": repr(errors[0]) if errors else "",
@@ -233,6 +275,8 @@ def passed(report: Dict[str, object]) -> List[str]:
         out.append(f"on time {report.get('on_time_pct')} % (goal >= 99.9)")
     if report["watchdog_trips"]:
         out.append(f"{report['watchdog_trips']} watchdog trips (goal 0)")
+    if report.get("relevitations_refused"):
+        out.append(f"{report['relevitations_refused']} re-levitations refused after a trip")
     for n, g in report["rss_growth_mib_per_h"].items():
         if g is not None and g > 5.0:
             out.append(f"{n} RSS grows {g} MiB/h (goal <= 5)")
@@ -247,6 +291,11 @@ def format_report(report: Dict[str, object]) -> str:
              f"{report['worst_minute_on_time_pct']} %, worst second "
              f"{report['on_time_pct_per_s_min']} %), {report['unanswered_samples']} unanswered,"
              f" {report['watchdog_trips']} watchdog trips",
+             f"  host steal {report['host_steal_ms_per_s']} ms/s (worst minute "
+             f"{report['host_steal_ms_per_s_worst_minute']} ms/s); on time "
+             f"{report['on_time_pct_quiet_host_seconds']} % in the "
+             f"{report['quiet_host_seconds']} s with less than "
+             f"{host.QUIET_STEAL_MS:g} ms of steal",
              "  RSS growth [MiB/h]: " + ", ".join(f"{n} {g}" for n, g in
                                                  report["rss_growth_mib_per_h"].items())
              + "  (now " + ", ".join(f"{n} {m} MiB" for n, m in report["rss_mib_last"].items())
