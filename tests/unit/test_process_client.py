@@ -93,3 +93,34 @@ def test_a_request_left_unanswered_times_out_and_its_late_answer_reaches_no_late
     assert r.message == "answer 2" and len(served) == 2
     # the first request's answer came too, and was dropped: its future was given up
     assert len(futures) == 2 and not futures[0].done()
+
+
+def _refusing_levitate(server, refusals):
+    """A controller/levitate that refuses the first ``refusals`` calls (as the controller does
+    while it still releases the coils after a trip); the list of calls."""
+    served = []
+
+    def answer(request, response):
+        served.append(1)
+        response.success = len(served) > refusals
+        response.message = "levitating" if response.success else "releasing the coils"
+        return response
+    server.create_service(Trigger, "/pc/controller/levitate", answer)
+    return served
+
+
+def test_levitate_asks_again_until_the_controller_accepts(client_and_server):
+    client, server = client_and_server
+    served = _refusing_levitate(server, refusals=3)
+    with _spinning(server):
+        res = client.levitate(timeout_s=30.0, retry_s=0.01)
+    assert res.success and res.message == "levitating" and len(served) == 4
+
+
+def test_levitate_gives_the_last_refusal_once_its_time_is_over(client_and_server):
+    client, server = client_and_server
+    served = _refusing_levitate(server, refusals=10**6)
+    with _spinning(server):
+        res = client.levitate(timeout_s=0.3, retry_s=0.05)
+    assert not res.success and res.message == "releasing the coils"
+    assert 2 <= len(served) < 100  # asked again, then given up
