@@ -160,6 +160,10 @@ def test_the_same_script_in_real_time_reports_how_late_each_event_was(tmp_path):
         # applied at the first cycle at or after its time: never early
         assert e["late_ms"] >= 0.0, e
         assert e["applied_s"] == pytest.approx(e["t_s"] + e["late_ms"] * 1e-3, abs=1e-6)
+    # the loop's own timing over the run's seconds (the plant's /diagnostics) and the host's
+    # steal meanwhile, beside the step table: what a real-time run's figures stand on
+    assert 0.0 <= report["loop_on_time_pct"] <= 100.0 and report["loop_unanswered"] >= 0
+    assert report["host_steal_ms_per_s"] is not None and report["host_steal_ms_per_s"] >= 0.0
 
 
 FAULTS = """\

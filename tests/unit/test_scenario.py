@@ -216,3 +216,48 @@ def test_a_count_rate_refuses_a_period_window_or_slack_that_is_not_positive():
         name = next(iter(kwargs))
         with pytest.raises(ValueError, match=name):
             sr.CountRate(**args)
+
+
+def _plant_seconds(shares):
+    """The plant's per-second reports at t = 1, 2, ... s: 1000 samples each, the given on-time
+    shares [%] and 5 unanswered samples in each late second."""
+    from maglev_tools import soak
+
+    s = soak.Seconds()
+    for k, pct in enumerate(shares, start=1):
+        s.add(float(k), {"answered_samples": str(1000 if pct == 100 else 995),
+                         "unanswered_samples": "0" if pct == 100 else "5",
+                         "on_time_pct": f"{pct:.2f}"})
+    return s
+
+
+def test_the_loop_timing_of_a_run_is_over_the_reports_of_its_own_seconds():
+    """A run from t = 2.5 s to 5.5 s: the reports at 4 and 5 s cover seconds inside it; those at
+    1, 2 and 3 s (before or across its start) and at 6 s (after it) do not count."""
+    s = _plant_seconds([50.0, 50.0, 50.0, 100.0, 90.0, 50.0])
+    pct, unanswered = sr.loop_timing(s, 2.5, 5.5)
+    assert pct == pytest.approx(95.0) and unanswered == 5
+    assert sr.loop_timing(s, 10.0, 10.5) == (None, None)  # no report of that span
+
+
+def _report(**kw):
+    r = sr.Report("demo", "bags/x", False, failures=["expect.all.settling_ms: ..."], bounds=1)
+    for k, v in kw.items():
+        setattr(r, k, v)
+    return r
+
+
+def test_a_failed_real_time_run_on_a_late_loop_or_a_stealing_host_says_so():
+    late = _report(loop_on_time_pct=97.5, loop_unanswered=12, host_steal_ms_per_s=3.0)
+    stolen = _report(loop_on_time_pct=99.95, loop_unanswered=0, host_steal_ms_per_s=40.0)
+    held = _report(loop_on_time_pct=99.95, loop_unanswered=0, host_steal_ms_per_s=2.0)
+    assert sr.late_loop(late) and sr.late_loop(stolen) and not sr.late_loop(held)
+    text = sr.format_report(late)
+    assert "loop: 97.50 % of the samples answered on time, 12 unanswered" in text
+    assert "the host's steal 3.0 ms/s" in text
+    assert "the loop itself was late in this run" in text
+    assert "the loop itself was late" not in sr.format_report(held)
+    # lockstep: no loop line (the loop waits for every answer on plant time)
+    lock = sr.Report("demo", "bags/x", True, bounds=1)
+    assert "loop:" not in sr.format_report(lock)
+    assert sr.late_loop(lock) is False

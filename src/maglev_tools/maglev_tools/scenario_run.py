@@ -46,7 +46,7 @@ from typing import Callable, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from maglev_ros import cdr, contract, events as ev
-from maglev_tools import bag, plot, process, scenario as sc
+from maglev_tools import bag, host, plot, process, scenario as sc, soak
 
 #: Lockstep: how far the plant may run ahead of the recorder's last truth pose [s].
 LEAD_S = 0.1
@@ -98,6 +98,12 @@ class Report:
     png: str = ""
     bounds: int = 0
     t0_s: float = 0.0  # real time: the wall time (s since the epoch) of the scenario's 0
+    #: real time: the loop's answers on time over the run (the plant's per-second
+    #: /diagnostics in the bag) and the host's steal meanwhile (maglev_tools.host): a step
+    #: response measured on a late loop says more about the machine than about the controller
+    loop_on_time_pct: Optional[float] = None
+    loop_unanswered: Optional[int] = None
+    host_steal_ms_per_s: Optional[float] = None
 
     @property
     def exit_code(self) -> int:
@@ -108,6 +114,9 @@ class Report:
                 "lockstep": self.lockstep, "steps": self.steps, "failures": self.failures,
                 "events": self.events, "waits": self.waits, "counts": self.counts,
                 "plant_time_s": self.plant_time_s, "t0_s": self.t0_s,
+                "loop_on_time_pct": self.loop_on_time_pct,
+                "loop_unanswered": self.loop_unanswered,
+                "host_steal_ms_per_s": self.host_steal_ms_per_s,
                 "passed": not self.failures}
 
 
@@ -307,6 +316,7 @@ class _Run:
         self._bound: Tuple[tuple, float] = ((), 0)  # _limit's bound of the unaccepted events
         self._rate: Optional[CountRate] = None  # _loop_at_rate
         self.diag: Dict[str, Tuple[int, str, Dict[str, str]]] = {}
+        self.loop_seconds = soak.Seconds()  # the plant's per-second reports, by wall time [s]
         self.taps: deque = deque()
         self.spans = Spans()
         self.horizon_ns = -1
@@ -433,6 +443,8 @@ class _Run:
         for st in msg.status:
             level = st.level[0] if isinstance(st.level, bytes) else int(st.level)
             self.diag[st.name] = (level, st.message, {kv.key: kv.value for kv in st.values})
+            if st.name.startswith(f"{self.ns}/plant"):
+                self.loop_seconds.add(time.monotonic(), self.diag[st.name][2])
 
     def _value(self, node: str, key: str) -> Optional[str]:
         d = self.report_of(node)
@@ -771,9 +783,12 @@ def run(scenario: sc.Scenario, out_dir="bags", lockstep: bool = False,
              actions)
     played = waits = None
     end_ns = 0
+    steal = [None, None]
     try:
         r.start()
+        steal[0], w0 = host.read_steal_s(), time.monotonic()
         played, waits, end_ns = r.play()
+        steal[1], w1 = host.read_steal_s(), time.monotonic()
     except KeyboardInterrupt:
         raise RunError("interrupted; the bag so far is closed") from None
     finally:
@@ -793,10 +808,27 @@ def run(scenario: sc.Scenario, out_dir="bags", lockstep: bool = False,
     report = Report(scenario.name, str(out), lockstep, events=played, waits=waits,
                     counts=result.counts, plant_time_s=end_ns * 1e-9,
                     bounds=len(scenario.expect), t0_s=r.t0_ns * 1e-9)
+    if not lockstep:
+        if None not in steal and w1 > w0:
+            report.host_steal_ms_per_s = round(1e3 * (steal[1] - steal[0]) / (w1 - w0), 1)
+        report.loop_on_time_pct, report.loop_unanswered = loop_timing(
+            r.loop_seconds, w0, w1) if played is not None else (None, None)
     if scenario.record != "none" and steps:
         evaluate(scenario, report, png)
     (out / "scenario.json").write_text(json.dumps(report.as_dict(), indent=2) + "\n")
     return report
+
+
+def loop_timing(seconds: soak.Seconds, t0_s: float, t1_s: float
+                ) -> Tuple[Optional[float], Optional[int]]:
+    """(the share of the plant's samples answered within their period [%], the unanswered
+    ones) over the plant's per-second reports of a run from ``t0_s`` to ``t1_s``: each covers
+    the second before it came, so those that came in [t0_s + 1, t1_s); (None, None) without
+    one."""
+    share = seconds.share(t0_s + 1.0, t1_s)
+    if share is None:
+        return None, None
+    return round(share, 3), sum(row[2] for row in seconds.rows if t0_s + 1.0 <= row[0] < t1_s)
 
 
 def evaluate(scenario: sc.Scenario, report: Report, png: bool = True) -> None:
@@ -818,6 +850,18 @@ def evaluate(scenario: sc.Scenario, report: Report, png: bool = True) -> None:
         report.png = str(plot.plot(path, responses=responses))
 
 
+def late_loop(report: Report) -> bool:
+    """Whether a real-time run's loop missed the real-time goal (99.9 % of the samples answered
+    on time) or the host stole at least a tick per second (``host.QUIET_STEAL_MS``)."""
+    return ((report.loop_on_time_pct is not None and report.loop_on_time_pct < 99.9)
+            or (report.host_steal_ms_per_s is not None
+                and report.host_steal_ms_per_s >= host.QUIET_STEAL_MS))
+
+
+def _f(v, fmt: str) -> str:
+    return "?" if v is None else fmt.format(v)
+
+
 def format_report(report: Report) -> str:
     lines = ["", "Step responses (truth; precision: +-3 sigma over the last 200 ms of each "
                  "hold)", plot.format_table(report.steps) if report.steps else "  (no steps)"]
@@ -833,6 +877,10 @@ def format_report(report: Report) -> str:
     missing = [e for e in report.events if e["applied_s"] is None]
     for e in missing:
         lines.append(f"  event on line {e['line']} ({e['action']}): no 'applied' status came")
+    if report.loop_on_time_pct is not None or report.host_steal_ms_per_s is not None:
+        lines.append(f"loop: {_f(report.loop_on_time_pct, '{:.2f}')} % of the samples answered "
+                     f"on time, {report.loop_unanswered} unanswered (the plant's /diagnostics); "
+                     f"the host's steal {_f(report.host_steal_ms_per_s, '{:.1f}')} ms/s")
     lines.append(f"bag: {report.bag}  ({report.plant_time_s:.3f} s)")
     for topic, n in sorted(report.counts.items()):
         lines.append(f"  {topic:40s}{n:8d} msgs")
@@ -841,6 +889,11 @@ def format_report(report: Report) -> str:
     if report.failures:
         lines.append("expect: FAILED")
         lines.extend(f"  {f}" for f in report.failures)
+        if late_loop(report):
+            lines.append("  the loop itself was late in this run (\"loop:\" above): the step "
+                         "responses show the late answers as much as the controller (on a "
+                         "virtual machine, see the host's steal); `--lockstep` plays the same "
+                         "on plant time")
     elif report.bounds:
         lines.append(f"expect: every bound holds ({report.bounds})")
     else:
