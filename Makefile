@@ -32,7 +32,7 @@ PIP_OPTS  := --progress-bar off
 help:
 	@echo 'maglev targets:'
 	@echo '  make venv         create/update .venv (requirements + constraints, editable packages)'
-	@echo '  make test         run the test suite (.venv/bin/python -m pytest)'
+	@echo '  make test         run the test suite (.venv/bin/python -m pytest, two workers)'
 	@echo '  make demo         run .venv/bin/maglev demo (stack, steps, bag under bags/, plot)'
 	@echo '  make bench        run the benchmarks (python benchmarks/bench.py)'
 	@echo '  make clean        remove .venv and caches'
@@ -54,8 +54,12 @@ $(STAMP): requirements.txt constraints.txt $(PKG_FILES) | $(VPY)
 
 venv: $(STAMP)
 
+# Two workers (pytest-xdist): the integration tests, one group, on one of them, one stack at a
+# time; the unit tests beside them on the other. PYTEST_WORKERS=0 runs everything in one process.
+PYTEST_WORKERS ?= 2
+
 test: venv
-	$(VPY) -m pytest $(PYTEST_ARGS)
+	$(VPY) -m pytest $(if $(filter 0,$(PYTEST_WORKERS)),,-n $(PYTEST_WORKERS) --dist loadgroup) $(PYTEST_ARGS)
 
 demo: venv
 	$(VENV)/bin/maglev demo

@@ -3,14 +3,25 @@
 Set at import time, before any test imports rclpy, so that ROS 2 discovery
 stays on this host and parallel test sessions never see each other's
 topics: each session gets its own ROS_DOMAIN_ID, derived from its pid,
-unless the caller already chose one.
+unless the caller already chose one. With pytest-xdist (``make test`` runs two
+workers) worker k of a session uses the session's domain + 1 + k, so the
+workers never see each other's nodes either; the integration tests (tests/ros)
+all run on one worker, one stack at a time, and the unit tests on the other.
 """
 
 import os
 import tempfile
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
+#: the session's domain (the caller's, or derived from the pid of the process that started
+#: the session); pytest-xdist's workers inherit it from their controller
+os.environ.setdefault('MAGLEV_TEST_SESSION_DOMAIN',
+                      os.environ.get('ROS_DOMAIN_ID', str(1 + os.getpid() % 100)))
+_WORKER = os.environ.get('PYTEST_XDIST_WORKER', '')  # 'gw0', 'gw1', ... in an xdist worker
+_SESSION_DOMAIN = int(os.environ['MAGLEV_TEST_SESSION_DOMAIN'])
+os.environ['ROS_DOMAIN_ID'] = str(
+    (_SESSION_DOMAIN + int(_WORKER[2:])) % 100 + 1 if _WORKER.startswith('gw')
+    and _WORKER[2:].isdigit() else _SESSION_DOMAIN)
 # `maglev up` records its stack in $XDG_RUNTIME_DIR: the session's own, so that a stack of the
 # user's (or of another session) is never taken for one of the tests'
 os.environ['XDG_RUNTIME_DIR'] = tempfile.mkdtemp(prefix='maglev-tests-')
@@ -115,3 +126,13 @@ def may_use_fifo():
             status = f.read()
         return _fifo_allowed(priority, status, resource.getrlimit(resource.RLIMIT_RTPRIO)[0])
     return check
+
+
+def pytest_collection_modifyitems(config, items):
+    """The integration tests (real node processes, real time among them) form one
+    pytest-xdist group: they run on one worker, one after another, never beside each other."""
+    if not config.pluginmanager.hasplugin("xdist"):
+        return
+    for item in items:
+        if "ros" in item.path.parts[-3:-1]:
+            item.add_marker(pytest.mark.xdist_group("ros"))
