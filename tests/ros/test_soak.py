@@ -21,7 +21,8 @@ def test_a_short_soak_reports_every_figure_and_leaves_a_bag_that_opens(tmp_path)
     report = json.loads(r.stdout)
     for key in ("on_time_pct", "worst_minute_on_time_pct", "on_time_pct_per_s_min",
                 "unanswered_samples", "watchdog_trips", "rss_growth_mib_per_h", "rss_mib_last",
-                "bag", "bag_mib", "bag_opens", "relevitations_refused", "host_steal_ms_per_s",
+                "bag", "bag_mib", "bag_opens", "relevitations_refused", "watchdog_trips_steal_ms",
+                "host_steal_ms_per_s",
                 "host_steal_ms_per_s_worst_minute", "on_time_pct_quiet_host_seconds",
                 "quiet_host_seconds"):
         assert key in report, key

@@ -122,6 +122,7 @@ def run(minutes: float, record_dir: Optional[str] = None, step_s: float = 5.0,
                           log_dir=pathlib.Path(log_dir) if log_dir else None)
     seconds = Seconds()
     trips: List[float] = []
+    trips_steal_ms: List[Optional[float]] = []
     refused: List[str] = []  # re-levitations after a trip that the controller refused
     steal_last: List[Optional[float]] = [host.read_steal_s()]
     rss: Dict[str, List[Tuple[float, float]]] = {}
@@ -146,6 +147,9 @@ def run(minutes: float, record_dir: Optional[str] = None, step_s: float = 5.0,
     def on_transition(msg) -> None:
         if msg.goal_state.label == "inactive" and msg.start_state.label == "deactivating":
             trips.append(time.monotonic() - t_start)
+            # the host's steal since the last per-second report: a trip beside it is the host's
+            trips_steal_ms.append(host.steal_ms_per_interval([steal_last[0],
+                                                              host.read_steal_s()])[0])
 
     client.node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, on_diag, 50)
     client.node.create_subscription(TransitionEvent,
@@ -249,6 +253,8 @@ def run(minutes: float, record_dir: Optional[str] = None, step_s: float = 5.0,
         "unanswered_samples": unanswered,
         "watchdog_trips": len(trips),
         "watchdog_trips_at_min": [round(t / 60.0, 2) for t in trips],
+        # the steal from the per-second report before each trip to the trip's deactivation
+        "watchdog_trips_steal_ms": trips_steal_ms,
         "relevitations_refused": len(refused),
         # the host's steal: what a VM's guest cannot hold its deadlines through
         "host_steal_ms_per_s": _round(seconds.steal_ms_per_s(), 1),
@@ -290,7 +296,10 @@ def format_report(report: Dict[str, object]) -> str:
              f"  on time {report['on_time_pct']} % (worst minute "
              f"{report['worst_minute_on_time_pct']} %, worst second "
              f"{report['on_time_pct_per_s_min']} %), {report['unanswered_samples']} unanswered,"
-             f" {report['watchdog_trips']} watchdog trips",
+             f" {report['watchdog_trips']} watchdog trips"
+             + (" (the host's steal in the second before each: " + ", ".join(
+                 "?" if v is None else f"{v:g} ms" for v in report["watchdog_trips_steal_ms"])
+                + ")" if report["watchdog_trips"] else ""),
              f"  host steal {report['host_steal_ms_per_s']} ms/s (worst minute "
              f"{report['host_steal_ms_per_s_worst_minute']} ms/s); on time "
              f"{report['on_time_pct_quiet_host_seconds']} % in the "
