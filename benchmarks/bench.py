@@ -360,15 +360,17 @@ def _window_figures(rec: np.ndarray, t0_ns: int, t1_ns: int, period_ns: float) -
            "latency_p99_us": _round(_pct(answered, 99)),
            "latency_p999_us": _round(_pct(answered, 99.9)),
            "latency_max_us": _round(float(answered[-1]) if len(answered) else None)}
-    per_s, p99_s = [], []
+    per_s, p99_s, index = [], [], []
     sec = (sel[:, 0] - t0_ns) // 1_000_000_000
     for k in range(int(window_s)):
         m = sec == k
         if np.any(m):
+            index.append(k)  # the window's second k: a second without samples has no share
             per_s.append(100.0 * np.count_nonzero(on[m]) / np.count_nonzero(m))
             a = np.sort(lat[m][lat[m] >= 0]) * 1e-3
             p99_s.append(_pct(a, 99) if len(a) else None)
     out["per_second_on_time_pct"] = [round(v, 2) for v in per_s]
+    out["per_second_index"] = index
     out["per_second_latency_p99_us"] = [_round(v) for v in p99_s]
     return out
 
@@ -383,6 +385,16 @@ def _window_steal_ms(t0_ns: int, seconds: float) -> List[Optional[float]]:
         samples.append(host.read_steal_s())
     time.sleep(max(0.0, (t0_ns + int(seconds * 1e9) - time.time_ns()) * 1e-9))
     return host.steal_ms_per_interval(samples)
+
+
+def _quiet_host_share(windows: List[dict]):
+    """``host.share_by_steal`` over the windows' seconds: each second's on-time share beside the
+    steal of the same second of its window (``per_second_index``: a second without samples has
+    no share, and the seconds after it keep their own steal)."""
+    return host.share_by_steal(
+        [(p, w["per_second_steal_ms"][k]) for w in windows
+         for p, k in zip(w["per_second_on_time_pct"], w["per_second_index"])
+         if k < len(w["per_second_steal_ms"])])
 
 
 def _summary(windows: List[dict], prefix: str = "") -> dict:
@@ -527,9 +539,7 @@ def run_stack(rate_hz: float = 1000.0, seconds: float = 10.0, lockstep: bool = F
         w["host_steal_ms_per_s"] = round(sum(known) / len(known), 1) if known else None
     out["windows"] = ws
     out["host_steal_ms_per_s_windows"] = [w["host_steal_ms_per_s"] for w in ws]
-    out["on_time_pct_quiet_host_seconds"], out["quiet_host_seconds"] = host.share_by_steal(
-        [(p, ms) for w in ws for p, ms in zip(w["per_second_on_time_pct"],
-                                              w["per_second_steal_ms"])])
+    out["on_time_pct_quiet_host_seconds"], out["quiet_host_seconds"] = _quiet_host_share(ws)
     for key in ("seconds", "samples", "achieved_rate_hz", "unanswered", "latency_p50_us",
                 "latency_p999_us", "latency_max_us"):
         vals = [w[key] for w in ws if w[key] is not None]

@@ -4,9 +4,10 @@ Set at import time, before any test imports rclpy, so that ROS 2 discovery
 stays on this host and parallel test sessions never see each other's
 topics: each session gets its own ROS_DOMAIN_ID, derived from its pid,
 unless the caller already chose one. With pytest-xdist (``make test`` runs two
-workers) worker k of a session uses the session's domain + 1 + k, so the
+workers) worker k of a session with domain d uses (d + k) mod 100 + 1, so the
 workers never see each other's nodes either; the integration tests (tests/ros)
-all run on one worker, one stack at a time, and the unit tests on the other.
+all run on one worker, one stack at a time, and the unit and offline tests
+beside them, mostly on the other.
 """
 
 import os
@@ -133,6 +134,7 @@ def pytest_collection_modifyitems(config, items):
     pytest-xdist group: they run on one worker, one after another, never beside each other."""
     if not config.pluginmanager.hasplugin("xdist"):
         return
+    ros = config.rootpath / "tests" / "ros"
     for item in items:
-        if "ros" in item.path.parts[-3:-1]:
+        if ros in item.path.parents:
             item.add_marker(pytest.mark.xdist_group("ros"))

@@ -86,3 +86,23 @@ def test_the_rings_read_as_the_stacks_loop_inputs_do_in_their_shape():
     assert ring.ring_qos("lockstep").reliability == ReliabilityPolicy.RELIABLE
     with pytest.raises(ValueError, match="'tree'.*one of"):
         ring.ring_qos("tree")
+
+
+def test_each_seconds_share_is_paired_with_the_steal_of_that_same_second():
+    """A 3-s window whose second 1 has no sample (a host stall that long): seconds 0 and 2 keep
+    their own steal (0 and 0 ms), so both are quiet, and the stolen second 1 (900 ms) has no
+    share to count. Paired by position instead, second 2 would get second 1's steal."""
+    import pathlib
+
+    import numpy as np
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[2] / "benchmarks"))
+    import bench
+
+    t0 = 10**18
+    pub = [t0 + i * 10**6 for i in range(1000)] + [t0 + 2 * 10**9 + i * 10**6
+                                                   for i in range(1000)]
+    lat = [500_000] * 1000 + [2_000_000] * 500 + [500_000] * 500  # second 2: half late
+    w = bench._window_figures(np.array([pub, lat], dtype=np.int64).T, t0, t0 + 3 * 10**9, 1e6)
+    assert w["per_second_index"] == [0, 2]
+    w["per_second_steal_ms"] = [0.0, 900.0, 0.0]
+    assert bench._quiet_host_share([w]) == (pytest.approx(75.0), 2)

@@ -249,9 +249,14 @@ def _report(**kw):
 
 def test_a_failed_real_time_run_on_a_late_loop_or_a_stealing_host_says_so():
     late = _report(loop_on_time_pct=97.5, loop_unanswered=12, host_steal_ms_per_s=3.0)
+    # the host stole, but the loop held its deadline: not a late loop
     stolen = _report(loop_on_time_pct=99.95, loop_unanswered=0, host_steal_ms_per_s=40.0)
     held = _report(loop_on_time_pct=99.95, loop_unanswered=0, host_steal_ms_per_s=2.0)
-    assert sr.late_loop(late) and sr.late_loop(stolen) and not sr.late_loop(held)
+    # no plant report came: the steal alone decides
+    unseen = _report(host_steal_ms_per_s=40.0)
+    assert sr.late_loop(late) and sr.late_loop(unseen)
+    assert not sr.late_loop(stolen) and not sr.late_loop(held)
+    assert "? % of the samples answered on time, ? unanswered" in sr.format_report(unseen)
     text = sr.format_report(late)
     assert "loop: 97.50 % of the samples answered on time, 12 unanswered" in text
     assert "the host's steal 3.0 ms/s" in text

@@ -10,6 +10,8 @@ import pathlib
 import subprocess
 import sys
 
+import pytest
+
 CONFTEST = pathlib.Path(__file__).resolve().parents[1] / "conftest.py"
 
 PROBE = '''
@@ -26,7 +28,7 @@ def test_probe(k):
 '''
 
 
-def _session(tmp_path, *args):
+def _session(tmp_path, *args, domain=None):
     (tmp_path / "conftest.py").write_text(CONFTEST.read_text())
     (tmp_path / "test_probe.py").write_text(PROBE)
     out = tmp_path / "out"
@@ -35,6 +37,8 @@ def _session(tmp_path, *args):
            if k not in ("ROS_DOMAIN_ID", "MAGLEV_TEST_SESSION_DOMAIN", "PYTEST_XDIST_WORKER",
                         "PYTEST_ADDOPTS")}
     env["PROBE_DIR"] = str(out)
+    if domain is not None:
+        env["ROS_DOMAIN_ID"] = domain  # the user's choice
     r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
                         "-o", "addopts=", *args], cwd=tmp_path, env=env, capture_output=True,
                        text=True, timeout=120)
@@ -42,8 +46,11 @@ def _session(tmp_path, *args):
     return [json.loads(f.read_text()) for f in sorted(out.iterdir())]
 
 
-def test_two_workers_run_in_two_domains_neither_of_them_the_sessions(tmp_path):
-    rows = _session(tmp_path, "-n", "2")
+@pytest.mark.parametrize("domain", [None, "99", "0"])
+def test_two_workers_run_in_two_domains_neither_of_them_the_sessions(tmp_path, domain):
+    """None: the session's domain from its pid; 99: where (d + k) mod 100 wraps; 0: the
+    user's, the lowest there is."""
+    rows = _session(tmp_path, "-n", "2", domain=domain)
     by_worker = {}
     for row in rows:
         by_worker.setdefault(row["worker"], set()).add(row["domain"])
@@ -52,6 +59,8 @@ def test_two_workers_run_in_two_domains_neither_of_them_the_sessions(tmp_path):
     domains = {d for ds in by_worker.values() for d in ds}
     assert len(domains) == 2 and rows[0]["session"] not in domains, rows
     assert all(1 <= int(d) <= 100 for d in domains)
+    if domain is not None:
+        assert rows[0]["session"] == domain
 
 
 def test_one_process_runs_in_the_sessions_own_domain(tmp_path):

@@ -5,10 +5,12 @@ tenants, its own CPU quota for the VM). The guest cannot see or prevent it: a th
 vCPU, SCHED_FIFO or not, simply does not run, and the kernel counts the time as *steal*
 (``/proc/stat``, the 8th value of each ``cpu`` line, in USER_HZ ticks). A real-time figure
 measured on a VM says something about the stack only beside the steal of the same seconds, so
-``maglev bench`` and ``maglev soak`` record it per second.
+``maglev bench`` records it per second of each window, ``maglev soak`` with each of the plant's
+per-second reports.
 
-``steal_s(text)``: the machine's steal so far [s, summed over CPUs] from the text of
-/proc/stat; ``read_steal_s()`` reads it (None where there is no /proc/stat or no steal field).
+``steal_s(text, ticks_per_s)``: the machine's steal so far [s, summed over CPUs] from the
+text of /proc/stat; ``read_steal_s()`` reads it (None where there is no /proc/stat or no steal
+field).
 """
 
 from __future__ import annotations

@@ -346,7 +346,13 @@ class Client:
         the last answer (``success``, ``message``) after at most ``timeout_s``."""
         deadline = time.monotonic() + timeout_s
         while True:
-            res = self.trigger("controller/levitate", timeout_s=max(1.0, min(10.0, timeout_s)))
+            left = deadline - time.monotonic()
+            try:
+                res = self.trigger("controller/levitate", timeout_s=max(0.5, min(10.0, left)))
+            except TimeoutError:  # no answer (yet): asked again while there is time
+                if time.monotonic() + retry_s > deadline:
+                    raise
+                continue
             if res.success or time.monotonic() + retry_s > deadline:
                 return res
             self.spin_until(lambda: False, retry_s)

@@ -99,7 +99,7 @@ class Report:
     bounds: int = 0
     t0_s: float = 0.0  # real time: the wall time (s since the epoch) of the scenario's 0
     #: real time: the loop's answers on time over the run (the plant's per-second
-    #: /diagnostics in the bag) and the host's steal meanwhile (maglev_tools.host): a step
+    #: /diagnostics, received during it) and the host's steal meanwhile (maglev_tools.host): a step
     #: response measured on a late loop says more about the machine than about the controller
     loop_on_time_pct: Optional[float] = None
     loop_unanswered: Optional[int] = None
@@ -852,10 +852,12 @@ def evaluate(scenario: sc.Scenario, report: Report, png: bool = True) -> None:
 
 def late_loop(report: Report) -> bool:
     """Whether a real-time run's loop missed the real-time goal (99.9 % of the samples answered
-    on time) or the host stole at least a tick per second (``host.QUIET_STEAL_MS``)."""
-    return ((report.loop_on_time_pct is not None and report.loop_on_time_pct < 99.9)
-            or (report.host_steal_ms_per_s is not None
-                and report.host_steal_ms_per_s >= host.QUIET_STEAL_MS))
+    on time); where the plant's reports are missing, whether the host stole at least a tick
+    per second (``host.QUIET_STEAL_MS``)."""
+    if report.loop_on_time_pct is not None:
+        return report.loop_on_time_pct < 99.9
+    return (report.host_steal_ms_per_s is not None
+            and report.host_steal_ms_per_s >= host.QUIET_STEAL_MS)
 
 
 def _f(v, fmt: str) -> str:
@@ -879,7 +881,8 @@ def format_report(report: Report) -> str:
         lines.append(f"  event on line {e['line']} ({e['action']}): no 'applied' status came")
     if report.loop_on_time_pct is not None or report.host_steal_ms_per_s is not None:
         lines.append(f"loop: {_f(report.loop_on_time_pct, '{:.2f}')} % of the samples answered "
-                     f"on time, {report.loop_unanswered} unanswered (the plant's /diagnostics); "
+                     f"on time, {_f(report.loop_unanswered, '{:d}')} unanswered (the plant's "
+                     "/diagnostics); "
                      f"the host's steal {_f(report.host_steal_ms_per_s, '{:.1f}')} ms/s")
     lines.append(f"bag: {report.bag}  ({report.plant_time_s:.3f} s)")
     for topic, n in sorted(report.counts.items()):

@@ -62,16 +62,18 @@ class Seconds:
 
     rows: List[Tuple[float, int, int, int, Optional[float]]] = field(default_factory=list)
 
-    def add(self, t: float, values: Dict[str, str], steal_ms: Optional[float] = None) -> None:
+    def add(self, t: float, values: Dict[str, str], steal_ms: Optional[float] = None) -> bool:
+        """Add one report; False (nothing added) for one without the plant's figures."""
         try:
             answered = int(values["answered_samples"])
             unanswered = int(values["unanswered_samples"])
             pct = float(values.get("on_time_pct", "nan"))
         except (KeyError, ValueError):
-            return
+            return False
         n = answered + unanswered
         on_time = int(round(pct * n / 100.0)) if math.isfinite(pct) else 0
         self.rows.append((t, answered, unanswered, on_time, steal_ms))
+        return True
 
     def share(self, lo: float = -math.inf, hi: float = math.inf) -> Optional[float]:
         sel = [(a, u, o) for t, a, u, o, _ in self.rows if lo <= t < hi]
@@ -140,14 +142,14 @@ def run(minutes: float, record_dir: Optional[str] = None, step_s: float = 5.0,
             if st.name.startswith(plant_name):
                 now_steal = host.read_steal_s()
                 steal_ms = host.steal_ms_per_interval([steal_last[0], now_steal])[0]
-                steal_last[0] = now_steal
-                seconds.add(time.monotonic() - t_start, {kv.key: kv.value for kv in st.values},
-                            steal_ms)
+                if seconds.add(time.monotonic() - t_start,
+                               {kv.key: kv.value for kv in st.values}, steal_ms):
+                    steal_last[0] = now_steal  # a report without figures: its steal goes on
 
     def on_transition(msg) -> None:
         if msg.goal_state.label == "inactive" and msg.start_state.label == "deactivating":
             trips.append(time.monotonic() - t_start)
-            # the host's steal since the last per-second report: a trip beside it is the host's
+            # the host's steal since the last per-second report (at most about a second)
             trips_steal_ms.append(host.steal_ms_per_interval([steal_last[0],
                                                               host.read_steal_s()])[0])
 
@@ -178,6 +180,7 @@ def run(minutes: float, record_dir: Optional[str] = None, step_s: float = 5.0,
             raise RuntimeError(f"levitate refused: {res.message}")
         write(f"soak: levitated; {minutes:g} min, a z step every {step_s:g} s")
         t_start = time.monotonic()
+        steal_run = host.read_steal_s()
         seconds.rows.clear()
         end = t_start + minutes * 60.0
         next_step, next_rss, up = t_start + step_s, t_start, False
@@ -218,6 +221,10 @@ def run(minutes: float, record_dir: Optional[str] = None, step_s: float = 5.0,
                     refused.append(str(err))
                     write(f"soak: re-arming failed: {err}")
             client.executor.spin_once(timeout_sec=0.05)
+        steal_end, t_end = host.read_steal_s(), time.monotonic()
+        if steal_run is not None and steal_end is not None and t_end > t_start:
+            out["host_steal_ms_per_s"] = round(
+                1e3 * (steal_end - steal_run) / (t_end - t_start), 1)
         client.trigger("controller/land", timeout_s=10.0)
     finally:
         if recorder is not None:
@@ -254,10 +261,12 @@ def run(minutes: float, record_dir: Optional[str] = None, step_s: float = 5.0,
         "watchdog_trips": len(trips),
         "watchdog_trips_at_min": [round(t / 60.0, 2) for t in trips],
         # the steal from the per-second report before each trip to the trip's deactivation
+        # (a window of up to about a second)
         "watchdog_trips_steal_ms": trips_steal_ms,
         "relevitations_refused": len(refused),
         # the host's steal: what a VM's guest cannot hold its deadlines through
-        "host_steal_ms_per_s": _round(seconds.steal_ms_per_s(), 1),
+        # over the run's wall time (a lost per-second report loses none of it)
+        "host_steal_ms_per_s": out.get("host_steal_ms_per_s"),
         "host_steal_ms_per_s_worst_minute": _round(
             seconds.steal_ms_per_s(*worst) if worst else None, 1),
         "on_time_pct_quiet_host_seconds": _round(quiet_pct),
@@ -297,7 +306,7 @@ def format_report(report: Dict[str, object]) -> str:
              f"{report['worst_minute_on_time_pct']} %, worst second "
              f"{report['on_time_pct_per_s_min']} %), {report['unanswered_samples']} unanswered,"
              f" {report['watchdog_trips']} watchdog trips"
-             + (" (the host's steal in the second before each: " + ", ".join(
+             + (" (the host's steal since the report before each: " + ", ".join(
                  "?" if v is None else f"{v:g} ms" for v in report["watchdog_trips_steal_ms"])
                 + ")" if report["watchdog_trips"] else ""),
              f"  host steal {report['host_steal_ms_per_s']} ms/s (worst minute "
