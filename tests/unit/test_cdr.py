@@ -185,7 +185,8 @@ def test_an_unknown_encapsulation_or_a_short_header_is_refused_by_every_reader(r
     (b"\x00\x01\x00\x00\x01\x00", "not a PoseStamped"),
     (b"\x07\x01\x00\x00" + bytes(60), "encapsulation"),
     (b"", "not a PoseStamped"),
-])
+], ids=["nan position", "quaternion of norm 2", "one byte short", "six bytes",
+        "encapsulation 07 01", "empty"])  # by name: rclpy leaves the padding bytes unset
 def test_read_raw_pose_refuses_what_is_not_a_valid_pose(raw, why):
     with pytest.raises(ValueError, match=why):
         cdr.read_raw_pose(raw)
