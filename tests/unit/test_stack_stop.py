@@ -81,17 +81,26 @@ def test_the_driver_is_stopped_first_and_the_others_only_after_it_left(tmp_path,
 def test_a_driver_that_does_not_leave_holds_the_others_only_for_a_while(tmp_path, monkeypatch,
                                                                           stand_in):
     """A driver that ignores SIGINT: the others are stopped after DRIVER_FIRST_S anyway, and the
-    driver is killed at the stop's timeout."""
+    driver is killed at the stop's timeout. The wait is measured where it is made, at the
+    sending of the signals (when a stand-in's handler runs depends on the scheduler); the
+    stand-ins show the order they got them in."""
     monkeypatch.setattr(process, "DRIVER_FIRST_S", 0.3)
     stack = process.Stack(domain_id=1)
     stack.processes = {"plant": stand_in("plant", 0.0),
                        "driver": stand_in("driver", 0.0, ignore=True)}
     wait_ready(tmp_path, stack.processes)
+    sent = {}
+    for name, p in stack.processes.items():
+        def send(sig, _send=p.send_signal, _name=name):
+            sent.setdefault(_name, time.monotonic())
+            _send(sig)
+        monkeypatch.setattr(p, "send_signal", send)
     codes = stack.stop(timeout_s=1.5)
     assert codes["plant"] == 0  # stopped by its SIGINT, before the driver was killed
     assert codes["driver"] == -9  # SIGKILL at the timeout
-    waited = read(tmp_path, "plant", "int") - read(tmp_path, "driver", "int")
-    assert waited >= 0.3, f"the plant got SIGINT {waited:.2f} s after the driver"
+    waited = sent["plant"] - sent["driver"]
+    assert waited >= 0.3, f"SIGINT went to the plant {waited:.3f} s after the driver"
+    assert read(tmp_path, "plant", "int") > read(tmp_path, "driver", "int")
 
 
 @pytest.mark.parametrize("which", [("plant", "controller"), ("driver",)])
