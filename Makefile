@@ -55,7 +55,8 @@ $(STAMP): requirements.txt constraints.txt $(PKG_FILES) | $(VPY)
 venv: $(STAMP)
 
 # Two workers (pytest-xdist): the integration tests, one group, on one of them, one stack at a
-# time; the unit tests beside them on the other. PYTEST_WORKERS=0 runs everything in one process.
+# time; the unit and offline tests beside them, mostly on the other. PYTEST_WORKERS=0 runs
+# everything in one process.
 PYTEST_WORKERS ?= 2
 
 test: venv

@@ -99,8 +99,8 @@ class Report:
     bounds: int = 0
     t0_s: float = 0.0  # real time: the wall time (s since the epoch) of the scenario's 0
     #: real time: the loop's answers on time over the run (the plant's per-second
-    #: /diagnostics, received during it) and the host's steal meanwhile (maglev_tools.host): a step
-    #: response measured on a late loop says more about the machine than about the controller
+    #: /diagnostics, received during it) and the host's steal meanwhile (maglev_tools.host):
+    #: a step response measured on a late loop says more about the machine than the controller
     loop_on_time_pct: Optional[float] = None
     loop_unanswered: Optional[int] = None
     host_steal_ms_per_s: Optional[float] = None

@@ -264,8 +264,8 @@ def run(minutes: float, record_dir: Optional[str] = None, step_s: float = 5.0,
         # (a window of up to about a second)
         "watchdog_trips_steal_ms": trips_steal_ms,
         "relevitations_refused": len(refused),
-        # the host's steal: what a VM's guest cannot hold its deadlines through
-        # over the run's wall time (a lost per-second report loses none of it)
+        # the host's steal (what a VM's guest cannot hold its deadlines through), over the
+        # run's wall time: a lost per-second report loses none of it
         "host_steal_ms_per_s": out.get("host_steal_ms_per_s"),
         "host_steal_ms_per_s_worst_minute": _round(
             seconds.steal_ms_per_s(*worst) if worst else None, 1),
