@@ -132,8 +132,8 @@ def plant_step_compiled(calls: int, batches: int) -> Dict[str, float]:
         k[0] = (k[0] + 1) % 16
         if k[0] == 0:
             plant.x[:] = x0
-        physics.step(plant.x, pk, currents[k[0]], 1, 1e-3, w.rot, w.geo, w.offsets, w.currents,
-                     w.wrench)
+        physics.step(plant.x, pk, currents[k[0]], plant.disturbance, 1, 1e-3, w.rot, w.geo,
+                     w.offsets, w.currents, w.wrench)
     return _per_call_us(step, calls, batches)
 
 
@@ -653,7 +653,8 @@ def _ivp_run(loop, seconds: float, method: str, rtol: float, atol):
 
     def fun(_t, y):
         dy = np.empty(13)
-        if not physics.derivatives(y, pk, delivered, rot, geo, offs, cur, wr, dy):
+        if not physics.derivatives(y, pk, delivered, plant.disturbance, rot, geo, offs, cur, wr,
+                                   dy):
             raise physics.DivergenceError("a magnet left its coil's force table")
         return dy
 

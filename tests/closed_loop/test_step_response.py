@@ -9,7 +9,8 @@ import pytest
 from maglev_sim.closed_loop import ClosedLoop, step_metrics, step_response
 from maglev_control.controller import ControllerConfig, Mode
 from maglev_control.tuning import pole_placement_gains
-from maglev_sim import linear_model, magnetics
+from maglev_description import linear_model
+from maglev_sim import magnetics
 
 
 @pytest.fixture(scope="module")

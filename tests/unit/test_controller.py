@@ -8,7 +8,7 @@ import pytest
 from maglev_control.controller import (DEFAULT_GAINS, AxisGains, Controller, ControllerConfig,
                                        ControllerStateError, Mode)
 from maglev_control.tuning import closed_loop_poles, pole_placement_gains
-from maglev_sim import linear_model
+from maglev_description import linear_model
 from maglev_sim.plant import Plant, PlantConfig
 
 

@@ -38,7 +38,8 @@ import numpy as np
 import pytest
 
 from maglev_description.machine import AXIS_NAMES, COIL_NAMES, DEFAULT, MU0
-from maglev_sim import linear_model, magnetics
+from maglev_description import linear_model
+from maglev_sim import magnetics
 from maglev_sim.plant import Plant, PlantConfig
 
 try:

@@ -10,7 +10,7 @@ import scipy.linalg
 from scipy.integrate import solve_ivp
 
 from maglev_description.machine import AXIS_NAMES, DEFAULT, PAPER
-from maglev_sim.linear_model import (
+from maglev_description.linear_model import (
     PAPER_PRINTED, PRESET_NAMES, TABLE3, ActuatorConstants, AxisModel, as_dict, coefficients,
     preset)
 

@@ -7,7 +7,8 @@ import pytest
 
 from maglev_description.machine import AXIS_NAMES, DEFAULT
 from maglev_description.matrices import distribution_matrix
-from maglev_sim import linear_model, magnetics
+from maglev_description import linear_model
+from maglev_sim import magnetics
 from maglev_sim.plant import DivergenceError, Plant, PlantConfig
 
 

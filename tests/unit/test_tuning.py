@@ -18,7 +18,7 @@ import pytest
 from maglev_control.controller import DEFAULT_GAINS, AxisGains
 from maglev_control.tuning import pole_placement_gains
 from maglev_description.machine import AXIS_NAMES
-from maglev_sim import linear_model
+from maglev_description import linear_model
 
 MODELS = linear_model.preset("default")
 REFERENCE_POLES = (80.0, 80.0, 80.0, 400.0)  # docs/physics.md section 6: at -80 (x3), -400 rad/s

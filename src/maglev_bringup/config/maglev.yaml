@@ -24,10 +24,13 @@
     fault.hall.y1: 'none'
     fault.hall.y2: 'none'
     fault.clock: 'none'  # lockstep: none, lost (samples without their /clock)
+    disturbance.force: [0.0, 0.0, 0.0]  # N, base frame; a payload of m kg: [0.0, 0.0, -9.80665 m]
+    disturbance.torque: [0.0, 0.0, 0.0]  # N m, base frame
     realtime_priority: 50  # SCHED_FIFO priority of the node's process; 0: normal scheduler
 
 /**/controller:
   ros__parameters:
+    control_law: 'ipd'  # ipd (the paper's loops) or lqg (the model-based law)
     rate_hz: 1000.0
     trim_current_a: 0.768
     current_limit_a: 2.0
@@ -71,6 +74,43 @@
     gains.yaw.ki: 30510.0
     gains.yaw.kd: 15.32
     gains.yaw.tau: 0.001563
+    lqg.x.hold_noise: 1.2e-05
+    lqg.x.hold_drift: 0.00078
+    lqg.x.track_noise: 0.00022
+    lqg.x.track_drift: 0.034
+    lqg.y.hold_noise: 8.2e-06
+    lqg.y.hold_drift: 0.00055
+    lqg.y.track_noise: 0.00016
+    lqg.y.track_drift: 0.024
+    lqg.z.hold_noise: 3.2e-07
+    lqg.z.hold_drift: 9.0e-05
+    lqg.z.track_noise: 2.5e-05
+    lqg.z.track_drift: 0.0036
+    lqg.roll.hold_noise: 2.2e-06
+    lqg.roll.hold_drift: 7.5e-05
+    lqg.roll.track_noise: 6.1e-05
+    lqg.roll.track_drift: 0.0088
+    lqg.pitch.hold_noise: 3.0e-06
+    lqg.pitch.hold_drift: 0.0001
+    lqg.pitch.track_noise: 4.2e-05
+    lqg.pitch.track_drift: 0.0061
+    lqg.yaw.hold_noise: 1.4e-05
+    lqg.yaw.hold_drift: 0.00081
+    lqg.yaw.track_noise: 0.00024
+    lqg.yaw.track_drift: 0.036
+    lqg.feedback_rad_s: 2000.0
+    lqg.track_dwell_s: 0.05
+    lqg.innovation_bound: 9.0
+    lqg.innovation_window_s: 0.005
+    lqg.innovation_warn_s: 0.25
+    lqg.min_move_s: 0.02
+    lqg.current_fraction: 0.5
+    model.K_iat: 0.7022
+    model.K_at: 55.26
+    model.K_iac: 0.12895
+    model.K_bl: 0.09363
+    model.K_bc: 0.02744
+    model.amplifier_bandwidth_hz: 2000.0
     realtime_priority: 51  # SCHED_FIFO priority of the node's process; 0: normal scheduler
 
 /**/driver:

@@ -33,9 +33,11 @@ import numpy as np
 import scipy.linalg
 from numba import njit
 
-from maglev_control import allocation, estimation, pid
+from maglev_control import allocation, estimation, lqg, pid
 from maglev_control.allocation import Allocation, Allocator
 from maglev_control.estimation import PoseEstimate, PoseEstimator
+from maglev_control.lqg import ModelBasedLaw
+from maglev_control.lqg_design import LqgConfig
 from maglev_control.pid import AntiWindup, Pid, PidConfig
 from maglev_description.compiled import Bound
 from maglev_description.machine import AXIS_NAMES, COIL_NAMES, DEFAULT, Machine
@@ -64,18 +66,25 @@ MODES = (Mode.IDLE, Mode.LEVITATING, Mode.HOLDING, Mode.LANDING, Mode.RELEASING)
 NO_FAULT, NO_VALID_POSE = 0, 1
 #: Indices into ``ControllerState.scalars``.
 MODE, SEQ_T, INVALID, ITERATIONS, LEVITATE_S, LAND_S, RELEASE_S, MAX_INVALID, FAULT, \
-    LAST_OK = range(10)
+    LAST_OK, LAW = range(11)
+#: The control laws (``control_law``; their codes in ``scalars[LAW]``): the paper's six I-PD
+#: loops, and the model-based law (``maglev_control.lqg``).
+LAWS = ("ipd", "lqg")
+IPD, LQG = range(2)
 
 #: The controller's state record: ``scalars`` (mode, sequence time, consecutive unusable
 #: estimates, iterations of the last solve, the three sequence durations, the unusable
-#: estimates bridged, the fault code, whether the last estimate was usable); per axis the
-#: gravity feed-forward, set-point, reference, sequence start and end, efforts, the efforts a
-#: release fades from, the efforts applied after the saturation policy, the axes it limited;
-#: the 14 coil currents; the loops' parameter and state rows (6 x 10 each); the last estimate's
-#: gaps, sensor validity and pose.
+#: estimates bridged, the fault code, whether the last estimate was usable, the law); per axis
+#: the gravity feed-forward, set-point, reference, sequence start and end, efforts, the efforts
+#: a release fades from, the efforts applied after the saturation policy, the axes it limited;
+#: the 14 coil currents; the I-PD loops' parameter and state rows (6 x 10 each); the last
+#: estimate's gaps, sensor validity and pose; then the model-based law's arrays
+#: (``lqg.state_arrays``: per axis its model, filter and feedback gains, the filter's prior and
+#: posterior, the estimate, the innovations and the moves).
 ControllerState = namedtuple("ControllerState", (
     "scalars", "ff", "setpoint", "reference", "seq_from", "seq_to", "efforts", "release_from",
-    "applied", "limited", "currents", "pid_par", "pid_st", "gaps", "valid", "pose"))
+    "applied", "limited", "currents", "pid_par", "pid_st", "gaps", "valid", "pose")
+    + tuple(lqg.state_arrays()))
 
 
 @njit(cache=True)
@@ -125,9 +134,10 @@ def _advance_reference(cs, dt):
 @njit(cache=True)
 def update(cs, ak, usable, dt):
     """One control cycle after the estimate (``cs.pose``; ``usable``: it is) over dt [s]: the
-    modes, the six I-PD loops with the feed-forward, the allocation (into cs.applied,
-    cs.currents, cs.limited). An unusable estimate holds the efforts; more than MAX_INVALID in a
-    row release the coils (fault NO_VALID_POSE)."""
+    modes, the law (the six I-PD loops with the feed-forward, or the model-based law), the
+    allocation (into cs.applied, cs.currents, cs.limited), the model-based filter (under either
+    law). An unusable estimate holds the efforts; more than MAX_INVALID in a row release the
+    coils (fault NO_VALID_POSE)."""
     mode = int(cs.scalars[MODE])
     cs.scalars[LAST_OK] = 1.0 if usable else 0.0
     if mode == IDLE:
@@ -135,7 +145,9 @@ def update(cs, ak, usable, dt):
         cs.applied[:] = 0.0
         cs.currents[:] = 0.0
         cs.limited[:] = False
+        lqg.rest(cs, usable)
         return
+    lqg.observe(cs, usable, mode == LEVITATING or mode == LANDING, dt)
     if mode == RELEASING:
         cs.scalars[SEQ_T] += dt
         s = 1.0 - min(cs.scalars[SEQ_T] / cs.scalars[RELEASE_S], 1.0)
@@ -153,10 +165,19 @@ def update(cs, ak, usable, dt):
     else:
         cs.scalars[INVALID] = 0.0
         _advance_reference(cs, dt)
-        for k in range(6):
-            cs.efforts[k] = cs.ff[k] + pid.update(cs.pid_par[k], cs.pid_st[k], cs.reference[k],
-                                                  cs.pose[k], dt, 0.0)
+        if int(cs.scalars[LAW]) == IPD:
+            for k in range(6):
+                cs.efforts[k] = cs.ff[k] + pid.update(cs.pid_par[k], cs.pid_st[k],
+                                                      cs.reference[k], cs.pose[k], dt, 0.0)
+        else:
+            now = int(cs.scalars[MODE])
+            sequence = now == LEVITATING or now == LANDING
+            if now == HOLDING:
+                lqg.advance_moves(cs, dt)
+            lqg.control(cs, sequence, cs.scalars[SEQ_T],
+                        cs.scalars[LEVITATE_S] if now == LEVITATING else cs.scalars[LAND_S], dt)
     allocation.allocate(ak, cs.efforts, cs.applied, cs.currents, cs.limited)
+    lqg.predict(cs)
 
 
 @njit(cache=True)
@@ -201,13 +222,14 @@ DEFAULT_GAINS: Tuple[AxisGains, ...] = (
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    """Loop rate, gains, feed-forward, limits and sequence timing.
+    """Loop rate, gains, feed-forward, limits, sequence timing and the control law.
 
     trim_current_a: hover current of each levitating coil (gravity feed-forward u_z = 4 i0);
     the default is the accurate field model's 0.768 A (a test checks it against maglev_sim).
     rest_height_m: z of the body on its stops; landing descends to it minus ``land_press_m``.
     max_invalid_samples: consecutive unusable estimates that are bridged by holding the last
     efforts; one more and the controller releases the coils (fault).
+    law: "ipd" (the paper's loops, ``gains``) or "lqg" (the model-based law, ``lqg``).
     """
 
     rate_hz: float = 1000.0
@@ -223,8 +245,14 @@ class ControllerConfig:
     land_press_m: float = 0.05e-3
     max_invalid_samples: int = 10
     antiwindup: AntiWindup = AntiWindup.CLAMP
+    law: str = "ipd"
+    lqg: LqgConfig = LqgConfig()
 
     def __post_init__(self) -> None:
+        if self.law not in LAWS:
+            raise ValueError(f"law = {self.law!r} is invalid: allowed {', '.join(LAWS)}")
+        if not isinstance(self.lqg, LqgConfig):
+            raise ValueError(f"lqg = {self.lqg!r} is invalid: must be an LqgConfig")
         if len(self.gains) != 6 or not all(isinstance(g, AxisGains) for g in self.gains):
             raise ValueError("gains must be 6 AxisGains in the order x, y, z, roll, pitch, yaw")
         for name in ("rate_hz", "trim_current_a", "current_limit_a", "setpoint_limit_m",
@@ -259,8 +287,9 @@ class ControlOutput:
 
 
 class Controller:
-    """Six I-PD loops with allocation and the levitate/land sequences; see the module docstring.
-    ``state`` is the record the compiled cycle takes; ``pids`` the loops' views of their rows."""
+    """Six I-PD loops or the model-based law, with allocation and the levitate/land sequences;
+    see the module docstring. ``state`` is the record the compiled cycle takes; ``pids`` the
+    loops' views of their rows, ``model_based`` the model-based law on the same record."""
 
     def __init__(self, config: ControllerConfig = ControllerConfig(),
                  machine: Machine = DEFAULT, estimator: Optional[PoseEstimator] = None):
@@ -270,15 +299,18 @@ class Controller:
         n = len(self.estimator.sensor_names)
         z6 = lambda: np.zeros(6)  # noqa: E731
         self.state = cs = ControllerState(
-            np.zeros(10), z6(), z6(), z6(), z6(), z6(), z6(), z6(), z6(),
+            np.zeros(11), z6(), z6(), z6(), z6(), z6(), z6(), z6(), z6(),
             np.zeros(6, dtype=np.bool_), np.zeros(len(COIL_NAMES)),
             np.zeros((6, len(pid.PID_PARAMETERS))), np.zeros((6, len(pid.PID_STATE))),
-            np.zeros(n), np.zeros(n, dtype=np.bool_), z6())
+            np.zeros(n), np.zeros(n, dtype=np.bool_), z6(), **lqg.state_arrays())
         cs.ff[2] = 4.0 * config.trim_current_a
+        cs.scalars[LAW] = LAWS.index(config.law)
         self._write_timing()
         lim = self.allocator.effort_limits_a
         self._pids = [Pid(self._pid_config(k, g, lim), cs.pid_par[k], cs.pid_st[k])
                       for k, g in enumerate(config.gains)]
+        self.model_based = ModelBasedLaw(cs, config.lqg, config.period_s,
+                                         config.current_limit_a, config.trim_current_a, machine)
         self._last_estimate: Optional[PoseEstimate] = None
         self._last_reason = "no Hall sample received"
         self.failed_sensors = np.zeros(len(self.estimator.sensor_names), dtype=bool)
@@ -306,6 +338,16 @@ class Controller:
     @property
     def mode(self) -> Mode:
         return MODES[int(self.state.scalars[MODE])]
+
+    @property
+    def law(self) -> str:
+        """The control law in use (``LAWS``)."""
+        return LAWS[int(self.state.scalars[LAW])]
+
+    @property
+    def estimate(self) -> np.ndarray:
+        """The model-based filter's estimate of the pose [m, rad] (under either law)."""
+        return self.state.estimate.copy()
 
     @property
     def setpoint(self) -> np.ndarray:
@@ -355,7 +397,10 @@ class Controller:
         if self.mode == Mode.LEVITATING:
             cs.seq_to[:] = new
         elif self.mode == Mode.HOLDING:
-            cs.reference[:] = new
+            if self.law == "lqg":
+                self.model_based.plan(new)  # shaped moves from where the reference is
+            else:
+                cs.reference[:] = new
 
     def set_gains(self, axis: str, gains: AxisGains) -> None:
         """Retune one axis, bumplessly (the integral is stored as the term)."""
@@ -366,6 +411,45 @@ class Controller:
         g = list(self.config.gains)
         g[k] = gains
         self.config = dataclasses.replace(self.config, gains=tuple(g))
+
+    def set_law(self, law: str) -> None:
+        """Switch the control law: at once on the stops (idle) or holding, bumplessly (the new
+        law's first command is the old one's last, up to the next sample's news); refused
+        (ControllerStateError, with the reason) while a sequence runs. ValueError for a name not
+        in LAWS."""
+        self.check_law(law)
+        if law == self.law:
+            return
+        mode = self.mode
+        cs = self.state
+        if mode is Mode.HOLDING:
+            last = cs.efforts.copy()
+            if law == "lqg":  # the filter has been running: its disturbance takes the gap
+                self.model_based.match(last)
+            else:  # each loop's integral so that its first output is the last effort
+                self.model_based.stop_moves()
+                cs.reference[:] = cs.setpoint
+                for k, p in enumerate(self._pids):
+                    p.reset(integral=float(last[k] - cs.ff[k]
+                                           + self.config.gains[k].kp * cs.pose[k]))
+        cs.scalars[LAW] = LAWS.index(law)
+        self.config = dataclasses.replace(self.config, law=law)
+
+    def check_law(self, law: str) -> None:
+        """What ``set_law(law)`` would refuse, raised without changing anything."""
+        if law not in LAWS:
+            raise ValueError(f"control_law = {law!r} is invalid: allowed {', '.join(LAWS)}")
+        mode = self.mode
+        if law != self.law and mode not in (Mode.IDLE, Mode.HOLDING):
+            raise ControllerStateError(f"control_law = {law!r} refused while {mode.value}: "
+                                       "switch on the stops or while holding")
+
+    def set_lqg(self, config: LqgConfig) -> None:
+        """Retune the model-based law (new filters and feedback from ``config``), bumplessly."""
+        if not isinstance(config, LqgConfig):
+            raise ValueError(f"lqg = {config!r} is invalid: must be an LqgConfig")
+        self.model_based.retune(config)
+        self.config = dataclasses.replace(self.config, lqg=config)
 
     # --- sequences ------------------------------------------------------------------------
     def levitate(self) -> None:
@@ -387,6 +471,7 @@ class Controller:
         for k, p in enumerate(self._pids):
             # bumpless start: u = -kp y + I + D = 0 (the feed-forward alone) at the first sample
             p.reset(integral=self.config.gains[k].kp * start[k])
+        self.model_based.start(start)
         self._begin(Mode.LEVITATING, start, cs.setpoint)
 
     def land(self, duration_s: Optional[float] = None) -> None:
@@ -410,6 +495,7 @@ class Controller:
             return
         if duration_s is not None:
             cs.scalars[LAND_S] = duration_s
+        self.model_based.stop_moves()
         self._begin(Mode.LANDING, cs.reference, target)
 
     def lose_coils(self, coils) -> float:

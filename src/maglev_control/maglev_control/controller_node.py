@@ -99,8 +99,8 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
-from maglev_control import estimation, node_cycle, sensor_check, supervision
-from maglev_control.controller import (DEFAULT_GAINS, GAIN_RANGES, AxisGains, Controller,
+from maglev_control import estimation, lqg_design, node_cycle, sensor_check, supervision
+from maglev_control.controller import (DEFAULT_GAINS, GAIN_RANGES, LAWS, AxisGains, Controller,
                                        ControllerConfig, ControllerStateError, Mode)
 from maglev_ros import (cdr, coil_faults, contract, diagnostics, event_link, node_main,
                         sim_time)
@@ -142,9 +142,37 @@ def _gain_row(k: int, axis: str, field: str, value: float) -> Param:
                  low=float(lo), high=float(hi))
 
 
+_LQG_DEFAULTS = lqg_design.flat(lqg_design.LqgConfig())
+
+
+def _lqg_rows():
+    """The model-based law's rows: per axis its filters' process noise, then the law's other
+    parameters (run time, bumpless) and the model of the machine (start-up)."""
+    for axis in AXIS_NAMES:
+        for f, what in lqg_design.NOISE_FIELDS.items():
+            name = f"lqg.{axis}.{f}"
+            low_open = f.endswith("drift")
+            yield Param(name, _LQG_DEFAULTS[name], f"{what} of {axis} (model-based law; a "
+                        "change recomputes the filters, bumplessly)",
+                        unit=lqg_design.NOISE_UNITS[f], low=0.0, low_open=low_open)
+    for f, (what, unit) in lqg_design.GLOBAL_FIELDS.items():
+        name = f"lqg.{f}"
+        yield Param(name, _LQG_DEFAULTS[name], f"{what} (model-based law)", unit=unit, low=0.0,
+                    low_open=True, high=1.0 if f == "current_fraction" else None)
+    for f, (what, unit) in lqg_design.MODEL_FIELDS.items():
+        name = f"model.{f}"
+        zero_ok = f in ("K_at", "K_bl", "K_bc")
+        yield Param(name, _LQG_DEFAULTS[name], f"the model-based law's model: {what}",
+                    unit=unit, low=0.0, low_open=not zero_ok, when=STARTUP)
+
+
 #: The controller's parameters (maglev_ros.parameters; the YAML file's ``controller``
 #: section), in the order of the YAML file. Defaults from ControllerConfig() and DEFAULT_GAINS.
 SPEC = ParameterSpec([
+    Param("control_law", _CFG.law, "the control law: 'ipd' (the paper's six I-PD loops) or "
+          "'lqg' (Kalman estimate, state feedback with integral action, shaped references with "
+          "feedforward); switched bumplessly on the stops or while holding, refused while a "
+          "sequence runs", choices=LAWS),
     Param("rate_hz", float(_CFG.rate_hz), "control rate; each Hall sample is one cycle of "
           "dt = 1/rate_hz", unit="Hz", low=0.0, low_open=True, when=STARTUP),
     Param("trim_current_a", float(_CFG.trim_current_a), "hover current of each levitating "
@@ -184,6 +212,7 @@ SPEC = ParameterSpec([
     *(_gain_row(k, a, f, getattr(g, f)) for k, (a, g) in enumerate(zip(AXIS_NAMES,
                                                                         DEFAULT_GAINS))
       for f in GAIN_FIELDS),
+    *_lqg_rows(),
     Param("axis_names", list(AXIS_NAMES), "element order of the axis arrays", when=READ_ONLY),
     Param("coil_names", list(COIL_NAMES), "element order of the coil arrays", when=READ_ONLY),
     Param("sensor_names", list(DEFAULT.sensor_names), "element order of the sensor arrays",
@@ -224,7 +253,10 @@ class ControllerNode(Node):
             self, p["realtime_priority"], self.get_parameter("use_sim_time").value)
         gains = tuple(AxisGains(**{f: p[f"gains.{a}.{f}"] for f in GAIN_FIELDS})
                       for a in AXIS_NAMES)
-        config = ControllerConfig(rate_hz=p["rate_hz"], gains=gains,
+        lqg_config = lqg_design.with_parameters(
+            lqg_design.LqgConfig(), {n: p[n] for n in _LQG_DEFAULTS})
+        config = ControllerConfig(rate_hz=p["rate_hz"], gains=gains, law=p["control_law"],
+                                  lqg=lqg_config,
                                   trim_current_a=p["trim_current_a"],
                                   current_limit_a=p["current_limit_a"],
                                   levitate_duration_s=p["levitate_duration_s"],
@@ -260,7 +292,7 @@ class ControllerNode(Node):
                 "cycles", "samples_dropped_no_subscriber", "duplicate_samples",
                 "rejected.hall_voltages", "rejected.setpoint", "invalid_estimates",
                 "saturated_cycles", "stale_aborts", "driver_aborts", "sensor_faults",
-                "coil_faults"))
+                "coil_faults", "innovation_warnings"))
         self.counts = self.report.counts
         self._answered = (None, None)  # the last sample answered: its bytes, its node time [ns]
         self.clock_catch_up = sim_time.ClockCatchUp(self)
@@ -279,6 +311,7 @@ class ControllerNode(Node):
                                     use_default_callbacks=False))
         self._cmd_pub = pub(Float64MultiArray, contract.COIL_COMMAND)
         self._pose_pub = pub(PoseStamped, contract.POSE)
+        self._estimate_pub = pub(PoseStamped, contract.POSE_ESTIMATE)
         self._ref_pub = pub(PoseStamped, contract.REFERENCE)
         self._eff_pub = pub(Float64MultiArray, contract.AXIS_EFFORTS)
         # The 1 kHz messages leave as CDR bytes (maglev_ros.cdr), not message objects
@@ -355,8 +388,12 @@ class ControllerNode(Node):
         except Exception as exc:  # never let a bug kill the parameter service
             self._callback_failed("set_parameters", exc)
             return SetParametersResult(successful=False, reason=f"internal error: {exc!r}")
-        setpoint, gains, config_changes, stale = plan
+        setpoint, gains, config_changes, stale, law, lqg_config = plan
         c = self.controller
+        if lqg_config is not None:
+            c.set_lqg(lqg_config)
+        if law is not None:
+            c.set_law(law)
         if setpoint:
             c.set_setpoint(setpoint)
         for axis, g in gains.items():
@@ -375,7 +412,8 @@ class ControllerNode(Node):
         setpoint: Dict[str, float] = {}
         gain_changes: Dict[str, Dict[str, float]] = {}
         config_changes: Dict[str, float] = {}
-        stale = None
+        lqg_changes: Dict[str, float] = {}
+        stale = law = None
         for prm in params:
             name, v = prm.name, prm.value
             if name in SPEC:
@@ -385,8 +423,13 @@ class ControllerNode(Node):
             elif name.startswith("gains."):
                 _, axis, field = name.split(".")
                 gain_changes.setdefault(axis, {})[field] = v
+            elif name == "control_law":
+                law = v
+            elif name.startswith("lqg."):
+                lqg_changes[name] = v
             elif name in FIXED_PARAMETERS:
-                now = getattr(c.config, name)
+                now = (lqg_design.flat(c.config.lqg)[name] if name.startswith("model.")
+                       else getattr(c.config, name))
                 if v != now:
                     raise ValueError(
                         f"{name} = {v!r} refused: {name} is fixed at start-up (now {now:g}); "
@@ -411,7 +454,14 @@ class ControllerNode(Node):
                 raise ValueError(f"gains.{axis}.{err}") from None
         if config_changes:
             dataclasses.replace(c.config, **config_changes)  # validates (ValueError)
-        return setpoint, gains, config_changes, stale
+        lqg_config = (lqg_design.with_parameters(c.config.lqg, lqg_changes) if lqg_changes
+                      else None)
+        if law is not None:
+            try:
+                c.check_law(law)
+            except ControllerStateError as err:
+                raise ValueError(str(err)) from None
+        return setpoint, gains, config_changes, stale, law, lqg_config
 
     # --- the control cycle ----------------------------------------------------------------
     def _on_hall(self, msg) -> None:
@@ -521,7 +571,9 @@ class ControllerNode(Node):
         sec, nsec = divmod(now_ns, 1_000_000_000)
         if usable:
             self._pose_pub.publish(self._pose_enc.encode(cs.pose.tolist(), sec, nsec))
-        elif sampled:
+        if usable or mode is not Mode.IDLE:  # the filter's, predicted across a gap
+            self._estimate_pub.publish(self._pose_enc.encode(cs.estimate.tolist(), sec, nsec))
+        if not usable and sampled:
             self.counts["invalid_estimates"] += 1
             self._last_invalid_reason = c.last_reason
         self._ref_pub.publish(self._pose_enc.encode(cs.reference.tolist(), sec, nsec))
@@ -887,6 +939,14 @@ class ControllerNode(Node):
                 warn.append(f"{delta[key]} {what}")
         if mode is not Mode.IDLE and delta["cycles"] == 0:
             warn.append("no control cycles")
+        high = c.model_based.innovation_high_s
+        bound_s = c.config.lqg.innovation_warn_s
+        if mode is not Mode.IDLE:
+            for axis, t in zip(AXIS_NAMES, high.tolist()):
+                if t >= bound_s:
+                    self.counts["innovation_warnings"] += 1
+                    warn.append(f"{axis}: the innovations are beyond the bound for "
+                                f"{t * 1e3:.0f} ms (the model does not explain the sensors)")
         loop = self._stats.values()
         if float(loop["compute_mean_us"]) * 1e-6 > 0.5 * self._dt:
             warn.append("mean compute time above half the period")
@@ -895,7 +955,11 @@ class ControllerNode(Node):
         problems += warn
         message = "; ".join(problems) if problems else f"{mode.value}, ok"
         values: Dict[str, object] = {"mode": mode.value, "fault": c.fault,
-                                     "driver_state": self.driver_state}
+                                     "driver_state": self.driver_state,
+                                     "control_law": c.law,
+                                     "filters": " ".join(
+                                         lqg_design.DESIGNS[k]
+                                         for k in c.model_based.filters_in_use.tolist())}
         values.update(loop)
         values.update(self.counts)
         values.update(self.events.counts)

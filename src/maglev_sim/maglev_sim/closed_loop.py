@@ -47,37 +47,65 @@ class Record:
     delivered_a: List[np.ndarray] = field(default_factory=list)
     efforts_a: List[np.ndarray] = field(default_factory=list)
     mode: List[str] = field(default_factory=list)
+    #: the model-based filter's estimate (under either law), and which axes the allocation's
+    #: saturation policy limited
+    filtered: List[np.ndarray] = field(default_factory=list)
+    limited: List[np.ndarray] = field(default_factory=list)
 
     def arrays(self) -> Dict[str, np.ndarray]:
         return {k: np.array(getattr(self, k)) for k in
-                ("t", "truth", "estimate", "reference", "command_a", "delivered_a", "efforts_a")}
+                ("t", "truth", "estimate", "reference", "command_a", "delivered_a", "efforts_a",
+                 "filtered", "limited")}
 
 
 @njit(cache=True)
-def run_cycles(n, dt, stop_on_idle, pk, n_sub, h, x, rot, geo, offsets, currents, wr, hk, mk,
+def _due(pending, queue, inject, c, out):
+    """The command the amplifiers take at cycle c (into out): the one computed ``1 +
+    len(queue)`` cycles ago (the oldest in the queue, which then takes ``pending``), plus the
+    injection's row c if there is one."""
+    nq = queue.shape[0]
+    if nq == 0:
+        out[:] = pending
+    else:
+        out[:] = queue[0]
+        for r in range(nq - 1):
+            queue[r] = queue[r + 1]
+        queue[nq - 1] = pending
+    if c < inject.shape[0]:
+        for k in range(out.shape[0]):
+            out[k] += inject[c, k]
+
+
+@njit(cache=True)
+def run_cycles(n, dt, stop_on_idle, pk, dist, n_sub, h, x, rot, geo, offsets, currents, wr, hk, mk,
                driving, amp_command, amp_limited, amp_current, amp_rise, amp_fault, amp_held, cs,
-               ak, hk_inverse, plan, linear_only, pending, noise, time_s, maxima, status, bad_volts,
-               rec_t, rec_truth, rec_estimate, rec_reference, rec_command, rec_delivered,
-               rec_efforts, rec_mode):
+               ak, hk_inverse, plan, linear_only, pending, queue, inject, noise, time_s, maxima,
+               status, bad_volts, rec_t, rec_truth, rec_estimate, rec_reference, rec_command,
+               rec_delivered, rec_efforts, rec_mode, rec_filtered, rec_limited):
     """Up to n cycles of ``ClosedLoop.cycle`` (noise row c for cycle c), each recorded; every
-    state array is updated in place. ``time_s`` and ``maxima`` (the largest |command| and
-    |delivered current|) are one- and two-element arrays; ``status`` gets the channel of an
-    over-temperature fault (status[0]; the bank is then off) and the code of the last sample that
-    gave no pose (status[1]; the sample in ``bad_volts``). Returns (cycles done, reason): DONE, STOPPED_IDLE (``stop_on_idle``: after the cycle
-    that reached idle), or the plant's OFF_TABLE / DIVERGED (that cycle not done)."""
+    state array is updated in place. ``queue`` holds the commands of the extra periods of delay
+    (none: the loop's one), ``inject`` currents added at the amplifiers' input per cycle (rows
+    beyond its length: none). ``time_s`` and ``maxima`` (the largest |command| and |delivered
+    current|) are one- and two-element arrays; ``status`` gets the channel of an
+    over-temperature fault (status[0]; the bank is then off) and the code of the last sample
+    that gave no pose (status[1]; the sample in ``bad_volts``). Returns (cycles done, reason):
+    DONE, STOPPED_IDLE (``stop_on_idle``: after the cycle that reached idle), or the plant's
+    OFF_TABLE / DIVERGED (that cycle not done)."""
     n_sensors = noise.shape[1]
     gaps = np.empty(n_sensors)
     volts = np.empty(n_sensors)
     truth = np.empty(6)
+    due = np.empty(pending.shape[0])
     for c in range(n):
         physics.sense(x, pk, hk, noise[c], rot, gaps, volts)
-        amplifier.clamp(mk, pending, amp_command, amp_limited)
+        _due(pending, queue, inject, c, due)
+        amplifier.clamp(mk, due, amp_command, amp_limited)
         k = amplifier.advance_bank(mk, driving, amp_command, amp_current, amp_rise, dt,
                                    amp_fault, amp_held)
         if k >= 0:
             status[0] = k
             driving = False
-        code = physics.step(x, pk, amp_current, n_sub, h, rot, geo, offsets, currents, wr)
+        code = physics.step(x, pk, amp_current, dist, n_sub, h, rot, geo, offsets, currents, wr)
         if code == physics.OFF_TABLE:
             return c, OFF_TABLE
         if code == physics.DIVERGED:
@@ -104,22 +132,39 @@ def run_cycles(n, dt, stop_on_idle, pk, n_sub, h, x, rot, geo, offsets, currents
         rec_delivered[c] = amp_current
         rec_efforts[c] = cs.applied
         rec_mode[c] = int(cs.scalars[control.MODE])
+        rec_filtered[c] = cs.estimate
+        rec_limited[c] = cs.limited
         if stop_on_idle and int(cs.scalars[control.MODE]) == control.IDLE:
             return c + 1, STOPPED_IDLE
     return n, DONE
 
 
 class ClosedLoop:
-    """Plant + Hall chain + controller + amplifiers, stepped at the controller's rate."""
+    """Plant + Hall chain + controller + amplifiers, stepped at the controller's rate.
+
+    ``plant_machine``: the machine the plant simulates when it differs from the one the
+    controller was made for (``machine``; a robustness case); ``delay_samples``: the periods
+    from a sample to the command's effect (1, the loop's; more: a slower computation).
+    ``injection``: None, or a function of the cycle index array giving the currents [A] (one
+    row of 14 per cycle) added at the amplifiers' input (a test signal at the plant input)."""
 
     #: largest number of cycles per compiled call (the record buffers)
     CHUNK = 20000
 
     def __init__(self, machine: Machine = DEFAULT, plant_config: PlantConfig = PlantConfig(),
                  controller_config: ControllerConfig = ControllerConfig(),
-                 amplifier_config: Optional[AmplifierConfig] = None, compiled: bool = True):
-        self.plant = Plant(machine, plant_config)
+                 amplifier_config: Optional[AmplifierConfig] = None, compiled: bool = True,
+                 plant_machine: Optional[Machine] = None, delay_samples: int = 1,
+                 injection: Optional[Callable[[np.ndarray], np.ndarray]] = None):
+        if not (isinstance(delay_samples, int) and not isinstance(delay_samples, bool)
+                and delay_samples >= 1):
+            raise ValueError(f"delay_samples = {delay_samples!r} is invalid: allowed integers "
+                             ">= 1")
+        self.plant = Plant(plant_machine or machine, plant_config)
         self.controller = Controller(controller_config, machine)
+        self._queue = np.zeros((delay_samples - 1, len(machine.coils)))
+        self.injection = injection
+        self.cycles = 0  # cycles run (the injection's index)
         self.amplifiers = SimulatedAmplifierBank(amplifier_config or AmplifierConfig())
         self.amplifiers.open()
         self.amplifiers.enable()
@@ -139,7 +184,10 @@ class ClosedLoop:
     def cycle(self) -> None:
         """Sample, apply the previous command for one period, compute the next command."""
         volts = self.plant.hall_voltages()
-        self.amplifiers.write(self._pending)
+        due = np.empty(len(self._pending))
+        _due(np.asarray(self._pending, dtype=float), self._queue, self._inject_rows(1), 0, due)
+        self.cycles += 1
+        self.amplifiers.write(due)
         self.amplifiers.advance(self.dt_s)
         delivered = self.amplifiers.read()
         self.plant.step(delivered, self.dt_s)
@@ -157,7 +205,19 @@ class ClosedLoop:
         r.delivered_a.append(delivered)
         r.efforts_a.append(out.efforts_a)
         r.mode.append(out.mode.value)
+        r.filtered.append(self.controller.estimate)
+        r.limited.append(self.controller.state.limited.copy())
         self.python_cycles += 1
+
+    def _inject_rows(self, n: int) -> np.ndarray:
+        """The injection's rows for the next n cycles (none without an injection)."""
+        if self.injection is None:
+            return np.zeros((0, len(self._pending)))
+        rows = np.asarray(self.injection(np.arange(self.cycles, self.cycles + n)), dtype=float)
+        if rows.shape != (n, len(self._pending)) or not np.all(np.isfinite(rows)):
+            raise ValueError(f"injection gave {rows.shape}: must be ({n}, "
+                             f"{len(self._pending)}) finite currents")
+        return rows
 
     def run(self, seconds: float, until: Optional[Callable[["ClosedLoop"], bool]] = None) -> None:
         """Advance by ``seconds`` (whole cycles), or until ``until(loop)`` is true after a cycle
@@ -197,7 +257,9 @@ class ClosedLoop:
         noise = hall.noise_rows(n)
         nc = len(self._pending)
         rec = (np.empty(n), np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6)),
-               np.empty((n, nc)), np.empty((n, nc)), np.empty((n, 6)), np.empty(n, np.int64))
+               np.empty((n, nc)), np.empty((n, nc)), np.empty((n, 6)), np.empty(n, np.int64),
+               np.empty((n, 6)), np.empty((n, 6), dtype=np.bool_))
+        inject = self._inject_rows(n)
         time_s = np.array([self.time_s])
         maxima = np.array([self.max_abs_command_a, self.max_abs_delivered_a])
         status = np.array([-1, estimation.OK], dtype=np.int64)
@@ -207,11 +269,12 @@ class ClosedLoop:
         est = ctrl.estimator
         pending = np.array(self._pending, dtype=float)
         k, reason = run_cycles(
-            n, self.dt_s, stop_on_idle, plant.consts, sub, h, plant.x, w.rot, w.geo, w.offsets,
+            n, self.dt_s, stop_on_idle, plant.consts, plant.disturbance, sub, h, plant.x, w.rot,
+            w.geo, w.offsets,
             w.currents, w.wrench, hall.model.consts, bank.consts, bank.driving, bank.command,
             bank.limited, bank.current, bank.rise, bank.fault, bank.held, ctrl.state, ctrl.allocator.consts,
-            est.chain_model.consts, est.plan, est.method == "linear", pending, noise, time_s,
-            maxima, status, bad_volts, *rec)
+            est.chain_model.consts, est.plan, est.method == "linear", pending, self._queue,
+            inject, noise, time_s, maxima, status, bad_volts, *rec)
         consumed = k + (1 if reason in (OFF_TABLE, DIVERGED) else 0)
         if consumed < n:  # the noise of the cycles not taken goes back to the generator
             hall.generator.bit_generator.state = rng_state
@@ -225,12 +288,14 @@ class ClosedLoop:
         self.time_s = float(time_s[0])
         self.max_abs_command_a, self.max_abs_delivered_a = float(maxima[0]), float(maxima[1])
         self.compiled_cycles += k
+        self.cycles += k
         r = self.record
-        t, truth, estimate, ref, command, delivered, eff, mode = (a[:k] for a in rec)
+        t, truth, estimate, ref, command, delivered, eff, mode, filtered, limited = (
+            a[:k] for a in rec)
         r.t.extend(t.tolist())
         for lst, arr in ((r.truth, truth), (r.estimate, estimate), (r.reference, ref),
                          (r.command_a, command), (r.delivered_a, delivered),
-                         (r.efforts_a, eff)):
+                         (r.efforts_a, eff), (r.filtered, filtered), (r.limited, limited)):
             lst.extend(arr)
         r.mode.extend(control.MODES[m].value for m in mode.tolist())
         if reason in (OFF_TABLE, DIVERGED):

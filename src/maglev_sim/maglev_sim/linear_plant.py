@@ -19,7 +19,7 @@ from maglev_description import kinematics
 from maglev_description.hall import HallArray
 from maglev_description.machine import AXIS_NAMES, DEFAULT, G0, Machine
 from maglev_description.matrices import effort_matrix
-from maglev_sim import linear_model
+from maglev_description import linear_model
 from maglev_sim.plant import _currents, _vector
 
 
@@ -42,8 +42,21 @@ class LinearPlant:
         self._q = np.zeros(6)
         self._v = np.zeros(6)
         self._currents = np.zeros(len(machine.coils))
+        #: the external disturbance (force [N], torque [N m], base frame), as the nonlinear
+        #: plant's
+        self.disturbance = np.zeros(6)
+        body = machine.body
+        self._inertia = np.array((body.mass_kg,) * 3 + body.inertia_diag)
         self.time_s = 0.0
         self.reset()
+
+    def set_disturbance(self, force_n=(0.0, 0.0, 0.0), torque_nm=(0.0, 0.0, 0.0)) -> None:
+        """The external force [N] and torque [N m] from now on (``Plant.set_disturbance``):
+        on each axis, its force over the mass or torque over the inertia."""
+        f = _vector("disturbance.force", force_n, 3)
+        t = _vector("disturbance.torque", torque_nm, 3)
+        self.disturbance[:3] = f
+        self.disturbance[3:] = t
 
     @property
     def n_coils(self) -> int:
@@ -73,7 +86,8 @@ class LinearPlant:
         if not (isinstance(dt_s, (int, float)) and math.isfinite(dt_s) and dt_s > 0):
             raise ValueError(f"dt_s = {dt_s!r} is invalid: must be a finite number > 0")
         ad, bd = self._discretised(float(dt_s))
-        u = self._a @ i - self._bias / self._b0  # Bd already carries b0
+        # Bd already carries b0: the weight and the disturbance as efforts
+        u = self._a @ i + (self.disturbance / self._inertia - self._bias) / self._b0
         q = ad[:, 0, 0] * self._q + ad[:, 0, 1] * self._v + bd[:, 0] * u
         v = ad[:, 1, 0] * self._q + ad[:, 1, 1] * self._v + bd[:, 1] * u
         if self.stops:

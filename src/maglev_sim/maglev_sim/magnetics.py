@@ -28,7 +28,7 @@ from scipy.interpolate import CubicSpline
 from scipy.special import ellipe, ellipk
 
 from maglev_description.machine import DEFAULT, MU0, Coil, Machine, Magnet, Solenoid
-from maglev_sim.linear_model import ActuatorConstants
+from maglev_description.linear_model import ActuatorConstants
 
 
 # --- Eq. 4: on-axis field of a thick solenoid ------------------------------------------------

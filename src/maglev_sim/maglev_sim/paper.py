@@ -21,7 +21,8 @@ from typing import Any, Dict
 import numpy as np
 
 from maglev_description.machine import AXIS_NAMES, DEFAULT, Machine
-from maglev_sim import closed_loop, linear_model, magnetics
+from maglev_description import linear_model
+from maglev_sim import closed_loop, magnetics
 from maglev_sim.plant import Plant, PlantConfig
 
 #: The paper's figures, for tables printed beside ours.

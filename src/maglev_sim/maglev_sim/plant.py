@@ -43,7 +43,7 @@ DRIVES = ("voltage", "current")
 DONE, OFF_TABLE, DIVERGED = 0, 1, 2
 
 #: The plant's constants (``Plant.consts``): per coil (14 rows) the magnet in the body frame,
-#: the coil centre and axis (base frame), winding polarity, the force table's grid origin and
+#: the coil centre and axis (base frame), winding polarity (times the force scale), the force table's grid origin and
 #: step, interval count and cubic coefficients (c3..c0 per interval), 1/R; the body's mass and
 #: inertia, its weight (0 without gravity), voltage drive, the stops (on, limits, stiffness and
 #: damping), the divergence limits; the Hall sensors' magnets and directions.
@@ -105,11 +105,12 @@ def contact(q, rate, lim, stiffness, damping):
 
 
 @njit(cache=True)
-def wrench(x, pk, rot, geo, cmd, currents, out):
+def wrench(x, pk, rot, geo, cmd, dist, currents, out):
     """Force (base frame, out[0:3]) and torque (body frame, out[3:6]) of the currents ``cmd``
     [A] (under voltage drive less the back-EMF (G . v)/R, reciprocity: Eq. 13; the currents that
-    flow go into ``currents``), the weight and the stops (rotation vector 2 sign(w) (x, y, z) of
-    the quaternion, small angles)."""
+    flow go into ``currents``), the external disturbance ``dist`` (force [N] and torque [N m] at
+    the centre of mass, both in the base frame), the weight and the stops (rotation vector
+    2 sign(w) (x, y, z) of the quaternion, small angles)."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = (rot[0], rot[1], rot[2], rot[3], rot[4],
                                                    rot[5], rot[6], rot[7], rot[8])
     vx, vy, vz = x[7], x[8], x[9]
@@ -117,8 +118,8 @@ def wrench(x, pk, rot, geo, cmd, currents, out):
     wx = r00 * bx + r01 * by + r02 * bz  # angular velocity in the base frame
     wy = r10 * bx + r11 * by + r12 * bz
     wz = r20 * bx + r21 * by + r22 * bz
-    fx = fy = tx = ty = tz = 0.0
-    fz = -pk.weight
+    fx, fy, fz = dist[0], dist[1], dist[2] - pk.weight
+    tx, ty, tz = dist[3], dist[4], dist[5]
     for k in range(geo.shape[0]):
         gx, gy, gz, gtx, gty, gtz = geo[k, 0], geo[k, 1], geo[k, 2], geo[k, 3], geo[k, 4], geo[k, 5]
         i = cmd[k]
@@ -163,15 +164,16 @@ def diverged(x, pk):
 
 
 @njit(cache=True)
-def step(x, pk, cmd, n_sub, h, rot, geo, offsets, currents, wr):
-    """``n_sub`` drift-kick-drift substeps of h [s] with the currents ``cmd`` [A] held
-    (zero-order hold): half drift, the forces at the mid-step pose, kick, half drift. Returns
-    DONE, OFF_TABLE (a magnet left its force table) or DIVERGED."""
+def step(x, pk, cmd, dist, n_sub, h, rot, geo, offsets, currents, wr):
+    """``n_sub`` drift-kick-drift substeps of h [s] with the currents ``cmd`` [A] and the
+    disturbance ``dist`` (``wrench``) held (zero-order hold): half drift, the forces at the
+    mid-step pose, kick, half drift. Returns DONE, OFF_TABLE (a magnet left its force table) or
+    DIVERGED."""
     for _ in range(n_sub):
         rigid_body.drift(x, 0.5 * h)
         if not refresh(x, pk, rot, geo, offsets):
             return OFF_TABLE
-        wrench(x, pk, rot, geo, cmd, currents, wr)
+        wrench(x, pk, rot, geo, cmd, dist, currents, wr)
         rigid_body.kick(x, h, pk.mass, pk.inertia, wr)
         rigid_body.drift(x, 0.5 * h)
         if diverged(x, pk):
@@ -180,17 +182,17 @@ def step(x, pk, cmd, n_sub, h, rot, geo, offsets, currents, wr):
 
 
 @njit(cache=True)
-def derivatives(x, pk, cmd, rot, geo, offsets, currents, wr, dx):
-    """The plant as f(x, u): dx/dt at state x with the currents ``cmd`` [A] (the quaternion
-    normalised for the forces only), on the step's own force code. False if a magnet is off
-    its force table."""
+def derivatives(x, pk, cmd, dist, rot, geo, offsets, currents, wr, dx):
+    """The plant as f(x, u): dx/dt at state x with the currents ``cmd`` [A] and the
+    disturbance ``dist`` (``wrench``) (the quaternion normalised for the forces only), on the
+    step's own force code. False if a magnet is off its force table."""
     qw, qx, qy, qz = x[3], x[4], x[5], x[6]
     n = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
     xn = x.copy()
     xn[3], xn[4], xn[5], xn[6] = qw * n, qx * n, qy * n, qz * n
     if not refresh(xn, pk, rot, geo, offsets):
         return False
-    wrench(xn, pk, rot, geo, cmd, currents, wr)
+    wrench(xn, pk, rot, geo, cmd, dist, currents, wr)
     rigid_body.derivatives(x, pk.mass, pk.inertia, wr, dx)
     return True
 
@@ -216,7 +218,9 @@ def constants(machine: Machine, config: "PlantConfig") -> PlantK:
     arr = lambda rows: np.array(rows, dtype=float)  # noqa: E731
     return PlantK(
         arr([c.magnet_body_m for c in coils]), arr([c.centre_m for c in coils]),
-        arr([c.axis for c in coils]), arr([c.polarity for c in coils]),
+        arr([c.axis for c in coils]),
+        arr([c.polarity for c in coils]) * (arr(config.force_scale) if config.force_scale
+                                            else 1.0),
         arr([t.offsets_m[0] for t in tables]),
         arr([t.offsets_m[1] - t.offsets_m[0] for t in tables]), np.array(n_int, dtype=np.int64),
         coef, arr([1.0 / machine.solenoid(c).resistance_ohm for c in coils]),
@@ -247,6 +251,8 @@ class PlantConfig:
     stops: model the mechanical end stops. gravity: include the weight.
     divergence_limit_m / _rad: beyond these the state is impossible (the stops hold at 1.5 mm).
     noise / seed: Gaussian Hall-sensor noise (docs/physics.md section 5) and its seed.
+    force_scale: per coil (COIL_NAMES order), a factor on its force per ampere and its back-EMF
+    (a coil whose turns or magnet differ from its type's; empty: all 1).
     """
 
     field_model: str = "coaxial"
@@ -258,8 +264,14 @@ class PlantConfig:
     divergence_limit_rad: float = 0.1
     noise: bool = True
     seed: int = 0
+    force_scale: tuple = ()
 
     def __post_init__(self) -> None:
+        fs = self.force_scale
+        if not (isinstance(fs, tuple) and (not fs or len(fs) == 14) and all(
+                isinstance(v, (int, float)) and math.isfinite(v) and v > 0 for v in fs)):
+            raise ValueError(f"force_scale = {fs!r} is invalid: must be () or 14 finite "
+                             "numbers > 0")
         if self.field_model not in magnetics.MODELS:
             raise ValueError(f"field_model = {self.field_model!r} is invalid: "
                              f"allowed {magnetics.MODELS}")
@@ -292,6 +304,8 @@ class Plant:
         self._gaps = np.zeros(len(machine.sensors))
         self.trim_current_a = magnetics.hover_trim_current_a(machine, config.field_model)
         self._cmd = np.zeros(n)
+        #: the external disturbance (force [N], torque [N m] at the centre of mass, base frame)
+        self.disturbance = np.zeros(6)
         # the compiled sensing, called without numba's per-call dispatch (which types its
         # records in Python: the step's arguments it types faster than this would check them)
         self._sense = Bound(sense)
@@ -331,6 +345,15 @@ class Plant:
             raise DivergenceError(f"a magnet left its coil's force table at t = "
                                   f"{self.time_s:.6f} s")
 
+    def set_disturbance(self, force_n=(0.0, 0.0, 0.0), torque_nm=(0.0, 0.0, 0.0)) -> None:
+        """The external force [N] and torque [N m] on the body from now on, at its centre of
+        mass, in the base frame (a payload of mass m placed on the body: force (0, 0, -m g)).
+        ValueError (nothing changes) unless each is three finite numbers."""
+        f = _vector("disturbance.force", force_n, 3)
+        t = _vector("disturbance.torque", torque_nm, 3)
+        self.disturbance[:3] = f
+        self.disturbance[3:] = t
+
     # --- stepping -------------------------------------------------------------------------
     def step(self, currents_a, dt_s: float) -> None:
         """Advance by dt_s [s] with the 14 currents [A] held (amplifier command, zero-order hold):
@@ -341,8 +364,8 @@ class Plant:
         self._cmd[:] = cmd
         n, h = substeps(dt_s, self.config.max_substep_s)
         w = self.work
-        code = step(self.x, self.consts, self._cmd, n, h, w.rot, w.geo, w.offsets, w.currents,
-                    w.wrench)
+        code = step(self.x, self.consts, self._cmd, self.disturbance, n, h, w.rot, w.geo,
+                    w.offsets, w.currents, w.wrench)
         if code != DONE:
             raise self.divergence(code)
         self.time_s += dt_s

@@ -119,6 +119,11 @@ SPEC = ParameterSpec([
     Parameter("fault.clock", "none", "lockstep: injected loss of /clock: none, lost (the "
               "samples go on without their /clock messages; cleared, the unanswered sample is "
               "published again with its clock)", choices=CLOCK_FAULTS),
+    Parameter("disturbance.force", [0.0, 0.0, 0.0], "external force on the body at its "
+              "centre of mass, base frame (x, y, z); a payload of mass m placed on it: "
+              "[0, 0, -m g]; from the next step on", unit="N"),
+    Parameter("disturbance.torque", [0.0, 0.0, 0.0], "external torque on the body about its "
+              "centre of mass, base frame (x, y, z); from the next step on", unit="N m"),
     Parameter("sensor_names", list(DEFAULT.sensor_names), "Hall sensors, in the order of "
               "hall_voltages", when=READ_ONLY),
     Parameter("coil_names", list(COIL_NAMES), "coils, in the order of coil_currents",
@@ -267,6 +272,7 @@ class PlantNode(Node):
                                         int(p["noise.seed"]), chain_noise=p["noise.enabled"])
         for name in DEFAULT.sensor_names:
             self.faults.set(name, p[f"fault.hall.{name}"])
+        self.plant.set_disturbance(p["disturbance.force"], p["disturbance.torque"])
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_timer(1.0, self.publish_diagnostics)
         if self.mode == "realtime":
@@ -289,9 +295,10 @@ class PlantNode(Node):
 
     # --- parameters -----------------------------------------------------------------------
     def _on_set_parameters(self, params):
-        """The injected faults (``fault.*``) change at any time, from the next sample on; the
-        rest is read at start-up."""
-        fixed = [p.name for p in params if not p.name.startswith("fault.")]
+        """The injected faults (``fault.*``) and the disturbance (``disturbance.*``) change at
+        any time, from the next sample (step) on; the rest is read at start-up."""
+        fixed = [p.name for p in params
+                 if not p.name.startswith(("fault.", "disturbance."))]
         if fixed:
             return SetParametersResult(successful=False, reason=f"{', '.join(fixed)}: the plant "
                                        "reads its parameters at start-up; restart the node to "
@@ -306,6 +313,16 @@ class PlantNode(Node):
             return SetParametersResult(successful=False, reason=(
                 f"fault.clock = {clock[-1]!r}: only in lockstep (on the system clock the plant "
                 "publishes no /clock)"))
+        dist = {p.name: p.value for p in params if p.name.startswith("disturbance.")}
+        if dist:
+            force = dist.get("disturbance.force", self.plant.disturbance[:3].tolist())
+            torque = dist.get("disturbance.torque", self.plant.disturbance[3:].tolist())
+            try:
+                self.plant.set_disturbance(list(force), list(torque))
+            except ValueError as err:
+                return SetParametersResult(successful=False, reason=str(err))
+            self.get_logger().info(f"disturbance: force {list(force)} N, torque "
+                                   f"{list(torque)} N m")
         hall = [p for p in params if p.name.startswith("fault.hall.")]
         for p in hall:
             self.faults.set(p.name[len("fault.hall."):], p.value)

@@ -1,0 +1,338 @@
+"""The model-based law (``control_law: lqg``): per axis a Kalman estimate, state feedback with
+the disturbance estimate cancelled, shaped references with model-inverse feedforward
+(docs/physics.md s. 6.5; the gains come from ``lqg_design``).
+
+Every cycle, for each axis j, on the controller's state record ``cs`` (compiled, inside the
+controller's one cycle):
+
+1. ``observe``: the Kalman filter's measurement update with the sample's pose (the raw
+   per-sample solve, ``cs.pose``): S = P^-_qq + R, L = P^- H' / S, x^+ = x^- + L nu with
+   nu = q_meas - q^-, P^+ = (I - L H) P^- (I - L H)' + L R L' (Joseph's form); the
+   innovations' exponentially weighted mean of nu^2 / S. The estimate q^ (``cs.estimate``) is
+   published on ``pose/estimate``. The filter runs under either law (so that a switch finds it
+   converged).
+2. The process noise in use: *track* while the axis's reference moves, for ``track_dwell_s``
+   after that and after the innovations' mean was last beyond ``innovation_bound`` (a load, a
+   model error: the model no longer explains the sensors); *hold* otherwise. Entering track,
+   the covariance is raised to the track filter's steady state (the gains jump up at once);
+   leaving it, the covariance decays under the hold noise (the gains come down as the
+   measurements accumulate, so no estimate is handed over with the track filter's noise). How
+   long the mean has been beyond the bound without a break is kept (the node's WARN).
+3. ``control``: the reference state at the sample and the model-inverse effort of the
+   reference, u_m(t) = (q_r'' + a1 q_r' + a0 q_r) / b0, half a period and one and a half
+   periods ahead (the effort now in flight acts over the next period, the command computed now
+   over the one after); the command c = c_ff - K (x^+ - [q_r, v_r, u_m(t + dt/2), 0]) with
+   c_ff = (u_m(t + 3 dt/2) - a u_m(t + dt/2)) / (1 - a) (a: the amplifiers' pole); the effort
+   is the hover feed-forward plus c.
+4. ``predict``: after the allocation, with the efforts it applied: x^- = F x^+ + G (u - ff),
+   P^- = F P^+ F' + Q.
+
+References: the levitate and land sequences' minimum-jerk profile (``shaping.smoothstep_state``);
+in holding, a set-point step of an axis starts a move (``shaping.quintic``, planned in Python
+on the event, from the reference's present state) one period after the step, the first sample
+whose command can act on it.
+
+``ModelBasedLaw`` writes the design into the record and runs the events: start at lift-off,
+the switch from the other law, a retune, a move. No rclpy.
+"""
+
+from __future__ import annotations
+
+import math
+import numpy as np
+from numba import njit
+
+from maglev_control import lqg_design, shaping
+from maglev_control.lqg_design import Design, LqgConfig
+from maglev_description.machine import DEFAULT, Machine
+
+#: Columns of ``cs.lqg_par`` (per axis): the model's a1, a0, b0.
+A1, A0, B0 = range(3)
+#: Indices of ``cs.lqg_glob``: the amplifiers' pole, track_dwell_s, innovation_bound,
+#: innovation_window_s.
+AMP, DWELL, BOUND, WINDOW = range(4)
+#: Columns of ``cs.lqg_st`` (per axis): the innovations' mean, the time track has left [s], the
+#: time the mean has been beyond the bound [s], the process noise in use (lqg_design.HOLD or
+#: TRACK),
+#: whether a move runs, its time [s] and duration [s], its six coefficients, then the
+#: reference's velocity and acceleration.
+STAT, LEFT, HIGH, FILTER, MOVING, MOVE_T, MOVE_DUR = range(7)
+COEF = 7  # .. COEF + 5
+REF_V, REF_A = 13, 14
+N_ST = 15
+
+
+@njit(cache=True)
+def rest(cs, usable):
+    """On the stops (idle): the estimate is the measured pose, at rest, no disturbance."""
+    for j in range(6):
+        if usable:
+            for n in range(4):
+                cs.kf_prior[j, n] = 0.0
+                cs.kf_post[j, n] = 0.0
+            cs.kf_prior[j, 0] = cs.pose[j]
+            cs.kf_post[j, 0] = cs.pose[j]
+            cs.estimate[j] = cs.pose[j]
+        cs.kf_cov[j] = cs.kf_hold_cov[j]
+        cs.lqg_st[j, STAT] = 0.0
+        cs.lqg_st[j, HIGH] = 0.0
+
+
+@njit(cache=True)
+def _update(x, p, post, cov, y, r):
+    """The measurement update of one axis (step 1): x, p the prior, into post, cov; returns
+    (nu, S)."""
+    s = p[0, 0] + r
+    nu = y - x[0]
+    gain = np.empty(4)
+    for n in range(4):
+        gain[n] = p[n, 0] / s
+        post[n] = x[n] + gain[n] * nu
+    for a in range(4):  # Joseph's form: (I - L H) P (I - L H)' + L R L'
+        for b in range(4):
+            cov[a, b] = (p[a, b] - gain[a] * p[0, b] - p[a, 0] * gain[b]
+                         + gain[a] * gain[b] * s)
+    return nu, s
+
+
+@njit(cache=True)
+def observe(cs, usable, sequence, dt):
+    """Steps 1 and 2 of the module docstring for every axis; ``sequence``: the levitate or land
+    reference runs (every axis tracks)."""
+    lam = math.exp(-dt / cs.lqg_glob[WINDOW])
+    bound = cs.lqg_glob[BOUND]
+    for j in range(6):
+        st = cs.lqg_st[j]
+        if usable:
+            nu, s = _update(cs.kf_prior[j], cs.kf_cov[j], cs.kf_post[j], cs.kf_cov_post[j],
+                            cs.pose[j], cs.kf_r[j])
+            st[STAT] = lam * st[STAT] + (1.0 - lam) * nu * nu / s
+        else:
+            cs.kf_post[j] = cs.kf_prior[j]
+            cs.kf_cov_post[j] = cs.kf_cov[j]
+        cs.estimate[j] = cs.kf_post[j, 0]
+        if st[STAT] > bound:
+            st[LEFT] = cs.lqg_glob[DWELL]
+            st[HIGH] += dt
+        else:
+            st[HIGH] = 0.0
+        if sequence or st[MOVING] != 0.0:
+            st[LEFT] = cs.lqg_glob[DWELL]
+        if st[LEFT] > 0.0:
+            st[LEFT] -= dt
+            if st[FILTER] == 0.0:  # entering track: the track filter's steady covariance
+                st[FILTER] = 1.0
+                cs.kf_cov_post[j] = cs.kf_track_cov[j]
+        else:
+            st[FILTER] = 0.0
+
+
+@njit(cache=True)
+def advance_moves(cs, dt):
+    """Holding: each axis's move advances by dt and sets its reference; a move that reached
+    its end stops."""
+    for j in range(6):
+        st = cs.lqg_st[j]
+        if st[MOVING] == 0.0:
+            st[REF_V] = 0.0
+            st[REF_A] = 0.0
+            continue
+        st[MOVE_T] += dt
+        q, v, a = shaping.evaluate(st[COEF:COEF + 6], st[MOVE_DUR], st[MOVE_T])
+        cs.reference[j] = q
+        st[REF_V] = v
+        st[REF_A] = a
+        if st[MOVE_T] >= st[MOVE_DUR]:
+            st[MOVING] = 0.0
+
+
+@njit(cache=True)
+def _reference_at(cs, j, sequence, seq_t, seq_dur, ahead):
+    """The reference state (q, v, a) of axis j ``ahead`` seconds after this sample."""
+    st = cs.lqg_st[j]
+    if sequence:
+        return shaping.smoothstep_state(cs.seq_from[j], cs.seq_to[j], seq_dur, seq_t + ahead)
+    if st[MOVING] != 0.0:
+        return shaping.evaluate(st[COEF:COEF + 6], st[MOVE_DUR], st[MOVE_T] + ahead)
+    return cs.reference[j], 0.0, 0.0
+
+
+@njit(cache=True)
+def control(cs, sequence, seq_t, seq_dur, dt):
+    """Step 3 of the module docstring: the six efforts (into cs.efforts)."""
+    amp = cs.lqg_glob[AMP]
+    for j in range(6):
+        a1, a0, b0 = cs.lqg_par[j, A1], cs.lqg_par[j, A0], cs.lqg_par[j, B0]
+        q0, v0, _ = _reference_at(cs, j, sequence, seq_t, seq_dur, 0.0)
+        qh, vh, ah = _reference_at(cs, j, sequence, seq_t, seq_dur, 0.5 * dt)
+        q3, v3, a3 = _reference_at(cs, j, sequence, seq_t, seq_dur, 1.5 * dt)
+        w_r = (ah + a1 * vh + a0 * qh) / b0
+        c = ((a3 + a1 * v3 + a0 * q3) / b0 - amp * w_r) / (1.0 - amp)
+        x = cs.kf_post[j]
+        k = cs.fb_gain[j]
+        c -= k[0] * (x[0] - q0) + k[1] * (x[1] - v0) + k[2] * (x[2] - w_r) + k[3] * x[3]
+        cs.efforts[j] = cs.ff[j] + c
+
+
+@njit(cache=True)
+def predict(cs):
+    """Step 4: the filter's prior for the next sample from the efforts applied, and its
+    covariance under the process noise in use."""
+    fp = np.empty((4, 4))
+    for j in range(6):
+        u = cs.applied[j] - cs.ff[j]
+        f, post, cov = cs.kf_f[j], cs.kf_post[j], cs.kf_cov_post[j]
+        which = int(cs.lqg_st[j, FILTER])
+        for n in range(4):
+            acc = cs.kf_g[j, n] * u
+            for m in range(4):
+                acc += f[n, m] * post[m]
+            cs.kf_prior[j, n] = acc
+        for a in range(4):
+            for b in range(4):
+                acc = 0.0
+                for m in range(4):
+                    acc += f[a, m] * cov[m, b]
+                fp[a, b] = acc
+        for a in range(4):
+            for b in range(a, 4):
+                acc = cs.kf_q[which, j, a, b]
+                for m in range(4):
+                    acc += fp[a, m] * f[b, m]
+                cs.kf_cov[j, a, b] = acc
+                cs.kf_cov[j, b, a] = acc
+
+
+def state_arrays() -> dict:
+    """The law's arrays of the controller's state record, zero (``ModelBasedLaw`` fills the
+    design's)."""
+    return dict(kf_f=np.zeros((6, 4, 4)), kf_g=np.zeros((6, 4)), kf_q=np.zeros((2, 6, 4, 4)),
+                kf_r=np.ones(6), kf_track_cov=np.zeros((6, 4, 4)), kf_hold_cov=np.zeros((6, 4, 4)),
+                fb_gain=np.zeros((6, 4)), lqg_par=np.ones((6, 3)),
+                lqg_glob=np.array([0.0, 0.05, 9.0, 0.005]), kf_prior=np.zeros((6, 4)),
+                kf_cov=np.zeros((6, 4, 4)), kf_post=np.zeros((6, 4)),
+                kf_cov_post=np.zeros((6, 4, 4)), estimate=np.zeros(6),
+                lqg_st=np.zeros((6, N_ST)))
+
+
+class ModelBasedLaw:
+    """The law's design written into the record ``cs`` and its events (module docstring).
+    ``current_limit_a`` and ``trim_current_a`` size the moves' headroom."""
+
+    def __init__(self, cs, config: LqgConfig, dt: float, current_limit_a: float,
+                 trim_current_a: float, machine: Machine = DEFAULT) -> None:
+        self.cs = cs
+        self.dt = float(dt)
+        self.machine = machine
+        self.up, self.down = shaping.effort_headroom(current_limit_a, trim_current_a)
+        self.design: Design = lqg_design.design(config, self.dt, machine)
+        self._write(self.design)
+
+    @property
+    def config(self) -> LqgConfig:
+        return self.design.config
+
+    def _write(self, d: Design) -> None:
+        cs = self.cs
+        for j, ax in enumerate(d.axes):
+            cs.kf_f[j] = ax.f
+            cs.kf_g[j] = ax.g
+            cs.fb_gain[j] = ax.k
+            for w in (lqg_design.HOLD, lqg_design.TRACK):
+                cs.kf_q[w, j] = ax.filters[w].process_noise
+            cs.kf_r[j] = ax.r
+            cs.kf_hold_cov[j] = ax.filters[lqg_design.HOLD].prior
+            cs.kf_track_cov[j] = ax.filters[lqg_design.TRACK].posterior
+            cs.lqg_par[j] = (ax.model.a1, ax.model.a0, ax.model.b0)
+        c = d.config
+        cs.lqg_glob[:] = (d.amp, c.track_dwell_s, c.innovation_bound, c.innovation_window_s)
+
+    def command_from_prior(self) -> np.ndarray:
+        """The efforts the law would command from the filters' prior, the reference at rest
+        where it is (what the next cycle commands if the next sample holds no surprise)."""
+        cs = self.cs
+        out = np.empty(6)
+        for j in range(6):
+            a0, b0 = cs.lqg_par[j, A0], cs.lqg_par[j, B0]
+            w_r = a0 * cs.reference[j] / b0
+            x, k = cs.kf_prior[j], cs.fb_gain[j]
+            c = w_r - (k[0] * (x[0] - cs.reference[j]) + k[1] * x[1] + k[2] * (x[2] - w_r)
+                       + k[3] * x[3])
+            out[j] = cs.ff[j] + c
+        return out
+
+    def match(self, efforts: np.ndarray) -> None:
+        """Set the disturbance estimates so that the command from the prior equals
+        ``efforts`` (bumpless: the switch from the other law, a retune)."""
+        cs = self.cs
+        gap = self.command_from_prior() - np.asarray(efforts, dtype=float)
+        kd = cs.fb_gain[:, 3]
+        cs.kf_prior[:, 3] += gap / kd
+        cs.kf_post[:, 3] = cs.kf_prior[:, 3]
+
+    def retune(self, config: LqgConfig) -> None:
+        """New gains from ``config``, bumplessly (the command from the prior is kept)."""
+        before = self.command_from_prior()
+        self.design = lqg_design.design(config, self.dt, self.machine)
+        self._write(self.design)
+        self.match(before)
+
+    def start(self, pose: np.ndarray) -> None:
+        """Lift-off from ``pose`` (the body on its stops): at rest there, the effort in flight
+        the model's equilibrium at that pose, no disturbance, no move; the innovations' mean
+        cleared."""
+        cs = self.cs
+        cs.kf_prior[:] = 0.0
+        cs.kf_prior[:, 0] = pose
+        cs.kf_prior[:, 2] = cs.lqg_par[:, A0] * np.asarray(pose) / cs.lqg_par[:, B0]
+        cs.kf_post[:] = cs.kf_prior
+        for j, ax in enumerate(self.design.axes):  # a lift-off: the sequence tracks
+            cs.kf_cov[j] = ax.filters[lqg_design.TRACK].prior
+        cs.kf_cov_post[:] = cs.kf_cov
+        cs.lqg_st[:] = 0.0
+        cs.lqg_st[:, FILTER] = 1.0
+
+    def stop_moves(self) -> None:
+        """Every move ends where it is (a landing, a switch to the other law)."""
+        cs = self.cs
+        cs.lqg_st[:, MOVING] = 0.0
+        cs.lqg_st[:, REF_V] = 0.0
+        cs.lqg_st[:, REF_A] = 0.0
+
+    def plan(self, setpoint: np.ndarray) -> None:
+        """A move on every axis whose set-point differs from its reference's target: from the
+        reference's present state to ``setpoint`` (docstring of ``shaping``)."""
+        cs = self.cs
+        models = self.design.axes
+        for j in range(6):
+            st = cs.lqg_st[j]
+            if st[MOVING]:
+                q0, v0, a0 = shaping.evaluate(st[COEF:COEF + 6], st[MOVE_DUR], st[MOVE_T])
+                target = cs.lqg_st[j, COEF:COEF + 6]
+                end = float(shaping.evaluate(target, st[MOVE_DUR], st[MOVE_DUR])[0])
+            else:
+                q0, v0, a0 = float(cs.reference[j]), 0.0, 0.0
+                end = q0
+            q1 = float(setpoint[j])
+            if q1 == end:
+                continue
+            m = models[j].model
+            headroom = float(min(self.up[j], self.down[j]))
+            c = self.config
+            dur = shaping.move_duration(q1 - q0, q1, m, headroom, c.current_fraction,
+                                        c.min_move_s)
+            st[COEF:COEF + 6] = shaping.quintic(q0, v0, a0, q1, dur)
+            st[MOVE_DUR] = dur
+            # at the next sample tau = -dt: the command computed then acts from tau = 0 on
+            st[MOVE_T] = -2.0 * self.dt
+            st[MOVING] = 1.0
+
+    @property
+    def filters_in_use(self) -> np.ndarray:
+        """Per axis, the filter in use (lqg_design.HOLD or TRACK)."""
+        return self.cs.lqg_st[:, FILTER].astype(int)
+
+    @property
+    def innovation_high_s(self) -> np.ndarray:
+        """Per axis, how long the innovations' mean has been beyond the bound [s]."""
+        return self.cs.lqg_st[:, HIGH].copy()
