@@ -958,7 +958,7 @@ class ControllerNode(Node):
                                      "driver_state": self.driver_state,
                                      "control_law": c.law,
                                      "filters": " ".join(
-                                         lqg_design.DESIGNS[k]
+                                         lqg_design.FILTERS[k]
                                          for k in c.model_based.filters_in_use.tolist())}
         values.update(loop)
         values.update(self.counts)

@@ -60,7 +60,7 @@ def plant(model: AxisModel, dt: float, amp: float, delay: int = 1) -> System:
 
 
 def lqg_compensator(axis: AxisDesign, which: int) -> Tuple[System, np.ndarray, np.ndarray]:
-    """The model-based law of one axis with filter ``which`` (lqg_design.HOLD or TRACK), at a
+    """The model-based law of one axis with filter ``which`` (lqg_design.HOLD, MOVE, LOAD), at a
     fixed reference: its state is the filter's prior x^-, its input the measurement, its
     output the command; also (Ce, De), the estimate q^ of x^+ = x^- + L (y - H x^-)."""
     f, g, k = axis.f, axis.g, axis.k

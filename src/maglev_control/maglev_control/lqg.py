@@ -11,13 +11,14 @@ controller's one cycle):
    innovations' exponentially weighted mean of nu^2 / S. The estimate q^ (``cs.estimate``) is
    published on ``pose/estimate``. The filter runs under either law (so that a switch finds it
    converged).
-2. The process noise in use: *track* while the axis's reference moves, for ``track_dwell_s``
-   after that and after the innovations' mean was last beyond ``innovation_bound`` (a load, a
-   model error: the model no longer explains the sensors); *hold* otherwise. Entering track,
-   the covariance is raised to the track filter's steady state (the gains jump up at once);
-   leaving it, the covariance decays under the hold noise (the gains come down as the
-   measurements accumulate, so no estimate is handed over with the track filter's noise). How
-   long the mean has been beyond the bound without a break is kept (the node's WARN).
+2. The process noise in use (``lqg_design``): *move* while the axis's reference moves and
+   for ``dwell_s`` after; else *load* for ``dwell_s`` after the innovations' mean was last
+   beyond ``innovation_bound`` (a load, a model error: the model no longer explains the
+   sensors); *hold* otherwise. Entering move or load, the covariance is raised to that
+   filter's steady state (the gains jump up at once); back in hold, it decays under the hold
+   noise (the gains come down as the measurements accumulate, so no estimate is handed over
+   with the quick filter's noise). How long the mean has been beyond the bound without a break
+   is kept (the node's WARN).
 3. ``control``: the reference state at the sample and the model-inverse effort of the
    reference, u_m(t) = (q_r'' + a1 q_r' + a0 q_r) / b0, half a period and one and a half
    periods ahead (the effort now in flight acts over the next period, the command computed now
@@ -48,18 +49,18 @@ from maglev_description.machine import DEFAULT, Machine
 
 #: Columns of ``cs.lqg_par`` (per axis): the model's a1, a0, b0.
 A1, A0, B0 = range(3)
-#: Indices of ``cs.lqg_glob``: the amplifiers' pole, track_dwell_s, innovation_bound,
+#: Indices of ``cs.lqg_glob``: the amplifiers' pole, dwell_s, innovation_bound,
 #: innovation_window_s.
 AMP, DWELL, BOUND, WINDOW = range(4)
-#: Columns of ``cs.lqg_st`` (per axis): the innovations' mean, the time track has left [s], the
-#: time the mean has been beyond the bound [s], the process noise in use (lqg_design.HOLD or
-#: TRACK),
+#: Columns of ``cs.lqg_st`` (per axis): the innovations' mean, the time the move and the load
+#: filter have left [s], the time the mean has been beyond the bound [s], the filter in use
+#: (lqg_design.HOLD, MOVE or LOAD),
 #: whether a move runs, its time [s] and duration [s], its six coefficients, then the
 #: reference's velocity and acceleration.
-STAT, LEFT, HIGH, FILTER, MOVING, MOVE_T, MOVE_DUR = range(7)
-COEF = 7  # .. COEF + 5
-REF_V, REF_A = 13, 14
-N_ST = 15
+STAT, MOVE_LEFT, LOAD_LEFT, HIGH, FILTER, MOVING, MOVE_T, MOVE_DUR = range(8)
+COEF = 8  # .. COEF + 5
+REF_V, REF_A = 14, 15
+N_ST = 16
 
 
 @njit(cache=True)
@@ -98,7 +99,7 @@ def _update(x, p, post, cov, y, r):
 @njit(cache=True)
 def observe(cs, usable, sequence, dt):
     """Steps 1 and 2 of the module docstring for every axis; ``sequence``: the levitate or land
-    reference runs (every axis tracks)."""
+    reference runs (every axis moves)."""
     lam = math.exp(-dt / cs.lqg_glob[WINDOW])
     bound = cs.lqg_glob[BOUND]
     for j in range(6):
@@ -112,19 +113,23 @@ def observe(cs, usable, sequence, dt):
             cs.kf_cov_post[j] = cs.kf_cov[j]
         cs.estimate[j] = cs.kf_post[j, 0]
         if st[STAT] > bound:
-            st[LEFT] = cs.lqg_glob[DWELL]
+            st[LOAD_LEFT] = cs.lqg_glob[DWELL]
             st[HIGH] += dt
         else:
             st[HIGH] = 0.0
         if sequence or st[MOVING] != 0.0:
-            st[LEFT] = cs.lqg_glob[DWELL]
-        if st[LEFT] > 0.0:
-            st[LEFT] -= dt
-            if st[FILTER] == 0.0:  # entering track: the track filter's steady covariance
-                st[FILTER] = 1.0
-                cs.kf_cov_post[j] = cs.kf_track_cov[j]
+            st[MOVE_LEFT] = cs.lqg_glob[DWELL]
+        if st[MOVE_LEFT] > 0.0:
+            which = 1  # lqg_design.MOVE
+        elif st[LOAD_LEFT] > 0.0:
+            which = 2  # lqg_design.LOAD
         else:
-            st[FILTER] = 0.0
+            which = 0
+        st[MOVE_LEFT] -= dt
+        st[LOAD_LEFT] -= dt
+        if which != 0 and which != int(st[FILTER]):  # that filter's steady covariance
+            cs.kf_cov_post[j] = cs.kf_enter_cov[which, j]
+        st[FILTER] = which
 
 
 @njit(cache=True)
@@ -206,8 +211,9 @@ def predict(cs):
 def state_arrays() -> dict:
     """The law's arrays of the controller's state record, zero (``ModelBasedLaw`` fills the
     design's)."""
-    return dict(kf_f=np.zeros((6, 4, 4)), kf_g=np.zeros((6, 4)), kf_q=np.zeros((2, 6, 4, 4)),
-                kf_r=np.ones(6), kf_track_cov=np.zeros((6, 4, 4)), kf_hold_cov=np.zeros((6, 4, 4)),
+    return dict(kf_f=np.zeros((6, 4, 4)), kf_g=np.zeros((6, 4)), kf_q=np.zeros((3, 6, 4, 4)),
+                kf_r=np.ones(6), kf_enter_cov=np.zeros((3, 6, 4, 4)),
+                kf_hold_cov=np.zeros((6, 4, 4)),
                 fb_gain=np.zeros((6, 4)), lqg_par=np.ones((6, 3)),
                 lqg_glob=np.array([0.0, 0.05, 9.0, 0.005]), kf_prior=np.zeros((6, 4)),
                 kf_cov=np.zeros((6, 4, 4)), kf_post=np.zeros((6, 4)),
@@ -238,14 +244,14 @@ class ModelBasedLaw:
             cs.kf_f[j] = ax.f
             cs.kf_g[j] = ax.g
             cs.fb_gain[j] = ax.k
-            for w in (lqg_design.HOLD, lqg_design.TRACK):
-                cs.kf_q[w, j] = ax.filters[w].process_noise
+            for w, flt in enumerate(ax.filters):
+                cs.kf_q[w, j] = flt.process_noise
+                cs.kf_enter_cov[w, j] = flt.posterior
             cs.kf_r[j] = ax.r
             cs.kf_hold_cov[j] = ax.filters[lqg_design.HOLD].prior
-            cs.kf_track_cov[j] = ax.filters[lqg_design.TRACK].posterior
             cs.lqg_par[j] = (ax.model.a1, ax.model.a0, ax.model.b0)
         c = d.config
-        cs.lqg_glob[:] = (d.amp, c.track_dwell_s, c.innovation_bound, c.innovation_window_s)
+        cs.lqg_glob[:] = (d.amp, c.dwell_s, c.innovation_bound, c.innovation_window_s)
 
     def command_from_prior(self) -> np.ndarray:
         """The efforts the law would command from the filters' prior, the reference at rest
@@ -286,11 +292,11 @@ class ModelBasedLaw:
         cs.kf_prior[:, 0] = pose
         cs.kf_prior[:, 2] = cs.lqg_par[:, A0] * np.asarray(pose) / cs.lqg_par[:, B0]
         cs.kf_post[:] = cs.kf_prior
-        for j, ax in enumerate(self.design.axes):  # a lift-off: the sequence tracks
-            cs.kf_cov[j] = ax.filters[lqg_design.TRACK].prior
+        for j, ax in enumerate(self.design.axes):  # a lift-off: the reference moves
+            cs.kf_cov[j] = ax.filters[lqg_design.MOVE].prior
         cs.kf_cov_post[:] = cs.kf_cov
         cs.lqg_st[:] = 0.0
-        cs.lqg_st[:, FILTER] = 1.0
+        cs.lqg_st[:, FILTER] = lqg_design.MOVE
 
     def stop_moves(self) -> None:
         """Every move ends where it is (a landing, a switch to the other law)."""
@@ -329,7 +335,7 @@ class ModelBasedLaw:
 
     @property
     def filters_in_use(self) -> np.ndarray:
-        """Per axis, the filter in use (lqg_design.HOLD or TRACK)."""
+        """Per axis, the filter in use (lqg_design.HOLD, MOVE or LOAD)."""
         return self.cs.lqg_st[:, FILTER].astype(int)
 
     @property

@@ -19,14 +19,17 @@ noise n is the pose solve's, from the Hall chain's sigma through the chain's slo
 sensors' map (``measurement_variance``). ``scipy.linalg.solve_discrete_are`` gives the
 steady-state prior covariance P and the filter gain L = P H' / (H P H' + R).
 
-Two noise levels per axis make two filters: *hold*, which believes the model (the sensors'
-noise is averaged over many samples: the quiet pose), and *track*, which follows the sensors
-quickly (a move, a load, a model error). The law's filter propagates its covariance: with the
-track noise while the reference moves, for a dwell after, and while the innovations exceed
-what the hold filter expects (entering track, its covariance is raised to the track filter's
-steady state at once); with the hold noise otherwise, so that its gains decay from the track
-filter's to the hold filter's as the measurements accumulate (``maglev_control.lqg``). Both
-steady states, and so the loop's margins and noise in each, are these DARE solutions.
+Three noise levels per axis make three filters, each for what the measurements must be
+explained by: *hold* believes the model (the sensors' noise is averaged over many samples: the
+quiet pose); *move*, while the reference moves, expects the model's error in proportion to the
+motion, mostly a white effort noise (it follows quick, passing deviations); *load*, when the
+innovations show a surprise while holding (a payload, a touch), expects a disturbance that
+steps and stays, mostly the random walk (its estimate settles on the new force). The law's
+filter propagates its covariance: under the move or load noise while that filter is on and for
+a dwell after (entering it, the covariance is raised to that filter's steady state at once);
+under the hold noise otherwise, so that its gains decay to the hold filter's as the
+measurements accumulate (``maglev_control.lqg``). The steady states, and so the loop's margins
+and noise in each, are these DARE solutions.
 
 The feedback is LQR on [q, v, w = i + d] with the cost q^2 + (b0 u / omega^2)^2 (omega
 ``feedback_rad_s``: for a double integrator it puts the closed-loop poles on a Butterworth
@@ -58,8 +61,8 @@ from maglev_description.linear_model import ActuatorConstants, AxisModel
 from maglev_description.machine import AXIS_NAMES, DEFAULT, Machine
 from maglev_description.validation import check, fail, is_number
 
-HOLD, TRACK = 0, 1
-DESIGNS = ("hold", "track")
+HOLD, MOVE, LOAD = 0, 1, 2
+FILTERS = ("hold", "move", "load")
 
 
 def _positive(name: str, value: object, low_open: bool = True) -> float:
@@ -104,30 +107,37 @@ class ModelConfig:
 
 @dataclass(frozen=True)
 class AxisNoise:
-    """The process noise of one axis's two filters: a white effort noise [A/sqrt(Hz)] and the
-    disturbance's random walk [A/sqrt(s)], for hold and for track."""
+    """The process noise of one axis's three filters: a white effort noise [A/sqrt(Hz)] and
+    the disturbance's random walk [A/sqrt(s)], for hold, move and load."""
 
     hold_noise: float
     hold_drift: float
-    track_noise: float
-    track_drift: float
+    move_noise: float
+    move_drift: float
+    load_noise: float
+    load_drift: float
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             object.__setattr__(self, f.name, _positive(f.name, getattr(self, f.name), False))
-        check(self.hold_drift > 0, "hold_drift", self.hold_drift, "must be > 0 (the "
-              "disturbance must stay observable to the filter)")
-        check(self.track_drift > 0, "track_drift", self.track_drift, "must be > 0")
+        for f in ("hold_drift", "move_drift", "load_drift"):
+            check(getattr(self, f) > 0, f, getattr(self, f), "must be > 0 (the disturbance "
+                  "must stay observable to the filter)")
+
+    def filter(self, which: int) -> Tuple[float, float]:
+        """(noise, drift) of filter ``which`` (HOLD, MOVE, LOAD)."""
+        name = FILTERS[which]
+        return getattr(self, f"{name}_noise"), getattr(self, f"{name}_drift")
 
 
 #: Per axis x, y, z, roll, pitch, yaw (docs/physics.md s. 6.5 says how they were chosen).
 DEFAULT_NOISE: Tuple[AxisNoise, ...] = (
-    AxisNoise(1.2e-5, 7.8e-4, 1.1e-3, 1.7e-2),  # x
-    AxisNoise(8.2e-6, 5.5e-4, 8.0e-4, 1.2e-2),  # y
-    AxisNoise(3.2e-7, 9.0e-5, 1.25e-4, 1.8e-3),  # z
-    AxisNoise(2.2e-6, 7.5e-5, 3.05e-4, 4.4e-3),  # roll
-    AxisNoise(3.0e-6, 1.0e-4, 2.1e-4, 3.05e-3),  # pitch
-    AxisNoise(1.4e-5, 8.1e-4, 1.2e-3, 1.8e-2),  # yaw
+    AxisNoise(1.2e-5, 7.8e-4, 1.1e-3, 1.7e-2, 2.2e-4, 3.4e-2),  # x
+    AxisNoise(8.2e-6, 5.5e-4, 8.0e-4, 1.2e-2, 1.6e-4, 2.4e-2),  # y
+    AxisNoise(3.2e-7, 9.0e-5, 1.25e-4, 1.8e-3, 2.5e-5, 3.6e-3),  # z
+    AxisNoise(2.2e-6, 7.5e-5, 3.05e-4, 4.4e-3, 6.1e-5, 8.8e-3),  # roll
+    AxisNoise(3.0e-6, 1.0e-4, 2.1e-4, 3.05e-3, 4.2e-5, 6.1e-3),  # pitch
+    AxisNoise(1.4e-5, 8.1e-4, 1.2e-3, 1.8e-2, 2.4e-4, 3.6e-2),  # yaw
 )
 
 
@@ -135,11 +145,11 @@ DEFAULT_NOISE: Tuple[AxisNoise, ...] = (
 class LqgConfig:
     """The law's parameters (docs/interface.md, controller ``lqg.*``).
 
-    feedback_rad_s: the LQR's weight as a bandwidth [rad/s]; track_dwell_s: how long track
-    stays on after the reference stopped or the innovations came back [s];
+    feedback_rad_s: the LQR's weight as a bandwidth [rad/s]; dwell_s: how long the move or
+    load filter stays on after the reference stopped or the innovations came back [s];
     innovation_bound: the bound on the innovations' exponentially weighted mean of
     nu^2 / S (S the filter's innovation variance; 1 on average when the model holds) beyond
-    which the axis tracks; innovation_window_s: that mean's time constant [s];
+    which the axis runs the load filter; innovation_window_s: that mean's time constant [s];
     innovation_warn_s: innovations beyond the bound this long make a WARN [s];
     min_move_s, current_fraction: a set-point move lasts at least min_move_s and long enough
     that its feedforward needs at most this fraction of the axis's effort headroom."""
@@ -147,7 +157,7 @@ class LqgConfig:
     model: ModelConfig = field(default_factory=ModelConfig)
     noise: Tuple[AxisNoise, ...] = DEFAULT_NOISE
     feedback_rad_s: float = 2000.0
-    track_dwell_s: float = 0.05
+    dwell_s: float = 0.05
     innovation_bound: float = 9.0
     innovation_window_s: float = 0.005
     innovation_warn_s: float = 0.25
@@ -159,7 +169,7 @@ class LqgConfig:
         check(isinstance(self.noise, tuple) and len(self.noise) == 6
               and all(isinstance(n, AxisNoise) for n in self.noise), "noise", self.noise,
               "must be 6 AxisNoise in the order x, y, z, roll, pitch, yaw")
-        for f in ("feedback_rad_s", "track_dwell_s", "innovation_bound", "innovation_window_s",
+        for f in ("feedback_rad_s", "dwell_s", "innovation_bound", "innovation_window_s",
                   "innovation_warn_s", "min_move_s"):
             object.__setattr__(self, f, _positive(f, getattr(self, f)))
         v = self.current_fraction
@@ -168,20 +178,16 @@ class LqgConfig:
 
 #: The law's parameters by node parameter name (``lqg.*``, ``model.*``): what each is and its
 #: unit.
-NOISE_FIELDS = {
-    "hold_noise": "white effort noise of the hold filter",
-    "hold_drift": "random walk of the hold filter's disturbance",
-    "track_noise": "white effort noise of the track filter",
-    "track_drift": "random walk of the track filter's disturbance",
-}
-NOISE_UNITS = {"hold_noise": "A/sqrt(Hz)", "track_noise": "A/sqrt(Hz)",
-               "hold_drift": "A/sqrt(s)", "track_drift": "A/sqrt(s)"}
+NOISE_FIELDS = {f"{w}_{kind}": f"{what} of the {w} filter" for w in FILTERS
+                for kind, what in (("noise", "white effort noise"),
+                                   ("drift", "random walk of the disturbance"))}
+NOISE_UNITS = {f: "A/sqrt(Hz)" if f.endswith("noise") else "A/sqrt(s)" for f in NOISE_FIELDS}
 GLOBAL_FIELDS = {
     "feedback_rad_s": ("the state feedback's LQR weight as a bandwidth", "rad/s"),
-    "track_dwell_s": ("how long the track filter stays on after the reference stopped or the "
-                      "innovations came back", "s"),
-    "innovation_bound": ("the innovations' mean of nu^2/S beyond which an axis tracks (1 on "
-                         "average when the model holds)", ""),
+    "dwell_s": ("how long the move or load filter stays on after the reference stopped or "
+                "the innovations came back", "s"),
+    "innovation_bound": ("the innovations' mean of nu^2/S beyond which an axis runs the load "
+                         "filter (1 on average when the model holds)", ""),
     "innovation_window_s": ("time constant of that mean", "s"),
     "innovation_warn_s": ("innovations beyond the bound this long make a WARN", "s"),
     "min_move_s": ("the shortest set-point move", "s"),
@@ -340,7 +346,8 @@ def floor_variance(model: AxisModel, dt: float, r: float) -> float:
 @dataclass(frozen=True)
 class AxisDesign:
     """One axis at the period dt: its model, F, G, the measurement variance R, the feedback
-    gain K and the two filters (hold, track). Its arrays are read only (designs are cached)."""
+    gain K and the three filters (hold, move, load). Its arrays are read only (designs are
+    cached)."""
 
     model: AxisModel
     dt: float
@@ -348,7 +355,7 @@ class AxisDesign:
     g: np.ndarray
     r: float
     k: np.ndarray
-    filters: Tuple[Filter, Filter]
+    filters: Tuple[Filter, Filter, Filter]
 
     def __post_init__(self) -> None:
         for a in (self.f, self.g, self.k) + tuple(
@@ -366,8 +373,7 @@ def axis_design(model: AxisModel, dt: float, amp: float, r: float, noise: AxisNo
                 omega: float) -> AxisDesign:
     """One axis's design (cached: a retune recomputes only the axes whose inputs changed)."""
     f, g = plant_matrices(model, dt, amp)
-    filters = (kalman(f, f[:, 2], r, noise.hold_noise, noise.hold_drift, dt),
-               kalman(f, f[:, 2], r, noise.track_noise, noise.track_drift, dt))
+    filters = tuple(kalman(f, f[:, 2], r, *noise.filter(w), dt) for w in (HOLD, MOVE, LOAD))
     return AxisDesign(model, dt, f, g, r, feedback(f, g, model.b0, omega), filters)
 
 
