@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from maglev_sim.closed_loop import ClosedLoop
-from maglev_control.controller import AxisGains, Mode
+from maglev_control.controller import AxisGains, ControllerConfig, Mode
 from maglev_sim.plant import PlantConfig
 
 #: The same functions on the same data: bit for bit (a tolerance of rounding, in case a
@@ -34,6 +34,7 @@ def _experiment(loop: ClosedLoop) -> ClosedLoop:
 
 
 def _assert_same(a: ClosedLoop, b: ClosedLoop) -> None:
+    np.testing.assert_allclose(a.controller.state.kf_cov, b.controller.state.kf_cov, **TOL)
     ra, rb = a.record.arrays(), b.record.arrays()
     for key in ra:
         assert ra[key].shape == rb[key].shape, key
@@ -54,8 +55,12 @@ def _assert_same(a: ClosedLoop, b: ClosedLoop) -> None:
     np.testing.assert_array_equal(a.plant.hall_voltages(), b.plant.hall_voltages())
 
 
-def test_compiled_loop_reproduces_the_cycle_by_cycle_loop_through_levitation_steps_and_landing():
-    fast, slow = _experiment(ClosedLoop()), _experiment(ClosedLoop(compiled=False))
+@pytest.mark.parametrize("law", ["ipd", "lqg"])
+def test_compiled_loop_reproduces_the_cycle_by_cycle_loop_through_levitation_steps_and_landing(
+        law):
+    cfg = ControllerConfig(law=law)
+    fast = _experiment(ClosedLoop(controller_config=cfg))
+    slow = _experiment(ClosedLoop(controller_config=cfg, compiled=False))
     assert fast.python_cycles == 1  # the first sample before levitate(); the rest compiled
     assert fast.compiled_cycles > 1000 and slow.compiled_cycles == 0
     assert fast.controller.mode == Mode.IDLE
@@ -123,7 +128,8 @@ PLAIN_PYTHON_RUN = """
 import json, sys
 import numpy as np
 from maglev_sim.closed_loop import ClosedLoop
-loop = ClosedLoop()
+from maglev_control.controller import ControllerConfig
+loop = ClosedLoop(controller_config=ControllerConfig(law=sys.argv[1]))
 loop.levitate(settle_s=0.05)
 loop.controller.set_setpoint({"z": 50e-6, "yaw": 1e-3})
 loop.run(0.05)
@@ -133,16 +139,17 @@ print(json.dumps({"x": loop.plant.x.tolist(), "t": loop.time_s,
 """
 
 
-def test_the_numerics_run_as_plain_python_with_the_compiled_results():
+@pytest.mark.parametrize("law", ["ipd", "lqg"])
+def test_the_numerics_run_as_plain_python_with_the_compiled_results(law):
     """NUMBA_DISABLE_JIT=1: every compiled function runs as the Python it is written in (the
     readable reference a debugger can step through); the same experiment gives the same state."""
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
-    out = subprocess.run([sys.executable, "-c", PLAIN_PYTHON_RUN], env=env, capture_output=True,
-                         text=True, timeout=300)
+    out = subprocess.run([sys.executable, "-c", PLAIN_PYTHON_RUN, law], env=env,
+                         capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-3000:]
     plain = json.loads(out.stdout)
     assert plain["jit"] == 1
-    loop = ClosedLoop()
+    loop = ClosedLoop(controller_config=ControllerConfig(law=law))
     loop.levitate(settle_s=0.05)
     loop.controller.set_setpoint({"z": 50e-6, "yaw": 1e-3})
     loop.run(0.05)

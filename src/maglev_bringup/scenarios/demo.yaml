@@ -54,3 +54,21 @@ expect:                # the paper's Fig. 15 (tests/closed_loop/test_step_respon
     precision_true: {max: 30}    # urad
   yaw:
     precision_true: {max: 30}    # urad
+expect_for:            # with `--law lqg`: the model-based law's targets (docs/physics.md s. 6.5)
+  lqg:
+    all:
+      settling_ms: {max: 30}
+      overshoot_pct: {max: 1}
+      peak_current_a: {max: 2.0}
+    x:
+      precision_true: {max: 0.30}  # um
+    y:
+      precision_true: {max: 0.22}  # um
+    z:
+      precision_true: {max: 0.15}  # um
+    roll:
+      precision_true: {max: 4}     # urad
+    pitch:
+      precision_true: {max: 4}     # urad
+    yaw:
+      precision_true: {max: 6}     # urad

@@ -424,8 +424,8 @@ class Controller:
         cs = self.state
         if mode is Mode.HOLDING:
             last = cs.efforts.copy()
-            if law == "lqg":  # the filter has been running: its disturbance takes the gap
-                self.model_based.match(last)
+            if law == "lqg":  # the filter has been running: a move from where it says the
+                self.model_based.take_over(cs.setpoint, last)  # body is, the rest matched
             else:  # each loop's integral so that its first output is the last effort
                 self.model_based.stop_moves()
                 cs.reference[:] = cs.setpoint
@@ -448,7 +448,12 @@ class Controller:
         """Retune the model-based law (new filters and feedback from ``config``), bumplessly."""
         if not isinstance(config, LqgConfig):
             raise ValueError(f"lqg = {config!r} is invalid: must be an LqgConfig")
-        self.model_based.retune(config)
+        cs = self.state
+        mode = self.mode
+        sequence = mode in (Mode.LEVITATING, Mode.LANDING)
+        dur = cs.scalars[LEVITATE_S] if mode is Mode.LEVITATING else cs.scalars[LAND_S]
+        self.model_based.retune(config, sequence=sequence, seq_t=cs.scalars[SEQ_T] + self.config
+                                .period_s, seq_dur=dur)
         self.config = dataclasses.replace(self.config, lqg=config)
 
     # --- sequences ------------------------------------------------------------------------

@@ -20,11 +20,11 @@ controller's one cycle):
    with the quick filter's noise). How long the mean has been beyond the bound without a break
    is kept (the node's WARN).
 3. ``control``: the reference state at the sample and the model-inverse effort of the
-   reference, u_m(t) = (q_r'' + a1 q_r' + a0 q_r) / b0, half a period and one and a half
-   periods ahead (the effort now in flight acts over the next period, the command computed now
-   over the one after); the command c = c_ff - K (x^+ - [q_r, v_r, u_m(t + dt/2), 0]) with
-   c_ff = (u_m(t + 3 dt/2) - a u_m(t + dt/2)) / (1 - a) (a: the amplifiers' pole); the effort
-   is the hover feed-forward plus c.
+   reference, u_m(t) = (q_r'' + a1 q_r' + a0 q_r) / b0, as its mean over the next period w_r
+   (the effort now in flight acts over it) and over the one after, w_r' (the command computed
+   now acts over that; means by Simpson's rule); the command c = c_ff - K (x^+ - [q_r, v_r,
+   w_r, 0]) with c_ff = (w_r' - a w_r) / (1 - a) (a: the amplifiers' pole); the effort is the
+   hover feed-forward plus c.
 4. ``predict``: after the allocation, with the efforts it applied: x^- = F x^+ + G (u - ff),
    P^- = F P^+ F' + Q.
 
@@ -163,16 +163,30 @@ def _reference_at(cs, j, sequence, seq_t, seq_dur, ahead):
 
 
 @njit(cache=True)
+def _effort(cs, j, sequence, seq_t, seq_dur, ahead):
+    """The model-inverse effort (q'' + a1 q' + a0 q) / b0 of axis j's reference ``ahead``
+    seconds after this sample."""
+    q, v, a = _reference_at(cs, j, sequence, seq_t, seq_dur, ahead)
+    return (a + cs.lqg_par[j, A1] * v + cs.lqg_par[j, A0] * q) / cs.lqg_par[j, B0]
+
+
+@njit(cache=True)
+def _period_effort(cs, j, sequence, seq_t, seq_dur, start, dt):
+    """The mean of the model-inverse effort over the period from ``start`` (Simpson's rule:
+    the zero-order hold of a smooth effort)."""
+    return (_effort(cs, j, sequence, seq_t, seq_dur, start)
+            + 4.0 * _effort(cs, j, sequence, seq_t, seq_dur, start + 0.5 * dt)
+            + _effort(cs, j, sequence, seq_t, seq_dur, start + dt)) / 6.0
+
+
+@njit(cache=True)
 def control(cs, sequence, seq_t, seq_dur, dt):
     """Step 3 of the module docstring: the six efforts (into cs.efforts)."""
     amp = cs.lqg_glob[AMP]
     for j in range(6):
-        a1, a0, b0 = cs.lqg_par[j, A1], cs.lqg_par[j, A0], cs.lqg_par[j, B0]
         q0, v0, _ = _reference_at(cs, j, sequence, seq_t, seq_dur, 0.0)
-        qh, vh, ah = _reference_at(cs, j, sequence, seq_t, seq_dur, 0.5 * dt)
-        q3, v3, a3 = _reference_at(cs, j, sequence, seq_t, seq_dur, 1.5 * dt)
-        w_r = (ah + a1 * vh + a0 * qh) / b0
-        c = ((a3 + a1 * v3 + a0 * q3) / b0 - amp * w_r) / (1.0 - amp)
+        w_r = _period_effort(cs, j, sequence, seq_t, seq_dur, 0.0, dt)
+        c = (_period_effort(cs, j, sequence, seq_t, seq_dur, dt, dt) - amp * w_r) / (1.0 - amp)
         x = cs.kf_post[j]
         k = cs.fb_gain[j]
         c -= k[0] * (x[0] - q0) + k[1] * (x[1] - v0) + k[2] * (x[2] - w_r) + k[3] * x[3]
@@ -253,35 +267,49 @@ class ModelBasedLaw:
         c = d.config
         cs.lqg_glob[:] = (d.amp, c.dwell_s, c.innovation_bound, c.innovation_window_s)
 
-    def command_from_prior(self) -> np.ndarray:
-        """The efforts the law would command from the filters' prior, the reference at rest
-        where it is (what the next cycle commands if the next sample holds no surprise)."""
-        cs = self.cs
-        out = np.empty(6)
-        for j in range(6):
-            a0, b0 = cs.lqg_par[j, A0], cs.lqg_par[j, B0]
-            w_r = a0 * cs.reference[j] / b0
-            x, k = cs.kf_prior[j], cs.fb_gain[j]
-            c = w_r - (k[0] * (x[0] - cs.reference[j]) + k[1] * x[1] + k[2] * (x[2] - w_r)
-                       + k[3] * x[3])
-            out[j] = cs.ff[j] + c
-        return out
+    def command_from_prior(self, sequence: bool = False, seq_t: float = 0.0,
+                           seq_dur: float = 1.0) -> np.ndarray:
+        """The efforts the next cycle commands if its sample holds no surprise (the estimate
+        is the filter's prior): the law's own cycle (``advance_moves``, ``control``) on a copy
+        of the record. ``sequence``, ``seq_t``, ``seq_dur``: a levitate or land reference runs,
+        at seq_t [s] of seq_dur after this cycle's advance."""
+        cs = type(self.cs)(*(a.copy() for a in self.cs))
+        cs.kf_post[:] = cs.kf_prior
+        if not sequence:
+            advance_moves(cs, self.dt)
+        control(cs, sequence, seq_t, seq_dur, self.dt)
+        return cs.efforts.copy()
 
-    def match(self, efforts: np.ndarray) -> None:
+    def match(self, efforts: np.ndarray, **reference) -> None:
         """Set the disturbance estimates so that the command from the prior equals
-        ``efforts`` (bumpless: the switch from the other law, a retune)."""
+        ``efforts`` (bumpless: the switch from the other law, a retune); ``reference``: as
+        ``command_from_prior``'s."""
         cs = self.cs
-        gap = self.command_from_prior() - np.asarray(efforts, dtype=float)
-        kd = cs.fb_gain[:, 3]
-        cs.kf_prior[:, 3] += gap / kd
+        gap = self.command_from_prior(**reference) - np.asarray(efforts, dtype=float)
+        cs.kf_prior[:, 3] += gap / cs.fb_gain[:, 3]
         cs.kf_post[:, 3] = cs.kf_prior[:, 3]
 
-    def retune(self, config: LqgConfig) -> None:
-        """New gains from ``config``, bumplessly (the command from the prior is kept)."""
-        before = self.command_from_prior()
+    def take_over(self, setpoint: np.ndarray, efforts: np.ndarray) -> None:
+        """The switch from the other law while holding: on every axis a move from the state the
+        filter estimates (its prior: where the body is and how fast it goes) to ``setpoint``,
+        then ``match(efforts)``. Without the move the feedback would see the other law's
+        transient as an error and the match would need a disturbance of that size."""
+        cs = self.cs
+        for j in range(6):
+            st = cs.lqg_st[j]
+            q0, v0 = float(cs.kf_prior[j, 0]), float(cs.kf_prior[j, 1])
+            st[MOVING] = 0.0
+            cs.reference[j] = q0
+            self._plan_axis(j, q0, v0, 0.0, float(setpoint[j]))
+        self.match(efforts)
+
+    def retune(self, config: LqgConfig, **reference) -> None:
+        """New gains from ``config``, bumplessly (the command from the prior is kept);
+        ``reference``: as ``command_from_prior``'s."""
+        before = self.command_from_prior(**reference)
         self.design = lqg_design.design(config, self.dt, self.machine)
         self._write(self.design)
-        self.match(before)
+        self.match(before, **reference)
 
     def start(self, pose: np.ndarray) -> None:
         """Lift-off from ``pose`` (the body on its stops): at rest there, the effort in flight
@@ -309,29 +337,33 @@ class ModelBasedLaw:
         """A move on every axis whose set-point differs from its reference's target: from the
         reference's present state to ``setpoint`` (docstring of ``shaping``)."""
         cs = self.cs
-        models = self.design.axes
         for j in range(6):
             st = cs.lqg_st[j]
             if st[MOVING]:
                 q0, v0, a0 = shaping.evaluate(st[COEF:COEF + 6], st[MOVE_DUR], st[MOVE_T])
-                target = cs.lqg_st[j, COEF:COEF + 6]
-                end = float(shaping.evaluate(target, st[MOVE_DUR], st[MOVE_DUR])[0])
+                end = float(shaping.evaluate(st[COEF:COEF + 6], st[MOVE_DUR],
+                                             st[MOVE_DUR])[0])
             else:
                 q0, v0, a0 = float(cs.reference[j]), 0.0, 0.0
                 end = q0
-            q1 = float(setpoint[j])
-            if q1 == end:
-                continue
-            m = models[j].model
-            headroom = float(min(self.up[j], self.down[j]))
-            c = self.config
-            dur = shaping.move_duration(q1 - q0, q1, m, headroom, c.current_fraction,
-                                        c.min_move_s)
-            st[COEF:COEF + 6] = shaping.quintic(q0, v0, a0, q1, dur)
-            st[MOVE_DUR] = dur
-            # at the next sample tau = -dt: the command computed then acts from tau = 0 on
-            st[MOVE_T] = -2.0 * self.dt
-            st[MOVING] = 1.0
+            if float(setpoint[j]) != end:
+                self._plan_axis(j, q0, v0, a0, float(setpoint[j]))
+
+    def _plan_axis(self, j: int, q0: float, v0: float, a0: float, q1: float) -> None:
+        """Axis j moves from (q0, v0, a0) to rest at q1, from the next sample on; nothing to do
+        if it rests there already."""
+        st = self.cs.lqg_st[j]
+        if q0 == q1 and v0 == 0.0 and a0 == 0.0:
+            return
+        m = self.design.axes[j].model
+        c = self.config
+        dur = shaping.move_duration(q1 - q0, q1, m, float(min(self.up[j], self.down[j])),
+                                    c.current_fraction, c.min_move_s)
+        st[COEF:COEF + 6] = shaping.quintic(q0, v0, a0, q1, dur)
+        st[MOVE_DUR] = dur
+        # at the next sample tau = -dt: the command computed then acts from tau = 0 on
+        st[MOVE_T] = -2.0 * self.dt
+        st[MOVING] = 1.0
 
     @property
     def filters_in_use(self) -> np.ndarray:

@@ -7,7 +7,8 @@ held under voltage drive, a small initial displacement of one axis, the decaying
 identified by a least-squares fit of the sampled free response (a second-order recurrence: its
 two roots are the discrete poles exp(s T)). ``collect()`` adds the Fig. 15 step responses of the
 closed loop and returns the document of ``maglev reproduce --json`` (docs/interface.md);
-``main(json_output)`` prints it, or a table beside the paper's values.
+``main(json_output)`` prints it, or a table beside the paper's values. ``beyond_paper`` adds
+the model-based law beside the paper's I-PD (``maglev_sim.beyond_paper``).
 """
 
 
@@ -22,7 +23,7 @@ import numpy as np
 
 from maglev_description.machine import AXIS_NAMES, DEFAULT, Machine
 from maglev_description import linear_model
-from maglev_sim import closed_loop, magnetics
+from maglev_sim import beyond_paper, closed_loop, magnetics
 from maglev_sim.plant import Plant, PlantConfig
 
 #: The paper's figures, for tables printed beside ours.
@@ -97,14 +98,17 @@ def free_oscillation_report(machine: Machine = DEFAULT, field_model: str = "coax
 AXES = ("x", "y", "z", "roll", "pitch", "yaw")
 
 
-def collect() -> Dict[str, Any]:
-    """Every figure of ``maglev reproduce --json`` (plain floats)."""
+def collect(beyond: bool = True) -> Dict[str, Any]:
+    """Every figure of ``maglev reproduce --json`` (plain numbers); ``beyond``: with the
+    model-based law's (``beyond_paper``)."""
     doc = {
         "actuator": actuator_report(),
         "linear_model": linear_model_report(),
         "free_oscillation": free_oscillation_report(),
         "step_response": {axis: _step(axis) for axis in AXES},
     }
+    if beyond:
+        doc["beyond_paper"] = beyond_paper.collect()
     return _plain(doc)
 
 
@@ -117,6 +121,12 @@ def _step(axis: str) -> Dict[str, float]:
 def _plain(obj):
     if isinstance(obj, dict):
         return {k: _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, (str, bool)) or obj is None:
+        return obj
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
     return float(obj)
 
 
@@ -164,6 +174,7 @@ def main(json_output: bool = False) -> int:
         sys.stdout.write("\n")
     else:
         print(format_table(doc))
+        print(beyond_paper.format_table(doc["beyond_paper"]))
     return 0
 
 

@@ -379,7 +379,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     _stop_on_signals()
     try:
         report = demo.run(args.output, lockstep=args.lockstep, name=args.name,
-                          log_dir=args.log_dir, write=_progress(args.json))
+                          log_dir=args.log_dir, write=_progress(args.json), law=args.law)
     except scenario.ScenarioError as err:
         raise CliError(str(err), scenario_run.NOT_RUN) from None
     except (scenario_run.RunError, TimeoutError, RuntimeError, ValueError, OSError) as err:
@@ -413,9 +413,11 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
         s = scenario.load(_scenario_file(args.file))
     except scenario.ScenarioError as err:
         raise CliError(f"refused: {err}", scenario_run.NOT_RUN) from None
+    if args.law is not None:
+        s = s.with_law(args.law)
     if args.action == "check":
         n = len(s.events)
-        print(f"{s.path}: scenario {s.name!r}, {n} events, {len(s.expect)} bounds: well formed",
+        print(f"{s.path}: scenario {s.name!r}, {n} events, {len(s.bounds())} bounds: well formed",
               flush=True)
         return 0
     _stop_on_signals()
@@ -499,6 +501,9 @@ def _run_options(p: argparse.ArgumentParser, default_name: str) -> None:
     p.add_argument("--json", action="store_true", help="the report as JSON (progress on stderr)")
     p.add_argument("--log-dir", default=None, type=pathlib.Path,
                    help="write each node's output to DIR/<node>.log (default: discarded)")
+    p.add_argument("--law", default=None, choices=("ipd", "lqg"),
+                   help="the controller's control_law (default: the scenario's, else ipd); "
+                        "the verdict is the scenario's expect_for that law if it has one")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -653,6 +658,8 @@ def build_parser() -> argparse.ArgumentParser:
     srun.set_defaults(func=_cmd_scenario)
     schk = scensub.add_parser("check", help="check a scenario file without running it")
     schk.add_argument("file")
+    schk.add_argument("--law", default=None, choices=("ipd", "lqg"),
+                      help="check with the controller in this control_law (its bounds)")
     schk.set_defaults(func=_cmd_scenario)
 
     fp = sub.add_parser("faults", help="the fault matrix: each injected fault met on one stack, "

@@ -24,8 +24,13 @@ def bag_name(now: Optional[datetime.datetime] = None) -> str:
 
 def run(out_dir="bags", lockstep: bool = False, namespace: str = contract.NAMESPACE,
         log_dir=None, name: Optional[str] = None,
-        write: Callable[[str], None] = lambda s: print(s, flush=True)) -> scenario_run.Report:
-    """The demo scenario on a new stack; scenario_run.RunError if it could not complete."""
-    return scenario_run.run(scenario.load(scenario_path(DEMO)), out_dir, lockstep=lockstep,
-                            namespace=namespace, name=name or bag_name(), log_dir=log_dir,
-                            write=write)
+        write: Callable[[str], None] = lambda s: print(s, flush=True),
+        law: Optional[str] = None) -> scenario_run.Report:
+    """The demo scenario on a new stack, the controller in ``law`` (None: the scenario's,
+    ipd) and the verdict that law's (the scenario's ``expect_for``); scenario_run.RunError if
+    it could not complete."""
+    s = scenario.load(scenario_path(DEMO))
+    if law is not None:
+        s = s.with_law(law)
+    return scenario_run.run(s, out_dir, lockstep=lockstep, namespace=namespace,
+                            name=name or bag_name(), log_dir=log_dir, write=write)

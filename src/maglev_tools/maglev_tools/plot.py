@@ -40,6 +40,8 @@ class Responses:
     reference: np.ndarray
     namespace: str
     lockstep: bool
+    #: the controller's set-point parameter changes: per axis (plant time [s], value)
+    setpoints: Dict[str, List[tuple]] = None
 
     def estimate_on_truth(self) -> np.ndarray:
         """The estimate at the truth samples (previous value held)."""
@@ -76,7 +78,13 @@ def load(path, period_s: float = 1e-3) -> Responses:
     stamps: Dict[str, List] = {v: [] for v in names.values()}
     # read from the bytes: a demo's bag holds tens of thousands of poses, and a message object
     # per pose cost most of the time to read it
-    for topic, _, _, raw in bag.read(path, topics=list(names), raw=True):
+    events: List[tuple] = []  # (stamp [ns], axis, value) of the controller's set-point changes
+    controller = f"{ns}/controller"
+    wanted = list(names) + (["/parameter_events"] if "/parameter_events" in topics else [])
+    for topic, _, _, raw in bag.read(path, topics=wanted, raw=True):
+        if topic == "/parameter_events":
+            events.extend(_setpoint_changes(raw, controller))
+            continue
         try:
             pose, stamp = cdr.read_raw_pose(raw), cdr.read_raw_stamp(raw)
         except ValueError:  # a malformed message the bag kept
@@ -98,12 +106,37 @@ def load(path, period_s: float = 1e-3) -> Responses:
     def on_timeline(key):
         rel = (np.array(stamps[key], dtype=np.int64) - truth_ns[0]).astype(float)
         return np.interp(rel, rel_truth, t) if rel.size else rel
+    setpoints: Dict[str, List[tuple]] = {a: [] for a in AXES}
+    if events:
+        rel = (np.array([e[0] for e in events], dtype=np.int64) - truth_ns[0]).astype(float)
+        for (_, axis, value), te in zip(events, np.interp(rel, rel_truth, t)):
+            setpoints[axis].append((float(te), value))
     return Responses(t=t, truth=np.array(series["truth"]),
                      t_estimate=on_timeline("estimate"),
                      estimate=np.array(series["estimate"]).reshape(-1, 6),
                      t_reference=on_timeline("reference"),
                      reference=np.array(series["reference"]).reshape(-1, 6),
-                     namespace=ns, lockstep=lockstep)
+                     namespace=ns, lockstep=lockstep, setpoints=setpoints)
+
+
+def _setpoint_changes(raw: bytes, node: str) -> List[tuple]:
+    """(stamp [ns], axis, value) of each ``setpoint.<axis>`` of ``node`` that a
+    rcl_interfaces/ParameterEvent's bytes set; [] for another node or malformed bytes."""
+    from rcl_interfaces.msg import ParameterEvent
+    from rclpy.serialization import deserialize_message
+    try:
+        msg = deserialize_message(raw, ParameterEvent)
+    except Exception:  # the rmw's own errors for bytes that are not the type
+        return []
+    if msg.node != node:
+        return []
+    ns = msg.stamp.sec * 1_000_000_000 + msg.stamp.nanosec
+    out = []
+    for p in list(msg.new_parameters) + list(msg.changed_parameters):
+        axis = p.name[len("setpoint."):] if p.name.startswith("setpoint.") else None
+        if axis in AXES:
+            out.append((ns, axis, float(p.value.double_value)))
+    return out
 
 
 @dataclass
@@ -115,8 +148,16 @@ class Step:
     hold_s: float  #: until the next reference change (or the end) [s]
 
 
+#: The longest shaped move (the model-based law's reference from one set-point to the next)
+#: that counts as a step; the lift-off and landing sequences take longer.
+MOVE_MAX_S = 0.25
+
+
 def find_steps(r: Responses, min_step: Optional[Dict[str, float]] = None) -> List[Step]:
-    """The set-point steps of the reference stream, per axis (at least half the demo's step)."""
+    """The set-point steps of the reference stream, per axis (at least half the demo's step):
+    a jump of the reference (the I-PD tracks the set-point), or a shaped move of at most
+    MOVE_MAX_S (the model-based law), timed by the set-point's change (the controller's
+    parameter event at or before the move; else the move's first sample)."""
     min_step = min_step or {a: 0.5 * closed_loop.STEP_SIZES[a] for a in AXES}
     steps: List[Step] = []
     ref = r.reference
@@ -136,13 +177,24 @@ def find_steps(r: Responses, min_step: Optional[Dict[str, float]] = None) -> Lis
             before = ref[i - 1, k]
             end = starts[j + 1] if j + 1 < len(starts) else len(ref)
             after = ref[end - 1, k]
-            if len(run) > 2 or abs(after - before) < min_step[axis]:
+            if abs(after - before) < min_step[axis]:
                 continue
-            nxt = any_change[any_change > run[-1]]
             t0 = r.t_reference[i]
+            if len(run) > 2:  # a ramp: a shaped move if it is short enough
+                if r.t_reference[run[-1]] - t0 > MOVE_MAX_S:
+                    continue
+                t0 = _set_at(r, axis, t0)
+            nxt = any_change[any_change > run[-1]]
             t1 = r.t_reference[nxt[0]] if nxt.size else r.t[-1]
             steps.append(Step(axis, float(t0), float(before), float(after), float(t1 - t0)))
     return sorted(steps, key=lambda s: s.t_s)
+
+
+def _set_at(r: Responses, axis: str, t_move: float, within_s: float = 0.01) -> float:
+    """The time of the set-point change of ``axis`` that started a move at ``t_move`` (the
+    last one at or before it, within ``within_s``), or ``t_move`` without one."""
+    times = [t for t, _ in (r.setpoints or {}).get(axis, ()) if t <= t_move + 1e-9]
+    return times[-1] if times and t_move - times[-1] <= within_s else t_move
 
 
 def step_table(r: Responses, hold_s: float = 0.5) -> List[Dict[str, float]]:

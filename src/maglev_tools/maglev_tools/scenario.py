@@ -13,6 +13,7 @@ closes it;
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import pathlib
 from dataclasses import dataclass, field
@@ -31,7 +32,10 @@ ACTIONS = ("levitate", "land", "step", "set", "wait_until", "record", "end")
 METRICS = ("rise_ms", "settling_ms", "overshoot_pct", "precision", "precision_true",
            "peak_current_a")
 WAIT_TOPICS = ("pose/truth", "pose")
-TOP_KEYS = ("scenario", "description", "parameters", "record", "events", "expect")
+TOP_KEYS = ("scenario", "description", "parameters", "record", "events", "expect",
+            "expect_for")
+#: The control laws a scenario's ``expect_for`` may name (the controller's ``control_law``).
+LAWS = ("ipd", "lqg")
 
 
 class ScenarioError(ValueError):
@@ -81,6 +85,28 @@ class Scenario:
     record: object = "all"   # "all", "none" or a list of topic names
     events: List[Event] = field(default_factory=list)
     expect: List[Bound] = field(default_factory=list)
+    #: per control law, the bounds that replace ``expect`` when the controller runs that law
+    expect_for: Dict[str, List[Bound]] = field(default_factory=dict)
+
+    @property
+    def law(self) -> str:
+        """The control law the run's controller starts with (``parameters.controller
+        .control_law``; the node's default otherwise)."""
+        return str(self.parameters.get("controller", {}).get("control_law", "ipd"))
+
+    def bounds(self) -> List[Bound]:
+        """The bounds of the verdict: ``expect_for[law]`` if the file has it, else
+        ``expect``."""
+        return self.expect_for.get(self.law, self.expect)
+
+    def with_law(self, law: str) -> "Scenario":
+        """This scenario with the controller starting in ``law`` (ValueError for a law not in
+        LAWS)."""
+        if law not in LAWS:
+            raise ValueError(f"control_law = {law!r} is invalid: allowed {', '.join(LAWS)}")
+        params = {node: dict(values) for node, values in self.parameters.items()}
+        params.setdefault("controller", {})["control_law"] = law
+        return dataclasses.replace(self, parameters=params)
 
     def timeline(self, wait_times: Optional[Dict[int, float]] = None) -> List[Tuple[float, Event]]:
         """(time s, event) in order, up to the first ``wait_until`` whose time is not in
@@ -258,8 +284,8 @@ def _event(c: _Checker, item, line: int) -> Event:
                  hold_s=hold, timeout_s=timeout)
 
 
-def _expect(c: _Checker, v, line: int) -> List[Bound]:
-    m = c.mapping(v, line, "expect")
+def _expect(c: _Checker, v, line: int, what: str = "expect") -> List[Bound]:
+    m = c.mapping(v, line, what)
     out = []
     for axis, metrics in m.items():
         aline = _line(m, axis)
@@ -359,8 +385,20 @@ def parse(text: str, path="<scenario>") -> Scenario:
     if record == "none" and any(e.kind == "record" for e in events):
         c.fail(_line(m, "record"), "record: none, but the events start or stop a recording")
     expect = _expect(c, m["expect"], _line(m, "expect")) if "expect" in m else []
+    expect_for: Dict[str, List[Bound]] = {}
+    if "expect_for" in m:
+        em = c.mapping(m["expect_for"], _line(m, "expect_for"), "expect_for")
+        for law, block in em.items():
+            if law not in LAWS:
+                c.fail(_line(em, law), f"expect_for: {law!r} is not a control law "
+                                       f"({', '.join(LAWS)})")
+            expect_for[law] = _expect(c, block, _line(em, law), f"expect_for.{law}")
+    law = params.get("controller", {}).get("control_law", "ipd")
+    if law not in LAWS:
+        c.fail(_line(m, "parameters"), f"parameters.controller.control_law = {law!r} is "
+                                       f"invalid: allowed {', '.join(LAWS)}")
     return Scenario(pathlib.Path(str(path)), name.strip(), description, params, record, events,
-                    expect)
+                    expect, expect_for)
 
 
 def load(path) -> Scenario:
@@ -375,9 +413,10 @@ def load(path) -> Scenario:
 
 def check_bounds(scenario: Scenario, rows: List[dict]) -> List[str]:
     """The ``expect`` bounds that the step table ``rows`` (one per step: axis and metrics)
-    break, as sentences; [] when every one holds. An axis with a bound but no step fails."""
+    break, as sentences; [] when every one holds. An axis with a bound but no step fails. The
+    bounds are those of the controller's law (``Scenario.bounds``)."""
     failures = []
-    for b in scenario.expect:
+    for b in scenario.bounds():
         axes = AXES if b.axis == "all" else (b.axis,)
         steps = [r for r in rows if r["axis"] in axes]
         if not steps:

@@ -807,7 +807,7 @@ def run(scenario: sc.Scenario, out_dir="bags", lockstep: bool = False,
         raise RunError("the recorder did not finish; the bag may be incomplete")
     report = Report(scenario.name, str(out), lockstep, events=played, waits=waits,
                     counts=result.counts, plant_time_s=end_ns * 1e-9,
-                    bounds=len(scenario.expect), t0_s=r.t0_ns * 1e-9)
+                    bounds=len(scenario.bounds()), t0_s=r.t0_ns * 1e-9)
     if not lockstep:
         if None not in steal and w1 > w0:
             report.host_steal_ms_per_s = round(1e3 * (steal[1] - steal[0]) / (w1 - w0), 1)
@@ -837,7 +837,7 @@ def evaluate(scenario: sc.Scenario, report: Report, png: bool = True) -> None:
     try:
         responses = plot.load(path)
     except ValueError as err:
-        report.failures = [f"no step table: {err}"] if scenario.expect else []
+        report.failures = [f"no step table: {err}"] if scenario.bounds() else []
         return
     rows = plot.step_table(responses, hold_s=math.inf)
     steps = plot.find_steps(responses)
