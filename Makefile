@@ -48,11 +48,21 @@ $(STAMP): requirements.txt constraints.txt $(PKG_FILES) | $(VPY)
 	$(VPY) -m pip install $(PIP_OPTS) --no-deps --no-build-isolation \
 	    $(foreach p,$(PKGS),-e src/$(p))
 	@test -x $(VENV)/bin/maglev || { echo 'error: $(VENV)/bin/maglev was not installed' >&2; exit 1; }
-	# compile the loop's numerics into numba's cache once, so that nodes load them
+	touch $@
+
+# The loop's numerics compiled into numba's cache, so that nodes load them. numba keeps a
+# compiled function together with the compiled functions it calls, and checks only its own
+# file's time: after a change to a callee in another module the caller's cache is stale. So
+# the cache is cleared and filled again whenever a source of the packages is newer.
+NUMBA_STAMP := $(VENV)/.numba-cache
+PY_SOURCES := $(shell find src -name '*.py')
+
+$(NUMBA_STAMP): $(STAMP) $(PY_SOURCES)
+	find src \( -name '*.nbi' -o -name '*.nbc' \) -delete
 	$(VPY) -m maglev_sim.closed_loop
 	touch $@
 
-venv: $(STAMP)
+venv: $(STAMP) $(NUMBA_STAMP)
 
 # Two workers (pytest-xdist): the integration tests, one group, on one of them, one stack at a
 # time; the unit and offline tests beside them, mostly on the other. PYTEST_WORKERS=0 runs

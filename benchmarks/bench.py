@@ -71,6 +71,7 @@ GOALS = {
     "lockstep.ratio_to_raw": (">=", 0.6),
     "offline.realtime_factor": (">=", 100.0),
     "offline.speedup_vs_solve_ivp": (">=", 10.0),
+    "micro.lqg_cycle_extra_us": ("<=", 10.0),
 }
 MARK_BEGIN = "<!-- bench:begin (written by `maglev bench`; edit outside the markers) -->"
 MARK_END = "<!-- bench:end -->"
@@ -161,15 +162,22 @@ def controller_update(calls: int, batches: int) -> Dict[str, float]:
     return _per_call_us(lambda: ctrl.update(volts, 1e-3), calls, batches)
 
 
-def controller_cycle(calls: int, batches: int) -> Dict[str, float]:
-    """The controller node's cycle: the same in one compiled call (``Controller.cycle``)."""
+def controller_cycle(calls: int, batches: int, law: str = "ipd") -> Dict[str, float]:
+    """The controller node's cycle: the same in one compiled call (``Controller.cycle``), with
+    the control law ``law`` (the model-based filter runs under both)."""
+    from maglev_control.controller import ControllerConfig
     from maglev_sim.closed_loop import ClosedLoop
 
-    loop = ClosedLoop()
+    loop = ClosedLoop(controller_config=ControllerConfig(law=law))
     loop.levitate(settle_s=0.1)
     volts = loop.plant.hall_voltages()
     ctrl = loop.controller
     return _per_call_us(lambda: ctrl.cycle(volts, 1e-3), calls, batches)
+
+
+def controller_cycle_lqg(calls: int, batches: int) -> Dict[str, float]:
+    """``controller_cycle`` with the model-based law (``control_law: lqg``)."""
+    return controller_cycle(calls, batches, law="lqg")
 
 
 def closed_loop_cycle(calls: int, batches: int) -> Dict[str, float]:
@@ -196,12 +204,18 @@ def closed_loop_cycle_compiled(calls: int, batches: int) -> Dict[str, float]:
 BENCHMARKS = {"plant_step_1ms": plant_step, "plant_step_1ms_compiled": plant_step_compiled,
               "hall_measure_invert": hall_measure_and_invert,
               "controller_update": controller_update, "controller_cycle": controller_cycle,
+              "controller_cycle_lqg": controller_cycle_lqg,
               "closed_loop_cycle": closed_loop_cycle,
               "closed_loop_cycle_compiled": closed_loop_cycle_compiled}
 
 
-def micro(calls: int = 2000, batches: int = 5) -> Dict[str, Dict[str, float]]:
-    return {name: fn(calls, batches) for name, fn in BENCHMARKS.items()}
+def micro(calls: int = 2000, batches: int = 5) -> Dict[str, object]:
+    """Every micro benchmark, and ``lqg_cycle_extra_us``: what the model-based law's compiled
+    cycle costs beyond the I-PD's (their medians, in the same run)."""
+    out: Dict[str, object] = {name: fn(calls, batches) for name, fn in BENCHMARKS.items()}
+    out["lqg_cycle_extra_us"] = round(out["controller_cycle_lqg"]["median_us"]
+                                      - out["controller_cycle"]["median_us"], 2)
+    return out
 
 
 # --- the machine -------------------------------------------------------------------------------
@@ -1014,7 +1028,13 @@ def figures_markdown(r: dict) -> str:
     if "micro" in r:
         lines += ["", "| micro benchmark | median µs | min µs | max µs |", "|---|---|---|---|"]
         for k, g in r["micro"].items():
-            lines.append(f"| `{k}` | {g['median_us']:.1f} | {g['min_us']:.1f} | {g['max_us']:.1f} |")
+            if isinstance(g, dict):
+                lines.append(f"| `{k}` | {g['median_us']:.1f} | {g['min_us']:.1f} | "
+                             f"{g['max_us']:.1f} |")
+        if "lqg_cycle_extra_us" in r["micro"]:
+            lines += ["", f"The model-based law's compiled cycle costs "
+                          f"{r['micro']['lqg_cycle_extra_us']:.1f} µs more than the I-PD's "
+                          "(medians of the same run; goal ≤ 10 µs)."]
     return "\n".join(lines)
 
 

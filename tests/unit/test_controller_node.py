@@ -236,7 +236,8 @@ def test_parameter_defaults_are_the_declared_parameters_with_their_values(make_r
         if name not in read_only:
             integers = ("levitate_after_cycles", "rate_check_cycles", "realtime_priority",
                         "sensor_check.stuck_samples")
-            assert isinstance(default, int if name in integers else float), name
+            kind = str if name == "control_law" else int if name in integers else float
+            assert isinstance(default, kind), name
         assert node.describe_parameter(name).description, name
     cfg = ControllerConfig()
     assert defaults["rate_hz"] == cfg.rate_hz == 1000.0
@@ -772,3 +773,57 @@ def test_the_hall_input_follows_use_sim_time_with_its_qos(rig):
     cycles = rig.node.counts["cycles"]
     rig.cycle()
     assert rig.node.counts["cycles"] == cycles + 1
+
+
+# --- the model-based law ----------------------------------------------------------------------
+
+def test_the_law_switches_while_holding_and_is_refused_mid_sequence_with_the_reason(make_rig):
+    rig = levitated_rig(make_rig, Parameter("levitate_duration_s", value=0.05))
+    rig.cycle()
+    assert rig.call(rig.levitate_client, Trigger.Request()).success
+    rig.cycle()
+    (res,) = rig.set_parameters(control_law="lqg")
+    assert not res.successful and "refused while levitating" in res.reason
+    assert rig.node.controller.law == "ipd" and rig.node.get_parameter("control_law").value \
+        == "ipd"
+    for _ in range(60):
+        rig.cycle()
+    assert rig.node.controller.mode is Mode.HOLDING
+    before = np.array(rig.efforts[-1].data) if rig.efforts else None
+    (res,) = rig.set_parameters(control_law="lqg")
+    assert res.successful, res.reason
+    assert rig.node.controller.law == "lqg"
+    rig.cycle()
+    rig.spin_until(lambda: len(rig.efforts) >= len(rig.commands), "efforts of the cycle")
+    if before is not None:  # the same sample again: the same efforts, bumplessly
+        assert np.max(np.abs(np.array(rig.efforts[-1].data) - before)) < 1e-3
+    (res,) = rig.set_parameters(control_law="pid")
+    assert not res.successful and "one of 'ipd', 'lqg'" in res.reason
+
+
+def test_the_laws_parameters_retune_at_run_time_and_the_model_is_fixed(rig):
+    (res,) = rig.set_parameters(lqg__z__hold_noise=1e-6)
+    assert res.successful, res.reason
+    assert rig.node.controller.config.lqg.noise[2].hold_noise == 1e-6
+    (res,) = rig.set_parameters(lqg__z__hold_drift=0.0)
+    assert not res.successful and "lqg.z.hold_drift = 0.0" in res.reason
+    assert rig.node.controller.config.lqg.noise[2].hold_drift > 0
+    (res,) = rig.set_parameters(lqg__current_fraction=1.5)
+    assert not res.successful and "current_fraction" in res.reason
+    (res,) = rig.set_parameters(model__K_iat=0.8)
+    assert not res.successful and "start-up" in res.reason
+    res = rig.set_atomically(lqg__min_move_s=0.03, setpoint__z=5e-5)
+    assert res.successful, res.reason
+    assert rig.node.controller.config.lqg.min_move_s == 0.03
+
+
+def test_the_estimate_is_published_beside_the_pose(make_rig):
+    rig = make_rig([Parameter("control_law", value="lqg")])
+    estimates = []
+    rig.tester.create_subscription(PoseStamped, contract.POSE_ESTIMATE, estimates.append,
+                                   contract.QOS)
+    rig.cycle()
+    rig.spin_until(lambda: estimates and rig.poses, "an estimate and a pose")
+    # on the stops the estimate is the measured pose
+    np.testing.assert_allclose(pose6(estimates[-1]), pose6(rig.poses[-1]), atol=1e-12)
+    assert rig.node.diagnostic_status()[2]["control_law"] == "lqg"

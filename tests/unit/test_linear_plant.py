@@ -44,3 +44,18 @@ def test_linear_plant_refuses_bad_currents():
     p = LinearPlant()
     with pytest.raises(ValueError, match="currents_a"):
         p.step([np.nan] * 14, 1e-3)
+
+
+def test_the_linear_plant_takes_the_disturbance_as_the_nonlinear_one_does():
+    """A force along z on the hovering linear plant displaces it to F / (m a0) (the axis's
+    stiffness), a torque about x to tau / (Ixx a0)."""
+    from maglev_description.machine import DEFAULT
+    p = LinearPlant(noise=False, stops=False)
+    p.reset(np.zeros(6))
+    p.set_disturbance((0.0, 0.0, -0.01), (1e-4, 0.0, 0.0))
+    trim = p.trim_currents()
+    for _ in range(4000):  # 40 s: the lightly damped modes have decayed
+        p.step(trim, 1e-2)
+    m = p.models
+    assert p.pose()[2] == pytest.approx(-0.01 / DEFAULT.body.mass_kg / m["z"].a0, rel=1e-3)
+    assert p.pose()[3] == pytest.approx(1e-4 / DEFAULT.body.ixx_kgm2 / m["roll"].a0, rel=1e-3)

@@ -123,8 +123,9 @@ def test_the_feedforward_of_a_move_drives_the_continuous_model_along_it():
     for _ in range(40):
         # the law's command at zero error: the efforts with the estimate on the reference
         lqg.advance_moves(cs, dt)
-        q, v, a = lqg._reference_at(cs, k, False, 0.0, 1.0, 0.0)
-        cs.kf_post[k] = (q, v, lqg._period_effort(cs, k, False, 0.0, 1.0, 0.0, dt), 0.0)
+        args = (cs.lqg_st[k], 0.0, 0.0, cs.reference[k], False, 0.0, 1.0)
+        q, v, a = lqg._reference_at(*args, 0.0)
+        cs.kf_post[k] = (q, v, lqg._period_effort(*args, mdl.a1, mdl.a0, mdl.b0, 0.0, dt), 0.0)
         lqg.control(cs, False, 0.0, 1.0, dt)
         ffs.append(cs.efforts[k] - cs.ff[k])
         refs.append(q)

@@ -196,3 +196,31 @@ def test_hall_noise_is_seeded():
     np.testing.assert_array_equal(sample(3), sample(3))
     assert not np.array_equal(sample(3), sample(4))
     assert 1e-3 < np.std(sample(3)) < 1e-2
+
+
+def test_an_external_force_and_torque_accelerate_the_free_body_by_newton():
+    """No gravity, no stops, coils off: a constant force F moves the body by F t^2 / (2 m) and a
+    torque tau about z turns it by tau t^2 / (2 Izz) (Newton, Euler: the body starts at rest
+    and stays near its axes)."""
+    plant = Plant(config=PlantConfig(gravity=False, stops=False, noise=False))
+    plant.reset(np.zeros(6))
+    m, izz = DEFAULT.body.mass_kg, DEFAULT.body.izz_kgm2
+    plant.set_disturbance((0.002, -0.001, 0.003), (0.0, 0.0, 2e-6))
+    t = 0.05
+    for _ in range(50):
+        plant.step(np.zeros(14), 1e-3)
+    pose = plant.pose()
+    want = 0.5 * np.array([0.002, -0.001, 0.003]) / m * t * t
+    np.testing.assert_allclose(pose[:3], want, rtol=0.02)
+    assert pose[5] == pytest.approx(0.5 * 2e-6 / izz * t * t, rel=0.02)
+
+
+def test_a_bad_disturbance_is_refused_and_changes_nothing():
+    plant = Plant(config=PlantConfig(noise=False))
+    plant.set_disturbance((0.0, 0.0, -0.1))
+    for force, torque, words in (((0.0, math.nan, 0.0), (0, 0, 0), "disturbance.force"),
+                                 ((0.0, 0.0), (0, 0, 0), "disturbance.force has shape"),
+                                 ((0, 0, 0), (0.0, 0.0, math.inf), "disturbance.torque")):
+        with pytest.raises(ValueError, match=words):
+            plant.set_disturbance(force, torque)
+        np.testing.assert_array_equal(plant.disturbance, [0, 0, -0.1, 0, 0, 0])

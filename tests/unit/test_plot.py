@@ -177,3 +177,24 @@ def test_load_reads_poses_in_either_byte_order_and_skips_what_is_not_a_pose(tmp_
     np.testing.assert_allclose(r.truth[:, 3:5], 0.0, atol=1e-12)
     np.testing.assert_allclose(r.reference[:, 5], 0.0, atol=1e-12)
     assert len(r.reference) == 20
+
+
+def test_a_shaped_move_is_a_step_timed_by_its_set_point_change_and_a_sequence_is_not():
+    """The model-based law's reference: a 20 ms minimum-jerk move starting two samples after
+    the set-point's parameter event is one step at the event's time; the lift-off's 0.5 s ramp
+    is none."""
+    from maglev_control import shaping
+    t = np.arange(3000) * 1e-3
+    ref = np.zeros((t.size, 6))
+    ref[:500, 2] = [shaping.smoothstep_state(-1.5e-3, 0.0, 0.5, x)[0] for x in t[:500]]
+    c = shaping.quintic(0.0, 0.0, 0.0, 1e-4, 0.02)
+    for i in range(1002, t.size):
+        ref[i, 0] = shaping.evaluate(c, 0.02, t[i] - t[1001])[0]
+    r = plot.Responses(t=t, truth=ref.copy(), t_estimate=t, estimate=ref.copy(),
+                       t_reference=t, reference=ref, namespace="/maglev", lockstep=True,
+                       setpoints={a: [] for a in plot.AXES} | {"x": [(1.0, 1e-4)]})
+    steps = plot.find_steps(r)
+    assert [(s.axis, s.t_s, s.after) for s in steps] == [("x", 1.0, pytest.approx(1e-4))]
+    # without the event the move is timed by its first sample
+    r.setpoints = {a: [] for a in plot.AXES}
+    assert plot.find_steps(r)[0].t_s == pytest.approx(t[1002])

@@ -266,3 +266,38 @@ def test_a_failed_real_time_run_on_a_late_loop_or_a_stealing_host_says_so():
     lock = sr.Report("demo", "bags/x", True, bounds=1)
     assert "loop:" not in sr.format_report(lock)
     assert sr.late_loop(lock) is False
+
+
+def test_expect_for_a_law_replaces_expect_when_the_controller_runs_it():
+    text = GOOD + """expect_for:
+  lqg:
+    all:
+      settling_ms: {max: 30}
+"""
+    s = sc.parse(text, "laws.yaml")
+    assert s.law == "ipd" and [b.metric for b in s.bounds()] == ["settling_ms", "overshoot_pct"]
+    fast = s.with_law("lqg")
+    assert fast.law == "lqg" and [(b.axis, b.high) for b in fast.bounds()] == [("all", 30.0)]
+    assert fast.parameters["controller"]["control_law"] == "lqg"
+    assert "controller" not in s.parameters  # the original is unchanged
+    rows = [{"axis": "z", "t_s": 0.6, "settling_ms": 40.0, "overshoot_pct": 0.5}]
+    assert sc.check_bounds(s, rows) == []
+    assert "40 > max 30" in sc.check_bounds(fast, rows)[0]
+    with pytest.raises(ValueError, match="control_law = 'pid'"):
+        s.with_law("pid")
+
+
+@pytest.mark.parametrize("extra,words", [
+    ("expect_for:\n  pid:\n    all:\n      settling_ms: {max: 30}\n", "not a control law"),
+    ("parameters:\n  controller:\n    control_law: pid\n", "control_law = 'pid' is invalid"),
+])
+def test_an_unknown_law_is_refused_with_its_line(extra, words):
+    with pytest.raises(sc.ScenarioError, match=words):
+        sc.parse(GOOD + extra, "laws.yaml")
+
+
+def test_the_shipped_demo_judges_the_model_based_law_by_its_targets():
+    s = sc.load(scenario_path("demo.yaml")).with_law("lqg")
+    bounds = {(b.axis, b.metric): b.high for b in s.bounds()}
+    assert bounds[("all", "settling_ms")] == 30.0
+    assert bounds[("z", "precision_true")] == 0.15 and bounds[("x", "overshoot_pct")] == 1.0

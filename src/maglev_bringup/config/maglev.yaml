@@ -74,32 +74,44 @@
     gains.yaw.ki: 30510.0
     gains.yaw.kd: 15.32
     gains.yaw.tau: 0.001563
-    lqg.x.hold_noise: 1.2e-05
-    lqg.x.hold_drift: 0.00078
-    lqg.x.track_noise: 0.00022
-    lqg.x.track_drift: 0.034
-    lqg.y.hold_noise: 8.2e-06
-    lqg.y.hold_drift: 0.00055
-    lqg.y.track_noise: 0.00016
-    lqg.y.track_drift: 0.024
+    lqg.x.hold_noise: 6.0e-06
+    lqg.x.hold_drift: 0.00039
+    lqg.x.move_noise: 0.0011
+    lqg.x.move_drift: 0.017
+    lqg.x.load_noise: 0.00022
+    lqg.x.load_drift: 0.034
+    lqg.y.hold_noise: 4.1e-06
+    lqg.y.hold_drift: 0.00028
+    lqg.y.move_noise: 0.0008
+    lqg.y.move_drift: 0.012
+    lqg.y.load_noise: 0.00016
+    lqg.y.load_drift: 0.024
     lqg.z.hold_noise: 3.2e-07
     lqg.z.hold_drift: 9.0e-05
-    lqg.z.track_noise: 2.5e-05
-    lqg.z.track_drift: 0.0036
-    lqg.roll.hold_noise: 2.2e-06
-    lqg.roll.hold_drift: 7.5e-05
-    lqg.roll.track_noise: 6.1e-05
-    lqg.roll.track_drift: 0.0088
+    lqg.z.move_noise: 0.000125
+    lqg.z.move_drift: 0.0018
+    lqg.z.load_noise: 2.5e-05
+    lqg.z.load_drift: 0.0036
+    lqg.roll.hold_noise: 1.6e-06
+    lqg.roll.hold_drift: 5.2e-05
+    lqg.roll.move_noise: 0.000305
+    lqg.roll.move_drift: 0.0044
+    lqg.roll.load_noise: 6.1e-05
+    lqg.roll.load_drift: 0.0088
     lqg.pitch.hold_noise: 3.0e-06
     lqg.pitch.hold_drift: 0.0001
-    lqg.pitch.track_noise: 4.2e-05
-    lqg.pitch.track_drift: 0.0061
-    lqg.yaw.hold_noise: 1.4e-05
-    lqg.yaw.hold_drift: 0.00081
-    lqg.yaw.track_noise: 0.00024
-    lqg.yaw.track_drift: 0.036
+    lqg.pitch.move_noise: 0.00021
+    lqg.pitch.move_drift: 0.00305
+    lqg.pitch.load_noise: 4.2e-05
+    lqg.pitch.load_drift: 0.0061
+    lqg.yaw.hold_noise: 8.4e-06
+    lqg.yaw.hold_drift: 0.00049
+    lqg.yaw.move_noise: 0.0012
+    lqg.yaw.move_drift: 0.018
+    lqg.yaw.load_noise: 0.00024
+    lqg.yaw.load_drift: 0.036
     lqg.feedback_rad_s: 2000.0
-    lqg.track_dwell_s: 0.05
+    lqg.dwell_s: 0.05
     lqg.innovation_bound: 9.0
     lqg.innovation_window_s: 0.005
     lqg.innovation_warn_s: 0.25

@@ -8,9 +8,10 @@ Topics (QoS ``contract.QOS``; see docs/interface.md)
   sub ``hall_voltages`` (Float64MultiArray, one value per sensor of ``sensor_names``): one sample
       = one control cycle (``node_cycle``: compiled from the sample's bytes to the command's
       when they have the plant's layout; else ``Controller.cycle``), then publish
-      ``coil_currents/command`` (14 currents [A], label "coil"), ``pose`` (the estimate; not
-      published for a cycle whose estimate is not ok), ``reference`` and ``axis_efforts`` (label
-      "axis"). A message no sensor chain can produce (the wrong length, non-numeric, NaN, inf,
+      ``coil_currents/command`` (14 currents [A], label "coil"), ``pose`` (the per-sample
+      estimate; not published for a cycle whose estimate is not ok), ``pose/estimate`` (the
+      model-based filter's, every cycle while the body flies), ``reference`` and
+      ``axis_efforts`` (label "axis"). A message no sensor chain can produce (the wrong length, non-numeric, NaN, inf,
       beyond the +-18 V rails) is refused and counted (throttled warning) and gets no command
       (before anything else: it never waits for a /clock of its own); a
       well-formed unusable sample (a sensor at its rail) is answered with the efforts the core
@@ -59,10 +60,15 @@ timer (driver poll at 4 Hz, diagnostics at 1 Hz), the stale timer only while lev
 fade timer only while fading.
 
 Parameters (``SPEC``; the YAML file's ``controller`` section)
+  ``control_law`` ('ipd' | 'lqg'): run time, bumpless on the stops or while holding
+      (``Controller.set_law``), refused with the reason while a sequence runs.
   ``setpoint.{x,y,z}`` [m] in [-1e-3, 1e-3], ``setpoint.{roll,pitch,yaw}`` [rad] in +-1 deg:
       run time; a change is a step; several through ``set_parameters_atomically`` step together.
   ``gains.<axis>.{kp,ki,kd,tau}``: run time, bumpless (``Controller.set_gains``), ranges of
       ``GAIN_RANGES``.
+  ``lqg.*``: the model-based law's filters and moves (``lqg_design``): run time, bumpless
+      (``Controller.set_lqg``; a few ms to recompute the axes that changed). ``model.*``: its
+      model of the machine, start-up only.
   ``stale_timeout_s`` [s]: run time, at least two control periods.
   ``levitate_duration_s``, ``land_duration_s`` [s]: run time, except while that kind of sequence
       is running (the reference would jump).

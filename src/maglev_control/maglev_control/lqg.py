@@ -152,31 +152,27 @@ def advance_moves(cs, dt):
 
 
 @njit(cache=True)
-def _reference_at(cs, j, sequence, seq_t, seq_dur, ahead):
-    """The reference state (q, v, a) of axis j ``ahead`` seconds after this sample."""
-    st = cs.lqg_st[j]
+def _reference_at(st, q_from, q_to, q_ref, sequence, seq_t, seq_dur, ahead):
+    """The reference state (q, v, a) of an axis ``ahead`` seconds after this sample: its
+    sequence's (from q_from to q_to) while one runs, else its move's (its row ``st`` of
+    ``cs.lqg_st``), else at rest at q_ref. (Arrays and numbers, not the record: a call that
+    takes the record counts the references of all its arrays.)"""
     if sequence:
-        return shaping.smoothstep_state(cs.seq_from[j], cs.seq_to[j], seq_dur, seq_t + ahead)
+        return shaping.smoothstep_state(q_from, q_to, seq_dur, seq_t + ahead)
     if st[MOVING] != 0.0:
         return shaping.evaluate(st[COEF:COEF + 6], st[MOVE_DUR], st[MOVE_T] + ahead)
-    return cs.reference[j], 0.0, 0.0
+    return q_ref, 0.0, 0.0
 
 
 @njit(cache=True)
-def _effort(cs, j, sequence, seq_t, seq_dur, ahead):
-    """The model-inverse effort (q'' + a1 q' + a0 q) / b0 of axis j's reference ``ahead``
-    seconds after this sample."""
-    q, v, a = _reference_at(cs, j, sequence, seq_t, seq_dur, ahead)
-    return (a + cs.lqg_par[j, A1] * v + cs.lqg_par[j, A0] * q) / cs.lqg_par[j, B0]
-
-
-@njit(cache=True)
-def _period_effort(cs, j, sequence, seq_t, seq_dur, start, dt):
-    """The mean of the model-inverse effort over the period from ``start`` (Simpson's rule:
-    the zero-order hold of a smooth effort)."""
-    return (_effort(cs, j, sequence, seq_t, seq_dur, start)
-            + 4.0 * _effort(cs, j, sequence, seq_t, seq_dur, start + 0.5 * dt)
-            + _effort(cs, j, sequence, seq_t, seq_dur, start + dt)) / 6.0
+def _period_effort(st, q_from, q_to, q_ref, sequence, seq_t, seq_dur, a1, a0, b0, start, dt):
+    """The mean of the model-inverse effort (q'' + a1 q' + a0 q) / b0 of the reference over the
+    period from ``start`` (Simpson's rule: the zero-order hold of a smooth effort)."""
+    acc = 0.0
+    for w, off in ((1.0, 0.0), (4.0, 0.5 * dt), (1.0, dt)):
+        q, v, a = _reference_at(st, q_from, q_to, q_ref, sequence, seq_t, seq_dur, start + off)
+        acc += w * (a + a1 * v + a0 * q) / b0
+    return acc / 6.0
 
 
 @njit(cache=True)
@@ -184,9 +180,12 @@ def control(cs, sequence, seq_t, seq_dur, dt):
     """Step 3 of the module docstring: the six efforts (into cs.efforts)."""
     amp = cs.lqg_glob[AMP]
     for j in range(6):
-        q0, v0, _ = _reference_at(cs, j, sequence, seq_t, seq_dur, 0.0)
-        w_r = _period_effort(cs, j, sequence, seq_t, seq_dur, 0.0, dt)
-        c = (_period_effort(cs, j, sequence, seq_t, seq_dur, dt, dt) - amp * w_r) / (1.0 - amp)
+        st, qf, qt, qr = cs.lqg_st[j], cs.seq_from[j], cs.seq_to[j], cs.reference[j]
+        a1, a0, b0 = cs.lqg_par[j, A1], cs.lqg_par[j, A0], cs.lqg_par[j, B0]
+        q0, v0, _ = _reference_at(st, qf, qt, qr, sequence, seq_t, seq_dur, 0.0)
+        w_r = _period_effort(st, qf, qt, qr, sequence, seq_t, seq_dur, a1, a0, b0, 0.0, dt)
+        c = (_period_effort(st, qf, qt, qr, sequence, seq_t, seq_dur, a1, a0, b0, dt, dt)
+             - amp * w_r) / (1.0 - amp)
         x = cs.kf_post[j]
         k = cs.fb_gain[j]
         c -= k[0] * (x[0] - q0) + k[1] * (x[1] - v0) + k[2] * (x[2] - w_r) + k[3] * x[3]

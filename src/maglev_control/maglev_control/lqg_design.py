@@ -132,8 +132,8 @@ class AxisNoise:
 
 #: Per axis x, y, z, roll, pitch, yaw (docs/physics.md s. 6.5 says how they were chosen).
 DEFAULT_NOISE: Tuple[AxisNoise, ...] = (
-    AxisNoise(1.2e-5, 7.8e-4, 1.1e-3, 1.7e-2, 2.2e-4, 3.4e-2),  # x
-    AxisNoise(8.2e-6, 5.5e-4, 8.0e-4, 1.2e-2, 1.6e-4, 2.4e-2),  # y
+    AxisNoise(6.0e-6, 3.9e-4, 1.1e-3, 1.7e-2, 2.2e-4, 3.4e-2),  # x
+    AxisNoise(4.1e-6, 2.8e-4, 8.0e-4, 1.2e-2, 1.6e-4, 2.4e-2),  # y
     AxisNoise(3.2e-7, 9.0e-5, 1.25e-4, 1.8e-3, 2.5e-5, 3.6e-3),  # z
     AxisNoise(1.6e-6, 5.2e-5, 3.05e-4, 4.4e-3, 6.1e-5, 8.8e-3),  # roll
     AxisNoise(3.0e-6, 1.0e-4, 2.1e-4, 3.05e-3, 4.2e-5, 6.1e-3),  # pitch
