@@ -86,8 +86,8 @@
     lqg.y.move_drift: 0.012
     lqg.y.load_noise: 0.00016
     lqg.y.load_drift: 0.024
-    lqg.z.hold_noise: 3.2e-07
-    lqg.z.hold_drift: 9.0e-05
+    lqg.z.hold_noise: 1.9e-07
+    lqg.z.hold_drift: 5.4e-05
     lqg.z.move_noise: 0.000125
     lqg.z.move_drift: 0.0018
     lqg.z.load_noise: 2.5e-05
@@ -104,8 +104,8 @@
     lqg.pitch.move_drift: 0.00305
     lqg.pitch.load_noise: 4.2e-05
     lqg.pitch.load_drift: 0.0061
-    lqg.yaw.hold_noise: 8.4e-06
-    lqg.yaw.hold_drift: 0.00049
+    lqg.yaw.hold_noise: 5.6e-06
+    lqg.yaw.hold_drift: 0.00032
     lqg.yaw.move_noise: 0.0012
     lqg.yaw.move_drift: 0.018
     lqg.yaw.load_noise: 0.00024

@@ -134,10 +134,10 @@ class AxisNoise:
 DEFAULT_NOISE: Tuple[AxisNoise, ...] = (
     AxisNoise(6.0e-6, 3.9e-4, 1.1e-3, 1.7e-2, 2.2e-4, 3.4e-2),  # x
     AxisNoise(4.1e-6, 2.8e-4, 8.0e-4, 1.2e-2, 1.6e-4, 2.4e-2),  # y
-    AxisNoise(3.2e-7, 9.0e-5, 1.25e-4, 1.8e-3, 2.5e-5, 3.6e-3),  # z
+    AxisNoise(1.9e-7, 5.4e-5, 1.25e-4, 1.8e-3, 2.5e-5, 3.6e-3),  # z
     AxisNoise(1.6e-6, 5.2e-5, 3.05e-4, 4.4e-3, 6.1e-5, 8.8e-3),  # roll
     AxisNoise(3.0e-6, 1.0e-4, 2.1e-4, 3.05e-3, 4.2e-5, 6.1e-3),  # pitch
-    AxisNoise(8.4e-6, 4.9e-4, 1.2e-3, 1.8e-2, 2.4e-4, 3.6e-2),  # yaw
+    AxisNoise(5.6e-6, 3.2e-4, 1.2e-3, 1.8e-2, 2.4e-4, 3.6e-2),  # yaw
 )
 
 
