@@ -40,6 +40,7 @@ the switch from the other law, a retune, a move. No rclpy.
 from __future__ import annotations
 
 import math
+
 import numpy as np
 from numba import njit
 
@@ -54,13 +55,11 @@ A1, A0, B0 = range(3)
 AMP, DWELL, BOUND, WINDOW = range(4)
 #: Columns of ``cs.lqg_st`` (per axis): the innovations' mean, the time the move and the load
 #: filter have left [s], the time the mean has been beyond the bound [s], the filter in use
-#: (lqg_design.HOLD, MOVE or LOAD),
-#: whether a move runs, its time [s] and duration [s], its six coefficients, then the
-#: reference's velocity and acceleration.
+#: (lqg_design.HOLD, MOVE or LOAD), whether a move runs, its time [s] and duration [s], then
+#: its six coefficients.
 STAT, MOVE_LEFT, LOAD_LEFT, HIGH, FILTER, MOVING, MOVE_T, MOVE_DUR = range(8)
 COEF = 8  # .. COEF + 5
-REF_V, REF_A = 14, 15
-N_ST = 16
+N_ST = COEF + 6
 
 
 @njit(cache=True)
@@ -139,14 +138,9 @@ def advance_moves(cs, dt):
     for j in range(6):
         st = cs.lqg_st[j]
         if st[MOVING] == 0.0:
-            st[REF_V] = 0.0
-            st[REF_A] = 0.0
             continue
         st[MOVE_T] += dt
-        q, v, a = shaping.evaluate(st[COEF:COEF + 6], st[MOVE_DUR], st[MOVE_T])
-        cs.reference[j] = q
-        st[REF_V] = v
-        st[REF_A] = a
+        cs.reference[j] = shaping.evaluate(st[COEF:COEF + 6], st[MOVE_DUR], st[MOVE_T])[0]
         if st[MOVE_T] >= st[MOVE_DUR]:
             st[MOVING] = 0.0
 
@@ -327,10 +321,7 @@ class ModelBasedLaw:
 
     def stop_moves(self) -> None:
         """Every move ends where it is (a landing, a switch to the other law)."""
-        cs = self.cs
-        cs.lqg_st[:, MOVING] = 0.0
-        cs.lqg_st[:, REF_V] = 0.0
-        cs.lqg_st[:, REF_A] = 0.0
+        self.cs.lqg_st[:, MOVING] = 0.0
 
     def plan(self, setpoint: np.ndarray) -> None:
         """A move on every axis whose set-point differs from its reference's target: from the
