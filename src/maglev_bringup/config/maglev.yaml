@@ -104,8 +104,8 @@
     lqg.pitch.move_drift: 0.00305
     lqg.pitch.load_noise: 4.2e-05
     lqg.pitch.load_drift: 0.0061
-    lqg.yaw.hold_noise: 5.6e-06
-    lqg.yaw.hold_drift: 0.00032
+    lqg.yaw.hold_noise: 3.1e-06
+    lqg.yaw.hold_drift: 0.00018
     lqg.yaw.move_noise: 0.0012
     lqg.yaw.move_drift: 0.018
     lqg.yaw.load_noise: 0.00024

@@ -137,7 +137,7 @@ DEFAULT_NOISE: Tuple[AxisNoise, ...] = (
     AxisNoise(1.9e-7, 5.4e-5, 1.25e-4, 1.8e-3, 2.5e-5, 3.6e-3),  # z
     AxisNoise(1.6e-6, 5.2e-5, 3.05e-4, 4.4e-3, 6.1e-5, 8.8e-3),  # roll
     AxisNoise(3.0e-6, 1.0e-4, 2.1e-4, 3.05e-3, 4.2e-5, 6.1e-3),  # pitch
-    AxisNoise(5.6e-6, 3.2e-4, 1.2e-3, 1.8e-2, 2.4e-4, 3.6e-2),  # yaw
+    AxisNoise(3.1e-6, 1.8e-4, 1.2e-3, 1.8e-2, 2.4e-4, 3.6e-2),  # yaw
 )
 
 
