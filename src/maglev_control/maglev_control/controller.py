@@ -1,9 +1,13 @@
-"""The controller core: Hall voltages -> pose -> six I-PD loops -> allocation (paper section 5).
+"""The controller core: Hall voltages -> pose -> the control law -> allocation (paper section 5).
 
-What the paper's analog boards did, digitally: six independent loops on the decoupled axes
-(Eq. 53-58), each an I-PD (2-DOF PID with set-point weight 0 on P and D, so a set-point step does
-not kick the coils), the gravity feed-forward on z from the hover trim current, then Eq. 65-71
-with the saturation policy of ``allocation``.
+The law is chosen by ``ControllerConfig.law`` (the node's ``control_law``). ``ipd``: what the
+paper's analog boards did, digitally: six independent loops on the decoupled axes (Eq. 53-58),
+each an I-PD (2-DOF PID with set-point weight 0 on P and D, so a set-point step does not kick
+the coils). ``lqg``: the model-based law (``maglev_control.lqg``: a Kalman estimate, state
+feedback with integral action, shaped moves with feedforward), whose filter runs under either
+law. Then the gravity feed-forward on z from the hover trim current, and Eq. 65-71 with the
+saturation policy of ``allocation``. A switch of law is bumpless on the stops or while holding
+(``set_law``).
 
 Sequences (modes): ``idle`` (coils off, the body on its stops) -> ``levitate()`` -> ``levitating``
 (the reference moves smoothly from the resting pose to the set-point) -> ``holding`` (set-point
@@ -452,8 +456,8 @@ class Controller:
         mode = self.mode
         sequence = mode in (Mode.LEVITATING, Mode.LANDING)
         dur = cs.scalars[LEVITATE_S] if mode is Mode.LEVITATING else cs.scalars[LAND_S]
-        self.model_based.retune(config, sequence=sequence, seq_t=cs.scalars[SEQ_T] + self.config
-                                .period_s, seq_dur=dur)
+        self.model_based.retune(config, sequence=sequence,
+                                seq_t=cs.scalars[SEQ_T] + self.config.period_s, seq_dur=dur)
         self.config = dataclasses.replace(self.config, lqg=config)
 
     # --- sequences ------------------------------------------------------------------------
