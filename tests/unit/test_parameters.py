@@ -57,3 +57,12 @@ def test_a_table_refuses_a_default_outside_its_own_range_or_a_name_twice():
         ParameterSpec([Parameter("gain", 11.0, "", low=0.0, high=10.0)])
     with pytest.raises(ValueError, match="listed twice"):
         ParameterSpec([Parameter("a", 1.0, ""), Parameter("a", 2.0, "")])
+
+
+def test_an_array_parameter_as_rclpy_hands_it_over_is_a_list():
+    """rclpy passes a double array's value as array.array('d'): it is the list it stands for."""
+    import array
+    spec = ParameterSpec([Parameter("force", [0.0, 0.0, 0.0], "a force", unit="N")])
+    assert spec.value("force", array.array("d", [0.0, 0.0, -0.098])) == [0.0, 0.0, -0.098]
+    with pytest.raises(ValueError, match="allowed a list"):
+        spec.value("force", 1.0)

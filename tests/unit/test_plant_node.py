@@ -140,3 +140,22 @@ def test_realtime_ticks_publish_what_stepping_after_each_sample_would(context):
         ref.step(held, 1e-3)  # the period after sample k, with the currents held at it
         if k < n:
             held = answers[k]  # taken at the next tick: acts from the step after it
+
+
+def test_the_disturbance_is_set_at_run_time_and_a_bad_one_changes_nothing(context):
+    """disturbance.force and .torque reach the plant through the node's parameters (as rclpy
+    hands a double array over); three finite numbers or nothing changes."""
+    node = PlantNode(context=context, parameter_overrides=[
+        Parameter("disturbance.torque", value=[0.0, 1e-4, 0.0])])
+    try:
+        assert node.plant.disturbance.tolist() == [0.0, 0.0, 0.0, 0.0, 1e-4, 0.0]
+        (res,) = node.set_parameters([Parameter("disturbance.force", value=[0.0, 0.0, -0.098])])
+        assert res.successful, res.reason
+        assert node.plant.disturbance.tolist() == [0.0, 0.0, -0.098, 0.0, 1e-4, 0.0]
+        (res,) = node.set_parameters([Parameter("disturbance.force", value=[0.0, math.nan, 0.0])])
+        assert not res.successful and "disturbance.force" in res.reason
+        (res,) = node.set_parameters([Parameter("disturbance.force", value=[1.0, 2.0])])
+        assert not res.successful and "shape" in res.reason
+        assert node.plant.disturbance.tolist() == [0.0, 0.0, -0.098, 0.0, 1e-4, 0.0]
+    finally:
+        node.destroy_node()

@@ -12,6 +12,7 @@ node's section of ``maglev_bringup/config/maglev.yaml`` (a test compares the fil
 
 from __future__ import annotations
 
+import array
 import math
 from dataclasses import dataclass
 from typing import Dict, Iterable, Optional, Tuple
@@ -79,7 +80,8 @@ class Parameter:
         elif isinstance(d, str):
             ok = isinstance(value, str) and (not self.choices or value in self.choices)
         elif isinstance(d, list):
-            ok = isinstance(value, (list, tuple))
+            # rclpy hands a double or integer array over as array.array
+            ok = isinstance(value, (list, tuple, array.array))
             value = list(value) if ok else value
         if ok and (self.low is not None or self.high is not None):
             lo_ok = self.low is None or (value > self.low if self.low_open else value >= self.low)
