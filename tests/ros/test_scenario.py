@@ -193,3 +193,52 @@ def test_injected_faults_take_effect_at_the_plant_step_of_their_time(tmp_path):
     assert abs(g[599]) > 0.1  # G carries part of the weight while levitated
     assert all(v == 0.0 for v in g[600:])
     assert z1[699] < 17.0 and all(v == 18.0 for v in z1[700:])
+
+
+LAW = """\
+scenario: law
+parameters:
+  controller:
+    control_law: ipd
+events:
+  - at: 0.15s
+    levitate: {}
+  - after: 0.3s
+    wait_until: {axis: z, within: 5um, for: 0.05s, timeout: 2s}
+  - after: 0.05s
+    set: {node: controller, name: control_law, value: lqg}
+  - after: 0.05s
+    step: {axis: x, value: 100um}
+  - after: 0.3s
+    set: {node: plant, name: disturbance.force, value: [0.0, 0.0, -0.098]}
+  - after: 0.2s
+    end: {}
+expect:
+  x:
+    settling_ms: {max: 110}
+expect_for:
+  lqg:
+    x:
+      settling_ms: {max: 30}
+"""
+
+
+def test_the_model_based_law_on_the_stack_switched_in_flight_steps_and_takes_a_payload(
+        tmp_path):
+    """A lockstep stack lifts off with the I-PD, switches to the model-based law while
+    holding (a scenario event), steps x within 30 ms on the truth from the set-point's change
+    (the bag's step table finds the shaped move), takes 10 g placed on the body (the plant's
+    disturbance from an event) and publishes the filter's estimate on pose/estimate. Started
+    as ipd, the verdict is ``expect``'s; ``--law lqg`` would judge by ``expect_for``'s."""
+    f = tmp_path / "law.yaml"
+    f.write_text(LAW)
+    r = maglev("scenario", "run", str(f), "--lockstep", "-o", str(tmp_path), "--name", "law",
+               "--json")
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    (x,) = [s for s in json.loads(r.stdout)["steps"] if s["axis"] == "x"]
+    assert x["settling_ms"] <= 30.0, x  # the I-PD takes about 95 ms
+    msgs = read(tmp_path / "law", ["/maglev/pose/estimate", "/maglev/pose/truth"])
+    est, truth = msgs["/maglev/pose/estimate"], msgs["/maglev/pose/truth"]
+    assert len(est) > 500
+    assert abs(est[-1].pose.position.x - truth[-1].pose.position.x) < 1e-6
+    assert abs(truth[-1].pose.position.z) < 2e-6  # the payload taken up (17 um at its peak)
