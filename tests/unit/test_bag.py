@@ -544,12 +544,17 @@ def test_a_chunk_index_pointing_past_any_file_is_a_corrupt_bag_not_an_os_error(r
 
 def test_a_corrupt_bag_is_a_value_error_never_a_crash(recorded, tmp_path):
     """Damaged chunks (zstd, record framing, channel ids) give one clear error for
-    `maglev bag info`, `maglev plot` and the demo's report, whatever the damage."""
+    `maglev bag info`, `maglev plot` and the demo's report, whatever the damage: any other
+    exception fails here; a refusal names the file; a read that goes through (the damage
+    outside what it reads) gives exactly the undamaged bag's messages, never altered data."""
     import random
     import shutil
     path = recorded[0]
     rng = random.Random(0)
     data = (path / f"{path.name}_0.mcap").read_bytes()
+    refused = survived = 0  # the reads
+    messages = []
+    whole = [(m.topic, m.log_time_ns, bytes(m.message)) for m in bag.read(path, raw=True)]
     for trial in range(20):
         bad = tmp_path / f"bad{trial}" / path.name
         shutil.copytree(path, bad)
@@ -557,8 +562,17 @@ def test_a_corrupt_bag_is_a_value_error_never_a_crash(recorded, tmp_path):
         for _ in range(10):
             b[rng.randrange(64, len(b))] = rng.randrange(256)
         (bad / f"{path.name}_0.mcap").write_bytes(bytes(b))
-        for use in (lambda: bag.info(bad), lambda: list(bag.read(bad))):
-            try:
-                use()
-            except ValueError:
-                pass
+        try:
+            bag.info(bad)
+        except ValueError as err:
+            messages.append(str(err))
+        try:
+            got = [(m.topic, m.log_time_ns, bytes(m.message)) for m in bag.read(bad, raw=True)]
+        except ValueError as err:
+            refused += 1
+            messages.append(str(err))
+        else:
+            survived += 1
+            assert got == whole, f"trial {trial}: a damaged bag read through with other data"
+    assert refused + survived == 20 and refused >= 10
+    assert all(path.name in m for m in messages), messages[:3]

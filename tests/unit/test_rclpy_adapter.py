@@ -197,7 +197,10 @@ def test_subscription_wait_returns_when_a_message_is_ready(node_and_executor):
         if got:
             break
     assert got and list(got[0][0].data) == [4.0]
-    assert rclpy_adapter.take(sub) is None or True  # nothing left is None, never an error
+    # a subscription with nothing waiting (no publisher at all): None, never an error
+    empty = node.create_subscription(Float64MultiArray, "lean_wait_nobody", lambda _m: None, 10)
+    assert rclpy_adapter.take(empty) is None
+    assert list(rclpy_adapter.take_all(empty)) == []
 
 
 # --- lifecycle nodes -----------------------------------------------------------------------------

@@ -38,6 +38,7 @@ from __future__ import annotations
 import datetime
 import errno
 import functools
+import heapq
 import math
 import os
 import pathlib
@@ -45,6 +46,7 @@ import re
 import sys
 import threading
 import time
+import zlib
 from dataclasses import dataclass, field
 from typing import Callable, Dict, Iterable, Iterator, List, NamedTuple, Optional, Sequence, Union
 
@@ -776,19 +778,80 @@ def _linear(f, topics) -> Iterator:
     order (mcap's stream reader, up to the first unfinished record)."""
     f.seek(0)
     try:
-        yield from NonSeekingReader(_WholeReads(f)).iter_messages(
+        yield from NonSeekingReader(_WholeReads(f), validate_crcs=True).iter_messages(
             topics=topics, log_time_order=False)
     except EndOfFile:
         return
 
 
+def _closed(f) -> bool:
+    """Whether the file ends with the MCAP magic (its writer closed it; a recorder killed
+    while recording leaves it open)."""
+    size = f.seek(0, os.SEEK_END)
+    if size < 2 * len(MCAP_MAGIC):
+        return False
+    f.seek(size - len(MCAP_MAGIC))
+    return f.read(len(MCAP_MAGIC)) == MCAP_MAGIC
+
+
+def _summary_crc_ok(f) -> bool:
+    """Whether the summary section matches the CRC its footer carries (0: none written)."""
+    size = f.seek(0, os.SEEK_END)
+    footer_at = size - len(MCAP_MAGIC) - 29  # opcode, length, two offsets, the CRC
+    f.seek(footer_at + 9)
+    start = int.from_bytes(f.read(8), "little")
+    f.read(8)
+    crc = int.from_bytes(f.read(4), "little")
+    if start == 0 or crc == 0:
+        return True
+    f.seek(start)
+    covered = f.read(footer_at + 9 + 16 - start)  # up to the CRC field itself
+    return zlib.crc32(covered) == crc
+
+
+def _iter_chunks(f, summary, topics) -> Iterator:
+    """(schema, channel, message) through the summary's chunk indexes, each chunk read whole
+    with its CRC checked (not through the message indexes, which no CRC covers: a damaged
+    one would point at another message), merged in log-time order."""
+    wanted = None if topics is None else set(topics)
+    schemas, channels = dict(summary.schemas), dict(summary.channels)
+    heap: list = []
+    seq = 0
+    for ci in sorted(summary.chunk_indexes,
+                     key=lambda c: (c.message_start_time, c.chunk_start_offset)):
+        while heap and heap[0][0] < ci.message_start_time:
+            yield heapq.heappop(heap)[2]
+        f.seek(ci.chunk_start_offset)
+        chunk = next(iter(StreamReader(_WholeReads(f), skip_magic=True, emit_chunks=True,
+                                       validate_crcs=True).records))
+        if not isinstance(chunk, Chunk):
+            raise McapError(f"no chunk at offset {ci.chunk_start_offset}")
+        for r in breakup_chunk(chunk, validate_crc=True):
+            if isinstance(r, Schema):
+                schemas[r.id] = r
+            elif isinstance(r, Channel):
+                channels[r.id] = r
+            elif isinstance(r, Message):
+                ch = channels[r.channel_id]
+                if wanted is None or ch.topic in wanted:
+                    heapq.heappush(heap, (r.log_time, seq, (schemas.get(ch.schema_id), ch, r)))
+                    seq += 1
+    while heap:
+        yield heapq.heappop(heap)[2]
+
+
 def _iter_mcap(path: pathlib.Path, topics) -> Iterator:
     """(schema, channel, message) in log-time order; an unfinished file yields its complete
-    chunks (sorted in memory)."""
+    chunks (sorted in memory). Every chunk's CRC is checked, and the summary's, and a chunk
+    is read whole: damaged bytes are refused, never read as other data."""
     with open(path, "rb") as f:
-        if _summary(f) is not None:
-            f.seek(0)
-            yield from SeekingReader(f).iter_messages(topics=topics, log_time_order=True)
+        summary = _summary(f)
+        if summary is not None:
+            if not _summary_crc_ok(f):
+                raise McapError("the summary does not match its CRC")
+            yield from _iter_chunks(f, summary, topics)
+        elif _closed(f):  # a recorder that finished wrote a summary: this one is damaged
+            raise McapError("the file was closed, but its summary cannot be read")
         else:
             items = list(_linear(f, topics))
             items.sort(key=lambda item: item[2].log_time)
@@ -861,8 +924,10 @@ def _scan(path: pathlib.Path) -> dict:
         if err.errno != errno.EINVAL:
             raise
         raise _corrupt(path, err) from None  # a damaged offset (a seek before the start)
-    except ValueError:
-        raise
+    except ValueError as err:
+        if str(path) in str(err):  # ours: it names the file already
+            raise
+        raise _corrupt(path, err) from None  # mcap's CRC check, a bad length
     except Exception as err:  # zstd, struct, KeyError from a damaged file
         raise _corrupt(path, err) from None
 
