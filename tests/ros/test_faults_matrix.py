@@ -29,7 +29,8 @@ def matrix(tmp_path_factory):
     result = json.loads(r.stdout)
     for row in result["faults"]:
         print(f"[measured] {row['name']}: detected after {row['detection_ms']} ms, "
-              f"{row['landing']}, {row['impact_velocity_mm_s']} mm/s, "
+              f"{row['landing']}, on the stops after {row['touchdown_ms']} ms at "
+              f"{row['impact_velocity_mm_s']} mm/s, "
               f"{row['max_lateral_um']} um lateral, {row['max_current_a']} A")
     return r, result
 
@@ -59,6 +60,15 @@ def test_sensor_faults_land_and_lost_coils_hold(matrix):
     for name in ROWS[:4]:  # a failed sensor: a controlled landing, never staying up blind
         assert rows[name]["landing"] == "controlled", rows[name]
     assert rows["hall z1 dead"]["detection_ms"] <= 1.0  # the first sample at the rail
+    # the landing's length is the controller's fault_landing parameter for the sensor's
+    # direction (0.5 s vertical, 0.15 s lateral: an unobserved lateral axis drifts off quickly):
+    # on the stops after more than half of it (a descent, not a drop) and within it plus the
+    # loop's lag behind the ramp (at most its settling time, 100 ms by Fig. 15) after detection
+    for name, duration_ms in (("hall z1 dead", 500), ("hall z2 jump", 500),
+                              ("hall x1 noisy", 150), ("hall y1 stuck", 150)):
+        row = rows[name]
+        landed_ms = row["touchdown_ms"] - row["detection_ms"]
+        assert duration_ms / 2 < landed_ms <= duration_ms + 100, row
     assert rows["hall y1 stuck"]["detection_ms"] <= 11.0  # ten equal outputs in a row
     assert rows["hall y1 stuck"]["max_lateral_um"] < 200  # well inside the +-1 mm range
     for name in ("coil G open", "coil B stuck", "coil E open"):  # 13 coils hold the body

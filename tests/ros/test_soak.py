@@ -19,6 +19,10 @@ def test_a_short_soak_reports_every_figure_and_leaves_a_bag_that_opens(tmp_path)
                        capture_output=True, text=True, timeout=300)
     assert r.returncode in (0, 1), r.stdout[-2000:] + r.stderr[-2000:]  # 1: a goal missed
     report = json.loads(r.stdout)
+    from maglev_tools import soak
+    # the exit code is the verdict of the report's goals (tests/unit/test_soak_goals.py):
+    # 0 exactly when none is missed (a 30 s run on a busy host may miss the on-time share)
+    assert (r.returncode == 0) == (soak.passed(report) == []), soak.passed(report)
     for key in ("on_time_pct", "worst_minute_on_time_pct", "on_time_pct_per_s_min",
                 "unanswered_samples", "watchdog_trips", "rss_growth_mib_per_h", "rss_mib_last",
                 "bag", "bag_mib", "bag_opens", "relevitations_refused", "watchdog_trips_steal_ms",

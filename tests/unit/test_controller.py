@@ -7,7 +7,7 @@ import pytest
 
 from maglev_control.controller import (DEFAULT_GAINS, AxisGains, Controller, ControllerConfig,
                                        ControllerStateError, Mode)
-from maglev_control.tuning import closed_loop_poles, pole_placement_gains
+from maglev_control.tuning import pole_placement_gains
 from maglev_description import linear_model
 from maglev_sim.plant import Plant, PlantConfig
 
@@ -111,8 +111,23 @@ def test_pole_placement_reproduces_the_design_gains():
         got = pole_placement_gains(m.a1, m.a0, m.b0)
         for f in ("kp", "ki", "kd", "tau"):
             assert getattr(got, f) == pytest.approx(getattr(g, f), rel=2e-3), (axis, f)
-        poles = np.sort(closed_loop_poles(m.a1, m.a0, m.b0, got).real)
-        np.testing.assert_allclose(poles, [-400, -80, -80, -80], rtol=1e-3)
+        poles = np.sort_complex(np.linalg.eigvals(_closed_loop_matrix(m, got)))
+        # a triple pole is split by rounding into a ring of radius ~ eps^(1/3): compare loosely
+        np.testing.assert_allclose(poles, [-400, -80, -80, -80], rtol=1e-5, atol=0.01)
+
+
+def _closed_loop_matrix(m, g):
+    """State matrix of plant x'' + a1 x' + a0 x = b0 u under u = -kp x + ki z - kd (x - f)/tau,
+    z' = -x, f' = (x - f)/tau (I-PD with a first-order derivative filter), states (x, x', z, f):
+    built here from the block diagram, independent of tuning's polynomial."""
+    kp, ki, kd, t = g.kp, g.ki, g.kd, g.tau
+    u = np.array([-kp - kd / t, 0.0, ki, kd / t])  # u as a row over the states
+    a = np.array([[0.0, 1.0, 0.0, 0.0],
+                  [-m.a0, -m.a1, 0.0, 0.0],
+                  [-1.0, 0.0, 0.0, 0.0],
+                  [1.0 / t, 0.0, 0.0, -1.0 / t]])
+    a[1] += m.b0 * u
+    return a
 
 
 def test_pole_placement_refuses_bad_poles():

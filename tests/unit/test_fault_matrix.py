@@ -74,6 +74,8 @@ def test_a_fast_landing_is_judged_a_drop_and_a_slow_one_controlled():
         data.diag = diag
         row = faults.judge_fault(case, data, 1.0, 1.9, None, -1.5e-3, 2.0, drop)
         assert row.landing == landing and row.detected and row.detection_ms == 0.0
+        # on the stops at 1.5 s, the fault at 1.0 s: 500 ms less the 20 um band's crossing
+        assert row.touchdown_ms == pytest.approx(500.0 - 20e-6 / speed * 1e3, abs=1.5)
         assert row.passed == (landing == "controlled"), row.failures
 
 

@@ -53,8 +53,10 @@ def test_coefficients_keyed_by_axis_names_in_rep103_order():
     assert tuple(coefficients(TABLE3)) == AXIS_NAMES
 
 
-def test_default_preset_equals_table3_with_default_machine():
-    assert preset("default") == coefficients(TABLE3, DEFAULT)
+@pytest.mark.parametrize("axis", AXIS_NAMES)
+def test_default_preset_is_the_design_table(axis):
+    # against the independent design table, not against the function the preset calls
+    assert _triple(preset("default")[axis]) == pytest.approx(DESIGN_DEFAULT[axis], rel=REL)
 
 
 @pytest.mark.parametrize("axis", AXIS_NAMES)

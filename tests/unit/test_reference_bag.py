@@ -10,6 +10,9 @@ import pytest
 
 from maglev_tools import plot
 
+STACK = ("hall_voltages", "coil_currents/command", "coil_currents", "pose", "pose/truth",
+         "reference", "axis_efforts")
+
 BAG = pathlib.Path(__file__).resolve().parents[2] / "bags" / "reference_demo"
 
 
@@ -20,12 +23,19 @@ def test_reference_bag_is_small_and_documented():
     assert "reference_demo" in readme
 
 
-def test_rosbags_decodes_every_message_and_every_stack_topic_is_at_control_rate(cycle_counts):
-    counts, decoded, total = cycle_counts(BAG)
+def test_rosbags_decodes_every_message_and_every_stack_topic_has_one_message_per_step(
+        cycle_counts):
+    from rosbags.rosbag2 import Reader
+
+    _, decoded, total = cycle_counts(BAG)
     assert decoded == total
+    with Reader(BAG) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections
+                  if c.topic.removeprefix("/maglev/") in STACK}
     truth = counts["/maglev/pose/truth"]
-    for topic, n in counts.items():
-        assert abs(n - truth) <= 3, (topic, counts)
+    assert truth > 7000  # 0.7 s to a settled lift-off, 12 holds of 0.5 s, landing
+    # lockstep: one message per plant step on each stack topic, the first to the last, none lost
+    assert len(counts) == len(STACK) and set(counts.values()) == {truth}, counts
 
 
 @pytest.fixture(scope="module")
@@ -50,3 +60,12 @@ def test_the_demo_table_stored_with_the_bag_matches_a_fresh_analysis(steps):
     for a, b in zip(stored, steps):
         assert a["axis"] == b["axis"]
         assert a["settling_ms"] == pytest.approx(b["settling_ms"])
+
+
+def test_the_readme_shows_rows_of_this_bag_as_the_demo_prints_them():
+    stored = json.loads((BAG / "scenario.json").read_text())["steps"]
+    printed = plot.format_table(stored).splitlines()
+    readme = (BAG.parents[1] / "README.md").read_text()
+    block = readme[readme.index("  axis         step"):].split("```")[0].splitlines()
+    rows = [line for line in block if line.split()[:1] in (["x"], ["roll"])]
+    assert len(rows) == 2 and all(row in printed for row in rows), rows

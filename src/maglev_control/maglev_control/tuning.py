@@ -33,9 +33,3 @@ def pole_placement_gains(a1: float, a0: float, b0: float,
     kd = (c2 * tau - a1 - tau * a0) / b0 - kp * tau
     return AxisGains(kp=kp, ki=ki, kd=kd, tau=tau)
 
-
-def closed_loop_poles(a1: float, a0: float, b0: float, gains: AxisGains) -> np.ndarray:
-    """Roots of the continuous closed-loop characteristic polynomial [rad/s]."""
-    t = gains.tau
-    return np.roots([t, 1 + t * a1, a1 + t * a0 + b0 * (gains.kp * t + gains.kd),
-                     a0 + b0 * (gains.kp + gains.ki * t), b0 * gains.ki])

@@ -310,6 +310,7 @@ class Row:
     max_current_a: float = 0.0
     landing: str = "levitated"
     impact_velocity_mm_s: Optional[float] = None
+    touchdown_ms: Optional[float] = None  # from the fault to the touchdown, plant clock
     max_lateral_um: float = 0.0
     recovered: bool = False
     crashes: int = 0
@@ -547,6 +548,7 @@ def judge_fault(case: Case, data: Data, t_fault: float, t_end: float, t_land: Op
     if down is not None:
         speed = down[1]
         row.impact_velocity_mm_s = round(speed * 1e3, 2)
+        row.touchdown_ms = round((down[0] - t_fault) * 1e3, 3)
         bound = min(IMPACT_MAX, DROP_SHARE * drop)
         row.landing = "controlled" if speed <= bound else "dropped"
         if row.landing == "dropped":
