@@ -6,6 +6,7 @@ and its twelve steps meet the Fig. 15 targets of tests/closed_loop/test_step_res
 import json
 import pathlib
 
+import numpy as np
 import pytest
 
 from maglev_tools import plot
@@ -54,13 +55,48 @@ def test_the_twelve_steps_meet_the_fig15_targets(steps):
         assert row["precision"] <= bound and row["precision_true"] <= bound, row
 
 
-def test_the_demo_table_stored_with_the_bag_matches_a_fresh_analysis(steps):
-    stored = json.loads((BAG / "scenario.json").read_text())["steps"]
-    assert len(stored) == len(steps)
-    for a, b in zip(stored, steps):
-        assert a["axis"] == b["axis"]
-        assert a["settling_ms"] == pytest.approx(b["settling_ms"])
+def _poses(topic):
+    """{stamp [s]: (x, y, z, roll, pitch, yaw)} of a PoseStamped topic, read with rosbags and
+    scipy's rotations (extrinsic x-y-z, ROS's roll-pitch-yaw): nothing of the product's."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+    from scipy.spatial.transform import Rotation
 
+    store, out = get_typestore(Stores.ROS2_JAZZY), {}
+    with Reader(BAG) as reader:
+        conns = [c for c in reader.connections if c.topic == topic]
+        for conn, _, raw in reader.messages(connections=conns):
+            m = store.deserialize_cdr(raw, conn.msgtype)
+            p, q = m.pose.position, m.pose.orientation
+            rpy = Rotation.from_quat([q.x, q.y, q.z, q.w]).as_euler("xyz")
+            out[m.header.stamp.sec + m.header.stamp.nanosec * 1e-9] = (p.x, p.y, p.z, *rpy)
+    return out
+
+
+def test_the_demo_table_stored_with_the_bag_is_what_the_bag_shows():
+    """Each stored step against a second reading of the bag: the step where the reference
+    changes, 2 % settling as the first sample after which the true pose stays within 2 % of the
+    step of the new reference, overshoot as the largest excursion beyond it."""
+    stored = json.loads((BAG / "scenario.json").read_text())["steps"]
+    ref, truth = _poses("/maglev/reference"), _poses("/maglev/pose/truth")
+    t = np.array(sorted(set(ref) & set(truth)))
+    r = np.array([ref[k] for k in t])
+    y = np.array([truth[k] for k in t])
+    changes = np.nonzero(np.abs(np.diff(r, axis=0)).max(axis=1) > 1e-7)[0] + 1
+    moved = [(k, int(np.argmax(np.abs(r[k] - r[k - 1])))) for k in changes
+             if t[k] > stored[0]["t_s"] - 0.01 and t[k] < stored[-1]["t_s"] + 0.01]
+    assert len(moved) == len(stored) == 12, moved
+    names = ("x", "y", "z", "roll", "pitch", "yaw")
+    for (k, axis), row in zip(moved, stored):
+        assert names[axis] == row["axis"] and abs(t[k] - row["t_s"]) <= 1.5e-3, (row, t[k])
+        size = r[k, axis] - r[k - 1, axis]
+        assert size == pytest.approx(row["step"], rel=1e-6)
+        hold = (t >= t[k]) & (t <= t[k] + 0.5 + 1e-9)
+        rel = (y[hold, axis] - r[k - 1, axis]) / size
+        outside = np.nonzero(np.abs(rel - 1.0) > 0.02)[0]
+        settling_ms = (t[hold][outside[-1] + 1] - t[k]) * 1e3
+        assert settling_ms == pytest.approx(row["settling_ms"], abs=1.01), row
+        assert max(0.0, rel.max() - 1.0) * 100 == pytest.approx(row["overshoot_pct"], abs=0.05)
 
 def test_the_readme_shows_rows_of_this_bag_as_the_demo_prints_them():
     stored = json.loads((BAG / "scenario.json").read_text())["steps"]
