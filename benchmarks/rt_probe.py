@@ -1,5 +1,5 @@
 """Where do the late answers of the real-time loop come from? A probe for the investigation that
-BENCHMARKS.md records ("Why the loop was late").
+docs/investigations/why-the-loop-was-late.md records.
 
     python benchmarks/rt_probe.py [--seconds 60] [--hogs N] [--perf] [--speed] [--priority P]
                                   [--param node.name=value ...] [-o DIR]

@@ -32,7 +32,7 @@ def test_realtime_rates_on_the_hall_and_command_topics_are_reported(realtime_sta
 
 def test_the_loop_inputs_are_read_best_effort_on_wall_time(realtime_stack):
     """On wall time the three loop inputs are best-effort readers (no acknowledgement of each
-    cycle's messages; BENCHMARKS.md), one each, and each takes what the reliable publisher
+    cycle's messages), one each, and each takes what the reliable publisher
     before it sends: in the nodes' own diagnostics the controller's cycles (its Hall samples),
     the driver's commands received and the plant's answered samples all grow."""
     _, probe = realtime_stack

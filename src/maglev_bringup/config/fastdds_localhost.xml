@@ -39,7 +39,7 @@
              its peers' first announcements matched their endpoints up to 3 s later, and the
              real-time loop ran at 50 Hz meanwhile (the plant waiting for answers that did not
              reach it) - with two busy-loop processes beside the stack, a levitation in that
-             time tripped the driver (BENCHMARKS.md, "Why the loop was late"). 2 s of initial
+             time tripped the driver. 2 s of initial
              announcements, then one a second, cost a few datagrams. -->
         <discovery_config>
           <leaseAnnouncement><sec>1</sec></leaseAnnouncement>

@@ -1,6 +1,6 @@
 """The driver node's cycle in compiled code: the command's CDR bytes in, the delivered
-currents' CDR bytes out (the controller's ``node_cycle`` is the same for its side; BENCHMARKS.md,
-"Why the loop was late").
+currents' CDR bytes out (the controller's ``node_cycle`` is the same for its side), so that the
+driver's part of the chain is little Python around the numerics.
 
 Two calls, with the watchdog between them in Python (``watchdog.CommandWatchdog``, the pure state
 machine): ``cdr_compiled.read_values`` reads and checks the command's values from its bytes, then

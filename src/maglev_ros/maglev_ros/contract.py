@@ -29,7 +29,7 @@ QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                  reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 #: For the loop's three inputs on wall time (real time): best effort, so that no message of the
 #: cycle is acknowledged (a reliable reader answers its writer's heartbeats: more packets and
-#: wake-ups every cycle in every node; BENCHMARKS.md); a sample lost on the way is a late
+#: wake-ups every cycle in every node); a sample lost on the way is a late
 #: answer either way, as a retransmission would come after its period. A deep queue, so that a
 #: burst of junk on a topic cannot push the stack's own samples out of it before the callback
 #: runs. It matches the reliable publishers (QOS), and best-effort ones too (a sensor-data

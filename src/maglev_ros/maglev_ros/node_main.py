@@ -11,8 +11,8 @@ from maglev_ros.parameters import STARTUP, Parameter
 #: chain plant -> controller -> driver -> plant: each stage one above the stage before it, so
 #: that a sample on its way to its answer preempts what an earlier stage does after its publish
 #: (the plant's step, the controller's other topics) or another loop at the base priority,
-#: instead of waiting behind it on a shared core (SCHED_FIFO does not preempt at one priority;
-#: BENCHMARKS.md, "Why the loop was late"). The base, 50, is ros2_control's default.
+#: instead of waiting behind it on a shared core (SCHED_FIFO does not preempt at one priority).
+#: The base, 50, is ros2_control's default.
 REALTIME_PRIORITIES = {"plant": 50, "controller": 51, "driver": 52}
 
 

@@ -5,8 +5,8 @@ does with its ``thread_priority``, and a warning naming the reason when the syst
 Every thread of the process is moved, the middleware's too: the loop's latency is the Python
 callback plus Fast DDS's receive and send threads, and a sample should not wait behind a batch
 job or a test process for its core. The loop thread and the threads that receive its data run at
-the priority, the rest of the middleware (discovery, events) below it (``apply_priority``;
-BENCHMARKS.md, "Why the loop was late"). The kernel's real-time
+the priority, the rest of the middleware (discovery, events) below it (``apply_priority``), so
+that no discovery burst holds a loop off its core. The kernel's real-time
 throttling (``/proc/sys/kernel/sched_rt_runtime_us``, 95 % by default) keeps a runaway node from
 locking the machine. Needs CAP_SYS_NICE (root has it unless dropped) or an ``rtprio`` limit
 (``ulimit -r``, /etc/security/limits.conf) of at least the priority.
