@@ -15,7 +15,7 @@ VPY    := $(VENV)/bin/python
 STAMP  := $(VENV)/.stamp
 
 # Install order matters: later packages depend on earlier ones.
-PKGS := maglev_description maglev_ros maglev_sim maglev_control maglev_driver maglev_bringup maglev_tools
+PKGS := maglev_description maglev_ros maglev_sim maglev_control maglev_driver maglev_experiments maglev_bringup maglev_tools
 PKG_FILES := $(foreach p,$(PKGS),src/$(p)/setup.py src/$(p)/setup.cfg src/$(p)/package.xml)
 
 # Build tools for the --no-build-isolation editable installs. The venv's own
@@ -59,7 +59,7 @@ PY_SOURCES := $(shell find src -name '*.py')
 
 $(NUMBA_STAMP): $(STAMP) $(PY_SOURCES)
 	find src \( -name '*.nbi' -o -name '*.nbc' \) -delete
-	$(VPY) -m maglev_sim.closed_loop
+	$(VPY) -m maglev_experiments.closed_loop
 	touch $@
 
 venv: $(STAMP) $(NUMBA_STAMP)

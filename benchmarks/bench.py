@@ -27,7 +27,7 @@ in one run on one machine, the stack against the best the middleware and the num
   tick in (``on_time_pct_quiet_host_seconds``, ``quiet_host_seconds``);
 - ``lockstep``: cycles per second of the three-node stack in lockstep mode and ``ratio_to_raw``
   against the ring (``bound_ratio_to_raw``: the lockstep-shaped ring's);
-- ``offline``: ``maglev_sim.closed_loop.ClosedLoop`` (nonlinear plant, 1 kHz, its compiled
+- ``offline``: ``maglev_experiments.closed_loop.ClosedLoop`` (nonlinear plant, 1 kHz, its compiled
   driver) ``realtime_factor`` and ``speedup_vs_solve_ivp`` against scipy's solve_ivp
   integrating the same closed loop (continuous plant between samples on the same compiled force
   code, ``maglev_sim.plant.derivatives``, zero-order-hold controller) to the same accuracy;
@@ -153,7 +153,7 @@ def hall_measure_and_invert(calls: int, batches: int) -> Dict[str, float]:
 def controller_update(calls: int, batches: int) -> Dict[str, float]:
     """One cycle of the control core with its output objects (``Controller.update``: Hall
     volts -> pose -> six I-PD -> 14 currents), holding."""
-    from maglev_sim.closed_loop import ClosedLoop
+    from maglev_experiments.closed_loop import ClosedLoop
 
     loop = ClosedLoop()
     loop.levitate(settle_s=0.1)
@@ -166,7 +166,7 @@ def controller_cycle(calls: int, batches: int, law: str = "ipd") -> Dict[str, fl
     """The controller node's cycle: the same in one compiled call (``Controller.cycle``), with
     the control law ``law`` (the model-based filter runs under both)."""
     from maglev_control.controller import ControllerConfig
-    from maglev_sim.closed_loop import ClosedLoop
+    from maglev_experiments.closed_loop import ClosedLoop
 
     loop = ClosedLoop(controller_config=ControllerConfig(law=law))
     loop.levitate(settle_s=0.1)
@@ -183,7 +183,7 @@ def controller_cycle_lqg(calls: int, batches: int) -> Dict[str, float]:
 def closed_loop_cycle(calls: int, batches: int) -> Dict[str, float]:
     """One 1 ms cycle of the offline closed loop, cycle by cycle (``ClosedLoop.cycle``: the
     plant, Hall, controller and amplifier functions called from Python, with the record)."""
-    from maglev_sim.closed_loop import ClosedLoop
+    from maglev_experiments.closed_loop import ClosedLoop
 
     loop = ClosedLoop()
     loop.levitate(settle_s=0.1)
@@ -193,7 +193,7 @@ def closed_loop_cycle(calls: int, batches: int) -> Dict[str, float]:
 def closed_loop_cycle_compiled(calls: int, batches: int) -> Dict[str, float]:
     """One cycle of the same loop in its compiled driver (``ClosedLoop.run``, 100 cycles per
     call, the figure per cycle)."""
-    from maglev_sim.closed_loop import ClosedLoop
+    from maglev_experiments.closed_loop import ClosedLoop
 
     loop = ClosedLoop()
     loop.levitate(settle_s=0.1)
@@ -703,7 +703,7 @@ def run_offline(seconds: float = 1.0, quick: bool = False) -> Dict[str, object]:
     against a reference solve_ivp run (DOP853, rtol 1e-10): the DKD loop's max deviation from it
     is the accuracy to match; solve_ivp (RK45) runs at the loosest tolerance of 1e-3, 1e-4, ...
     whose deviation is no larger, and is timed there."""
-    from maglev_sim.closed_loop import ClosedLoop, Record
+    from maglev_experiments.closed_loop import ClosedLoop, Record
 
     base = ClosedLoop()
     base.levitate(settle_s=0.2)

@@ -9,6 +9,7 @@
 
   <exec_depend>maglev_description</exec_depend>
   <exec_depend>maglev_sim</exec_depend>
+  <exec_depend>maglev_experiments</exec_depend>
   <exec_depend>maglev_control</exec_depend>
   <exec_depend>maglev_driver</exec_depend>
   <exec_depend>rclpy</exec_depend>

@@ -10,7 +10,7 @@ import math
 
 import pytest
 
-from maglev_sim import beyond_paper as B
+from maglev_experiments import beyond_paper as B
 from maglev_description.machine import AXIS_NAMES
 
 #: The issue's targets of the precision of the true pose (um, urad).

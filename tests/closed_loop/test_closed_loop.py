@@ -13,7 +13,7 @@ import sys
 import numpy as np
 import pytest
 
-from maglev_sim.closed_loop import ClosedLoop
+from maglev_experiments.closed_loop import ClosedLoop
 from maglev_control.controller import AxisGains, ControllerConfig, Mode
 from maglev_sim.plant import PlantConfig
 
@@ -127,7 +127,7 @@ def test_a_replaced_controller_is_the_one_the_loop_runs():
 PLAIN_PYTHON_RUN = """
 import json, sys
 import numpy as np
-from maglev_sim.closed_loop import ClosedLoop
+from maglev_experiments.closed_loop import ClosedLoop
 from maglev_control.controller import ControllerConfig
 loop = ClosedLoop(controller_config=ControllerConfig(law=sys.argv[1]))
 loop.levitate(settle_s=0.05)

@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from maglev_sim import paper
+from maglev_experiments import paper
 
 DESIGN_DEFAULT = {  # docs/physics.md section 3
     "x": (0.0992, -532.727, 0.5636), "y": (0.1488, -532.727, 0.5636),

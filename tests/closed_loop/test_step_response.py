@@ -6,7 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from maglev_sim.closed_loop import ClosedLoop, step_metrics, step_response
+from maglev_experiments.closed_loop import ClosedLoop, step_response
+from maglev_experiments.step_metrics import step_metrics
 from maglev_control.controller import ControllerConfig, Mode
 from maglev_control.tuning import pole_placement_gains
 from maglev_description import linear_model

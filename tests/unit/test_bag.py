@@ -421,7 +421,7 @@ def test_all_topics_skips_a_type_that_cannot_be_imported_and_ctrl_c_closes_the_b
             raise ValueError(f"unknown message type {name!r} (test)")
         return real(name)
 
-    monkeypatch.setattr(bag, "message_type", fake)
+    monkeypatch.setattr(bag.recorder, "message_type", fake)  # the recorder's lookup
     pub = Publisher()
     ctx = rclpy.Context()
     rclpy.init(context=ctx)

@@ -1,17 +1,17 @@
-"""The coil-fault channel's schema (maglev_ros.coil_faults): the driver's reports and the
+"""The coil-fault channel's schema (maglev_ros.coil_fault_channel): the driver's reports and the
 controller's acknowledgements go through, anything else is refused with the reason."""
 
 import pytest
 
-from maglev_ros import coil_faults
+from maglev_ros import coil_fault_channel
 
 COILS = ("A", "A'", "G", "H")
 
 
 def test_a_report_and_an_acknowledgement_go_through_unchanged():
-    r = coil_faults.Report(3, 1_000_000, ("G",), "coil G open")
-    assert coil_faults.decode_report(coil_faults.encode_report(r), COILS) == r
-    assert coil_faults.decode_ack(coil_faults.encode_ack(7)) == 7
+    r = coil_fault_channel.Report(3, 1_000_000, ("G",), "coil G open")
+    assert coil_fault_channel.decode_report(coil_fault_channel.encode_report(r), COILS) == r
+    assert coil_fault_channel.decode_ack(coil_fault_channel.encode_ack(7)) == 7
 
 
 @pytest.mark.parametrize("text, why", [
@@ -25,11 +25,11 @@ def test_a_report_and_an_acknowledgement_go_through_unchanged():
 def test_a_malformed_report_is_refused_with_the_reason(text, why):
     # a string of coil names is not a list of them: "G" must not read as ["G"]
     with pytest.raises(ValueError, match=why):
-        coil_faults.decode_report(text, COILS)
+        coil_fault_channel.decode_report(text, COILS)
 
 
 @pytest.mark.parametrize("text", ["", "{}", '{"id": "1"}', '{"id": 1.0}', '{"id": -3}',
                                   '{"id": 1, "more": 2}', "null"])
 def test_a_malformed_acknowledgement_is_refused(text):
     with pytest.raises(ValueError):
-        coil_faults.decode_ack(text)
+        coil_fault_channel.decode_ack(text)

@@ -23,7 +23,7 @@ from maglev_tools import process
 REPO = pathlib.Path(__file__).resolve().parents[2]
 SRC = REPO / "src"
 PACKAGES = ("maglev_description", "maglev_ros", "maglev_sim", "maglev_control", "maglev_driver",
-            "maglev_bringup", "maglev_tools")
+            "maglev_experiments", "maglev_bringup", "maglev_tools")
 PYTHON_DIR = f"python{sys.version_info.major}.{sys.version_info.minor}"
 
 

@@ -162,7 +162,7 @@ def test_a_fault_landing_during_a_landing_shortens_it_without_a_jump_or_a_releas
     from where it is (no jump), reaches the stops over at most the new duration, and the coils
     are released only then, not at once (the time the old ramp had already run)."""
     from maglev_control.controller import Mode
-    from maglev_sim.closed_loop import ClosedLoop
+    from maglev_experiments.closed_loop import ClosedLoop
 
     loop = ClosedLoop()
     loop.levitate(settle_s=0.3)

@@ -1,23 +1,23 @@
-"""The fault matrix's pure parts (maglev_tools.faults, maglev_tools.soak): the rows, the
-scenario they make, the touchdown speed and the verdict on synthetic trajectories whose answer
-is known from kinematics, and the soak's figures."""
+"""The fault matrix's pure parts (maglev_tools.fault_matrix, maglev_tools.fault_verdict,
+maglev_tools.soak): the rows, the scenario they make, the touchdown speed and the verdict on
+synthetic trajectories whose answer is known from kinematics, and the soak's figures."""
 
 import math
 
 import numpy as np
 import pytest
 
-from maglev_tools import faults, scenario as sc, soak
+from maglev_tools import fault_matrix, fault_verdict as verdict, scenario as sc, soak
 
 
 def test_the_matrix_has_every_sensor_mode_and_coil_mode_and_the_probes():
-    rows = faults.matrix(lockstep=True)
+    rows = fault_matrix.matrix(lockstep=True)
     names = [r.name for r in rows]
     assert len([r for r in rows if r.kind == "sensor"]) == 6 * 4
     assert len([r for r in rows if r.kind == "coil"]) == 14 * 2
     assert names[-3:] == ["malformed messages", "set-point beyond range", "/clock lost"]
     assert len(set(names)) == len(names)
-    realtime = [r.name for r in faults.matrix(lockstep=False)]
+    realtime = [r.name for r in fault_matrix.matrix(lockstep=False)]
     assert "/clock lost" not in realtime  # no /clock on the system clock
     assert {"controller killed", "controller stopped 10 ms", "controller stopped 50 ms",
             "controller stopped 500 ms",
@@ -25,17 +25,17 @@ def test_the_matrix_has_every_sensor_mode_and_coil_mode_and_the_probes():
 
 
 def test_only_selects_by_glob_and_refuses_a_pattern_that_matches_nothing():
-    rows = faults.matrix(lockstep=True)
-    got = faults.select(rows, ["hall z1 *", "coil A' open"])
+    rows = fault_matrix.matrix(lockstep=True)
+    got = fault_matrix.select(rows, ["hall z1 *", "coil A' open"])
     assert [r.name for r in got] == ["hall z1 stuck", "hall z1 dead", "hall z1 noisy",
                                      "hall z1 jump", "coil A' open"]
     with pytest.raises(ValueError, match="matches no fault"):
-        faults.select(rows, ["hall q9 *"])
+        fault_matrix.select(rows, ["hall q9 *"])
 
 
 def test_the_scenario_of_the_whole_matrix_is_well_formed_and_sets_then_clears_each_fault():
-    rows = faults.matrix(lockstep=True)
-    s = sc.parse(faults.scenario_text(rows), "<matrix>")
+    rows = fault_matrix.matrix(lockstep=True)
+    s = sc.parse(fault_matrix.scenario_text(rows), "<matrix>")
     sets = [e for e in s.events if e.kind == "set"]
     fault_rows = [r for r in rows if r.kind in ("sensor", "coil")]
     assert len(sets) == 2 * len(fault_rows)
@@ -53,13 +53,13 @@ def synthetic(t_land, v_land, rest=-1.5e-3, dt=1e-3, t_end=2.0):
         t_land - abs(rest) / v_land)) * v_land))
     z[t < 0.2] = rest
     truth = np.column_stack([t, 0 * t, 0 * t, z])
-    return faults.Data(truth, truth.copy(), t.copy(), np.full(len(t), 0.8),
+    return verdict.Data(truth, truth.copy(), t.copy(), np.full(len(t), 0.8),
                        np.full(len(t), 0.8), [], [])
 
 
 def test_touchdown_speed_is_the_descent_speed_of_a_constant_speed_landing():
     data = synthetic(1.5, 0.010)  # 10 mm/s, on the stops at 1.5 s
-    t, v = faults.touchdown(data, 1.0, 2.0, -1.5e-3)
+    t, v = verdict.touchdown(data, 1.0, 2.0, -1.5e-3)
     # within the 20 um band of the stops: 2 ms before the contact
     assert t == pytest.approx(1.5 - 20e-6 / 0.010, abs=1.5e-3)
     assert v == pytest.approx(0.010, rel=1e-6)
@@ -67,12 +67,12 @@ def test_touchdown_speed_is_the_descent_speed_of_a_constant_speed_landing():
 
 def test_a_fast_landing_is_judged_a_drop_and_a_slow_one_controlled():
     drop = math.sqrt(2 * 9.80665 * 1.5e-3)
-    case = faults.Case("sensor", "z1", "dead")
+    case = fault_matrix.Case("sensor", "z1", "dead")
     diag = [(1.0, "/maglev/controller: control loop", 2, "Hall sensor z1 at a rail", {})]
     for speed, landing in ((0.010, "controlled"), (0.15, "dropped")):
         data = synthetic(1.5, speed)
         data.diag = diag
-        row = faults.judge_fault(case, data, 1.0, 1.9, None, -1.5e-3, 2.0, drop)
+        row = fault_matrix.judge_fault(case, data, 1.0, 1.9, None, -1.5e-3, 2.0, drop)
         assert row.landing == landing and row.detected and row.detection_ms == 0.0
         # on the stops at 1.5 s, the fault at 1.0 s: 500 ms less the 20 um band's crossing
         assert row.touchdown_ms == pytest.approx(500.0 - 20e-6 / speed * 1e3, abs=1.5)
@@ -82,7 +82,7 @@ def test_a_fast_landing_is_judged_a_drop_and_a_slow_one_controlled():
 def test_a_fault_never_named_or_beyond_the_current_limit_fails():
     data = synthetic(1.5, 0.010)
     data.command_max[1200] = 2.5
-    row = faults.judge_fault(faults.Case("coil", "G", "open"), data, 1.0, 1.9, 1.8,
+    row = fault_matrix.judge_fault(fault_matrix.Case("coil", "G", "open"), data, 1.0, 1.9, 1.8,
                              -1.5e-3, 2.0, 0.17)
     assert not row.detected and not row.passed
     assert any("2.5 A beyond" in f for f in row.failures)
@@ -111,8 +111,8 @@ def test_the_refusal_bound_the_flood_and_the_verdict_assume_is_the_nodes_default
     from maglev_bringup.environment import config_path
 
     cfg = yaml.safe_load(config_path().read_text())
-    assert cfg["/**/driver"]["ros__parameters"]["command_reject_a"] == faults.REJECT_A
-    assert cfg["/**/plant"]["ros__parameters"]["current_reject_a"] == faults.REJECT_A
+    assert cfg["/**/driver"]["ros__parameters"]["command_reject_a"] == verdict.REJECT_A
+    assert cfg["/**/plant"]["ros__parameters"]["current_reject_a"] == verdict.REJECT_A
 
 
 # --- reading the matrix's bag ----------------------------------------------------------------
@@ -181,7 +181,7 @@ def _matrix_bag(path):
             if k == 20:  # the flood's junk, which is not the loop's
                 put("/maglev/coil_currents/command", array([0.1] * 14, ("coil", "x")))
                 put("/maglev/coil_currents/command", array([0.1] * 6 + [math.nan] + [0.1] * 7))
-                put("/maglev/coil_currents", array([faults.REJECT_A * 2] + [0.0] * 13))
+                put("/maglev/coil_currents", array([verdict.REJECT_A * 2] + [0.0] * 13))
                 put("/maglev/coil_currents", raw=b"\x00\x01\x00\x00\xff\xff")
                 put("/maglev/pose/truth", pose(k, 1.0, w=0.5))  # read as a message
                 want["truth"].append((s, 1e-6 * k, -2e-6 * k, 1.0))
@@ -198,7 +198,7 @@ def _matrix_bag(path):
 
 def test_the_matrix_bag_reads_every_loop_message_and_no_junk(tmp_path):
     want, report = _matrix_bag(tmp_path / "m")
-    data = faults.load(tmp_path / "m", lockstep=True)
+    data = verdict.load(tmp_path / "m", lockstep=True)
     np.testing.assert_array_equal(data.truth, np.array(want["truth"]))
     np.testing.assert_array_equal(data.ref, np.array(want["ref"]))
     np.testing.assert_array_equal(data.command_max, np.array(want["cmd"]))

@@ -1,4 +1,4 @@
-"""Injected faults: Hall sensors (maglev_sim.faults, the plant's ``fault.hall.*``) and amplifier
+"""Injected faults: Hall sensors (maglev_sim.hall_faults, the plant's ``fault.hall.*``) and amplifier
 channels (maglev_driver.amplifier, the driver's ``fault.coil.*``). Each mode publishes what its
 physical failure would: a stuck sensor repeats its last healthy output, a dead one sits at the
 + rail, a noisy one has ten times the chain's sigma, a jump adds 0.5 V; an open coil delivers
@@ -10,7 +10,7 @@ import pytest
 
 from maglev_description.machine import DEFAULT
 from maglev_driver.amplifier import AmplifierConfig, SimulatedAmplifierBank
-from maglev_sim import faults
+from maglev_sim import hall_faults
 
 NAMES = DEFAULT.sensor_names
 RAIL = DEFAULT.hall.rail_v
@@ -28,7 +28,7 @@ def run(f, stream):
 
 
 def test_stuck_repeats_the_last_healthy_output_and_recovers():
-    f = faults.HallFaults(NAMES, RAIL, SIGMA, seed=0)
+    f = hall_faults.HallFaults(NAMES, RAIL, SIGMA, seed=0)
     v = healthy_stream(10)
     out = [f.publish(v[0]), f.publish(v[1])]
     f.set("z2", "stuck")
@@ -43,7 +43,7 @@ def test_stuck_repeats_the_last_healthy_output_and_recovers():
 
 
 def test_dead_sits_at_the_rail_and_jump_adds_half_a_volt():
-    f = faults.HallFaults(NAMES, RAIL, SIGMA, seed=0)
+    f = hall_faults.HallFaults(NAMES, RAIL, SIGMA, seed=0)
     f.set("x1", "dead")
     f.set("y2", "jump")
     v = healthy_stream(50)
@@ -55,7 +55,7 @@ def test_dead_sits_at_the_rail_and_jump_adds_half_a_volt():
 
 
 def test_noisy_has_ten_times_the_chain_sigma():
-    f = faults.HallFaults(NAMES, RAIL, SIGMA, seed=3)
+    f = hall_faults.HallFaults(NAMES, RAIL, SIGMA, seed=3)
     f.set("z1", "noisy")
     v = healthy_stream(40000, seed=4)
     out = run(f, v)
@@ -63,7 +63,7 @@ def test_noisy_has_ten_times_the_chain_sigma():
     s = np.std(out[:, 0] - 1.0)
     assert s == pytest.approx(10 * SIGMA, rel=0.02)
     # without the chain's noise the fault brings all of it
-    g = faults.HallFaults(NAMES, RAIL, SIGMA, seed=3, chain_noise=False)
+    g = hall_faults.HallFaults(NAMES, RAIL, SIGMA, seed=3, chain_noise=False)
     g.set("z1", "noisy")
     out = run(g, np.ones((40000, len(NAMES))))
     assert np.std(out[:, 0] - 1.0) == pytest.approx(10 * SIGMA, rel=0.02)
@@ -71,20 +71,20 @@ def test_noisy_has_ten_times_the_chain_sigma():
 
 def test_a_fault_leaves_the_other_sensors_and_the_seeded_draws_alone():
     v = healthy_stream(200)
-    a = faults.HallFaults(NAMES, RAIL, SIGMA, seed=7)
-    b = faults.HallFaults(NAMES, RAIL, SIGMA, seed=7)
+    a = hall_faults.HallFaults(NAMES, RAIL, SIGMA, seed=7)
+    b = hall_faults.HallFaults(NAMES, RAIL, SIGMA, seed=7)
     b.set("z3", "noisy")
     out_a, out_b = run(a, v), run(b, v)
     others = [0, 1, 3, 4, 5]
     assert (out_a[:, others] == out_b[:, others]).all()
     assert (out_a == v).all()
-    c = faults.HallFaults(NAMES, RAIL, SIGMA, seed=7)
+    c = hall_faults.HallFaults(NAMES, RAIL, SIGMA, seed=7)
     c.set("z3", "noisy")
     assert (run(c, v) == out_b).all()  # the same seed, the same faulted samples
 
 
 def test_bad_sensor_or_mode_names_what_is_allowed():
-    f = faults.HallFaults(NAMES, RAIL, SIGMA, seed=0)
+    f = hall_faults.HallFaults(NAMES, RAIL, SIGMA, seed=0)
     with pytest.raises(ValueError, match="sensor 'z9' is invalid: allowed one of"):
         f.set("z9", "dead")
     with pytest.raises(ValueError, match="fault mode 'broken' is invalid: allowed one of"):

@@ -14,7 +14,7 @@ import scipy.integrate
 from maglev_control import lqg, lqg_design, shaping
 from maglev_control.controller import ControllerConfig, ControllerStateError, Mode
 from maglev_description.machine import AXIS_NAMES
-from maglev_sim.closed_loop import ClosedLoop
+from maglev_experiments.closed_loop import ClosedLoop
 from maglev_sim.plant import PlantConfig
 
 

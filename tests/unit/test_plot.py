@@ -125,13 +125,13 @@ def test_a_step_with_no_sample_in_its_hold_is_measured_as_nan_not_an_error():
     """A set-point change followed at once by the next (a run whose events came bunched): the
     step's metrics are NaN, which every expect bound refuses, instead of an exception that
     loses the whole step table."""
-    from maglev_sim import closed_loop
+    from maglev_experiments import step_metrics as metrics
 
     t = np.arange(100) * 1e-3
-    m = closed_loop.step_metrics(t, np.zeros(100), 0.0, 1.0, 0.05, measured=np.zeros(100),
+    m = metrics.step_metrics(t, np.zeros(100), 0.0, 1.0, 0.05, measured=np.zeros(100),
                                  hold_s=1e-7)
     y = (t > 0.05).astype(float)  # a step with samples in its hold: the same figures, measured
-    full = closed_loop.step_metrics(t, y, 0.0, 1.0, 0.05, measured=y, hold_s=0.04)
+    full = metrics.step_metrics(t, y, 0.0, 1.0, 0.05, measured=y, hold_s=0.04)
     assert set(m) == set(full) and not any(math.isnan(v) for v in full.values())
     assert all(math.isnan(v) for v in m.values())
 

@@ -1,5 +1,5 @@
 """How `maglev faults --realtime` judges a process-fault row from its bag (maglev_tools.
-process_faults.judge): what the other nodes name at ERROR counts for the row only until the row
+process_fault_rows.judge): what the other nodes name at ERROR counts for the row only until the row
 recovered. The next row's fault follows at once: a 10 ms stop recovers as soon as the watch
 ends, and the 50 ms stop after it trips the driver (as it must) 1.6-1.9 s after the 10 ms
 stop began, inside the second that /diagnostics is still read after the watch; counted for the
@@ -7,8 +7,8 @@ stop began, inside the second that /diagnostics is still read after the watch; c
 
 import numpy as np
 
-from maglev_tools import faults, process_faults
-from maglev_tools.process_faults import COMMAND_TIMEOUT_S, WATCH_S, ProcessCase
+from maglev_tools import fault_verdict, process_fault_rows
+from maglev_tools.process_fault_rows import COMMAND_TIMEOUT_S, WATCH_S, ProcessCase
 
 T0 = 1000.0  # the wall time the row's fault was injected [s]
 REST_Z = -1.5e-3
@@ -19,12 +19,12 @@ def levitated(diag):
     """A body held at z = 0 for 3 s from T0 - 0.5 s, commands of 0.8 A, and ``diag``."""
     t = T0 - 0.5 + np.arange(3000) * 1e-3
     truth = np.column_stack([t, np.zeros_like(t), np.zeros_like(t), np.zeros_like(t)])
-    return faults.Data(truth, truth.copy(), t, np.full(t.size, 0.8), np.full(t.size, 0.8),
+    return fault_verdict.Data(truth, truth.copy(), t, np.full(t.size, 0.8), np.full(t.size, 0.8),
                        [(T0 + dt,) + d for dt, d in diag], [], lockstep=False)
 
 
 def judge(case, diag, recovered_after_s):
-    return process_faults.judge(case, levitated(diag), T0, T0 + recovered_after_s, "", [],
+    return process_fault_rows.judge(case, levitated(diag), T0, T0 + recovered_after_s, "", [],
                                 REST_Z, 2.0, 0.17, stopped_s=case.stop_s)
 
 
@@ -48,7 +48,7 @@ def test_a_trip_before_the_row_recovered_fails_the_stall_row():
 
 
 def test_a_slow_recovery_still_reads_only_one_second_past_the_watch():
-    late = WATCH_S + process_faults.DIAG_GRACE_S + 0.2
+    late = WATCH_S + process_fault_rows.DIAG_GRACE_S + 0.2
     assert judge(STALL, [(late, TRIP)], late + 5.0).passed
 
 
@@ -63,8 +63,8 @@ def test_a_kill_is_detected_from_what_the_others_name_and_when():
 
 
 def test_a_node_that_crashes_while_it_stops_fails_the_stack_row():
-    row = process_faults.shutdown_row({"plant": 0, "controller": 0, "driver": 0})
+    row = process_fault_rows.shutdown_row({"plant": 0, "controller": 0, "driver": 0})
     assert row.passed and row.crashes == 0
-    row = process_faults.shutdown_row({"plant": 0, "controller": 0, "driver": -11})
+    row = process_fault_rows.shutdown_row({"plant": 0, "controller": 0, "driver": -11})
     assert not row.passed and row.crashes == 1
     assert row.failures == ["the driver node ended by SIGSEGV when stopped with SIGINT"]

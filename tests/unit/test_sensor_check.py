@@ -10,7 +10,7 @@ import pytest
 from maglev_control.controller import Controller
 from maglev_control.sensor_check import SensorCheck
 from maglev_description.machine import DEFAULT
-from maglev_sim import faults
+from maglev_sim import hall_faults
 
 NAMES = DEFAULT.sensor_names
 RAIL = DEFAULT.hall.rail_v
@@ -42,7 +42,7 @@ def detect(stream, flying=True, start=0, **kw):
 
 
 def inject(stream, sensor, mode, at, seed=5):
-    f = faults.HallFaults(NAMES, RAIL, SIGMA, seed=seed)
+    f = hall_faults.HallFaults(NAMES, RAIL, SIGMA, seed=seed)
     out = []
     for k, v in enumerate(stream):
         if k == at:

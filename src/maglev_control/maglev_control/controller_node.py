@@ -108,7 +108,7 @@ from std_srvs.srv import Trigger
 from maglev_control import estimation, lqg_design, node_cycle, sensor_check, supervision
 from maglev_control.controller import (DEFAULT_GAINS, GAIN_RANGES, LAWS, AxisGains, Controller,
                                        ControllerConfig, ControllerStateError, Mode)
-from maglev_ros import (cdr, coil_faults, contract, diagnostics, event_link, node_main,
+from maglev_ros import (cdr, coil_fault_channel, contract, diagnostics, event_link, node_main,
                         sim_time)
 from maglev_ros.parameters import READ_ONLY, STARTUP
 from maglev_ros.parameters import Parameter as Param
@@ -607,7 +607,7 @@ class ControllerNode(Node):
         acknowledgement (on simulated time the driver holds the answer that showed the failure
         until it comes: the new distribution acts from the next sample on, in every run)."""
         try:
-            report = coil_faults.decode_report(msg.data, COIL_NAMES)
+            report = coil_fault_channel.decode_report(msg.data, COIL_NAMES)
         except ValueError as err:  # no acknowledgement: the driver waits for its own report's
             self.report.refused("coil_faults", str(err),
                                 label=self.resolve_topic_name(contract.COIL_FAULTS))
@@ -637,7 +637,7 @@ class ControllerNode(Node):
             self._callback_failed("coil_faults", exc)
         finally:  # the driver holds an answer back until this comes (simulated time)
             ack = String()
-            ack.data = coil_faults.encode_ack(report.id)
+            ack.data = coil_fault_channel.encode_ack(report.id)
             self._faults_ack.publish(ack)
 
     def _sensor_failed(self, found) -> None:

@@ -1,8 +1,9 @@
 """The controller node's cycle in compiled code: a Hall sample's CDR bytes in, the command's
 CDR bytes out.
 
-The node's part of the 1 kHz chain was mostly Python between the numerics: reading the sample, the sensor check, the cycle and the command's bytes
-were four calls with Python floats and arrays between them. Here they are two:
+The node's part of the 1 kHz chain was mostly Python between the numerics: reading the sample,
+the sensor check, the cycle and the command's bytes were four calls with Python floats and
+arrays between them. Here they are two:
 ``SampleToCommand.read`` reads and checks the values from the message's bytes
 (``cdr_compiled.read_values``: the plant's layout, every value finite and within the rails), first,
 as the node's Python path reads a message before anything else; then, after the node's checks

@@ -106,7 +106,7 @@ from std_msgs.msg import Float64MultiArray, String
 from maglev_driver import amplifier as amplifier_core
 from maglev_driver import driver_cycle
 from maglev_driver.channel_check import ChannelCheck
-from maglev_ros import (cdr, coil_faults, contract, diagnostics, event_link, node_main,
+from maglev_ros import (cdr, coil_fault_channel, contract, diagnostics, event_link, node_main,
                         rclpy_adapter, sim_time)
 from maglev_ros.own_stall import OwnStall
 from maglev_ros.parameters import READ_ONLY, STARTUP
@@ -418,7 +418,7 @@ class DriverNode(LifecycleNode):
         text = "; ".join(self.channel_check.describe(k) for k, _ in found)
         self.report.problem(text)
         msg = String()
-        msg.data = coil_faults.encode_report(coil_faults.Report(
+        msg.data = coil_fault_channel.encode_report(coil_fault_channel.Report(
             self._fault_reports, ns, tuple(COIL_NAMES[k] for k, _ in found), text))
         if held is not None:
             self._held_answer = (self._fault_reports, held)
@@ -428,7 +428,7 @@ class DriverNode(LifecycleNode):
     def _on_fault_ack(self, msg) -> None:
         try:
             try:
-                ack = coil_faults.decode_ack(msg.data)
+                ack = coil_fault_channel.decode_ack(msg.data)
             except ValueError as err:
                 self.report.refused("coil_faults/ack", str(err),
                                     label=self.resolve_topic_name(contract.COIL_FAULTS_ACK))

@@ -62,7 +62,7 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 from geometry_msgs.msg import PoseStamped
 
-from maglev_sim import faults, lockstep
+from maglev_sim import hall_faults, lockstep
 from maglev_sim import plant as plant_core
 from maglev_ros import cdr, contract, diagnostics, event_link, node_main, rclpy_adapter
 from maglev_ros.parameters import READ_ONLY, STARTUP, Parameter, ParameterSpec
@@ -114,7 +114,7 @@ SPEC = ParameterSpec([
               "free)", when=STARTUP),
     *[Parameter(f"fault.hall.{name}", "none", f"injected fault of Hall sensor {name}: "
                 "none, stuck (frozen), dead (at the + rail), noisy (10x the noise), jump "
-                f"(+{faults.JUMP_V:g} V); from the next sample on", choices=faults.MODES)
+                f"(+{hall_faults.JUMP_V:g} V); from the next sample on", choices=hall_faults.MODES)
       for name in DEFAULT.sensor_names],
     Parameter("fault.clock", "none", "lockstep: injected loss of /clock: none, lost (the "
               "samples go on without their /clock messages; cleared, the unanswered sample is "
@@ -268,7 +268,7 @@ class PlantNode(Node):
             raw=True, event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
         self.polled = [self._polled] if self.mode == "realtime" else []
         chain = DEFAULT.hall
-        self.faults = faults.HallFaults(DEFAULT.sensor_names, chain.rail_v, chain.noise_sigma_v,
+        self.faults = hall_faults.HallFaults(DEFAULT.sensor_names, chain.rail_v, chain.noise_sigma_v,
                                         int(p["noise.seed"]), chain_noise=p["noise.enabled"])
         for name in DEFAULT.sensor_names:
             self.faults.set(name, p[f"fault.hall.{name}"])

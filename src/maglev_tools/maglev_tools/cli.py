@@ -21,7 +21,7 @@ class CliError(Exception):
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from maglev_sim import paper
+    from maglev_experiments import paper
 
     return paper.main(json_output=args.json)
 
@@ -432,17 +432,17 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
 def _cmd_faults(args: argparse.Namespace) -> int:
     import tempfile
 
-    from maglev_tools import faults
+    from maglev_tools import fault_matrix
 
     lockstep = not args.realtime
     try:
-        rows = faults.select(faults.matrix(lockstep), args.only)
+        rows = fault_matrix.select(fault_matrix.matrix(lockstep), args.only)
     except ValueError as err:
         raise CliError(str(err), 2) from None
     _stop_on_signals()
     tmp = tempfile.TemporaryDirectory(prefix="maglev-faults-") if args.output is None else None
     try:
-        result = faults.run(rows, args.output or tmp.name, lockstep=lockstep,
+        result = fault_matrix.run(rows, args.output or tmp.name, lockstep=lockstep,
                             name=args.name, write=_progress(args.json), log_dir=args.log_dir,
                             processes=args.realtime)
     except (TimeoutError, RuntimeError, ValueError, OSError) as err:
@@ -455,7 +455,7 @@ def _cmd_faults(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(result.as_dict(), indent=2), flush=True)
     else:
-        print(faults.format_result(result), flush=True)
+        print(fault_matrix.format_result(result), flush=True)
     return 0 if result.passed else 1
 
 

@@ -16,7 +16,7 @@ from typing import Dict, List, Optional
 
 import numpy as np
 
-from maglev_sim import closed_loop
+from maglev_experiments import step_metrics as metrics
 
 from maglev_tools import bag
 from maglev_ros import cdr, contract
@@ -158,7 +158,7 @@ def find_steps(r: Responses, min_step: Optional[Dict[str, float]] = None) -> Lis
     a jump of the reference (the I-PD tracks the set-point), or a shaped move of at most
     MOVE_MAX_S (the model-based law), timed by the set-point's change (the controller's
     parameter event at or before the move; else the move's first sample)."""
-    min_step = min_step or {a: 0.5 * closed_loop.STEP_SIZES[a] for a in AXES}
+    min_step = min_step or {a: 0.5 * metrics.STEP_SIZES[a] for a in AXES}
     steps: List[Step] = []
     ref = r.reference
     if len(ref) < 2:
@@ -198,13 +198,13 @@ def _set_at(r: Responses, axis: str, t_move: float, within_s: float = 0.01) -> f
 
 
 def step_table(r: Responses, hold_s: float = 0.5) -> List[Dict[str, float]]:
-    """Rise, 2 % settling, overshoot and precision (closed_loop.step_metrics) of every step."""
+    """Rise, 2 % settling, overshoot and precision (maglev_experiments.step_metrics) of every step."""
     rows = []
     estimate = r.estimate_on_truth()
     for s in find_steps(r):
         k = AXES.index(s.axis)
         hold = min(hold_s, s.hold_s)
-        m = closed_loop.step_metrics(r.t, r.truth[:, k], s.before, s.after, s.t_s,
+        m = metrics.step_metrics(r.t, r.truth[:, k], s.before, s.after, s.t_s,
                                  measured=estimate[:, k], hold_s=hold,
                                  window_s=min(0.2, 0.4 * hold))
         unit, f = PRECISION_UNITS[s.axis]

@@ -2,8 +2,8 @@
 rate with one sample of computation delay (the command computed from the sample at t_k acts from
 t_(k+1)), as the ROS graph runs it. Usable from Python and by ``maglev reproduce``.
 
-``ClosedLoop.run(seconds)`` advances and records; ``step_response`` is the Fig. 15 experiment and
-``step_metrics`` its figures (rise, 2 % settling, overshoot, precision).
+``ClosedLoop.run(seconds)`` advances and records; ``step_response`` is the Fig. 15 experiment
+(its figures: ``maglev_experiments.step_metrics``).
 
 A cycle is the plant's, the controller's and the amplifiers' own compiled functions on their
 objects' state (the same the three nodes call): ``cycle`` runs one from Python, ``run_cycles``
@@ -14,7 +14,6 @@ beforehand for the cycles asked.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Callable, Dict, List, Optional
 
@@ -27,6 +26,7 @@ from maglev_control.controller import Controller, ControllerConfig, Mode
 from maglev_description.machine import AXIS_NAMES, DEFAULT, Machine
 from maglev_driver import amplifier
 from maglev_driver.amplifier import AmplifierConfig, SimulatedAmplifierBank
+from maglev_experiments.step_metrics import STEP_SIZES, step_metrics
 from maglev_sim import plant as physics
 from maglev_sim import rigid_body
 from maglev_sim.plant import Plant, PlantConfig
@@ -320,40 +320,18 @@ class ClosedLoop:
             self.run(timeout_s, until=lambda loop: loop.controller.mode == Mode.IDLE)
 
 
-def step_metrics(t, y, ref_before: float, ref_after: float, t_step: float,
-                 measured=None, hold_s: float = 0.5, window_s: float = 0.2) -> Dict[str, float]:
-    """Rise (10-90 %) and 2 % settling time [ms], overshoot [%] of the true response ``y`` to a
-    step from ref_before to ref_after at t_step; precision: +-3 sigma of the true and (if given)
-    measured error over the last ``window_s`` of the ``hold_s`` hold [same unit as y]; all NaN
-    for a hold without a sample (the next change came at once: nothing to measure)."""
-    t, y = np.asarray(t), np.asarray(y)
-    sel = (t > t_step) & (t <= t_step + hold_s + 1e-9)
-    tt, yy = t[sel] - t_step, y[sel]
-    rise = settling = overshoot = precision_true = precision = math.nan
-    if yy.size:
-        rel = (yy - ref_before) / (ref_after - ref_before)
-        i10 = int(np.argmax(rel >= 0.1))
-        i90 = int(np.argmax(rel >= 0.9))
-        if rel.max() >= 0.9:
-            rise = tt[i90] - tt[i10]
-        outside = np.nonzero(np.abs(rel - 1.0) > 0.02)[0]
-        if not outside.size:
-            settling = 0.0
-        elif outside[-1] + 1 < tt.size:
-            settling = tt[outside[-1] + 1]
-        overshoot = max(0.0, (rel.max() - 1.0) * 100.0)
-        win = tt > hold_s - window_s
-        precision_true = 3.0 * float(np.std(yy[win] - ref_after))
-        if measured is not None:
-            precision = 3.0 * float(np.std(np.asarray(measured)[sel][win] - ref_after))
-    out = {"rise_ms": rise * 1e3, "settling_ms": settling * 1e3, "overshoot_pct": overshoot,
-           "precision_true": precision_true}
-    if measured is not None:
-        out["precision"] = precision
-    return out
-
-
-STEP_SIZES = {"x": 100e-6, "y": 100e-6, "z": 100e-6, "roll": 1e-3, "pitch": 1e-3, "yaw": 1e-3}
+def step_and_hold(loop: ClosedLoop, axis: str, size: float, hold_s: float):
+    """Levitate ``loop``, settle, step the set-point of ``axis`` by ``size`` [m | rad], hold
+    ``hold_s`` [s]. Returns (the set-point before [m | rad], the step's time [s], the index of
+    the step's first record)."""
+    k = AXIS_NAMES.index(axis)
+    loop.levitate()
+    before = float(loop.controller.setpoint[k])
+    n0 = len(loop.record.t)
+    t_step = loop.time_s
+    loop.controller.set_setpoint({axis: before + size})
+    loop.run(hold_s)
+    return before, t_step, n0
 
 
 def step_response(axis: str, step: Optional[float] = None, hold_s: float = 0.5,
@@ -364,11 +342,7 @@ def step_response(axis: str, step: Optional[float] = None, hold_s: float = 0.5,
     k = AXIS_NAMES.index(axis)
     size = STEP_SIZES[axis] if step is None else step
     loop = loop or ClosedLoop(**loop_kwargs)
-    loop.levitate()
-    before = float(loop.controller.setpoint[k])
-    t_step = loop.time_s
-    loop.controller.set_setpoint({axis: before + size})
-    loop.run(hold_s)
+    before, t_step, _ = step_and_hold(loop, axis, size, hold_s)
     rec = loop.record.arrays()
     m = step_metrics(rec["t"], rec["truth"][:, k], before, before + size, t_step,
                      measured=rec["estimate"][:, k], hold_s=hold_s)

@@ -8,7 +8,7 @@ identified by a least-squares fit of the sampled free response (a second-order r
 two roots are the discrete poles exp(s T)). ``collect()`` adds the Fig. 15 step responses of the
 closed loop and returns the document of ``maglev reproduce --json`` (docs/interface.md);
 ``main(json_output)`` prints it, or a table beside the paper's values. ``beyond_paper`` adds
-the model-based law beside the paper's I-PD (``maglev_sim.beyond_paper``).
+the model-based law beside the paper's I-PD (``maglev_experiments.beyond_paper``).
 """
 
 
@@ -23,7 +23,8 @@ import numpy as np
 
 from maglev_description.machine import AXIS_NAMES, DEFAULT, Machine
 from maglev_description import linear_model
-from maglev_sim import beyond_paper, closed_loop, magnetics
+from maglev_experiments import beyond_paper, closed_loop
+from maglev_sim import magnetics
 from maglev_sim.plant import Plant, PlantConfig
 
 #: The paper's figures, for tables printed beside ours.

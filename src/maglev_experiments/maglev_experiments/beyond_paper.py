@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Callable, Dict, List, Optional, Tuple
+from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -42,9 +42,10 @@ from maglev_control import loop_analysis, lqg_design, shaping
 from maglev_control.controller import ControllerConfig
 from maglev_description.machine import AXIS_NAMES, DEFAULT, G0, Machine
 from maglev_driver.amplifier import AmplifierConfig
-from maglev_sim import closed_loop
-from maglev_sim.closed_loop import STEP_SIZES, ClosedLoop
+from maglev_experiments.closed_loop import ClosedLoop, step_and_hold
+from maglev_experiments.step_metrics import STEP_SIZES, step_metrics
 from maglev_sim.plant import PlantConfig
+from maglev_sim.rigid_body import DivergenceError
 
 #: The model-based law's name (``control_law``).
 LAW = "lqg"
@@ -71,15 +72,10 @@ def step(law: str, axis: str, loop: Optional[ClosedLoop] = None, hold_s: float =
     k = AXIS_NAMES.index(axis)
     size = STEP_SIZES[axis]
     loop = loop or ClosedLoop(controller_config=_law_config(law), **loop_kwargs)
-    loop.levitate()
-    before = float(loop.controller.setpoint[k])
-    n0 = len(loop.record.t)
-    t_step = loop.time_s
-    loop.controller.set_setpoint({axis: before + size})
-    loop.run(hold_s)
+    before, t_step, n0 = step_and_hold(loop, axis, size, hold_s)
     rec = loop.record.arrays()
-    m = closed_loop.step_metrics(rec["t"], rec["truth"][:, k], before, before + size, t_step,
-                                 measured=rec["estimate"][:, k], hold_s=hold_s)
+    m = step_metrics(rec["t"], rec["truth"][:, k], before, before + size, t_step,
+                     measured=rec["estimate"][:, k], hold_s=hold_s)
     t = rec["t"][n0:] - t_step
     win = t > hold_s - WINDOW_S
     err = rec["filtered"][n0:, k][win] - rec["truth"][n0:, k][win]
@@ -226,7 +222,7 @@ def robustness(law: str = LAW) -> Dict[str, Any]:
         try:
             settle = {a: settling_to_own_final(law, a, **kwargs) for a in AXIS_NAMES}
             stable = all(math.isfinite(v) for v in settle.values())
-        except (RuntimeError, closed_loop.physics.DivergenceError) as err:
+        except (RuntimeError, DivergenceError) as err:
             settle, stable = {"error": str(err)}, False
         rows.append({"case": name, "stable": stable, "settling_ms": settle})
     worst = max(rows, key=lambda r: max(v for v in r["settling_ms"].values()

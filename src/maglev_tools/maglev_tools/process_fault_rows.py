@@ -28,7 +28,8 @@ from typing import Callable, List, Optional
 import numpy as np
 
 from maglev_ros import contract
-from maglev_tools import bag, faults, process
+from maglev_tools import bag, process
+from maglev_tools.fault_verdict import Data, Row, landing, load, touchdown
 
 #: How long the reaction is watched after the fault [s of wall time].
 WATCH_S = 1.5
@@ -163,7 +164,7 @@ class Harness:
 
 
 def run(out_dir, write=lambda s: print(s, flush=True), log_dir=None,
-        cases=CASES) -> List[faults.Row]:
+        cases=CASES) -> List[Row]:
     """Play the process faults; one row each."""
     import tempfile
 
@@ -197,7 +198,7 @@ def run(out_dir, write=lambda s: print(s, flush=True), log_dir=None,
         finally:
             if logs is not None:
                 logs.cleanup()
-    data = faults.load(out, lockstep=False)
+    data = load(out, lockstep=False)
     rows = []
     # resting on the z stop: the limit less the contact's compression by the weight
     from maglev_description.machine import DEFAULT, G0
@@ -211,10 +212,10 @@ def run(out_dir, write=lambda s: print(s, flush=True), log_dir=None,
     return rows
 
 
-def shutdown_row(codes: dict) -> faults.Row:
+def shutdown_row(codes: dict) -> Row:
     """The last row: every node of the stack (restarted ones too) ends cleanly when the harness
     stops it with SIGINT; a node ended by a signal (a crash while shutting down) fails it."""
-    row = faults.Row(SHUTDOWN_ROW, detected=True, recovered=True, landing="dropped")
+    row = Row(SHUTDOWN_ROW, detected=True, recovered=True, landing="dropped")
     crashed = {n: c for n, c in codes.items() if c < 0}
     row.crashes = len(crashed)
     for name, code in crashed.items():
@@ -229,15 +230,15 @@ def shutdown_row(codes: dict) -> faults.Row:
     return row
 
 
-def judge(case: ProcessCase, data: faults.Data, t0: float, t1: float, why: str,
+def judge(case: ProcessCase, data: Data, t0: float, t1: float, why: str,
           crashed: List[str], rest_z: float, limit: float, drop: float,
-          stopped_s: Optional[float] = None) -> faults.Row:
+          stopped_s: Optional[float] = None) -> Row:
     """The row of a process fault injected at wall time ``t0`` (recovered by ``t1``, when the
     next row's fault may follow); ``stopped_s``: how long a stopped node was stopped, as
     measured [s]. What the nodes name is read from ``t0`` until DIAG_GRACE_S after the watch,
     and never past ``t1``: a stall that changes nothing recovers at once, and the next fault
     (a 50 ms stop after the 10 ms one) came inside that grace and was counted as its trip."""
-    row = faults.Row(case.name, crashes=len(crashed))
+    row = Row(case.name, crashes=len(crashed))
     if crashed:
         row.failures.append(f"{', '.join(crashed)} exited")
     if stopped_s is not None and case.stop_s < COMMAND_TIMEOUT_S <= stopped_s:
@@ -270,11 +271,10 @@ def judge(case: ProcessCase, data: faults.Data, t0: float, t1: float, why: str,
                                             data.current_max[window].max())), 4)
     if row.max_current_a > limit + 1e-9:
         row.failures.append(f"{row.max_current_a:g} A beyond the {limit:g} A limit")
-    down = faults.touchdown(data, t0, t0 + WATCH_S, rest_z)
+    down = touchdown(data, t0, t0 + WATCH_S, rest_z)
     if down is not None:
         row.impact_velocity_mm_s = round(down[1] * 1e3, 1)
-        row.landing = "dropped" if down[1] > min(faults.IMPACT_MAX, faults.DROP_SHARE * drop) \
-            else "controlled"
+        row.landing = landing(down[1], drop)
     elif case.node == "plant":
         row.landing = "dropped"  # the simulated body is gone; it restarts on its stops
     if stall and row.landing != "levitated":

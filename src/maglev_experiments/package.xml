@@ -1,0 +1,23 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>maglev_experiments</name>
+  <version>0.1.0</version>
+  <description>The offline closed loop and the experiments on it (the paper reproduced, beyond the paper).</description>
+  <maintainer email="maglev@example.com">maglev team</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>maglev_description</exec_depend>
+  <exec_depend>maglev_sim</exec_depend>
+  <exec_depend>maglev_control</exec_depend>
+  <exec_depend>maglev_driver</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
