@@ -8,6 +8,7 @@ the plant input of the nonlinear loop."""
 
 import math
 
+import numpy as np
 import pytest
 
 from maglev_experiments import beyond_paper as B
@@ -109,3 +110,9 @@ def test_a_sine_sweep_on_the_nonlinear_loop_finds_the_models_margins(law, axis):
             assert math.isinf(swept[key])
         else:
             assert swept[key] == pytest.approx(model[key], abs=1.0), key
+    if math.isinf(model["lower_db"]):
+        # no lower margin: measured on the nonlinear loop, below the crossover (|L| > 1) L
+        # never comes near the negative real axis (the sweep's own search is the model's)
+        for w in np.geomspace(10.0, 0.9 * model["crossover_rad_s"], 4):
+            lw = B.sweep_response(law, axis, w)
+            assert abs(lw) > 1.0 and abs(math.degrees(np.angle(lw))) < 160.0, (w, lw)

@@ -32,12 +32,15 @@ def test_actuator_constants_within_table3_bands(doc):
     assert a["trim_current_a"] == pytest.approx(0.77, abs=0.01)
 
 
-@pytest.mark.parametrize("preset,table", [("default", DESIGN_DEFAULT), ("paper", PRINTED)])
-def test_linear_model_within_half_a_percent(doc, preset, table):
+@pytest.mark.parametrize("preset,table,rel", [("default", DESIGN_DEFAULT, 0.005),
+                                              ("paper", PRINTED, 1e-12)])
+def test_linear_model_within_half_a_percent_and_the_printed_one_exactly(doc, preset, table, rel):
+    """The corrected model (docs/physics.md section 3) within 0.5 %; the ``paper`` preset is
+    the printed Eq. 53-58, digit for digit."""
     for axis, values in table.items():
         got = doc["linear_model"][preset][axis]
         for key, want in zip(("a1", "a0", "b0"), values):
-            assert got[key] == pytest.approx(want, rel=0.005, abs=1e-12), (preset, axis, key)
+            assert got[key] == pytest.approx(want, rel=rel, abs=1e-12), (preset, axis, key)
 
 
 def test_free_oscillation_of_the_nonlinear_plant_matches_fig13_bands(doc):
@@ -64,7 +67,17 @@ def test_reproduce_json_command_prints_the_interface_schema():
                 "precision_true"} <= set(m)
 
 
-def test_reproduce_table_shows_the_papers_values_beside_ours():
+def test_reproduce_table_shows_the_papers_values_beside_ours(doc):
+    """Each actuator constant's line carries the computed value and Table 3's; the linear
+    model's yaw line the corrected a0 and the printed one; Fig. 13's measured 5.20 Hz."""
     out = subprocess.run([sys.executable, "-m", "maglev_tools.cli", "reproduce"],
                          capture_output=True, text=True, check=True, timeout=120).stdout
-    assert "0.705" in out and "5.20 Hz" in out and "-457.6720" in out
+    lines = out.splitlines()
+    a = doc["actuator"]
+    for key, digits, printed in (("K_iat", 4, "0.705"), ("K_at", 2, "57.5"),
+                                 ("K_rl", 2, "29.3"), ("K_iac", 3, "0.124")):
+        line = next(ln for ln in lines if ln.strip().startswith(key + " "))
+        assert f"{a[key]:.{digits}f}" in line and printed in line.split()[-1], line
+    yaw = next(ln for ln in lines if ln.startswith("  yaw ") and "|" in ln)
+    assert f"{doc['linear_model']['default']['yaw']['a0']:.4f}" in yaw and "-457.6720" in yaw
+    assert "5.20 Hz" in out

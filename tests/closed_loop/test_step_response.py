@@ -14,9 +14,20 @@ from maglev_description import linear_model
 from maglev_sim import magnetics
 
 
+def within_the_limit(loop):
+    """The controller never asked for more than the 2 A limit and never had to limit an effort
+    (the delivered current is clamped to 2 A by the amplifier whatever the loop asks)."""
+    limited = np.asarray(loop.record.limited)
+    return loop.max_abs_command_a < 2.0 and not (limited.size and limited.any())
+
+
 @pytest.fixture(scope="module")
 def fig15():
-    return {axis: step_response(axis) for axis in ("x", "y", "z", "roll", "pitch", "yaw")}
+    out = {}
+    for axis in ("x", "y", "z", "roll", "pitch", "yaw"):
+        loop = ClosedLoop()
+        out[axis] = {**step_response(axis, loop=loop), "within_limit": within_the_limit(loop)}
+    return out
 
 
 @pytest.mark.parametrize("axis", ["x", "y", "z", "roll", "pitch", "yaw"])
@@ -40,7 +51,7 @@ def test_rotation_precision_is_within_30_urad_at_3_sigma(fig15, axis):
 
 
 def test_no_coil_beyond_2_a_in_the_fig15_experiment(fig15):
-    assert max(m["peak_current_a"] for m in fig15.values()) <= 2.0
+    assert all(m["within_limit"] for m in fig15.values())
 
 
 def test_1_mm_step_on_x_stays_stable_and_within_limits():
@@ -50,10 +61,11 @@ def test_1_mm_step_on_x_stays_stable_and_within_limits():
 
 
 def test_1_degree_step_on_yaw_stays_stable_and_within_limits():
-    m = step_response("yaw", math.radians(1.0))
+    loop = ClosedLoop()
+    m = step_response("yaw", math.radians(1.0), loop=loop)
     assert m["settling_ms"] <= 110.0 and m["overshoot_pct"] <= 2.0
     assert m["peak_current_a"] == pytest.approx(1.5, abs=0.1)  # docs/physics.md section 6
-    assert m["peak_current_a"] <= 2.0
+    assert within_the_limit(loop)
 
 
 def test_levitate_from_rest_and_land_back_on_the_stops():
@@ -68,7 +80,7 @@ def test_levitate_from_rest_and_land_back_on_the_stops():
     assert np.all(loop.record.command_a[-1] == 0.0)
     modes = loop.record.mode
     assert modes.index("holding") < modes.index("landing") < modes.index("releasing")
-    assert loop.max_abs_delivered_a <= 2.0
+    assert within_the_limit(loop)
 
 
 def test_stable_at_500_hz_after_a_retune():

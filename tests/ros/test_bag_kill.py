@@ -185,7 +185,8 @@ def test_a_killed_recording_reindexed_reads_whole_and_loses_at_most_1s(source, t
 
 def test_a_recorder_killed_before_its_first_flush_leaves_nothing_to_recover(source, tmp_path):
     out = tmp_path / "early"
-    record_and_kill(source, out, None)
+    _, flushed = record_and_kill(source, out, None)
+    assert flushed == 0  # its metadata counted no message when it was killed
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     r = subprocess.run(MAGLEV + ["bag", "reindex", str(out)], capture_output=True, text=True,
                        timeout=60)

@@ -44,7 +44,8 @@ def test_the_matrix_exits_0_with_every_row_met(matrix):
 
 def test_every_fault_is_detected_within_bounds_and_recovered(matrix):
     _, result = matrix
-    # the free-fall baseline from the resting height the run measured: physics, not the tool
+    # the run's own uncontrolled drop from the levitation height lands at the free-fall
+    # speed sqrt(2 g h) of the 1.5 mm to the stops (the contact spring takes a few %)
     assert result["drop_impact_velocity_mm_s"] == pytest.approx(FREE_FALL_MM_S, rel=0.05)
     for row in result["faults"]:
         assert row["detected"] and row["recovered"] and row["crashes"] == 0, row

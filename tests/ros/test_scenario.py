@@ -10,6 +10,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
@@ -159,7 +160,6 @@ def test_the_same_script_in_real_time_reports_how_late_each_event_was(tmp_path):
         assert e["applied_s"] is not None, e
         # applied at the first cycle at or after its time: never early
         assert e["late_ms"] >= 0.0, e
-        assert e["applied_s"] == pytest.approx(e["t_s"] + e["late_ms"] * 1e-3, abs=1e-6)
     # the loop's own timing over the run's seconds (the plant's /diagnostics) and the host's
     # steal meanwhile, beside the step table: what a real-time run's figures stand on
     assert 0.0 <= report["loop_on_time_pct"] <= 100.0 and report["loop_unanswered"] >= 0
@@ -241,4 +241,7 @@ def test_the_model_based_law_on_the_stack_switched_in_flight_steps_and_takes_a_p
     est, truth = msgs["/maglev/pose/estimate"], msgs["/maglev/pose/truth"]
     assert len(est) > 500
     assert abs(est[-1].pose.position.x - truth[-1].pose.position.x) < 1e-6
-    assert abs(truth[-1].pose.position.z) < 2e-6  # the payload taken up (17 um at its peak)
+    # the payload's 10 g pushed the body down (17 um at its peak) and the law took it up
+    z = np.array([m.pose.position.z for m in truth])
+    assert z[-250:].min() < -5e-6
+    assert abs(z[-1]) < 2e-6

@@ -7,10 +7,13 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
 
 pytestmark = pytest.mark.timeout(600)
+STORE = get_typestore(Stores.ROS2_JAZZY)
 
 
 def test_a_short_soak_reports_every_figure_and_leaves_a_bag_that_opens(tmp_path):
@@ -40,3 +43,11 @@ def test_a_short_soak_reports_every_figure_and_leaves_a_bag_that_opens(tmp_path)
     with Reader(report["bag"]) as reader:
         topics = {c.topic for c in reader.connections}
         assert "/maglev/pose/truth" in topics and reader.message_count > 10_000
+        truth = [c for c in reader.connections if c.topic == "/maglev/pose/truth"]
+        z = np.array([STORE.deserialize_cdr(raw, c.msgtype).pose.position.z
+                      for c, _, raw in reader.messages(connections=truth)])
+    # levitated to the end: the last 10,000 samples (10 s of the 30 s levitated; the bag
+    # begins before the lift) are within its 0 to 50 um steps, far from the stops 1.5 mm below
+    assert len(z) > 10_000
+    assert -20e-6 < z[-10_000:].min() and z[-10_000:].max() < 70e-6, (z[-10_000:].min(),
+                                                                     z[-10_000:].max())

@@ -66,13 +66,16 @@ def reached(probe, axis, target, tol, n=1000):
     return None
 
 
-def test_setpoint_z_step_through_set_parameters_is_reached_within_5_um_in_under_1_s(levitated):
+def test_setpoint_z_step_through_set_parameters_is_reached_within_5_um_in_300_ms(levitated):
+    """The paper's loops settle in about 100 ms (Fig. 15): within 5 um of a 100 um step (5 %)
+    and staying there from a sample within 300 of the change on, there and back."""
     _, probe = levitated
     assert probe.client.set_parameters("controller", {"setpoint.z": 1e-4}) == [(True, "")]
     k = reached(probe, 2, 1e-4, 5e-6)
-    assert k is not None and k < 1000
+    assert k is not None and k <= 300, k
     assert probe.client.set_parameters("controller", {"setpoint.z": 0.0}) == [(True, "")]
-    assert reached(probe, 2, 0.0, 5e-6) is not None
+    k = reached(probe, 2, 0.0, 5e-6)
+    assert k is not None and k <= 300, k
 
 
 def test_two_axes_step_together_with_set_parameters_atomically(levitated):
@@ -85,6 +88,12 @@ def test_two_axes_step_together_with_set_parameters_atomically(levitated):
     assert np.abs(y[-200:, 5] - 5e-4).max() < 50e-6
     got = probe.client.get_parameters("controller", ["setpoint.x", "setpoint.yaw"])
     assert got == {"setpoint.x": 5e-5, "setpoint.yaw": 5e-4}
+    # all or nothing: one member out of range refuses the set, naming it, and x stays
+    ((ok, reason),) = probe.client.set_parameters(
+        "controller", {"setpoint.x": 1e-5, "setpoint.yaw": 1.0}, atomic=True)
+    assert not ok and "setpoint.yaw" in reason, reason
+    assert probe.client.get_parameters("controller", ["setpoint.x", "setpoint.yaw"]) == got
+    assert np.abs(probe.samples(200)[:, 0] - 5e-5).max() < 5e-6
     probe.client.set_parameters("controller", {"setpoint.x": 0.0, "setpoint.yaw": 0.0},
                                 atomic=True)
     probe.samples(800)

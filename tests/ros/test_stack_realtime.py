@@ -5,8 +5,6 @@ close (the plant waits for the loop's answer), which the rate test reports."""
 
 import os
 import signal
-import subprocess
-import sys
 import time
 
 import numpy as np
@@ -33,8 +31,9 @@ def test_realtime_rates_on_the_hall_and_command_topics_are_reported(realtime_sta
 def test_the_loop_inputs_are_read_best_effort_on_wall_time(realtime_stack):
     """On wall time the three loop inputs are best-effort readers (no acknowledgement of each
     cycle's messages), one each, and each takes what the reliable publisher
-    before it sends: in the nodes' own diagnostics the controller's cycles (its Hall samples),
-    the driver's commands received and the plant's answered samples all grow."""
+    before it sends: in the nodes' own diagnostics the controller's cycles (its Hall samples)
+    and the driver's commands received grow, and the plant's answered samples of the last
+    second (a count per report) are at least half the rate: the loop closes through them."""
     _, probe = realtime_stack
     for topic, (node, reliability) in probe.input_reliability().items():
         assert reliability == [ReliabilityPolicy.BEST_EFFORT], (topic, node, reliability)
@@ -51,7 +50,7 @@ def test_the_loop_inputs_are_read_best_effort_on_wall_time(realtime_stack):
     sub = probe.node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, on_diag, 50)
     try:
         grown = lambda: all(  # noqa: E731
-            len(v) >= 2 and v[-1] > 0 and (name.endswith("plant") or v[-1] > v[0])
+            len(v) >= 2 and (v[-1] >= 500 if name.endswith("plant") else v[-1] > v[0] > 0)
             for name, v in seen.items()) and len(seen) == len(counters)
         assert probe.client.spin_until(grown, 30.0), seen
     finally:
@@ -155,7 +154,8 @@ def test_killing_the_controller_ramps_the_delivered_currents_to_zero(realtime_st
     with capsys.disabled():
         print(f"\n[measured] controller killed: delivered currents at zero after {n} driver "
               f"messages, {1e3 * (t_zero - t_kill):.0f} ms wall")
-    assert n <= 300  # 20 ms timeout + 100 ms ramp at the 1 kHz control rate, with margin
+    # the fixture's 100 ms command timeout + the 100 ms ramp at the 1 kHz rate, 25 % margin
+    assert n <= 1.25 * (0.1 + 0.1) * 1000
     assert stack.alive()["driver"] and stack.alive()["plant"]
     # the tripped driver has deactivated itself: its lifecycle state says the coils are off
     assert probe.client.spin_until(

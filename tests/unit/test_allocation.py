@@ -34,19 +34,24 @@ def test_group_equalities_of_eq65_to_67():
     assert n["J"] == pytest.approx((1.2 + 0.1 - 0.2) / 4)
 
 
-def test_printed_eq68_71_leave_one_tilt_uncontrolled():
+def test_printed_eq68_71_leave_one_tilt_uncontrolled_the_corrected_ones_do_not():
     """Erratum 7: read literally (i_theta, the yaw effort, in place of the second tilt effort),
-    the levitating currents do not depend on u_pitch at all."""
+    the four levitating coils cannot make z, roll and pitch independently (rank 2); the
+    product's distribution feeds u_pitch to them and its z/roll/pitch block is the identity."""
     printed = np.zeros((4, 6))
     for row, (sr, sy) in enumerate([(1, -1), (-1, -1), (-1, 1), (1, 1)]):
         printed[row, 2], printed[row, 3], printed[row, 5] = 0.25, 0.25 * sr, 0.25 * sy
-    assert np.all(printed[:, 4] == 0)
-    assert np.linalg.matrix_rank(effort_matrix()[2:5, 10:] @ printed[:, 2:5]) < 3
+    lev = effort_matrix()[2:5, 10:]  # z, roll, pitch rows of the levitating coils G..J
+    assert np.linalg.matrix_rank(lev @ printed[:, 2:5]) < 3
+    used = distribution_matrix()[10:, :]
+    assert np.all(used[:, 4] != 0)
+    np.testing.assert_allclose(lev @ used[:, 2:5], np.eye(3), atol=1e-15)
 
 
 def test_physical_wrench_per_effort_is_diagonal():
-    """(force/torque of the 14 coils) . D = diag(0.124, 0.124, 0.705, 0.0201, 0.0201, 0.00484)
-    with Table 3's constants; the field model gives the same structure with its own numbers."""
+    """(force/torque of the 14 coils from the plant's field model) . D is diagonal: each effort
+    makes its own axis's force or torque only; the numbers are the field model's at the
+    resting pose (Table 3's constants give 0.124, 0.705, 0.0201 and 0.00484, within 4 %)."""
     p = Plant()
     p.reset(np.zeros(6))
     w = p.force_per_amp().T @ distribution_matrix()
@@ -97,8 +102,11 @@ def test_allocator_refuses_bad_limit():
         Allocator(-1.0)
 
 
-def test_design_numbers_use_the_default_machine():
+def test_the_allocator_limits_to_the_default_machines_two_amperes():
+    """The amplifiers give 2 A (Table 3); an allocator made without a limit uses the default
+    machine's."""
     assert DEFAULT.current_limit_a == 2.0
+    assert Allocator().current_limit_a == 2.0
 
 
 # --- without a coil ------------------------------------------------------------------------

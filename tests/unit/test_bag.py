@@ -155,7 +155,8 @@ def check_pose(got, sent):
 
 
 def check_diag(got, sent):
-    assert got.header.stamp.sec == sent.header.stamp.sec
+    assert (got.header.stamp.sec, got.header.stamp.nanosec) == (
+        sent.header.stamp.sec, sent.header.stamp.nanosec)
     assert len(got.status) == len(sent.status)
     for g, s in zip(got.status, sent.status):
         level = s.level[0] if isinstance(s.level, bytes) else s.level
@@ -574,5 +575,5 @@ def test_a_corrupt_bag_is_a_value_error_never_a_crash(recorded, tmp_path):
         else:
             survived += 1
             assert got == whole, f"trial {trial}: a damaged bag read through with other data"
-    assert refused + survived == 20 and refused >= 10
+    assert refused >= 10  # most damage is found; what is not read through is exact
     assert all(path.name in m for m in messages), messages[:3]

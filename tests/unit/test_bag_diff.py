@@ -134,9 +134,21 @@ def test_nan_equals_nan_under_a_tolerance(tmp_path, capsys):
     def nan(name, i, msg):
         if name == HALL and i == 2:
             msg.data[1] = math.nan
-    x, y = write(tmp_path / "x", nan), write(tmp_path / "y", nan)
-    assert run(capsys, x, y)[0] == 0  # the same bytes
-    assert run(capsys, x, y, "--tolerance", "0")[0] == 0
+
+    def nan_and_tiny(name, i, msg):  # other bytes, so that the fields are compared
+        nan(name, i, msg)
+        if name == HALL and i == 2:
+            msg.data[0] += 1e-12
+
+    def number(name, i, msg):
+        if name == HALL and i == 2:
+            msg.data[1] = 0.0
+    x, y = write(tmp_path / "x", nan), write(tmp_path / "y", nan_and_tiny)
+    assert run(capsys, x, y)[0] == 1  # not the same bytes
+    code, lines, _ = run(capsys, x, y, "--tolerance", "1e-9")
+    assert code == 0 and lines[HALL] == f"equal within 1e-09 ({N} messages)"
+    code, lines, _ = run(capsys, x, write(tmp_path / "z", number), "--tolerance", "1")
+    assert code == 1 and lines[HALL].startswith("message 2 differs: data[1]: nan vs 0"), lines
 
 
 def test_topics_that_differ_run_to_run_can_be_left_out(a, tmp_path, capsys):

@@ -61,10 +61,12 @@ def test_decode_reads_what_rclpy_writes(dims, data):
     assert all(a == b or (math.isnan(a) and math.isnan(b)) for a, b in zip(values, data))
 
 
-@pytest.mark.parametrize("raw", [b"", b"\x00\x01\x00", b"\x07\x01\x00\x00" + bytes(20),
-                                 _msg([("coil", 14)], [0.5] * 14)[:-9]])
-def test_decode_refuses_bytes_that_are_not_an_array(raw):
-    with pytest.raises(ValueError):
+@pytest.mark.parametrize("raw, why", [
+    (b"", "0 bytes, too few for a CDR header"), (b"\x00\x01\x00", "3 bytes, too few"),
+    (b"\x07\x01\x00\x00" + bytes(20), "unknown CDR encapsulation 0701"),
+    (_msg([("coil", 14)], [0.5] * 14)[:-9], "truncated data \\(14 values announced\\)")])
+def test_decode_refuses_bytes_that_are_not_an_array_saying_why(raw, why):
+    with pytest.raises(ValueError, match=why):
         cdr.decode_array(raw)
 
 

@@ -58,14 +58,27 @@ def test_invalid_gains_are_refused_naming_the_range(field, value):
         AxisGains(**kw)
 
 
-def test_retune_is_bumpless_and_recorded(ctrl):
-    ctrl.update(rest_voltages())
-    ctrl.levitate()
-    ctrl.update(rest_voltages())
+def test_retune_is_bumpless_and_recorded():
+    """Two controllers on the same samples, one of them retuned (z's ki doubled) 100 cycles
+    into a lift-off, with a large integral term by then: the cycle after the retune commands
+    what the other does (the integral is stored as the term, so a new ki does not rescale
+    it), and the new gain acts from there on."""
+    v = rest_voltages()
+    ctrl, twin = Controller(), Controller()
+    for c in (ctrl, twin):
+        c.update(v)
+        c.levitate()
+    for _ in range(100):
+        ctrl.update(v), twin.update(v)
     g = DEFAULT_GAINS[2]
     ctrl.set_gains("z", AxisGains(g.kp, 2 * g.ki, g.kd, g.tau))
     assert ctrl.gains("z").ki == 2 * g.ki
     assert ctrl.pids[2].config.ki == 2 * g.ki
+    a, b = ctrl.update(v), twin.update(v)
+    np.testing.assert_allclose(a.currents_a, b.currents_a, rtol=0, atol=1e-9)
+    for _ in range(50):
+        a, b = ctrl.update(v), twin.update(v)
+    assert np.abs(a.currents_a - b.currents_a).max() > 0.05
 
 
 def test_levitate_without_a_sample_is_refused_with_a_hint(ctrl):
@@ -178,5 +191,9 @@ def test_a_fault_landing_during_a_landing_shortens_it_without_a_jump_or_a_releas
         loop.cycle()
         refs.append(c.state.reference[2])
     steps = np.abs(np.diff([before[2]] + refs))
-    assert 0.1 <= len(refs) * 1e-3 <= 0.16  # over the new duration, not at once
-    assert steps.max() < 1.5e-3 / 0.15 * 1.875 * 1e-3 * 1.01  # the quintic's peak speed
+    target = c.config.rest_height_m - c.config.land_press_m
+    assert len(refs) == 150  # over the new duration, 0.15 s at 1 kHz, not at once
+    assert refs[-1] == pytest.approx(target, abs=1e-12)  # on the stops
+    assert c.mode is Mode.RELEASING  # released only now
+    # what is left of the way, along a quintic: its peak speed is 1.875 times the mean
+    assert steps.max() <= 1.875 * (before[2] - target) / 0.15 * 1e-3 * 1.001

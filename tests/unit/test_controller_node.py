@@ -789,14 +789,16 @@ def test_the_law_switches_while_holding_and_is_refused_mid_sequence_with_the_rea
     for _ in range(60):
         rig.cycle()
     assert rig.node.controller.mode is Mode.HOLDING
-    before = np.array(rig.efforts[-1].data) if rig.efforts else None
+    rig.spin_until(lambda: rig.efforts and len(rig.efforts) >= len(rig.commands),
+                   "efforts of the holding cycles")
+    before, seen = np.array(rig.efforts[-1].data), len(rig.efforts)
     (res,) = rig.set_parameters(control_law="lqg")
     assert res.successful, res.reason
     assert rig.node.controller.law == "lqg"
     rig.cycle()
-    rig.spin_until(lambda: len(rig.efforts) >= len(rig.commands), "efforts of the cycle")
-    if before is not None:  # the same sample again: the same efforts, bumplessly
-        assert np.max(np.abs(np.array(rig.efforts[-1].data) - before)) < 1e-3
+    rig.spin_until(lambda: len(rig.efforts) > seen, "efforts of the first lqg cycle")
+    # the same sample again: the same efforts, bumplessly
+    assert np.max(np.abs(np.array(rig.efforts[-1].data) - before)) < 1e-3
     (res,) = rig.set_parameters(control_law="pid")
     assert not res.successful and "one of 'ipd', 'lqg'" in res.reason
 

@@ -519,7 +519,10 @@ def test_diagnostics_report_state_amplifier_watchdog_and_loop(rig):
     assert v["amplifier_state"] == "enabled" and v["amplifier_fault"] == ""
     assert v["watchdog_state"] == "armed" and v["backend"] == "simulated"
     assert float(v["delivered_max_a"]) == pytest.approx(2.0, abs=1e-6)
-    assert float(v["max_temperature_c"]) >= 25.0
+    # only G carries current: it is the hottest coil, barely above the 25 degC ambient after
+    # 10 ms (its thermal time constant is a minute)
+    assert v["hottest_coil"] == "G"
+    assert float(v["max_temperature_c"]) == pytest.approx(25.0, abs=0.1)
     assert int(v["command_cycles"]) >= 1 and float(v["command_compute_max_us"]) > 0
     assert level(st) == 1  # at the current limit: a warning
     # The 1 Hz report keeps coming (steady clock) while simulated time stands still.

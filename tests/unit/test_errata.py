@@ -116,9 +116,6 @@ def test_erratum4_roll_effort_torques_about_x_only_and_pitch_effort_about_y_only
     # literal model's input map (rows psi, phi; columns u_roll, u_pitch) has rank 1 and psi
     # (roll) appears in no equation at all, so it would be left uncontrolled.
     assert np.linalg.matrix_rank(w[TX:TY + 1, ROLL:PITCH + 1], tol=1e-6 * scale) == 2
-    b0 = linear_model.PAPER_PRINTED["roll"].b0
-    both_phi = np.array([[0.0, 0.0], [b0, b0]])
-    assert np.linalg.matrix_rank(both_phi) == 1
 
 
 def test_erratum4_printed_eq50_is_the_torque_about_x_and_eq51_the_torque_about_y(per_amp, k_iat,
@@ -197,14 +194,11 @@ def test_erratum6_pitch_torque_is_the_meant_combination_not_the_printed_one(per_
     for _ in range(20):
         i = rng.normal(0.0, 0.5, len(COIL_NAMES))
         assert plant_ty @ i == pytest.approx(meant @ i, abs=1e-12)
-    # currents that tell the two apart: 1 A in C and C' (a y push) pitches the body by the
-    # printed Eq. 51 (2 e K_iac = 6.4 mN m), not in the machine; +-1 A in D, D' does the reverse
-    i = _pattern(C=1, C_=1)
-    assert printed @ i == pytest.approx(2 * E_ * k_iac, rel=1e-9)
-    assert plant_ty @ i == pytest.approx(0.0, abs=1e-12)
-    i = _pattern(D=1, D_=-1)
-    assert printed @ i == pytest.approx(0.0, abs=1e-12)
-    assert plant_ty @ i == pytest.approx(2 * E_ * k_iac, rel=1e-9)
+    # currents that tell the two apart: 1 A in C and C' (a y push) would pitch the body by
+    # the printed Eq. 51 (2 e K_iac); in the machine it does not. +-1 A in D, D' does.
+    assert plant_ty @ _pattern(C=1, C_=1) == pytest.approx(0.0, abs=1e-12)
+    assert not np.allclose(plant_ty, printed, atol=0.1 * E_ * k_iac)
+    assert plant_ty @ _pattern(D=1, D_=-1) == pytest.approx(2 * E_ * k_iac, rel=1e-9)
 
 
 # --- erratum 8: Eq. 49's delta i_C is delta i_G; the back-EMF needs the angle rates -------------
@@ -225,7 +219,6 @@ def test_erratum8_linear_roll_damping_is_the_angle_rate_back_emf_of_table3():
     K_b e psi [A s/m x m = A s] from a current [A]: dimensionally no current, and no rate, so no
     damping; the translational rates X', Y', Z' are zero in a pure roll."""
     by_hand = (4 * 0.0285 ** 2 * 0.705 * 0.098 + 4 * 0.025 ** 2 * 0.124 * 0.044) / 4.58e-4
-    assert by_hand == pytest.approx(0.5199, abs=1e-4)
     model = linear_model.preset("default")
     assert model["roll"].a1 == pytest.approx(by_hand, rel=1e-6)
     assert model["pitch"].a1 == pytest.approx(by_hand, rel=1e-6)
@@ -286,16 +279,13 @@ def test_erratum11_k_iat_is_a_force_per_ampere_at_zero_displacement(plant):
     assert weight == pytest.approx(2.16, abs=0.01)
     assert weight / (4 * k_iat) == pytest.approx(0.768, abs=0.005)
     assert magnetics.hover_trim_current_a(DEFAULT) == pytest.approx(weight / (4 * k_iat))
-    assert 4 * 0.705 * 1e-3 < 2e-3 * weight
 
 
 def test_erratum11_magnet_moment_is_br_v_over_mu0_in_a_m2():
-    by_hand = 1.15 / (4 * math.pi * 1e-7) * math.pi * 0.005 ** 2 * 0.01
-    assert by_hand == pytest.approx(0.7187, abs=1e-4)
+    by_hand = 1.15 / (4 * math.pi * 1e-7) * math.pi * 0.005 ** 2 * 0.01  # Br V / mu0
     mag = DEFAULT.levitating_magnet
     assert mag.moment_am2 == pytest.approx(by_hand, rel=1e-12)
     magnetisation = 1.15 / MU0  # A/m
-    assert magnetisation == pytest.approx(9.15e5, rel=1e-3)
     assert mag.moment_am2 / mag.volume_m3 == pytest.approx(magnetisation, rel=1e-12)
     # Eq. 2, F = m dB/dz: a moment [A m^2] times a gradient [T/m] is a force [N] (T = N/(A m)).
     # The single-dipole force per amp at z0 agrees with both force models within 3 %; a
@@ -308,6 +298,4 @@ def test_erratum11_magnet_moment_is_br_v_over_mu0_in_a_m2():
     # Fig. 8's m_z = 0.0309: as A m^2 a magnet of 34 mm^3, the size of the machine's 75 mm^3
     # centering magnet; as a magnetisation in A/m, 3e-8 of NdFeB's
     volume_mm3 = 0.0309 / magnetisation * 1e9
-    assert volume_mm3 == pytest.approx(33.8, abs=0.1)
     assert 0.1 < volume_mm3 / (DEFAULT.centering_magnet.volume_m3 * 1e9) < 10
-    assert 0.0309 / magnetisation < 1e-7

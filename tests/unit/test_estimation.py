@@ -1,7 +1,8 @@
 """Tests of maglev_control.estimation: Hall voltages -> pose (docs/physics.md section 5).
 
-The plant (maglev_sim) is the reference for the forward model; the estimator itself must not
-import it (checked in a subprocess).
+The gaps are checked against the rigid motion computed in the test; the plant (maglev_sim),
+which shares the description's sensor model, must agree with the estimator to the last bits,
+and the estimator itself must not import it (checked in a subprocess).
 """
 
 import math
@@ -80,6 +81,25 @@ def axis_pose(axis, value):
 
 
 # --- kinematics and the forward model ------------------------------------------------------------
+
+def rigid_gaps(q):
+    """The gaps [m] of the sensors for pose q from the rigid motion itself, with scipy's
+    rotations (R = Rz(yaw) Ry(pitch) Rx(roll), docs/physics.md section 5): each sensor magnet
+    moves from b to p + R b, and its gap shrinks by that motion along s."""
+    from scipy.spatial.transform import Rotation
+
+    rot = Rotation.from_euler("xyz", q[3:]).as_matrix()  # extrinsic x-y-z: Rz Ry Rx
+    return np.array([DEFAULT.hall.nominal_gap_m - np.dot(
+        x.direction, q[:3] + rot @ np.array(x.magnet_body_m) - np.array(x.magnet_body_m))
+        for x in DEFAULT.sensors])
+
+
+def test_gaps_from_pose_are_the_rigid_motions(est):
+    """Against the rigid motion computed here (not the shared sensor_gaps), over the whole
+    +-1 mm / +-1 deg box: a wrong sign, lever arm or rotation order shows."""
+    for q in random_poses(2, 30) + [axis_pose("yaw", DEG), axis_pose("z", -1.5 * MM)]:
+        np.testing.assert_allclose(est.gaps_from_pose(q), rigid_gaps(q), rtol=0, atol=1e-15)
+
 
 def test_gaps_and_voltages_from_pose_equal_the_plants(est, plant):
     for q in random_poses(1, 20) + [np.zeros(6), plant.resting_pose()]:

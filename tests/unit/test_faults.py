@@ -5,6 +5,8 @@ physical failure would: a stuck sensor repeats its last healthy output, a dead o
 0 A, a stuck amplifier holds its current. A fault changes nothing else: the other sensors and
 the chain's own noise draws are those of the run without it."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -55,6 +57,12 @@ def test_dead_sits_at_the_rail_and_jump_adds_half_a_volt():
 
 
 def test_noisy_has_ten_times_the_chain_sigma():
+    # independent Gaussian noises add in variance: on top of the chain's sigma the fault adds
+    # sqrt(10^2 - 1) sigma, without it 10 sigma (the sampled checks below cannot tell 10.05
+    # from 10 sigma; this can)
+    assert hall_faults.extra_sigma(SIGMA, True) == pytest.approx(math.sqrt(99) * SIGMA,
+                                                                 rel=1e-12)
+    assert hall_faults.extra_sigma(SIGMA, False) == pytest.approx(10 * SIGMA, rel=1e-12)
     f = hall_faults.HallFaults(NAMES, RAIL, SIGMA, seed=3)
     f.set("z1", "noisy")
     v = healthy_stream(40000, seed=4)
@@ -70,6 +78,23 @@ def test_noisy_has_ten_times_the_chain_sigma():
 
 
 def test_a_fault_leaves_the_other_sensors_and_the_seeded_draws_alone():
+    """On the plant's own noisy samples: two plants of one seed, one of them published through
+    a noisy z3. The other five sensors publish the same bits, the plants' noise streams stay
+    in step (the fault draws from a generator of its own), and numpy's global one is
+    untouched."""
+    from maglev_sim.plant import Plant, PlantConfig
+
+    p, q = Plant(config=PlantConfig(seed=5)), Plant(config=PlantConfig(seed=5))
+    f = hall_faults.HallFaults(NAMES, RAIL, SIGMA, seed=5)
+    f.set("z3", "noisy")
+    state = np.random.get_state()[1].copy()
+    healthy = np.array([p.hall_voltages() for _ in range(100)])
+    faulted = np.array([f.publish(q.hall_voltages()) for _ in range(100)])
+    others = [0, 1, 3, 4, 5]
+    assert np.array_equal(healthy[:, others], faulted[:, others])
+    assert not np.array_equal(healthy[:, 2], faulted[:, 2])
+    assert np.array_equal(p.hall_voltages(), q.hall_voltages())  # the next draws alike
+    assert np.array_equal(np.random.get_state()[1], state)
     v = healthy_stream(200)
     a = hall_faults.HallFaults(NAMES, RAIL, SIGMA, seed=7)
     b = hall_faults.HallFaults(NAMES, RAIL, SIGMA, seed=7)

@@ -82,10 +82,14 @@ def test_every_input_topic_gets_at_least_fifty_distinct_malformed_payloads(targe
 
 @pytest.mark.parametrize("target", TARGETS, ids=lambda t: t.topic)
 def test_no_payload_is_a_message_the_stack_would_take(target):
+    """Most payloads are messages of the topic's type, so the node must judge their content;
+    none of those passes the contract's limits."""
+    decoded = 0
     for name, data in flood.payloads(target):
         msg = decode(data, target.msgtype)
         if msg is None:
             continue  # not even the type
+        decoded += 1
         if target.kind == "array":
             assert not acceptable_array(msg, target), name
         elif target.kind == "pose":
@@ -94,6 +98,7 @@ def test_no_payload_is_a_message_the_stack_would_take(target):
             assert not acceptable_json(msg.data, target.topic), name
         else:
             pytest.fail(f"{name}: decodes as a Clock (a time the plant would run to)")
+    assert decoded >= (30 if target.kind != "clock" else 0), decoded
 
 
 def test_the_flood_has_the_kinds_the_faults_issue_names():

@@ -244,12 +244,25 @@ def test_array_exposes_its_sensors_chain_and_model():
 
 # --- geometry ------------------------------------------------------------------------------------
 
-def test_gap_map_rows_are_minus_s_and_minus_p_cross_s():
-    m = gap_map(SENSORS)
-    assert m.shape == (6, 6)
-    for row, s in zip(m, SENSORS):
-        np.testing.assert_allclose(row[:3], -np.array(s.direction))
-        np.testing.assert_allclose(row[3:], -np.cross(s.magnet_body_m, s.direction))
+def test_gap_map_rows_by_hand_from_the_sensor_positions():
+    """A magnet at p moves by dq + w x p; its gap shrinks by that along the sensor's axis.
+    z1 at (45, 0, -25) mm: -dz + 0.045 pitch; z2 at (-45, 35): -dz - 0.035 roll - 0.045 pitch;
+    z3 at (-45, -35): -dz + 0.035 roll - 0.045 pitch; x1 at (50, 0, 0) along x: -dx;
+    y1 at (35, 50, 0) along y: -dy - 0.035 yaw; y2 at (-35, 50, 0): -dy + 0.035 yaw."""
+    assert [(s.name, s.magnet_body_m, s.direction) for s in SENSORS] == [
+        ("z1", (0.045, 0.0, -0.025), (0.0, 0.0, 1.0)),
+        ("z2", (-0.045, 0.035, -0.025), (0.0, 0.0, 1.0)),
+        ("z3", (-0.045, -0.035, -0.025), (0.0, 0.0, 1.0)),
+        ("x1", (0.05, 0.0, 0.0), (1.0, 0.0, 0.0)),
+        ("y1", (0.035, 0.05, 0.0), (0.0, 1.0, 0.0)),
+        ("y2", (-0.035, 0.05, 0.0), (0.0, 1.0, 0.0))]
+    by_hand = np.array([[0, 0, -1, 0.0, 0.045, 0.0],
+                        [0, 0, -1, -0.035, -0.045, 0.0],
+                        [0, 0, -1, 0.035, -0.045, 0.0],
+                        [-1, 0, 0, 0.0, 0.0, 0.0],
+                        [0, -1, 0, 0.0, 0.0, -0.035],
+                        [0, -1, 0, 0.0, 0.0, 0.035]])
+    np.testing.assert_allclose(gap_map(SENSORS), by_hand, atol=1e-15)
 
 
 def test_gap_map_is_the_first_order_of_the_exact_rigid_motion():

@@ -23,7 +23,8 @@ def test_a_kernel_without_the_steal_field_or_a_cpu_line_gives_none():
     assert host.steal_s("intr 1 2 3\n", 100.0) is None
 
 
-def test_this_machine_reports_a_steal_that_never_decreases():
+def test_this_machine_has_a_steal_reading():
+    """/proc/stat here carries the steal field (a presence check: the benchmark relies on it)."""
     a = host.read_steal_s()
     b = host.read_steal_s()
     assert a is not None and b is not None and b >= a >= 0.0

@@ -131,15 +131,25 @@ def test_no_import_cycle_between_the_products_modules(product):
     assert cycles(internal) == []
 
 
-def test_every_arrow_between_packages_is_one_of_the_table(product):
-    edges, mods = product
+def arrows(edges, mods):
+    """{package: the maglev packages its modules import}."""
     found = defaultdict(set)
     for n, ds in edges.items():
         for d in ds:
             if d in mods and d.split(".")[0] != n.split(".")[0]:
                 found[n.split(".")[0]].add(d.split(".")[0])
-    wrong = {p: sorted(found[p] - ARROWS[p]) for p in found if found[p] - ARROWS[p]}
-    assert not wrong, wrong
+    return found
+
+
+def wrong_arrows(found):
+    """The arrows the table does not have, {package: [packages]}."""
+    return {p: sorted(found[p] - ARROWS.get(p, set())) for p in found
+            if found[p] - ARROWS.get(p, set())}
+
+
+def test_every_arrow_between_packages_is_one_of_the_table(product):
+    found = arrows(*product)
+    assert wrong_arrows(found) == {}
     for core in ("maglev_control", "maglev_driver"):
         assert "maglev_sim" not in found[core]
     assert not {"maglev_control", "maglev_driver"} & found["maglev_sim"]
@@ -192,3 +202,4 @@ def test_the_checks_find_a_cycle_through_a_function_level_import_and_a_wrong_arr
     assert edges["maglev_sim.loop"] == {"numpy", "maglev_control.controller"}
     internal = {n: {d for d in ds if d in mods} for n, ds in edges.items()}
     assert cycles(internal) == [["maglev_tools.matrix", "maglev_tools.rows"]]
+    assert wrong_arrows(arrows(edges, mods)) == {"maglev_sim": ["maglev_control"]}

@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 import pytest
-import scipy.linalg
 from scipy.integrate import solve_ivp
 
 from maglev_description.machine import AXIS_NAMES, DEFAULT, PAPER
@@ -209,11 +208,22 @@ def test_state_space_matrices_for_state_q_qdot():
 
 @pytest.mark.parametrize("axis", AXIS_NAMES)
 @pytest.mark.parametrize("dt", [1e-4, 1e-3, 2e-2])
-def test_discretisation_ad_equals_expm_a_dt(axis, dt):
+def test_discretisation_is_the_closed_form_of_the_2x2_exponential(axis, dt):
+    """Sylvester's formula for q'' + a1 q' + a0 q = b0 u with poles l1 != l2 (complex on the
+    oscillating axes): e^(A t) = (l1 e^(l2 t) - l2 e^(l1 t))/(l1 - l2) I
+    + (e^(l1 t) - e^(l2 t))/(l1 - l2) A, and its integral for the zero-order-held input."""
     mdl = coefficients(TABLE3)[axis]
     ad, bd = mdl.discretize(dt)
     assert ad.shape == (2, 2) and bd.shape == (2, 1)
-    assert np.allclose(ad, scipy.linalg.expm(mdl.state_space()[0] * dt), rtol=1e-12, atol=1e-14)
+    l1, l2 = np.roots([1.0, mdl.a1, mdl.a0]).astype(complex)
+    a = np.array([[0.0, 1.0], [-mdl.a0, -mdl.a1]])
+    e1, e2 = np.exp(l1 * dt), np.exp(l2 * dt)
+    exact = ((l1 * e2 - l2 * e1) * np.eye(2) + (e1 - e2) * a) / (l1 - l2)
+    g1, g2 = (e1 - 1) / l1, (e2 - 1) / l2  # the integrals of e^(l t) over the step
+    held = ((l1 * g2 - l2 * g1) * np.eye(2) + (g1 - g2) * a) / (l1 - l2) @ [0.0, mdl.b0]
+    np.testing.assert_allclose(ad, exact.real, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(bd[:, 0], held.real, rtol=1e-9, atol=1e-15)
+    assert np.abs(exact.imag).max() < 1e-9 and np.abs(held.imag).max() < 1e-12
 
 
 @pytest.mark.parametrize("name", PRESET_NAMES)

@@ -99,12 +99,13 @@ def test_noise_response_is_the_variance_of_a_simulated_run(design):
 
 
 def test_an_extra_sample_of_delay_costs_phase(design):
-    """At the crossover w_c one more period of delay costs w_c dt of phase."""
+    """At the crossover w_c one more period of delay costs w_c dt of phase: a delay leaves
+    |L| alone (z^-1 on the unit circle), so the crossover stays where it was."""
     j = 0
     axis = design.axes[j]
     c = A.lqg_compensator(axis, D.HOLD)[0]
     m1 = A.margins(A.plant(axis.model, DT, design.amp, 1), c, DT)
     m2 = A.margins(A.plant(axis.model, DT, design.amp, 2), c, DT)
-    assert m2.phase_deg < m1.phase_deg
+    assert m2.crossover_rad_s == pytest.approx(m1.crossover_rad_s, rel=1e-9)
     assert m1.phase_deg - m2.phase_deg == pytest.approx(
-        math.degrees(m1.crossover_rad_s * DT), rel=0.5)
+        math.degrees(m1.crossover_rad_s * DT), rel=1e-6)

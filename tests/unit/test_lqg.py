@@ -4,7 +4,6 @@ the planned duration, a load moves the filter to its load noise and the innovati
 counts, and the feedforward of a move drives the axis model along it (checked by integrating
 the continuous model independently)."""
 
-import dataclasses
 import math
 
 import numpy as np
@@ -13,7 +12,6 @@ import scipy.integrate
 
 from maglev_control import lqg, lqg_design, shaping
 from maglev_control.controller import ControllerConfig, ControllerStateError, Mode
-from maglev_description.machine import AXIS_NAMES
 from maglev_experiments.closed_loop import ClosedLoop
 from maglev_sim.plant import PlantConfig
 
@@ -87,25 +85,29 @@ def test_a_retune_while_holding_is_bumpless():
     assert np.max(np.abs(loop.record.truth[-1])) < 2e-6
 
 
-def test_a_step_becomes_a_move_of_the_planned_duration():
-    """The reference leaves the old set-point one period after the step and reaches the new
-    one after the move's duration (the current limit's or the minimum), along the quintic."""
+@pytest.mark.parametrize("step", [1e-3, 15e-3])
+def test_a_step_becomes_a_move_of_the_planned_duration(step):
+    """A yaw step becomes the quintic h (10 s^3 - 15 s^4 + 6 s^5), s = t / T, from the second
+    sample on, with T the shortest duration whose peak model-inverse effort (the quintic's peak
+    acceleration 10 / sqrt(3) h / T^2 over b0, plus holding the end against a0) is half the
+    effort headroom, and at least the 20 ms minimum: the minimum binds for 1 mrad, the
+    current for 15 mrad (closed forms here, not shaping's)."""
     loop = _holding("lqg", noise=False)
     c = loop.controller
     n0 = len(loop.record.t)
-    c.set_setpoint({"yaw": 1e-3})
+    c.set_setpoint({"yaw": step})
     dur = c.state.lqg_st[5, lqg.MOVE_DUR]
     m = c.config.lqg.model.axis_models()["yaw"]
     up, down = shaping.effort_headroom(2.0, c.config.trim_current_a)
-    assert dur == pytest.approx(shaping.move_duration(1e-3, 1e-3, m, min(up[5], down[5]),
-                                                      0.5, c.config.lqg.min_move_s))
-    loop.run(0.05)
+    spare = 0.5 * min(up[5], down[5]) - abs(m.a0 * step) / m.b0
+    by_current = math.sqrt(10.0 / math.sqrt(3.0) * step / (m.b0 * spare))
+    assert dur == pytest.approx(max(0.02, by_current), rel=1e-12)
+    assert (by_current < 0.02) == (step == 1e-3)
+    loop.run(dur + 0.01)
     ref = np.array(loop.record.reference[n0:])[:, 5]
-    assert ref[0] == ref[1] == 0.0 and ref[2] > 0.0  # moves from the second sample on
-    done = int(np.argmax(ref >= 1e-3 * (1 - 1e-12)))
-    assert done == pytest.approx(1 + dur / c.config.period_s, abs=1)
-    assert np.all(np.diff(ref) >= -1e-15)  # monotonic, no overshoot of the reference
-
+    s = np.clip((np.arange(len(ref)) - 1) * c.config.period_s / dur, 0.0, 1.0)
+    np.testing.assert_allclose(ref, step * (10 * s**3 - 15 * s**4 + 6 * s**5), rtol=0,
+                               atol=1e-12 * step)
 
 def test_the_feedforward_of_a_move_drives_the_continuous_model_along_it():
     """The model-inverse commands of a move (the law's efforts with the feedback at zero

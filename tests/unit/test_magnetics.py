@@ -123,20 +123,54 @@ def test_layered_dipole_actuator_matches_its_design_column():
     assert act.axial_stiffness_per_amp == pytest.approx(60.2, abs=0.2)
 
 
-def test_hover_needs_0_765_a_with_table3_force_not_the_papers_0_9_a():
-    """Erratum 12: i0 = 0.9 A would carry 0.259 kg; 4 x 0.705 x i = m g gives 0.765 A."""
-    assert DEFAULT.weight_n / (4 * 0.705) == pytest.approx(0.765, abs=0.001)
-    assert 4 * 0.705 * 0.9 / 9.80665 == pytest.approx(0.259, abs=0.001)
-    assert mg.hover_trim_current_a(DEFAULT) < 0.8
+def test_hover_needs_table3s_0_765_a_not_the_papers_0_9_a():
+    """Erratum 12: four coils of Table 3's 0.705 N/A carry the weight at 0.765 A; the field
+    model's trim is within 1 % of that. The paper's i0 = 0.9 A would carry 17 % more than the
+    body weighs."""
+    i0 = mg.hover_trim_current_a(DEFAULT)
+    assert i0 == pytest.approx(DEFAULT.weight_n / (4 * 0.705), rel=0.01)
+    assert 4 * 0.705 * 0.9 > 1.15 * DEFAULT.weight_n
+    assert 0.9 > 1.15 * i0
 
 
-def test_back_emf_constants_follow_reciprocity_not_table3():
-    """K_b = K_i / R (Eq. 13 summed over the turns): 0.027 and 0.094 A s/m; Table 3's 0.044 for
-    the centering coils does not satisfy it (erratum 12)."""
+def _flux_linkage_rate(sol, mag, s0):
+    """d(psi)/ds [Wb/m]: the magnet's flux through every turn of the winding, differentiated in
+    the magnet's axial offset s from the coil's centre. The magnet is its equivalent current
+    sheet (rings of radius R_m carrying M dz, M = m / V), each linking each turn by the
+    loop-loop mutual inductance above. A second method: the flux through the turns, not the
+    force on the magnet (reciprocity makes the two one number)."""
+    x, w = np.polynomial.legendre.leggauss(16)
+    ri, ro, length = sol.inner_diameter_m / 2, sol.outer_diameter_m / 2, sol.length_m
+    a, wa = (ri + ro) / 2 + (ro - ri) / 2 * x, w * (ro - ri) / 2
+    zc, wz = length / 2 * x, w * length / 2
+    density = sol.turns / ((ro - ri) * length)  # turns per m^2 of winding section
+    xm, wm = np.polynomial.legendre.leggauss(64)
+    zm, wzm = mag.length_m / 2 * xm, wm * mag.length_m / 2
+    sheet = mag.moment_am2 / mag.volume_m3  # A/m
+
+    def psi(s):
+        d = s + zm[:, None, None] - zc[None, None, :]
+        return (density * wa[None, :, None] * wz[None, None, :] * sheet * wzm[:, None, None]
+                * mutual_inductance(a[None, :, None], mag.diameter_m / 2, d)).sum()
+
+    h = 1e-6
+    return abs(psi(s0 + h) - psi(s0 - h)) / (2 * h)
+
+
+@pytest.mark.parametrize("sol, mag, s0, key", [(LEV_SOL, LEV_MAG, -0.015, "K_bl"),
+                                               (CEN_SOL, CEN_MAG, -0.010, "K_bc")],
+                         ids=["levitating", "centering"])
+def test_back_emf_constants_are_the_flux_linkage_rate_over_r(sol, mag, s0, key):
+    """K_b = (d psi / ds) / R [A s/m]: the current a magnet moving at 1 m/s induces in the
+    shorted coil at the hover offset, from the flux through the turns."""
     c = mg.actuator(DEFAULT).constants
-    assert c.K_bc == pytest.approx(0.027, abs=0.001)
-    assert c.K_bl == pytest.approx(0.094, abs=0.001)
-    assert c.K_bc == pytest.approx(c.K_iac / CEN_SOL.resistance_ohm)
+    assert getattr(c, key) == pytest.approx(_flux_linkage_rate(sol, mag, s0)
+                                            / sol.resistance_ohm, rel=1e-3)
+
+
+def test_table3s_centering_back_emf_is_not_the_machines():
+    """Erratum 12: Table 3's 0.044 A s/m for the centering coils is 60 % off the machine's."""
+    c = mg.actuator(DEFAULT).constants
     assert abs(0.044 - c.K_bc) / c.K_bc > 0.5
 
 

@@ -4,6 +4,7 @@ publishes what stepping on each answer would."""
 
 import math
 
+import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 
@@ -25,8 +26,12 @@ def test_currents_the_model_refuses_put_the_body_back_instead_of_crashing(contex
     node = PlantNode(context=context, parameter_overrides=[
         Parameter("mode", value="lockstep"), Parameter("current_reject_a", value=1e300)])
     try:
+        node.plant.reset([1e-4, -1e-4, 0.0, 1e-3, 0.0, 0.0])  # in the air, off its stops
         node.lockstep.waiting = True  # as if a sample were waiting for its answer
         node.on_currents(cdr.ArrayMessage("coil", 14).encode([1e299] * 14))
+        stops = DEFAULT.stops  # resting on the z stop: its travel plus the weight's sink
+        rest_z = -(stops.translation_m + DEFAULT.weight_n / stops.stiffness_n_per_m)
+        np.testing.assert_allclose(node.plant.pose(), [0, 0, rest_z, 0, 0, 0], atol=1e-12)
         node.lockstep.waiting = True
         assert node.on_currents(cdr.ArrayMessage("coil", 14).encode([0.0] * 14))
         assert node.divergences == 1 and node.steps == 2

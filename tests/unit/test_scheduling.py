@@ -190,8 +190,14 @@ def test_a_priority_moves_every_thread_of_the_process_or_none(launcher, fifo_all
 
 
 def test_describe_names_this_process_policy():
-    assert scheduling.describe() in ("SCHED_OTHER", "SCHED_BATCH", "SCHED_IDLE") or \
-        scheduling.describe().startswith(("SCHED_FIFO ", "SCHED_RR "))
+    """What the kernel says of this process (os.sched_getscheduler / sched_getparam), named."""
+    policy = os.sched_getscheduler(0)
+    names = {os.SCHED_OTHER: "SCHED_OTHER", os.SCHED_BATCH: "SCHED_BATCH",
+             os.SCHED_IDLE: "SCHED_IDLE", os.SCHED_FIFO: "SCHED_FIFO", os.SCHED_RR: "SCHED_RR"}
+    want = names[policy]
+    if policy in (os.SCHED_FIFO, os.SCHED_RR):
+        want += f" {os.sched_getparam(0).sched_priority}"
+    assert scheduling.describe() == want
 
 
 def test_the_lockstep_plant_does_not_apply_its_priority(context):

@@ -11,6 +11,7 @@ from maglev_control.controller import Controller
 from maglev_control.sensor_check import SensorCheck
 from maglev_description.machine import DEFAULT
 from maglev_sim import hall_faults
+from maglev_sim.plant import Plant, PlantConfig
 
 NAMES = DEFAULT.sensor_names
 RAIL = DEFAULT.hall.rail_v
@@ -106,7 +107,9 @@ def test_the_substitute_is_the_output_the_failed_sensor_would_have(failed):
     outputs."""
     c = Controller()
     q = np.array([30e-6, -20e-6, -100e-6, 0, 0, 0])
-    true = c.estimator.voltages_from_pose(q)
+    plant = Plant(config=PlantConfig(noise=False))
+    plant.reset(pose=q)
+    true = plant.hall_voltages()  # what the simulated sensors publish there
     c.state.reference[:] = q
     c.fail_sensors(failed)
     bad = true.copy()

@@ -44,9 +44,15 @@ def test_the_sequences_smoothstep_is_the_rest_to_rest_move():
 
 
 def test_peak_acceleration_constant_is_the_max_of_the_profile():
-    t = np.linspace(0.0, 1.0, 200001)
-    a = np.array([shaping.smoothstep_state(0.0, 1.0, 1.0, x)[2] for x in t[::100]])
-    assert np.max(np.abs(a)) == pytest.approx(shaping.PEAK_ACCELERATION, rel=1e-4)
+    """s(t) = 10 t^3 - 15 t^4 + 6 t^5 has s'' = 60 t - 180 t^2 + 120 t^3, extreme where its
+    jerk 60 - 360 t + 360 t^2 is 0, at t = 1/2 -+ sqrt(3)/6: |s''| = 10 / sqrt(3) there."""
+    t_peak = 0.5 - math.sqrt(3.0) / 6.0
+    by_hand = 60 * t_peak - 180 * t_peak ** 2 + 120 * t_peak ** 3
+    assert by_hand == pytest.approx(10.0 / math.sqrt(3.0), rel=1e-12)
+    assert shaping.PEAK_ACCELERATION == pytest.approx(by_hand, rel=1e-12)
+    t = np.linspace(0.0, 1.0, 2001)
+    a = np.array([shaping.smoothstep_state(0.0, 1.0, 1.0, x)[2] for x in t])
+    assert np.max(np.abs(a)) == pytest.approx(by_hand, rel=1e-4)
 
 
 def test_effort_headroom_is_what_the_allocation_lets_each_axis_have():

@@ -7,7 +7,6 @@ processes record on CLOCK_MONOTONIC (one clock for every process) when SIGINT re
 when they left; no ROS is needed for the order.
 """
 
-import pathlib
 import subprocess
 import sys
 import time
@@ -81,25 +80,29 @@ def test_the_driver_is_stopped_first_and_the_others_only_after_it_left(tmp_path,
 def test_a_driver_that_does_not_leave_holds_the_others_only_for_a_while(tmp_path, monkeypatch,
                                                                           stand_in):
     """A driver that ignores SIGINT: the others are stopped after DRIVER_FIRST_S anyway, and the
-    driver is killed at the stop's timeout. The wait is measured where it is made, at the
-    sending of the signals (when a stand-in's handler runs depends on the scheduler); the
-    stand-ins show the order they got them in."""
+    driver is killed at the stop's timeout. The wait is seen where it is made: the stop's calls
+    on the processes are recorded in order (no clock is judged); the stand-ins show the order
+    they got the signals in."""
     monkeypatch.setattr(process, "DRIVER_FIRST_S", 0.3)
     stack = process.Stack(domain_id=1)
     stack.processes = {"plant": stand_in("plant", 0.0),
                        "driver": stand_in("driver", 0.0, ignore=True)}
     wait_ready(tmp_path, stack.processes)
-    sent = {}
+    calls = []
     for name, p in stack.processes.items():
         def send(sig, _send=p.send_signal, _name=name):
-            sent.setdefault(_name, time.monotonic())
+            calls.append(("signal", _name))
             _send(sig)
+
+        def wait(timeout=None, _wait=p.wait, _name=name):
+            calls.append(("wait", _name, timeout))
+            return _wait(timeout=timeout)
         monkeypatch.setattr(p, "send_signal", send)
+        monkeypatch.setattr(p, "wait", wait)
     codes = stack.stop(timeout_s=1.5)
     assert codes["plant"] == 0  # stopped by its SIGINT, before the driver was killed
     assert codes["driver"] == -9  # SIGKILL at the timeout
-    waited = sent["plant"] - sent["driver"]
-    assert waited >= 0.3, f"SIGINT went to the plant {waited:.3f} s after the driver"
+    assert calls[:3] == [("signal", "driver"), ("wait", "driver", 0.3), ("signal", "plant")], calls
     assert read(tmp_path, "plant", "int") > read(tmp_path, "driver", "int")
 
 

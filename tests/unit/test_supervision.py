@@ -1,6 +1,6 @@
 """maglev_control.supervision, pure state machines with explicit times (no clock):
-LoopRate (at rate when the last N samples came within 1.5 periods each on average, with the
-reason when not), DriverState (the driver's lifecycle state from polls and events: an event is
+LoopRate (at rate when the median interval of the last N samples is within 1.5 periods, so one
+stall of the host does not refuse but a loop slow at every sample does, with the reason), DriverState (the driver's lifecycle state from polls and events: an event is
 newer than the answer to a request sent before it; a missing answer is a guess, never a reason
 to release), StaleStream (stale when no usable sample came within the timeout; a check after
 the process itself did not run judges nothing once)."""
@@ -35,10 +35,29 @@ def test_a_loop_that_stopped_is_not_at_rate():
     r = LoopRate(1e-3, window=10)
     for k in range(10):
         r.sample(k * 1e-3)
-    assert r.why_not(0.5) != ""  # no sample for half a second: the mean interval grows
+    assert r.why_not(0.5) != ""  # no sample for half a second: the interval grows
 
 
-def test_the_bound_is_one_and_a_half_periods_on_average():
+def test_one_stall_of_the_host_is_at_rate_answers_that_time_out_are_not():
+    """A 60 ms stall among 100 samples at the period raises the mean to 1.6 periods but not
+    the median; a loop that loses two answers in three to a 5 ms answer timeout has a median
+    interval of 5 ms and is refused."""
+    stall = LoopRate(1e-3, window=100)
+    times = [k * 1e-3 for k in range(50)] + [0.049 + 0.060 + k * 1e-3 for k in range(50)]
+    for t in times:
+        stall.sample(t)
+    assert (times[-1] - times[0]) / 99 > 1.5e-3  # the mean would refuse it
+    assert stall.why_not(times[-1] + 0.5e-3) == ""
+    lost = LoopRate(1e-3, window=100)
+    t = 0.0
+    for k in range(100):
+        lost.sample(t)
+        t += 1e-3 if k % 3 == 0 else 5e-3
+    why = lost.why_not(t)
+    assert why.startswith("the loop does not run at its rate") and "every 5.0 ms" in why
+
+
+def test_the_bound_is_one_and_a_half_periods_of_median_interval():
     r = LoopRate(1e-3, window=10)
     for k in range(10):
         r.sample(k * 1.4e-3)

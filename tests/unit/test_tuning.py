@@ -139,14 +139,14 @@ def test_reference_gains_place_the_poles_within_their_4_digit_rounding(axis):
 
 @pytest.mark.parametrize("axis", ["x", "roll"])
 def test_the_check_tells_a_misplaced_pole(axis):
-    """The coefficient check of the reference gains fails for gains that place one pole 1 %
-    off (at -80.8 instead of -80): it is sharp enough to catch a wrong gain."""
+    """The coefficient check of the reference gains, at the tolerance it uses, fails for
+    gains that place one pole 1 % off (at -80.8 instead of -80): it is sharp enough to catch a
+    wrong gain. (The root check beside it is coarse by nature: a triple pole moves as the cube
+    root of the coefficients' error, so a 1 % shift hides within its radius; it guards only
+    against gross errors.)"""
     mdl = MODELS[axis]
     off = pole_placement_gains(mdl.a1, mdl.a0, mdl.b0, (80.8, 80.0, 80.0, 400.0))
     want = np.poly([-p for p in REFERENCE_POLES])[1:]
     rel = rounding_tolerance(DEFAULT_GAINS[AXIS_NAMES.index(axis)])
     with pytest.raises(AssertionError):
         np.testing.assert_allclose(monic(eigenvalues(mdl, off)), want, rtol=rel)
-    with pytest.raises(AssertionError):
-        assert_eigenvalues_at(eigenvalues(mdl, off), REFERENCE_POLES, root_radius(
-            REFERENCE_POLES, EXACT_REL))

@@ -208,7 +208,7 @@ SPEC = ParameterSpec([
           "failed (its axis is open-loop unstable and unobserved: quick)", unit="s", low=0.0,
           low_open=True, when=STARTUP),
     Param("rate_check_cycles", 100, "levitate is refused unless the last this many usable "
-          "samples came at the control rate (within 1.5 periods each on average; 0: no check): "
+          "samples came at the control rate (median interval within 1.5 periods; 0: no check): "
           "a loop whose answers do not yet reach the plant would trip the driver in the air",
           low=0, when=STARTUP),
     Param("levitate_after_cycles", 0, "scripted runs: levitate by itself at this control "

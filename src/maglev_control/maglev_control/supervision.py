@@ -5,19 +5,22 @@
 the last one was answered, or after its answer timeout, so a loop whose answers do not reach the
 plant (a middleware still discovering its endpoints, a machine too busy for three 1 kHz nodes)
 still delivers samples, only far apart. Lifting the body then ends in a watchdog trip; the
-controller refuses to levitate instead, and says why.
+controller refuses to levitate instead, and says why. Such a loop is slow at every sample; a
+host that takes the CPUs away for tens of ms stalls it once. The median interval tells the two
+apart: one stall in the window does not refuse a levitate, answers that time out do.
 """
 
 from __future__ import annotations
 
 import math
+import statistics
 from collections import deque
 from typing import Optional
 
 
 class LoopRate:
-    """The last ``window`` usable samples' times; at rate when they span no more than
-    ``slack`` times the span they should have (``window`` periods)."""
+    """The last ``window`` usable samples' times; at rate when the median interval between
+    them is no more than ``slack`` periods and the newest is no older than that."""
 
     def __init__(self, period_s: float, window: int = 100, slack: float = 1.5) -> None:
         if not (math.isfinite(period_s) and period_s > 0):
@@ -32,13 +35,14 @@ class LoopRate:
         """A usable sample was used at ``t_s``."""
         self._times.append(t_s)
 
-    def mean_interval_s(self, t_s: float) -> Optional[float]:
-        """The mean interval between the samples of the window, or the time since the newest
+    def interval_s(self, t_s: float) -> Optional[float]:
+        """The median interval between the samples of the window, or the time since the newest
         at ``t_s`` if that is longer (a loop that stopped); None before a sample."""
-        times = self._times
+        times = list(self._times)
         if not times:
             return None
-        spacing = (times[-1] - times[0]) / (len(times) - 1) if len(times) > 1 else 0.0
+        spacing = (statistics.median(b - a for a, b in zip(times, times[1:]))
+                   if len(times) > 1 else 0.0)
         return max(spacing, t_s - times[-1])
 
     def why_not(self, t_s: float) -> str:
@@ -47,12 +51,12 @@ class LoopRate:
         if len(self._times) < n:
             return (f"the loop has run {len(self._times)} of the {n} cycles it needs to show "
                     "its rate")
-        mean = self.mean_interval_s(t_s)
-        if mean > self.slack * self.period_s:
+        interval = self.interval_s(t_s)
+        if interval > self.slack * self.period_s:
             return (f"the loop does not run at its rate: the last {n} samples came every "
-                    f"{mean * 1e3:.1f} ms, expected {self.period_s * 1e3:.1f} ms (the plant "
-                    "waits for answers that do not reach it: the middleware is still "
-                    "discovering the nodes, or the machine is too busy)")
+                    f"{interval * 1e3:.1f} ms, expected {self.period_s * 1e3:.1f} ms (the "
+                    "median interval; the plant waits for answers that do not reach it: the "
+                    "middleware is still discovering the nodes, or the machine is too busy)")
         return ""
 
 
