@@ -72,6 +72,8 @@ GOALS = {
     "offline.realtime_factor": (">=", 100.0),
     "offline.speedup_vs_solve_ivp": (">=", 10.0),
     "micro.lqg_cycle_extra_us": ("<=", 10.0),
+    "realtime_2khz_one_process.on_time_pct": (">=", 99.9),
+    "lockstep_one_process.cycles_per_s": (">=", 6000.0),
 }
 MARK_BEGIN = "<!-- bench:begin (written by `maglev bench`; edit outside the markers) -->"
 MARK_END = "<!-- bench:end -->"
@@ -430,13 +432,15 @@ def _summary(windows: List[dict], prefix: str = "") -> dict:
 
 def run_stack(rate_hz: float = 1000.0, seconds: float = 10.0, lockstep: bool = False,
               levitate: bool = True, settle_s: float = 1.0, windows: int = 1,
-              baseline: bool = False,
+              baseline: bool = False, one_process: bool = False,
               log_dir: Optional[pathlib.Path] = None) -> Dict[str, object]:
     """Start plant, controller and driver (own domain, namespace /bench), activate the driver,
     levitate, let it settle, measure ``windows`` consecutive windows of ``seconds`` of wall
     time, stop; the plant's timing file and /proc give the figures. With ``baseline``, the
     paced ring (``ring.paced``: three processes, one round trip per tick, no numerics, the
-    nodes' scheduling) runs in the same windows, beside the stack, in its own domain."""
+    nodes' scheduling) runs in the same windows, beside the stack, in its own domain.
+    ``one_process``: the three nodes in one process and one thread (maglev_ros.container);
+    in lockstep the plant then steps from the start and the body is levitated by service."""
     from maglev_tools import process
 
     domain = process.fresh_domain_id()
@@ -447,34 +451,36 @@ def run_stack(rate_hz: float = 1000.0, seconds: float = 10.0, lockstep: bool = F
               # 100 ms instead of 20 ms: a scheduling stall of the shared machine must not trip
               # the watchdog in the middle of a measurement (it does not change the loop)
               "driver": {"rate_hz": float(rate_hz), "command_timeout_s": 0.1}}
-    if lockstep and levitate:
+    staged = lockstep and not one_process  # the plant started once the driver is active
+    if staged and levitate:
         params["controller"]["levitate_after_cycles"] = 50
     stack = process.Stack(domain_id=domain, lockstep=lockstep, namespace="/bench", params=params,
-                          log_dir=log_dir or tmp)
+                          log_dir=log_dir or tmp, one_process=one_process)
     saved = os.environ.get("MAGLEV_PLANT_TIMING_FILE")
     os.environ["MAGLEV_PLANT_TIMING_FILE"] = str(timing_file)
     ros = ring_run = None
     out: Dict[str, object] = {"mode": "lockstep" if lockstep else "realtime",
-                              "rate_hz": float(rate_hz), "domain_id": domain}
+                              "one_process": one_process, "rate_hz": float(rate_hz),
+                              "domain_id": domain}
     spans = []
     try:
-        if lockstep:
+        if staged:
             stack.start(("controller", "driver"))
         else:
             stack.start()
         ros = _Rclpy(domain, "/bench")
-        which = ("controller", "driver") if lockstep else ("plant", "controller", "driver")
+        which = ("controller", "driver") if staged else ("plant", "controller", "driver")
         if not ros.client.wait_for_nodes(which, timeout_s=60.0):
             raise RuntimeError(f"the stack did not come up (logs in {stack.log_dir})")
         ros.client.activate_driver(timeout_s=60.0)
-        if lockstep:
+        if staged:
             stack.start(("plant",))
             if not ros.client.wait_for_nodes(("plant",), timeout_s=60.0):
                 raise RuntimeError(f"the plant did not come up (logs in {stack.log_dir})")
         if not ros.wait_for_steps("/bench/pose/truth", timeout_s=60.0):
             raise RuntimeError(f"the plant did not start stepping (logs in {stack.log_dir})")
         levitated = False
-        if levitate and not lockstep:
+        if levitate and not staged:
             r = ros.client.levitate(timeout_s=30.0)  # asked again while it has no sample yet
             if not r.success:
                 raise RuntimeError(f"levitate refused: {r.message}")
@@ -803,7 +809,8 @@ def goals(results: dict) -> Dict[str, Dict[str, object]]:
 def run_all(quick: bool = False, seconds: Optional[float] = None, parts=None,
             windows: Optional[int] = None, baseline: bool = True) -> Dict[str, object]:
     parts = set(parts or ("ring", "realtime_1khz", "realtime_2khz", "lockstep", "offline",
-                          "micro"))
+                          "micro", "realtime_1khz_one_process", "realtime_2khz_one_process",
+                          "lockstep_one_process"))
     rt_s = seconds if seconds is not None else (1.0 if quick else 60.0)
     n_win = windows if windows is not None else (1 if quick else 3)
     results: Dict[str, object] = {"quick": quick, "machine": machine()}
@@ -853,6 +860,19 @@ def run_all(quick: bool = False, seconds: Optional[float] = None, parts=None,
         # the bound of ratio_to_raw with free numerics and free Python
         r["bound_ratio_to_raw"] = round(shaped / ring_rate, 3) if shaped and ring_rate else None
         results["lockstep"] = r
+    for name, rate in (("realtime_1khz_one_process", 1000.0),
+                       ("realtime_2khz_one_process", 2000.0)):
+        if name in parts:
+            _log(f"{name}: the stack in one process in real time at {rate:g} Hz, {n_win} "
+                 f"window(s) of {rt_s:g} s")
+            results[name] = run_stack(rate, rt_s, levitate=not quick, windows=n_win,
+                                      settle_s=0.2 if quick else 1.0, one_process=True)
+    if "lockstep_one_process" in parts:
+        _log(f"lockstep_one_process: the stack in one process in lockstep for "
+             f"{min(rt_s, 20.0):g} s")
+        results["lockstep_one_process"] = run_stack(
+            1000.0, min(rt_s, 20.0), lockstep=True, levitate=not quick,
+            settle_s=0.5 if quick else 1.0, one_process=True)
     if "offline" in parts:
         _log("offline: ClosedLoop against solve_ivp")
         results["offline"] = run_offline(0.2 if quick else 1.0, quick=quick)
@@ -1000,6 +1020,31 @@ def figures_markdown(r: dict) -> str:
                       f"ratio to the raw ring {_f(r['lockstep'].get('ratio_to_raw'), '{:.3f}')} "
                       f"(the ring with the lockstep stack's topics and clock: "
                       f"{_f(r['lockstep'].get('bound_ratio_to_raw'), '{:.3f}')})."]
+    one = [(k, r[k]) for k in ("realtime_1khz_one_process", "realtime_2khz_one_process",
+                               "lockstep_one_process") if k in r]
+    if one:
+        lines += ["", "The same stack in one process and one executor thread "
+                  "(`maglev up --one-process`):", "",
+                  "| run | nominal Hz | achieved Hz | on time % (worst window) | "
+                  "per-window on time % | p99 µs | max µs | unanswered | CPU % | "
+                  "CPU ms per cycle | peak RSS MiB | driver after |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for k, g in one:
+            lock = k.startswith("lockstep")
+            per = " / ".join(_f(w["on_time_pct"], "{:.2f}") for w in g.get("windows", []))
+            cpu = sum(v for v in g.get("cpu_pct", {}).values() if v is not None)
+            rss = max((v for v in g.get("peak_rss_mib", {}).values() if v), default=None)
+            lines.append(
+                f"| `{k}` | {_f(g['rate_hz'], '{:.0f}')} | {_f(g['achieved_rate_hz'])} | "
+                f"{'–' if lock else _f(g['on_time_pct'], '{:.2f}')} | "
+                f"{'–' if lock else per} | {_f(g['latency_p99_us'], '{:.0f}')} | "
+                f"{_f(g['latency_max_us'], '{:.0f}')} | {g['unanswered']} | "
+                f"{_f(cpu, '{:.0f}')} | {_f(g.get('nodes_cpu_ms_per_cycle'), '{:.3f}')} | "
+                f"{_f(rss, '{:.0f}')} | {g.get('driver_state_after', '–')} |")
+        if "lockstep_one_process" in r and "lockstep" in r:
+            a, b = r["lockstep_one_process"]["cycles_per_s"], r["lockstep"]["cycles_per_s"]
+            lines += ["", f"Lockstep in one process: {_f(a)} cycles/s, "
+                      f"{_f(a / b if a and b else None, '{:.2f}')} times three processes'."]
     if "offline" in r:
         o = r["offline"]
         d = o["max_deviation_from_reference"]
@@ -1084,6 +1129,8 @@ def main(argv=None) -> int:
                         help="leave out the paced ring that runs beside the 1 kHz run")
     parser.add_argument("--only", action="append",
                         choices=("ring", "realtime_1khz", "realtime_2khz", "lockstep", "offline",
+                                 "realtime_1khz_one_process", "realtime_2khz_one_process",
+                                 "lockstep_one_process",
                                  "micro"), help="run only these parts (repeatable)")
     parser.add_argument("--output", type=pathlib.Path, default=None,
                         help="the Markdown file to write (default BENCHMARKS.md at the repository "

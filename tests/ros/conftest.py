@@ -209,3 +209,30 @@ def realtime_stack(tmp_path_factory):
     finally:
         probe.close()
         stack.stop()
+
+
+@pytest.fixture
+def one_process(tmp_path_factory):
+    """start(name, namespace, lockstep=False, params=None) -> (stack, probe): the three nodes in
+    one process (maglev_ros.container) and a probe; ``one_process.codes``: the exit codes of
+    the last ``stop()`` (each stack is stopped by the fixture, if not by the test)."""
+    started = []
+
+    def start(name, namespace, lockstep=False, params=None):
+        stack = start_stack(tmp_path_factory, name, lockstep=lockstep, namespace=namespace,
+                            params=params or {}, one_process=True)
+        stack.start()
+        probe = Probe(namespace)
+        started.append((stack, probe))
+        return stack, probe
+
+    def stop():
+        while started:
+            stack, probe = started.pop()
+            probe.close()
+            start.codes = stack.stop()
+        return start.codes
+
+    start.stop = stop
+    yield start
+    stop()

@@ -51,6 +51,14 @@ def test_quick_bench_prints_every_key_and_writes_the_markdown(tmp_path):
         assert set(res[run]["peak_rss_mib"]) == {"plant", "controller", "driver"}
         assert set(res[run]["scheduling"]) == {"plant", "controller", "driver"}
     assert res["lockstep"]["cycles_per_s"] > 0
+    # the same stack in one process: one process's figures, the same keys
+    for run in ("realtime_1khz_one_process", "realtime_2khz_one_process",
+                "lockstep_one_process"):
+        assert res[run]["one_process"] and res[run]["samples"] > 0, run
+        assert set(res[run]["peak_rss_mib"]) == {"stack"} and res[run]["exit_codes"] == {
+            "stack": 0}, run
+        assert res[run]["nodes_cpu_ms_per_cycle"] is not None, run
+    assert res["lockstep_one_process"]["cycles_per_s"] > 0
     assert set(res["lockstep"]["scheduling"].values()) == {"SCHED_OTHER"}  # simulated time
     assert "ratio_to_raw" in res["lockstep"] and res["lockstep"]["bound_ratio_to_raw"] > 0
     for key in ("realtime_factor", "speedup_vs_solve_ivp", "solve_ivp_rtol",
@@ -61,6 +69,7 @@ def test_quick_bench_prints_every_key_and_writes_the_markdown(tmp_path):
     assert "bench:begin" in text and "bench:end" in text and "realtime_1khz" in text
     assert "realtime_1khz.nodes_cpu_ms_per_cycle" in text and "ring on time %" in text
     assert "host steal ms/s" in text
+    assert "`realtime_2khz_one_process`" in text and "times three processes'" in text
     # the host's steal, one figure per second of the window (the machine has /proc/stat)
     w = res["realtime_1khz"]["windows"][0]
     assert len(w["per_second_steal_ms"]) == int(w["seconds"] + 1e-6)

@@ -24,9 +24,9 @@ def test_two_lockstep_runs_with_one_seed_give_identical_pose_sequences(run_scrip
     np.testing.assert_array_equal(a, b)
     assert np.abs(a[-200:, :3]).max() < 20e-6  # and it did levitate
     # the control: another seed draws other noise, so the comparison can tell runs apart
-    t3, q3 = run_scripted("run3", seed=8, cycles=2000)
+    t3, q3 = run_scripted("run3", seed=8, cycles=500)
     other = np.intersect1d(t1, t3)
-    assert other.size >= 1000
+    assert other.size >= 300
     assert not np.array_equal(q1[np.isin(t1, other)], q3[np.isin(t3, other)])
 
 

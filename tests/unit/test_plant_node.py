@@ -164,3 +164,25 @@ def test_the_disturbance_is_set_at_run_time_and_a_bad_one_changes_nothing(contex
         assert node.plant.disturbance.tolist() == [0.0, 0.0, -0.098, 0.0, 1e-4, 0.0]
     finally:
         node.destroy_node()
+
+
+def test_a_plant_sharing_its_thread_defers_to_the_answer_instead_of_waiting(context):
+    """share_thread (one process): a tick that finds the last sample unanswered returns at
+    once and counts one late tick; the answer's arrival publishes the next sample; without an
+    answer the first tick after the answer timeout does."""
+    node = PlantNode(context=context)
+    try:
+        node.share_thread()
+        assert node.polled == []  # the executor serves the delivered currents
+        node.on_tick()
+        assert node.steps == 1 and not node.answered
+        node.on_tick()
+        node.on_tick()
+        assert node.steps == 1 and node.deferred and node.late_ticks == 1
+        assert node.on_currents(cdr.ArrayMessage("coil", 14).encode([0.0] * 14))
+        assert node.steps == 2 and not node.deferred and not node.answered
+        node.last_sample_wall -= node.answer_timeout_s  # the answer timeout has passed
+        node.on_tick()
+        assert node.steps == 3 and node.late_ticks == 1
+    finally:
+        node.destroy_node()

@@ -13,11 +13,12 @@ NS = {"p": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
 def test_localhost_discovery_is_carried_by_the_loopback_udp_profile():
     env = process.localhost_transport({"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
     assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"  # so rmw applies the profile
-    assert env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(process.config_path(process.FASTDDS_PROFILE))
+    assert env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(
+        environment.config_path(environment.FASTDDS_PROFILE))
 
 
 def test_the_profile_uses_udp_on_127_0_0_1_only_and_no_builtin_transports():
-    root = ET.parse(process.config_path(process.FASTDDS_PROFILE)).getroot()
+    root = ET.parse(environment.config_path(environment.FASTDDS_PROFILE)).getroot()
     transports = root.findall("p:transport_descriptors/p:transport_descriptor", NS)
     assert [t.findtext("p:type", namespaces=NS) for t in transports] == ["UDPv4"]
     assert [a.text for a in transports[0].findall("p:interfaceWhiteList/p:address", NS)] == [

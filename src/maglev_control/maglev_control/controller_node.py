@@ -986,8 +986,12 @@ class ControllerNode(Node):
         return level, message, values
 
 
+#: The controller as a component of a process (maglev_ros.container, ``main``).
+COMPONENT = node_main.Component(ControllerNode, node_cycle.warm)
+
+
 def main(args=None) -> int:
-    return node_main.run_node(ControllerNode, args, warm=node_cycle.warm)
+    return node_main.run_node(COMPONENT.factory, args, warm=COMPONENT.warm)
 
 
 def run() -> None:

@@ -891,8 +891,12 @@ class DriverNode(LifecycleNode):
         return level, message, values, str(values["backend"])
 
 
+#: The driver as a component of a process (maglev_ros.container, ``main``).
+COMPONENT = node_main.Component(DriverNode, driver_cycle.warm)
+
+
 def main(args=None) -> int:
-    return node_main.run_node(DriverNode, args, warm=driver_cycle.warm)
+    return node_main.run_node(COMPONENT.factory, args, warm=COMPONENT.warm)
 
 
 def run() -> None:

@@ -4,6 +4,8 @@ real-time priority, spin the executor, shut down quietly on Ctrl-C / SIGTERM."""
 
 from __future__ import annotations
 
+from typing import Callable, List, NamedTuple, Optional, Sequence, Tuple
+
 from maglev_ros import scheduling
 from maglev_ros.parameters import STARTUP, Parameter
 
@@ -60,14 +62,32 @@ def apply_realtime_priority(node, priority: int) -> str:
     return node.scheduling
 
 
-def run_node(factory, args=None, warm=None) -> int:
-    """Run the node ``factory()`` builds until Ctrl-C, SIGTERM or the end of its starter.
+class Component(NamedTuple):
+    """What a node module gives to a process that runs it: the node class (built with
+    rclpy Node keyword arguments) and ``warm()``, which compiles or loads its numerics."""
 
-    ``warm()`` (if given) compiles or loads the node's numerics first, before the node joins
-    the graph, so that no cycle waits for the compiler. The node may list ``periodic``
-    [(callback, period_s)] (wall-clock loops) and ``polled`` [subscription] (messages it takes
-    itself). Returns 0, or 1 when the node refuses its start-up parameters (ValueError, printed
-    with the reason)."""
+    factory: Callable[..., object]
+    warm: Optional[Callable[[], None]] = None
+
+
+def run_node(factory, args=None, warm=None) -> int:
+    """Run the node ``factory()`` builds until Ctrl-C, SIGTERM or the end of its starter: the
+    process of one node (``ros2 run``). Returns what ``run_nodes`` returns."""
+    return run_nodes([(Component(factory, warm), None)], args)
+
+
+def run_nodes(components: Sequence[Tuple[Component, Optional[List[str]]]], args=None) -> int:
+    """Run nodes in this process on one executor thread until Ctrl-C, SIGTERM or the end of
+    the starter: ``components`` [(component, its node-local ``--ros-args`` or None)].
+
+    Each ``warm()`` runs first, before the nodes join the graph, so that no cycle waits for
+    the compiler. A node may list ``periodic`` [(callback, period_s)] (wall-clock loops) and
+    ``polled`` [subscription] (messages it takes itself); with more than one node, each that
+    has ``share_thread()`` is told first that it shares the thread (no callback of it may
+    wait for another's). The process takes the highest of the nodes' ``realtime_priority``:
+    one thread runs every stage. The nodes are destroyed in reverse order (the driver, listed
+    last, first: its outputs end with it). Returns 0, or 1 when a node refuses its start-up
+    parameters (ValueError, printed with the reason)."""
     import gc
     import sys
 
@@ -80,31 +100,41 @@ def run_node(factory, args=None, warm=None) -> int:
     try:
         lifeline.watch()
     except ValueError as err:
-        print(f"{getattr(factory, '__name__', 'node')}: {err}", file=sys.stderr)
+        print(f"{_name(components[0][0])}: {err}", file=sys.stderr)
         return 1
-    if warm is not None and warm_until_signal(warm):
-        return 0
+    for component, _ in components:
+        if component.warm is not None and warm_until_signal(component.warm):
+            return 0
     rclpy.init(args=args)  # from here on rclpy's handlers shut the context down on a signal
-    node = executor = None
+    nodes: List = []
+    executor = None
     try:
-        try:
-            node = factory()
-        except (ValueError, ParameterException) as err:  # a refused start-up parameter
-            print(f"{getattr(factory, '__name__', 'node')}: invalid parameter: {err}",
-                  file=sys.stderr)
-            return 1
-        apply_realtime_priority(node, node.realtime_priority)
+        for component, cli_args in components:
+            try:
+                nodes.append(component.factory() if cli_args is None else
+                             component.factory(cli_args=["--ros-args", *cli_args]))
+            except (ValueError, ParameterException) as err:  # a refused start-up parameter
+                print(f"{_name(component)}: invalid parameter: {err}", file=sys.stderr)
+                return 1
+        if len(nodes) > 1:
+            for node in nodes:
+                if hasattr(node, "share_thread"):
+                    node.share_thread()
+        first = max(nodes, key=lambda n: n.realtime_priority)
+        scheduling_text = apply_realtime_priority(first, first.realtime_priority)
         executor, kind = rclpy_adapter.make_executor()
-        node.executor_kind = kind
-        executor.add_node(node)
-        for callback, period_s in getattr(node, "periodic", ()):
-            executor.add_periodic(node, callback, period_s)
-        for sub in getattr(node, "polled", ()):
-            executor.poll_only(sub)
+        for node in nodes:
+            node.scheduling = scheduling_text
+            node.executor_kind = kind
+            executor.add_node(node)
+            for callback, period_s in getattr(node, "periodic", ()):
+                executor.add_periodic(node, callback, period_s)
+            for sub in getattr(node, "polled", ()):
+                executor.poll_only(sub)
         if kind != "lean executor":
-            node.get_logger().warning(f"executor: {kind}")
-        # Everything built so far (modules, node, tables) lives as long as the process: out of
-        # the collector's sight, so that a full collection during the loop does not walk it
+            nodes[0].get_logger().warning(f"executor: {kind}")
+        # Everything built so far (modules, nodes, tables) lives as long as the process: out
+        # of the collector's sight, so that a full collection during the loop does not walk it
         gc.collect()
         gc.freeze()
         executor.spin()
@@ -115,13 +145,17 @@ def run_node(factory, args=None, warm=None) -> int:
             raise  # a real error; after shutdown began it is only the race
     finally:
         try:
-            if node is not None:
+            for node in reversed(nodes):
                 node.destroy_node()  # its participant goes with it: its peers see it leave
         finally:
             if executor is not None:
                 executor.shutdown()
             rclpy.try_shutdown()
     return 0
+
+
+def _name(component: Component) -> str:
+    return getattr(component.factory, "__name__", "node")
 
 
 def warm_until_signal(warm) -> bool:

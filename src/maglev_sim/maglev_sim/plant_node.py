@@ -245,6 +245,8 @@ class PlantNode(Node):
             raise ValueError(f"fault.clock = {p['fault.clock']!r}: only in lockstep")
         self.clock_lost = p["fault.clock"] == "lost"  # fault.clock (lockstep)
         self._answer_wait = None
+        self.wait_in_tick = True  # False once other nodes share the thread (share_thread)
+        self.deferred = False  # a tick found the last sample unanswered (share_thread)
         self._timing_file = os.environ.get("MAGLEV_PLANT_TIMING_FILE") or None
         self.timing = AnswerTiming(self.dt, keep=self._timing_file is not None)
         self._hall_msg = cdr.ArrayMessage("hall", len(DEFAULT.sensors))
@@ -389,14 +391,36 @@ class PlantNode(Node):
                 self.get_logger().error(f"timing file {self._timing_file}: {err}")
         return super().destroy_node()
 
+    def share_thread(self) -> None:
+        """Other nodes run on this node's thread (one process, one executor): a tick must
+        not wait for the answer, which the controller and driver make on the same thread. A
+        tick that finds the last sample unanswered defers the next sample to the answer's
+        arrival (or to the first tick after the answer timeout), and the executor serves the
+        delivered currents instead of the tick."""
+        self.wait_in_tick = False
+        self.polled = []
+
     def on_tick(self) -> None:
         t0 = time.perf_counter()
-        self._take_currents()
+        if self.wait_in_tick:
+            self._take_currents()
         now = time.monotonic()
         if not self.answered and now - self.last_sample_wall < self.answer_timeout_s:
-            self.late_ticks += 1  # the loop has not answered the last sample yet: wait for it
-            self._wait_for_answer(self.last_sample_wall + self.answer_timeout_s)
-            now = time.monotonic()
+            if self.wait_in_tick:
+                self.late_ticks += 1  # the loop has not answered the last sample: wait for it
+                self._wait_for_answer(self.last_sample_wall + self.answer_timeout_s)
+                now = time.monotonic()
+            else:
+                if not self.deferred:
+                    self.late_ticks += 1  # the answer's arrival publishes the next sample
+                    self.deferred = True
+                return
+        self._sample(now, t0)
+
+    def _sample(self, now: float, t0: float) -> None:
+        """Real time: publish the next sample at ``now`` (monotonic) and step to the one after
+        it; ``t0`` (perf_counter) when the work began, for the statistics."""
+        self.deferred = False
         if now - self.last_answer_wall > self.amplifier_off_s and any(self.held):
             # no amplifier answers: a driver that died leaves its amplifiers without a command
             # stream, and they switch off (the currents do not stay where they were)
@@ -427,6 +451,8 @@ class PlantNode(Node):
             self.last_answer_wall = time.monotonic()
             if info is not None:
                 self.timing.answered(info["received_timestamp"])
+            if self.deferred:  # a tick waited for this answer (share_thread)
+                self._sample(self.last_answer_wall, time.perf_counter())
             return True
         if not self.lockstep.answer():
             return False  # not an answer to a sample: keep the currents of the last answer
@@ -556,8 +582,12 @@ class PlantNode(Node):
         self.report.publish(level, msg, values)
 
 
+#: The plant as a component of a process (maglev_ros.container, ``main``).
+COMPONENT = node_main.Component(PlantNode, plant_core.warm)
+
+
 def main(args=None) -> int:
-    return node_main.run_node(PlantNode, args, warm=plant_core.warm)
+    return node_main.run_node(COMPONENT.factory, args, warm=COMPONENT.warm)
 
 
 def run() -> None:

@@ -50,7 +50,7 @@ def _cmd_up(args: argparse.Namespace) -> int:
     domain = process.fresh_domain_id()
     process.apply_ros_environment(domain)
     stack = process.Stack(domain_id=domain, lockstep=args.lockstep, namespace=args.namespace,
-                        log_dir=args.log_dir)
+                          log_dir=args.log_dir, one_process=args.one_process)
     ns = stack.namespace or "/maglev"
     state = process.state_file()
     # Ctrl-C, SIGTERM and SIGHUP stop the stack, also while it is starting
@@ -62,7 +62,8 @@ def _cmd_up(args: argparse.Namespace) -> int:
         rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         client = process.Client(namespace=ns)
         print(f"maglev up: plant, controller, driver in {ns} "
-              f"({'lockstep' if args.lockstep else 'real time'}), ROS_DOMAIN_ID={domain}, "
+              f"({'lockstep' if args.lockstep else 'real time'}"
+              f"{', one process' if args.one_process else ''}), ROS_DOMAIN_ID={domain}, "
               "localhost only", flush=True)
         client.activate_driver()
         if not client.wait_for_nodes(("plant", "controller", "driver"), timeout_s=60.0):
@@ -529,7 +530,11 @@ def build_parser() -> argparse.ArgumentParser:
                     help="the plant owns /clock and steps once per control cycle")
     up.add_argument("--namespace", default=None, help="namespace of the stack (default /maglev)")
     up.add_argument("--log-dir", default=None, type=lambda s: __import__("pathlib").Path(s),
-                    help="write each node's output to DIR/<node>.log")
+                    help="write each node's output to DIR/<node>.log (one process: "
+                         "DIR/stack.log)")
+    up.add_argument("--one-process", action="store_true",
+                    help="the three nodes in one process and one executor thread, as a "
+                         "component container runs them (default: a process each)")
     up.set_defaults(func=_cmd_up)
 
     step = sub.add_parser("step", help="set the set-point of one axis (a step): "

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from importlib import metadata
 from typing import Dict, List, Mapping, Optional, Sequence
 
-from maglev_bringup.environment import FASTDDS_PROFILE, config_path, localhost_transport
+from maglev_bringup.environment import config_path, localhost_transport
 from maglev_ros import lifeline
 
 NODES = (("maglev_sim", "plant"), ("maglev_control", "controller"), ("maglev_driver", "driver"))
@@ -151,17 +151,34 @@ def node_command(package: str, executable: str, ros_args: Sequence[str] = ()) ->
     return [sys.executable, "-c", code, *(["--ros-args", *ros_args] if ros_args else [])]
 
 
+def container_command(nodes: Sequence[tuple]) -> List[str]:
+    """The command that runs ``nodes`` [(package, executable, ros_args)] in one process and
+    one executor thread (maglev_ros.container), each with its own ROS arguments."""
+    argv: List[str] = []
+    for package, executable, ros_args in nodes:
+        argv += ["--node", entry_point(package, executable).module, "--ros-args", *ros_args]
+    code = ("try:\n    from maglev_ros import lifeline\n    lifeline.watch()\n"
+            "    from maglev_ros import container\n    code = container.main()\n"
+            "except KeyboardInterrupt:\n    code = 0\n"
+            "from maglev_ros import node_main\nnode_main.exit_process(code)")
+    return [sys.executable, "-c", code, *argv]
+
+
 # --- a stack of node processes ---------------------------------------------------------------
 
 #: How long ``Stack.stop`` gives the driver to exit before it signals the other nodes [s].
 DRIVER_FIRST_S = 2.0
+#: The name of a one-process stack's process in ``Stack.processes`` (and of its log).
+ONE_PROCESS = "stack"
 #: How often ``Client.call`` looks whether its service is matched [s].
 SERVICE_READY_POLL_S = 0.005
 
 @dataclass
 class Stack:
     """The three nodes as processes. ``start()``, then ``activate_driver()`` (from a client
-    node), ``stop()`` sends SIGINT and waits (SIGKILL after a timeout)."""
+    node), ``stop()`` sends SIGINT and waits (SIGKILL after a timeout). ``one_process``: the
+    nodes ``start()`` is given run in one process and one executor thread, named
+    ``ONE_PROCESS`` in ``processes`` (maglev_ros.container)."""
 
     domain_id: int = field(default_factory=fresh_domain_id)
     lockstep: bool = False
@@ -169,6 +186,7 @@ class Stack:
     params: Dict[str, Dict[str, object]] = field(default_factory=dict)
     log_dir: Optional[pathlib.Path] = None
     processes: Dict[str, subprocess.Popen] = field(default_factory=dict)
+    one_process: bool = False
 
     def __post_init__(self) -> None:
         if self.namespace:
@@ -190,22 +208,28 @@ class Stack:
         environment); each ends when this process ends, however it ends
         (maglev_ros.lifeline)."""
         env = {**ros_environment(self.domain_id), **(env or {}), **lifeline.environment()}
+        if self.one_process:
+            nodes = [(package, name, self.args_for(name)) for package, name in NODES
+                     if name in which]
+            self._spawn(ONE_PROCESS, container_command(nodes), env)
+            return
         for package, name in NODES:
-            if name not in which:
-                continue
-            out = subprocess.DEVNULL
-            if self.log_dir is not None:
-                self.log_dir.mkdir(parents=True, exist_ok=True)
-                # a node started again (a restart after a fault) appends to its log
-                out = open(self.log_dir / f"{name}.log",
-                           "a" if name in self.processes else "w")
-            try:
-                self.processes[name] = subprocess.Popen(
-                    node_command(package, name, self.args_for(name)), env=env, stdout=out,
-                    stderr=subprocess.STDOUT, start_new_session=True)
-            finally:
-                if out is not subprocess.DEVNULL:
-                    out.close()  # the child has its own copy
+            if name in which:
+                self._spawn(name, node_command(package, name, self.args_for(name)), env)
+
+    def _spawn(self, name: str, command: List[str], env: Mapping[str, str]) -> None:
+        out = subprocess.DEVNULL
+        if self.log_dir is not None:
+            self.log_dir.mkdir(parents=True, exist_ok=True)
+            # a node started again (a restart after a fault) appends to its log
+            out = open(self.log_dir / f"{name}.log", "a" if name in self.processes else "w")
+        try:
+            self.processes[name] = subprocess.Popen(command, env=env, stdout=out,
+                                                    stderr=subprocess.STDOUT,
+                                                    start_new_session=True)
+        finally:
+            if out is not subprocess.DEVNULL:
+                out.close()  # the child has its own copy
 
     def alive(self) -> Dict[str, bool]:
         return {n: p.poll() is None for n, p in self.processes.items()}
