@@ -34,7 +34,7 @@ ARROWS = {
 CORES = ("maglev_description", "maglev_sim", "maglev_control", "maglev_driver",
          "maglev_experiments")
 #: The compiled node cycles, and what of maglev_ros they may take.
-NODE_CYCLES = {"maglev_control.node_cycle", "maglev_driver.driver_cycle"}
+NODE_CYCLES = {"maglev_control.node_cycle", "maglev_driver.driver_cycle", "maglev_sim.plant_cycle"}
 CYCLE_TAKES = {"maglev_ros.cdr_compiled"}
 
 

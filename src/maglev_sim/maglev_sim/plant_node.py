@@ -62,10 +62,12 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 from geometry_msgs.msg import PoseStamped
 
-from maglev_sim import hall_faults, lockstep
+from maglev_sim import hall_faults, lockstep, plant_cycle
 from maglev_sim import plant as plant_core
-from maglev_ros import cdr, contract, diagnostics, event_link, node_main, rclpy_adapter
+from maglev_ros import cdr, cdr_compiled, contract, diagnostics, event_link, node_main
+from maglev_ros import rclpy_adapter
 from maglev_ros.parameters import READ_ONLY, STARTUP, Parameter, ParameterSpec
+from maglev_description.compiled import Bound
 from maglev_description.machine import DEFAULT, COIL_NAMES
 from maglev_sim.linear_plant import LinearPlant
 from maglev_sim.plant import DivergenceError, Plant, PlantConfig
@@ -252,6 +254,20 @@ class PlantNode(Node):
         self._hall_msg = cdr.ArrayMessage("hall", len(DEFAULT.sensors))
         self._currents_layout = cdr.ArrayMessage("coil", self.n_coils)  # what the driver sends
         self._truth = cdr.PoseEncoder()
+        # the nonlinear plant's cycle in one compiled call (maglev_sim.plant_cycle): the
+        # sample of the present state is sensed when the state is made (now, after each step)
+        self.cycle = None
+        if isinstance(self.plant, Plant):
+            n_hall = len(DEFAULT.sensors)
+            self.cycle = plant_cycle.PlantCycle(
+                self.plant, self.dt, self._hall_msg.encode([0.0] * n_hall)[:-8 * n_hall],
+                self._truth.encode(np.zeros(6), 0, 0)[:-56])
+            self._currents_head = np.frombuffer(
+                self._currents_layout.encode([0.0] * self.n_coils)[:-8 * self.n_coils],
+                dtype=np.uint8).copy()
+            self._currents_read = np.zeros(self.n_coils)
+            self._read_values = Bound(cdr_compiled.read_values)
+            self.cycle.sense()
 
         quiet = PublisherEventCallbacks(use_default_callbacks=False)  # no QoS-event waitables
         self.hall_pub = self.create_publisher(Float64MultiArray, contract.HALL_VOLTAGES, contract.QOS,
@@ -348,21 +364,42 @@ class PlantNode(Node):
                 self.lockstep.sent_again(time.monotonic())
 
     # --- stepping -------------------------------------------------------------------------
+    def _sample_bytes(self, ns: int):
+        """The present state's sample as (Hall bytes, truth bytes stamped ``ns`` [ns], pose),
+        the injected sensor faults applied: CDR bytes, not message objects (maglev_ros.cdr)."""
+        sec, nsec = divmod(ns, 1_000_000_000)
+        if self.cycle is None:  # the linear plants
+            hall = self._hall_msg.encode(self.faults.publish(self.plant.hall_voltages()).tolist())
+            pose = self.plant.pose()
+            return hall, self._truth.encode(pose, sec, nsec), pose
+        volts = self.cycle.volts
+        out = self.faults.publish(volts)
+        hall = (self.cycle.hall.tobytes() if out is volts
+                else self._hall_msg.encode(out.tolist()))
+        return hall, self.cycle.truth_bytes(sec, nsec), self.cycle.pose.copy()
+
     def _publish_sample(self) -> None:
-        # CDR bytes, not message objects (maglev_ros.cdr)
-        hall = self._hall_msg.encode(self.faults.publish(self.plant.hall_voltages()).tolist())
+        hall, truth, _ = self._sample_bytes(self.get_clock().now().nanoseconds)
         self.timing.published(time.time_ns())
         self.hall_pub.publish(hall)
-        ns = self.sim_ns if self.mode == "lockstep" else self.get_clock().now().nanoseconds
-        self.truth_pub.publish(self._truth.encode(self.plant.pose(), *divmod(ns, 1_000_000_000)))
+        self.truth_pub.publish(truth)
 
     def _advance(self) -> None:
+        """One step with the held currents (and, compiled, the next sample sensed); a
+        divergence puts the body back on its stops."""
         try:
-            self.plant.step(self.held, self.dt)
+            if self.cycle is None:
+                self.plant.step(self.held, self.dt)
+            else:
+                code = self.cycle.step_and_sense(self.held)
+                if code != plant_core.DONE:
+                    raise self.plant.divergence(code)
         except (DivergenceError, ValueError) as err:  # ValueError: currents the model refuses
             self.divergences += 1
             self.get_logger().error(f"plant diverged ({err}); the body is put back on its stops")
             self.plant.reset()
+            if self.cycle is not None:
+                self.cycle.sense()
         self.steps += 1
         self.sim_ns += int(round(self.dt * 1e9))
 
@@ -433,12 +470,22 @@ class PlantNode(Node):
         self.last_sample_wall = now
         self.stats.tick(now, time.perf_counter() - t0)
 
+    def _read_currents(self, raw: bytes):
+        """The delivered currents [A] of the message's bytes (the driver's layout, read in
+        compiled code; any other bytes through cdr.read_raw_array, which says what is wrong):
+        14 finite values within current_reject_a, else ValueError."""
+        if self.cycle is not None and self._read_values(
+                np.frombuffer(raw, dtype=np.uint8), self._currents_head, self.reject_a,
+                self._currents_read):
+            return self._currents_read.copy()
+        return np.array(cdr.read_raw_array(raw, self.n_coils, "coil_currents",
+                                           max_abs=self.reject_a, layout=self._currents_layout))
+
     def on_currents(self, msg, info=None) -> bool:
         """Apply a delivered-current message (its CDR bytes: the subscription is raw; ``info``
         its rmw message info); True if it was used (realtime: held)."""
         try:
-            currents = cdr.read_raw_array(msg, self.n_coils, "coil_currents",
-                                         max_abs=self.reject_a, layout=self._currents_layout)
+            currents = self._read_currents(msg)
         except ValueError as err:
             self.rejected += 1
             self.report.refused("coil_currents", str(err),
@@ -465,12 +512,8 @@ class PlantNode(Node):
 
     def _sense(self) -> _Sample:
         """Lockstep: the sample of the present state, as the bytes to publish."""
-        pose = self.plant.pose()
-        sec, nsec = divmod(self.sim_ns, 1_000_000_000)
-        return _Sample(self.sim_ns, cdr.encode_clock(self.sim_ns),
-                       self._hall_msg.encode(
-                           self.faults.publish(self.plant.hall_voltages()).tolist()),
-                       self._truth.encode(pose, sec, nsec), pose)
+        hall, truth, pose = self._sample_bytes(self.sim_ns)
+        return _Sample(self.sim_ns, cdr.encode_clock(self.sim_ns), hall, truth, pose)
 
     def _prepare(self) -> bool:
         """Lockstep: sense the sample of the present time, its events applied first, unless
@@ -583,7 +626,7 @@ class PlantNode(Node):
 
 
 #: The plant as a component of a process (maglev_ros.container, ``main``).
-COMPONENT = node_main.Component(PlantNode, plant_core.warm)
+COMPONENT = node_main.Component(PlantNode, plant_cycle.warm)
 
 
 def main(args=None) -> int:
