@@ -58,13 +58,14 @@ def apply(volts: np.ndarray, modes: np.ndarray, held: np.ndarray, extra: np.ndar
 
 class HallFaults:
     """The injected faults of ``n`` sensors and their state: ``set(i, mode)``, then
-    ``publish(volts)`` per sample."""
+    ``publish(volts)`` per sample; ``modes`` is read-only outside ``set``."""
 
     def __init__(self, names: Sequence[str], rail_v: float, sigma_v: float, seed: int,
                  chain_noise: bool = True) -> None:
         self.names = tuple(names)
         n = len(self.names)
         self.modes = np.zeros(n, dtype=np.int64)
+        self._active = False  # any mode set: kept by ``set``, read every sample
         self.held = np.zeros(n)
         self.rail_v = float(rail_v)
         self.noise_v = extra_sigma(float(sigma_v), chain_noise)
@@ -73,7 +74,7 @@ class HallFaults:
 
     @property
     def active(self) -> bool:
-        return bool(self.modes.any())
+        return self._active
 
     def set(self, name: str, mode: str) -> None:
         """Sensor ``name`` fails as ``mode`` from the next sample on (``none``: healthy again);
@@ -83,6 +84,7 @@ class HallFaults:
         if mode not in MODES:
             raise ValueError(f"fault mode {mode!r} is invalid: allowed one of {MODES}")
         self.modes[self.names.index(name)] = MODES.index(mode)
+        self._active = bool(self.modes.any())
 
     def describe(self) -> str:
         return ", ".join(f"{n} {MODES[m]}" for n, m in zip(self.names, self.modes) if m) or "none"
