@@ -1031,7 +1031,7 @@ def figures_markdown(r: dict) -> str:
                   "|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for k, g in one:
             lock = k.startswith("lockstep")
-            per = " / ".join(_f(w["on_time_pct"], "{:.2f}") for w in g.get("windows", []))
+            per = " / ".join(_f(w["on_time_pct"], "{:.3f}") for w in g.get("windows", []))
             cpu = sum(v for v in g.get("cpu_pct", {}).values() if v is not None)
             rss = max((v for v in g.get("peak_rss_mib", {}).values() if v), default=None)
             lines.append(
