@@ -164,3 +164,34 @@ def test_it_does_not_apply_with_a_failed_sensor():
     assert stc.applies()
     c.fail_sensors([0])
     assert not stc.applies()
+
+
+def test_the_cycles_other_messages_decode_to_the_state_records_values():
+    """CycleOutputs: the pose, estimate and reference read back by rosbags' typestore (a
+    second decoder) as position and the quaternion of their Z-Y-X angles, with the stamp
+    given; the efforts as the applied efforts, in the efforts' layout."""
+    from rosbags.typesys import Stores, get_typestore
+    from scipy.spatial.transform import Rotation
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    efforts = cdr.ArrayMessage("axis", 6)
+    out = node_cycle.CycleOutputs(cdr.PoseEncoder().encode([0.0] * 6, 0, 0)[:-56],
+                                  efforts.buffer())
+    c = Controller()
+    cs = c.state
+    rng = np.random.default_rng(2)
+    for arr in (cs.pose, cs.estimate, cs.reference, cs.applied):
+        arr[:] = rng.normal(0.0, 1e-3, 6)
+    out.write(cs)
+    for buf, want in ((out.pose, cs.pose), (out.estimate, cs.estimate),
+                      (out.reference, cs.reference)):
+        msg = store.deserialize_cdr(out.stamped(buf, 12, 345), "geometry_msgs/msg/PoseStamped")
+        assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (12, 345)
+        assert msg.header.frame_id == cdr.FRAME_ID
+        p, o = msg.pose.position, msg.pose.orientation
+        np.testing.assert_array_equal([p.x, p.y, p.z], want[:3])
+        q = Rotation.from_euler("ZYX", want[3:][::-1]).as_quat()  # x, y, z, w
+        np.testing.assert_allclose(np.abs(np.dot([o.x, o.y, o.z, o.w], q)), 1.0, atol=1e-15)
+    arr = store.deserialize_cdr(out.efforts.tobytes(), "std_msgs/msg/Float64MultiArray")
+    np.testing.assert_array_equal(arr.data, cs.applied)
+    assert out.efforts.tobytes() == efforts.encode(cs.applied.tolist())

@@ -330,6 +330,9 @@ class ControllerNode(Node):
         self._sample_to_command = node_cycle.SampleToCommand(
             self.controller, self.sensor_check, self._hall_layout.head, self._rail_v,
             self._cmd_enc.buffer())
+        # the pose, estimate, reference and efforts, written after every cycle in one call
+        self._outputs = node_cycle.CycleOutputs(self._pose_enc.encode([0.0] * 6, 0, 0)[:-56],
+                                                self._eff_enc.buffer())
 
         no_events = SubscriptionEventCallbacks(use_default_callbacks=False)
         sub = functools.partial(self.create_subscription, qos_profile=contract.QOS,
@@ -575,15 +578,17 @@ class ControllerNode(Node):
         if now_ns is None:
             now_ns = self.clock_catch_up.now_ns()
         sec, nsec = divmod(now_ns, 1_000_000_000)
+        out = self._outputs
+        out.write(cs)
         if usable:
-            self._pose_pub.publish(self._pose_enc.encode(cs.pose.tolist(), sec, nsec))
+            self._pose_pub.publish(out.stamped(out.pose, sec, nsec))
         if usable or mode is not Mode.IDLE:  # the filter's, predicted across a gap
-            self._estimate_pub.publish(self._pose_enc.encode(cs.estimate.tolist(), sec, nsec))
+            self._estimate_pub.publish(out.stamped(out.estimate, sec, nsec))
         if not usable and sampled:
             self.counts["invalid_estimates"] += 1
             self._last_invalid_reason = c.last_reason
-        self._ref_pub.publish(self._pose_enc.encode(cs.reference.tolist(), sec, nsec))
-        self._eff_pub.publish(self._eff_enc.encode(cs.applied.tolist()))
+        self._ref_pub.publish(out.stamped(out.reference, sec, nsec))
+        self._eff_pub.publish(out.efforts.tobytes())
         if True in cs.limited.tolist():  # (a numpy any() costs ten times this on 6 flags)
             self.counts["saturated_cycles"] += 1
             self._last_limited = tuple(a for a, f in zip(AXIS_NAMES, cs.limited) if f)

@@ -26,12 +26,17 @@ failed sensor the node substitutes its output first, in Python. No rclpy.
 
 from __future__ import annotations
 
+import struct
+
 import numpy as np
 from numba import njit
 
 from maglev_control import controller, sensor_check
+from maglev_description import kinematics
 from maglev_description.compiled import Bound
 from maglev_ros import cdr_compiled
+
+_STAMP = struct.Struct("<iI")
 
 #: A code below the estimate's (which are >= 0).
 NEW_SENSOR_FAULT = -1
@@ -49,6 +54,52 @@ def sample_to_command(cs, ak, hk, plan, linear_only, check, volts, command, dt):
     code = controller.cycle(cs, ak, hk, plan, linear_only, volts, dt)
     cdr_compiled.write_values(cs.currents, command)
     return code
+
+
+@njit(cache=True)
+def _pose_values(pose6, out7, buf):
+    """[x, y, z, roll, pitch, yaw] as a PoseStamped's position and quaternion (x, y, z, w)
+    into the last 56 bytes of ``buf``."""
+    qw, qx, qy, qz = kinematics.quaternion_from_rpy(pose6[3], pose6[4], pose6[5])
+    out7[0], out7[1], out7[2] = pose6[0], pose6[1], pose6[2]
+    out7[3], out7[4], out7[5], out7[6] = qx, qy, qz, qw
+    cdr_compiled.write_values(out7, buf)
+
+
+@njit(cache=True)
+def write_outputs(pose, estimate, reference, applied, scratch, pose_buf, estimate_buf,
+                  reference_buf, efforts_buf):
+    """The cycle's other messages' values: the pose, the estimate and the reference into their
+    PoseStamped buffers, the applied efforts into the efforts' buffer (uint8, heads filled)."""
+    _pose_values(pose, scratch, pose_buf)
+    _pose_values(estimate, scratch, estimate_buf)
+    _pose_values(reference, scratch, reference_buf)
+    cdr_compiled.write_values(applied, efforts_buf)
+
+
+class CycleOutputs:
+    """The buffers of a cycle's other messages (``pose``, ``estimate``, ``reference``:
+    PoseStamped; ``efforts``: the efforts' array), written in one compiled call after each
+    cycle, whichever path ran it; ``stamped`` gives a pose's bytes with the cycle's stamp."""
+
+    def __init__(self, pose_head: bytes, efforts: np.ndarray) -> None:
+        def pose_buffer():
+            return np.frombuffer(pose_head + bytes(56), dtype=np.uint8).copy()
+        self.pose, self.estimate, self.reference = pose_buffer(), pose_buffer(), pose_buffer()
+        self.efforts = efforts
+        self._scratch = np.zeros(7)
+        self._write = Bound(write_outputs)
+
+    def write(self, cs) -> None:
+        """Write the state record ``cs``'s pose, estimate, reference and applied efforts."""
+        self._write(cs.pose, cs.estimate, cs.reference, cs.applied, self._scratch, self.pose,
+                    self.estimate, self.reference, self.efforts)
+
+    @staticmethod
+    def stamped(buf: np.ndarray, sec: int, nanosec: int) -> bytes:
+        """The PoseStamped bytes of ``buf`` with the stamp ``sec``, ``nanosec``."""
+        _STAMP.pack_into(buf, 4, sec, nanosec)
+        return buf.tobytes()
 
 
 class SampleToCommand:
@@ -108,3 +159,6 @@ def warm() -> None:
                           np.zeros(4 + 8 * len(c.state.currents), dtype=np.uint8))
     stc.read(raw)
     stc(c.config.period_s)
+    out = CycleOutputs(bytes(16), np.zeros(4 + 8 * len(c.state.applied), dtype=np.uint8))
+    out.write(c.state)
+    out.stamped(out.pose, 0, 0)
