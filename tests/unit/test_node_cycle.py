@@ -185,7 +185,7 @@ def test_the_cycles_other_messages_decode_to_the_state_records_values():
     out.write(cs)
     for buf, want in ((out.pose, cs.pose), (out.estimate, cs.estimate),
                       (out.reference, cs.reference)):
-        msg = store.deserialize_cdr(out.stamped(buf, 12, 345), "geometry_msgs/msg/PoseStamped")
+        msg = store.deserialize_cdr(cdr_compiled.stamped(buf, 12, 345), "geometry_msgs/msg/PoseStamped")
         assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (12, 345)
         assert msg.header.frame_id == cdr.FRAME_ID
         p, o = msg.pose.position, msg.pose.orientation

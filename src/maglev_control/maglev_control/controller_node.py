@@ -108,8 +108,8 @@ from std_srvs.srv import Trigger
 from maglev_control import estimation, lqg_design, node_cycle, sensor_check, supervision
 from maglev_control.controller import (DEFAULT_GAINS, GAIN_RANGES, LAWS, AxisGains, Controller,
                                        ControllerConfig, ControllerStateError, Mode)
-from maglev_ros import (cdr, coil_fault_channel, contract, diagnostics, event_link, node_main,
-                        sim_time)
+from maglev_ros import (cdr, cdr_compiled, coil_fault_channel, contract, diagnostics,
+                        event_link, node_main, sim_time)
 from maglev_ros.parameters import READ_ONLY, STARTUP
 from maglev_ros.parameters import Parameter as Param
 from maglev_ros.parameters import ParameterSpec
@@ -581,13 +581,13 @@ class ControllerNode(Node):
         out = self._outputs
         out.write(cs)
         if usable:
-            self._pose_pub.publish(out.stamped(out.pose, sec, nsec))
+            self._pose_pub.publish(cdr_compiled.stamped(out.pose, sec, nsec))
         if usable or mode is not Mode.IDLE:  # the filter's, predicted across a gap
-            self._estimate_pub.publish(out.stamped(out.estimate, sec, nsec))
+            self._estimate_pub.publish(cdr_compiled.stamped(out.estimate, sec, nsec))
         if not usable and sampled:
             self.counts["invalid_estimates"] += 1
             self._last_invalid_reason = c.last_reason
-        self._ref_pub.publish(out.stamped(out.reference, sec, nsec))
+        self._ref_pub.publish(cdr_compiled.stamped(out.reference, sec, nsec))
         self._eff_pub.publish(out.efforts.tobytes())
         if True in cs.limited.tolist():  # (a numpy any() costs ten times this on 6 flags)
             self.counts["saturated_cycles"] += 1

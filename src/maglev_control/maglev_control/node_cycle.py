@@ -26,17 +26,12 @@ failed sensor the node substitutes its output first, in Python. No rclpy.
 
 from __future__ import annotations
 
-import struct
-
 import numpy as np
 from numba import njit
 
 from maglev_control import controller, sensor_check
-from maglev_description import kinematics
 from maglev_description.compiled import Bound
 from maglev_ros import cdr_compiled
-
-_STAMP = struct.Struct("<iI")
 
 #: A code below the estimate's (which are >= 0).
 NEW_SENSOR_FAULT = -1
@@ -57,30 +52,20 @@ def sample_to_command(cs, ak, hk, plan, linear_only, check, volts, command, dt):
 
 
 @njit(cache=True)
-def _pose_values(pose6, out7, buf):
-    """[x, y, z, roll, pitch, yaw] as a PoseStamped's position and quaternion (x, y, z, w)
-    into the last 56 bytes of ``buf``."""
-    qw, qx, qy, qz = kinematics.quaternion_from_rpy(pose6[3], pose6[4], pose6[5])
-    out7[0], out7[1], out7[2] = pose6[0], pose6[1], pose6[2]
-    out7[3], out7[4], out7[5], out7[6] = qx, qy, qz, qw
-    cdr_compiled.write_values(out7, buf)
-
-
-@njit(cache=True)
 def write_outputs(pose, estimate, reference, applied, scratch, pose_buf, estimate_buf,
                   reference_buf, efforts_buf):
     """The cycle's other messages' values: the pose, the estimate and the reference into their
     PoseStamped buffers, the applied efforts into the efforts' buffer (uint8, heads filled)."""
-    _pose_values(pose, scratch, pose_buf)
-    _pose_values(estimate, scratch, estimate_buf)
-    _pose_values(reference, scratch, reference_buf)
+    cdr_compiled.write_pose(pose, scratch, pose_buf)
+    cdr_compiled.write_pose(estimate, scratch, estimate_buf)
+    cdr_compiled.write_pose(reference, scratch, reference_buf)
     cdr_compiled.write_values(applied, efforts_buf)
 
 
 class CycleOutputs:
     """The buffers of a cycle's other messages (``pose``, ``estimate``, ``reference``:
     PoseStamped; ``efforts``: the efforts' array), written in one compiled call after each
-    cycle, whichever path ran it; ``stamped`` gives a pose's bytes with the cycle's stamp."""
+    cycle, whichever path ran it (``cdr_compiled.stamped`` gives a pose's bytes, stamped)."""
 
     def __init__(self, pose_head: bytes, efforts: np.ndarray) -> None:
         def pose_buffer():
@@ -94,12 +79,6 @@ class CycleOutputs:
         """Write the state record ``cs``'s pose, estimate, reference and applied efforts."""
         self._write(cs.pose, cs.estimate, cs.reference, cs.applied, self._scratch, self.pose,
                     self.estimate, self.reference, self.efforts)
-
-    @staticmethod
-    def stamped(buf: np.ndarray, sec: int, nanosec: int) -> bytes:
-        """The PoseStamped bytes of ``buf`` with the stamp ``sec``, ``nanosec``."""
-        _STAMP.pack_into(buf, 4, sec, nanosec)
-        return buf.tobytes()
 
 
 class SampleToCommand:
@@ -161,4 +140,4 @@ def warm() -> None:
     stc(c.config.period_s)
     out = CycleOutputs(bytes(16), np.zeros(4 + 8 * len(c.state.applied), dtype=np.uint8))
     out.write(c.state)
-    out.stamped(out.pose, 0, 0)
+    cdr_compiled.stamped(out.pose, 0, 0)

@@ -11,8 +11,14 @@ host is little endian, as the layouts (x86-64, arm64; rclpy writes little endian
 
 from __future__ import annotations
 
+import struct
+
 import numpy as np
 from numba import njit
+
+from maglev_description import kinematics
+
+_STAMP = struct.Struct("<iI")
 
 
 @njit(cache=True)
@@ -45,3 +51,20 @@ def write_values(values, buf):
     o = buf.shape[0] - src.shape[0]
     for i in range(src.shape[0]):
         buf[o + i] = src[i]
+
+
+@njit(cache=True)
+def write_pose(pose6, scratch, buf):
+    """[x, y, z, roll, pitch, yaw] as a PoseStamped's position and the quaternion (x, y, z, w)
+    of its Z-Y-X angles into the last 56 bytes of ``buf`` (``scratch``: 7 float64)."""
+    qw, qx, qy, qz = kinematics.quaternion_from_rpy(pose6[3], pose6[4], pose6[5])
+    scratch[0], scratch[1], scratch[2] = pose6[0], pose6[1], pose6[2]
+    scratch[3], scratch[4], scratch[5], scratch[6] = qx, qy, qz, qw
+    write_values(scratch, buf)
+
+
+def stamped(buf: np.ndarray, sec: int, nanosec: int) -> bytes:
+    """The bytes of the message in ``buf`` (uint8, a std_msgs/Header first: PoseStamped) with
+    the stamp ``sec``, ``nanosec``."""
+    _STAMP.pack_into(buf, 4, sec, nanosec)
+    return buf.tobytes()

@@ -15,18 +15,13 @@ time. No rclpy.
 
 from __future__ import annotations
 
-import struct
-
 import numpy as np
 from numba import njit
 
-from maglev_description import kinematics
 from maglev_description.compiled import Bound
 from maglev_ros import cdr_compiled
 from maglev_sim import plant, rigid_body
 from maglev_sim.plant import DONE
-
-_STAMP = struct.Struct("<iI")
 
 
 @njit(cache=True)
@@ -38,10 +33,7 @@ def sense_sample(x, pk, hk, noise, rot, gaps, volts, pose, pose7, hall, truth):
     plant.sense(x, pk, hk, noise, rot, gaps, volts)
     cdr_compiled.write_values(volts, hall)
     rigid_body.pose(x, rot, pose)
-    qw, qx, qy, qz = kinematics.quaternion_from_rpy(pose[3], pose[4], pose[5])
-    pose7[0], pose7[1], pose7[2] = pose[0], pose[1], pose[2]
-    pose7[3], pose7[4], pose7[5], pose7[6] = qx, qy, qz, qw
-    cdr_compiled.write_values(pose7, truth)
+    cdr_compiled.write_pose(pose, pose7, truth)
 
 
 @njit(cache=True)
@@ -93,8 +85,7 @@ class PlantCycle:
 
     def truth_bytes(self, sec: int, nanosec: int) -> bytes:
         """The truth message of the last sample, stamped ``sec``, ``nanosec``."""
-        _STAMP.pack_into(self.truth, 4, sec, nanosec)
-        return self.truth.tobytes()
+        return cdr_compiled.stamped(self.truth, sec, nanosec)
 
 
 def warm() -> None:
