@@ -584,6 +584,12 @@ def run_stack(rate_hz: float = 1000.0, seconds: float = 10.0, lockstep: bool = F
         out["per_second_on_time_pct"] = [v for w in ws for v in w["per_second_on_time_pct"]]
     if lockstep:
         out["cycles_per_s"] = out["achieved_rate_hz"]
+    if any(code != 0 for code in out["exit_codes"].values()):
+        # a node that did not end cleanly: its log stays, and the end of it is reported
+        out["log_dir"] = str(stack.log_dir)
+        out["log_tails"] = {p.name: p.read_text(errors="replace")[-2000:]
+                            for p in sorted(pathlib.Path(stack.log_dir).glob("*.log"))}
+        return out
     try:
         for f in tmp.iterdir():
             f.unlink()

@@ -55,8 +55,8 @@ def test_quick_bench_prints_every_key_and_writes_the_markdown(tmp_path):
     for run in ("realtime_1khz_one_process", "realtime_2khz_one_process",
                 "lockstep_one_process"):
         assert res[run]["one_process"] and res[run]["samples"] > 0, run
-        assert set(res[run]["peak_rss_mib"]) == {"stack"} and res[run]["exit_codes"] == {
-            "stack": 0}, run
+        assert set(res[run]["peak_rss_mib"]) == {"stack"}, run
+        assert res[run]["exit_codes"] == {"stack": 0}, (run, res[run].get("log_tails"))
         assert res[run]["nodes_cpu_ms_per_cycle"] is not None, run
     assert res["lockstep_one_process"]["cycles_per_s"] > 0
     assert set(res["lockstep"]["scheduling"].values()) == {"SCHED_OTHER"}  # simulated time
