@@ -642,8 +642,7 @@ def _scheduling_column(scheduling_: Dict[str, str], nodes) -> str:
 def node_main_priority() -> tuple:
     """The nodes' default realtime_priority, by stage (plant, controller, driver): the paced
     ring's origin and relays run with them."""
-    from maglev_ros import node_main
-    p = node_main.REALTIME_PRIORITIES
+    p = scheduling.REALTIME_PRIORITIES
     return p["plant"], p["controller"], p["driver"]
 
 

@@ -5,8 +5,10 @@ sources with ``ast``, every import counted, those inside functions too.
 - every arrow between packages is one of the table's, so the simulator imports neither the
   controller nor the driver, and they never import the simulator;
 - in the cores (description, sim, control, driver, experiments) only a ``*_node.py`` imports
-  rclpy, and a core module imports ``maglev_ros`` only as a node or as a compiled node cycle
-  that takes no more of it than its rclpy-free CDR codec;
+  rclpy, and a core module imports ``maglev_ros`` only as a node, as a compiled node cycle
+  that takes no more of it than its rclpy-free CDR codec, or as a node's parameter table
+  (``*_parameters.py``) that takes no more than the table's rows (rclpy-free: they import the
+  rcl_interfaces messages of a parameter's descriptor);
 - no two modules share a name.
 """
 
@@ -36,6 +38,8 @@ CORES = ("maglev_description", "maglev_sim", "maglev_control", "maglev_driver",
 #: The compiled node cycles, and what of maglev_ros they may take.
 NODE_CYCLES = {"maglev_control.node_cycle", "maglev_driver.driver_cycle", "maglev_sim.plant_cycle"}
 CYCLE_TAKES = {"maglev_ros.cdr_compiled"}
+#: What of maglev_ros a node's parameter table may take.
+TABLE_TAKES = {"maglev_ros.parameters", "maglev_ros.scheduling"}
 
 
 def modules(src: pathlib.Path = SRC):
@@ -166,6 +170,8 @@ def test_in_the_cores_only_nodes_import_rclpy_and_maglev_ros(product):
             continue
         if n in NODE_CYCLES:
             assert ros <= CYCLE_TAKES, (n, ros)
+        elif mods[n].name.endswith("_parameters.py"):
+            assert ros <= TABLE_TAKES, (n, ros)
         else:
             assert not ros, (n, ros)
 

@@ -16,8 +16,32 @@ HALL = cdr.ArrayMessage("hall", 6)
 TRUTH = cdr.PoseEncoder()
 
 
+COILS = cdr.ArrayMessage("coil", 14)
+
+
 def cycle_for(p):
-    return PlantCycle(p, 1e-3, HALL.encode([0.0] * 6)[:-48], TRUTH.encode(np.zeros(6), 0, 0)[:-56])
+    return PlantCycle(p, 1e-3, HALL.encode([0.0] * 6)[:-48], TRUTH.encode(np.zeros(6), 0, 0)[:-56],
+                      COILS.head)
+
+
+def coil_message(values, label="coil"):
+    """A Float64MultiArray's bytes as rosbags' typestore (a second encoder) writes them."""
+    m = STORE.types["std_msgs/msg/Float64MultiArray"]
+    dim = STORE.types["std_msgs/msg/MultiArrayDimension"](label=label, size=len(values),
+                                                             stride=len(values))
+    layout = STORE.types["std_msgs/msg/MultiArrayLayout"](dim=[dim], data_offset=0)
+    msg = m(layout=layout, data=np.array(values, dtype=np.float64))
+    return bytes(STORE.serialize_cdr(msg, "std_msgs/msg/Float64MultiArray"))
+
+
+def test_the_delivered_currents_are_read_from_the_drivers_bytes_and_refused_otherwise():
+    c = cycle_for(Plant(config=PlantConfig(noise=False)))
+    values = [0.1 * k - 0.6 for k in range(14)]
+    np.testing.assert_array_equal(c.read_currents(coil_message(values), 2.0), values)
+    assert c.read_currents(coil_message(values), 0.65) is None  # 0.7 A beyond the reject limit
+    assert c.read_currents(coil_message([*values[:13], float("nan")]), 2.0) is None
+    assert c.read_currents(coil_message(values[:13]), 2.0) is None  # 13 values
+    assert c.read_currents(coil_message(values, label="hall"), 2.0) is None  # another layout
 
 
 def decoded(c, sec, nsec):

@@ -10,7 +10,8 @@ from rclpy.parameter import Parameter
 
 from maglev_ros import cdr, diagnostics
 from maglev_description.machine import DEFAULT
-from maglev_sim.plant_node import PlantNode, make_plant
+from maglev_sim.plant_node import PlantNode
+from maglev_sim.plant_parameters import make_plant
 
 
 @pytest.mark.parametrize("name, value", [("current_reject_a", math.inf),

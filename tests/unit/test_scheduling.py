@@ -77,7 +77,7 @@ def test_the_nodes_middleware_sits_below_every_loop_of_the_chain():
     middleware threads at 49, below all three, so that no node's discovery burst preempts a
     loop; a node given a lower priority keeps them one below its own, and never below 1."""
     from maglev_ros import node_main
-    assert node_main.REALTIME_PRIORITIES == {"plant": 50, "controller": 51, "driver": 52}
+    assert scheduling.REALTIME_PRIORITIES == {"plant": 50, "controller": 51, "driver": 52}
     assert [node_main.middleware_priority(p) for p in (50, 51, 52, 80)] == [49, 49, 49, 49]
     assert [node_main.middleware_priority(p) for p in (10, 1)] == [9, 1]
 

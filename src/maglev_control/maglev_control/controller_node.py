@@ -109,7 +109,7 @@ from maglev_control import estimation, lqg_design, node_cycle, sensor_check, sup
 from maglev_control.controller import (DEFAULT_GAINS, GAIN_RANGES, LAWS, AxisGains, Controller,
                                        ControllerConfig, ControllerStateError, Mode)
 from maglev_ros import (cdr, cdr_compiled, coil_fault_channel, contract, diagnostics,
-                        event_link, node_main, sim_time)
+                        event_link, node_main, scheduling, sim_time)
 from maglev_ros.parameters import READ_ONLY, STARTUP
 from maglev_ros.parameters import Parameter as Param
 from maglev_ros.parameters import ParameterSpec
@@ -223,7 +223,7 @@ SPEC = ParameterSpec([
     Param("coil_names", list(COIL_NAMES), "element order of the coil arrays", when=READ_ONLY),
     Param("sensor_names", list(DEFAULT.sensor_names), "element order of the sensor arrays",
           when=READ_ONLY),
-    node_main.realtime_priority_row("controller"),
+    scheduling.priority_row("controller"),
 ])
 #: Start-up-only parameters (a run-time change is refused).
 FIXED_PARAMETERS = SPEC.names(STARTUP)

@@ -107,7 +107,7 @@ from maglev_driver import amplifier as amplifier_core
 from maglev_driver import driver_cycle
 from maglev_driver.channel_check import ChannelCheck
 from maglev_ros import (cdr, coil_fault_channel, contract, diagnostics, event_link, node_main,
-                        rclpy_adapter, sim_time)
+                        rclpy_adapter, scheduling, sim_time)
 from maglev_ros.own_stall import OwnStall
 from maglev_ros.parameters import READ_ONLY, STARTUP
 from maglev_ros.parameters import Parameter as Param
@@ -158,7 +158,7 @@ SPEC = ParameterSpec([
             "current); at once", choices=amplifier_core.CHANNEL_FAULTS) for c in COIL_NAMES],
     Param("coil_names", list(COIL_NAMES), "element order of coil_currents and "
           "coil_currents/command", when=READ_ONLY),
-    node_main.realtime_priority_row("driver"),
+    scheduling.priority_row("driver"),
 ])
 PARAMETER_NAMES = SPEC.names()
 #: The injected channel faults' parameters: ``fault.coil.<coil>``.

@@ -7,23 +7,6 @@ from __future__ import annotations
 from typing import Callable, List, NamedTuple, Optional, Sequence, Tuple
 
 from maglev_ros import scheduling
-from maglev_ros.parameters import STARTUP, Parameter
-
-#: Defaults of the nodes' ``realtime_priority`` (SCHED_FIFO), by their stage in the loop's
-#: chain plant -> controller -> driver -> plant: each stage one above the stage before it, so
-#: that a sample on its way to its answer preempts what an earlier stage does after its publish
-#: (the plant's step, the controller's other topics) or another loop at the base priority,
-#: instead of waiting behind it on a shared core (SCHED_FIFO does not preempt at one priority).
-#: The base, 50, is ros2_control's default.
-REALTIME_PRIORITIES = {"plant": 50, "controller": 51, "driver": 52}
-
-
-def realtime_priority_row(node_name: str) -> Parameter:
-    """The ``realtime_priority`` row of a node's parameter table, with its stage's default."""
-    return Parameter(scheduling.PARAMETER, REALTIME_PRIORITIES[node_name],
-                     scheduling.DESCRIPTION + "; not applied on simulated time (lockstep)",
-                     low=0, high=scheduling.MAX_PRIORITY, when=STARTUP)
-
 
 def middleware_priority(priority: int) -> int:
     """The priority of a node's other middleware threads (discovery, events) for a loop at
@@ -31,7 +14,7 @@ def middleware_priority(priority: int) -> int:
     is lower, so that with the default priorities no node's discovery burst preempts any
     node's loop. (It knows the defaults, not the other nodes' settings: with other priorities
     that holds only where every loop is at 50 or above.)"""
-    return max(1, min(priority, min(REALTIME_PRIORITIES.values())) - 1)
+    return max(1, min(priority, min(scheduling.REALTIME_PRIORITIES.values())) - 1)
 
 
 def realtime_priority(node, priority: int, simulated_time: bool) -> int:

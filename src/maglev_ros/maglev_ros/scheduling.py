@@ -16,11 +16,29 @@ import os
 import threading
 from typing import Optional, Tuple
 
+from maglev_ros.parameters import STARTUP, Parameter
+
 MAX_PRIORITY = 99
 PARAMETER = "realtime_priority"
 DESCRIPTION = ("SCHED_FIFO priority of the node's process (its threads, the middleware's too), "
                "1-99; 0: the normal scheduler. Refused by the system -> a warning, normal "
                "scheduling")
+
+
+#: Defaults of the nodes' ``realtime_priority`` (SCHED_FIFO), by their stage in the loop's
+#: chain plant -> controller -> driver -> plant: each stage one above the stage before it, so
+#: that a sample on its way to its answer preempts what an earlier stage does after its publish
+#: (the plant's step, the controller's other topics) or another loop at the base priority,
+#: instead of waiting behind it on a shared core (SCHED_FIFO does not preempt at one priority).
+#: The base, 50, is ros2_control's default.
+REALTIME_PRIORITIES = {"plant": 50, "controller": 51, "driver": 52}
+
+
+def priority_row(node_name: str) -> Parameter:
+    """The ``realtime_priority`` row of a node's parameter table, with its stage's default."""
+    return Parameter(PARAMETER, REALTIME_PRIORITIES[node_name],
+                     DESCRIPTION + "; not applied on simulated time (lockstep)",
+                     low=0, high=MAX_PRIORITY, when=STARTUP)
 
 
 def check_priority(value) -> int:

@@ -16,13 +16,26 @@ never what is computed.
 from __future__ import annotations
 
 import math
-from typing import Collection, Optional, Tuple
+from typing import Collection, NamedTuple, Optional, Tuple
+
+import numpy as np
 
 #: What ``LockstepProtocol.watch`` asks the plant to do.
 START = "start"    # publish the first sample
 CLOCK = "clock"    # not started: publish the clock of time 0 again
 RESEND = "resend"  # publish the unanswered sample again (the same bytes)
 STALL = "stall"    # report the stall at ERROR
+
+
+class Sample(NamedTuple):
+    """A lockstep sample ready to publish: its time [ns], /clock, Hall and truth CDR bytes,
+    and the truth pose (x, y, z, roll, pitch, yaw)."""
+
+    ns: int
+    clock: bytes
+    hall: bytes
+    truth: bytes
+    pose: np.ndarray
 
 
 def loop_links(hall_readers: Collection[str], hall_matched: int, command_writers: Collection[str],

@@ -51,9 +51,11 @@ def step_and_sense(x, pk, cmd, dist, n_sub, h, rot, geo, offsets, currents, wr, 
 class PlantCycle:
     """The compiled cycle for a ``plant.Plant`` stepped by ``dt_s`` [s]: the sample's buffers,
     ``hall`` (the Hall message ``hall_head`` is the head of) and ``truth`` (a PoseStamped's CDR
-    head, stamp zero, then the pose), ``volts`` and ``pose`` of the last sample sensed."""
+    head, stamp zero, then the pose), ``volts`` and ``pose`` of the last sample sensed;
+    ``currents_head``: the head of the delivered currents' message in the driver's layout."""
 
-    def __init__(self, p: plant.Plant, dt_s: float, hall_head: bytes, truth_head: bytes) -> None:
+    def __init__(self, p: plant.Plant, dt_s: float, hall_head: bytes, truth_head: bytes,
+                 currents_head: bytes) -> None:
         self.plant, self.dt_s = p, dt_s
         self.n_sub, self.h = plant.substeps(dt_s, p.config.max_substep_s)
         n = len(p.machine.sensors)
@@ -64,6 +66,17 @@ class PlantCycle:
         self._hk = p.hall.model.consts
         self._sense = Bound(sense_sample)
         self._step = Bound(step_and_sense)
+        self._currents_head = np.frombuffer(bytes(currents_head), dtype=np.uint8).copy()
+        self._currents = np.zeros(len(p.machine.coils))
+        self._read = Bound(cdr_compiled.read_values)
+
+    def read_currents(self, raw: bytes, reject_a: float):
+        """The delivered currents [A] of a message's bytes in the driver's layout (a copy), or
+        None: another layout, a non-finite value or one beyond ``reject_a``."""
+        if self._read(np.frombuffer(raw, dtype=np.uint8), self._currents_head, reject_a,
+                      self._currents):
+            return self._currents.copy()
+        return None
 
     def sense(self) -> None:
         """Sense the present state (the next noise row drawn)."""
@@ -93,10 +106,8 @@ def warm() -> None:
     graph: ``plant.warm``, the cycle and the currents' reader with the node's argument types."""
     plant.warm()
     p = plant.Plant(config=plant.PlantConfig(noise=True))
-    c = PlantCycle(p, 1e-3, bytes(4), bytes(16))
+    c = PlantCycle(p, 1e-3, bytes(4), bytes(16), bytes(4))
     c.sense()
     c.step_and_sense(p.trim_currents())
     c.truth_bytes(0, 0)
-    currents = np.zeros(len(p.machine.coils))
-    Bound(cdr_compiled.read_values)(np.zeros(4 + 8 * currents.size, dtype=np.uint8),
-                                    np.zeros(4, dtype=np.uint8), 2.0, currents)
+    c.read_currents(bytes(4 + 8 * len(p.machine.coils)), 2.0)

@@ -1,58 +1,21 @@
 """The ``plant`` node: integrates the simulated machine and publishes what its sensors see.
 
-Publishes ``hall_voltages`` (Float64MultiArray, label "hall", order = parameter
-``sensor_names``) and ``pose/truth``; takes ``coil_currents`` (the 14 delivered currents).
-
-Modes (parameter ``mode``):
-- ``realtime``: a wall-clock timer at ``rate_hz``; each tick publishes the sample of the present
-  state, then advances one period with the latest delivered currents held (the command computed
-  from a sample acts from the next tick: one sample of computation delay, as the offline loop).
-  The simulated plant never outruns the loop: a tick at which the last sample has not been
-  answered yet (no delivered-current message since) waits for the answer, at most until
-  ``answer_timeout_s`` after that sample, and publishes the moment it arrives (a wait on the
-  input subscription, no polling: a skipped tick would cost a whole period, halving the rate);
-  on a busy machine the simulation then runs slower than the wall clock instead of adding delay
-  to the loop. A real plant cannot wait; a simulator should not lie. ``late_ticks`` counts the
-  ticks that had to wait.
-- ``lockstep``: the plant owns ``/clock``. It publishes a sample, waits for the delivered-current
-  message that answers it, advances one period (with the currents of the previous answer, the
-  same one-sample delay), publishes the clock and the next sample. Nothing depends on wall time,
-  so two runs with one seed produce identical data; run the other nodes with use_sim_time.
-  Because the step uses the previous answer, the plant takes it (and draws the next sample) as
-  soon as a sample is out, while the loop computes the answer: the answer is met by a sample
-  ready to publish, and the step is off the loop's critical path (the same data, in the same
-  order of noise draws).
-  Scenario events (maglev_ros.events: a parameter at a plant time) are applied before the
-  sample of their time is sensed. With ``lockstep_horizon`` (``maglev scenario run``), the
-  plant neither senses nor publishes a sample later than the newest ``scenario/horizon`` time:
-  the runner's flow control, which keeps the plant within reach of its recorder and stops it
-  where the scenario must wait for a condition. Nothing here depends on wall time: a sample that
-  gets no answer within ``lockstep_stall_s`` of wall time is published again once (the same
-  bytes; the controller answers a sample once) without the horizon, and then, or at once with
-  it, the plant reports the stall at ERROR and keeps waiting: time never goes on without the
-  loop, so a run either is exact or says why it stopped.
-
-Loop timing (both modes): the plant knows when it published sample k and when the
-delivered-current message answering it arrived (the rmw's reception timestamp, so the figure does
-not depend on when the plant looks). Sample k is answered by the first delivered-current message
-received after it was published (the loop is one-to-one: one sample, one command, one answer;
-the plant publishes no new sample before the answer, or ``answer_timeout_s``). The answer is
-on time when it arrived less than one period after the sample, i.e. before the next sample is
-due. ``/diagnostics`` reports, per 1 s report, ``answer_latency_p50_us`` / ``_p99_us`` /
-``_max_us``, ``on_time_pct`` and ``unanswered_samples``. With the environment variable
-``MAGLEV_PLANT_TIMING_FILE`` set to a path, the node also keeps every sample's publish time and
-answer latency [ns] (-1: no answer) and writes them there (``numpy.save``, an n x 2 int64 array)
-when it is destroyed; ``maglev bench`` reads it.
-
-The body starts resting on its stops. Parameters are read at start-up.
+Publishes ``hall_voltages`` (Float64MultiArray, label "hall", order = ``sensor_names``),
+``pose/truth`` and, in lockstep, ``/clock``; takes ``coil_currents`` (the 14 delivered
+currents). ``mode`` realtime: a wall-clock tick publishes the present sample, then advances one
+period with the latest currents held; a tick whose last sample is unanswered waits for the
+answer (an event of the executor, at most ``answer_timeout_s``). ``mode`` lockstep: the plant
+owns the time and steps once per answer, so runs with one seed repeat exactly. The answer
+timing (``answer_timing``) goes to /diagnostics and, with ``MAGLEV_PLANT_TIMING_FILE``, to a
+file for ``maglev bench``. Parameters (``plant_parameters``) are read at start-up. The whole
+contract: docs/interface.md, "Plant".
 """
 
 from __future__ import annotations
 
 import os
 import time
-from array import array
-from typing import NamedTuple, Optional
+from typing import Optional
 
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
@@ -66,150 +29,16 @@ from maglev_sim import hall_faults, lockstep, plant_cycle
 from maglev_sim import plant as plant_core
 from maglev_ros import cdr, cdr_compiled, contract, diagnostics, event_link, node_main
 from maglev_ros import rclpy_adapter
-from maglev_ros.parameters import READ_ONLY, STARTUP, Parameter, ParameterSpec
 from maglev_description.compiled import Bound
 from maglev_description.machine import DEFAULT, COIL_NAMES
-from maglev_sim.linear_plant import LinearPlant
-from maglev_sim.plant import DivergenceError, Plant, PlantConfig
+from maglev_sim.answer_timing import AnswerTiming
+from maglev_sim.plant import DivergenceError, Plant
+from maglev_sim.plant_parameters import SPEC, check_runtime, make_plant
 
-MODES = ("realtime", "lockstep")
-MODELS = ("nonlinear", "linear", "paper")
-
-#: Values of ``fault.clock``.
-CLOCK_FAULTS = ("none", "lost")
 #: Lockstep start: how long the loop may take to connect before the plant says what it waits
 #: for [s] of wall time (a start-up takes about a second; a reader whose QoS cannot match
 #: holds the start for good).
 LINKS_QUIET_S = 3.0
-
-#: The plant's parameters (maglev_ros.parameters; the YAML file's ``plant`` section). All are
-#: read at start-up: the node refuses a change at run time.
-SPEC = ParameterSpec([
-    Parameter("mode", "realtime", "realtime (wall-clock timer) | lockstep (publishes /clock, "
-              "one step per delivered current message)", choices=MODES, when=STARTUP),
-    Parameter("rate_hz", 1000.0, "integration and publishing rate; the step is 1/rate_hz",
-              unit="Hz", low=0.0, low_open=True, when=STARTUP),
-    Parameter("model", "nonlinear", "nonlinear (6-DOF, field model) | linear (Eq. 47-52, "
-              "Table 3) | paper (Eq. 53-58)", choices=MODELS, when=STARTUP),
-    Parameter("field_model", "coaxial", "coaxial (accurate) | layered (the paper's layered "
-              "dipole); nonlinear only", choices=("coaxial", "layered"), when=STARTUP),
-    Parameter("drive", "voltage", "voltage (the paper's amplifiers: back-EMF damping) | "
-              "current (ideal)", choices=("voltage", "current"), when=STARTUP),
-    Parameter("noise.enabled", True, "Gaussian Hall noise, sigma 3.33 mV", when=STARTUP),
-    Parameter("noise.seed", 0, "seed of the Hall noise", low=0, when=STARTUP),
-    Parameter("current_reject_a", 10.0, "a delivered-current message with |i| above this is "
-              "dropped", unit="A", low=0.0, low_open=True, when=STARTUP),
-    Parameter("lockstep_stall_s", 0.5, "lockstep: wall time before an unanswered sample is "
-              "published again, then reported as a stall", unit="s", low=0.0, low_open=True, when=STARTUP),
-    Parameter("answer_timeout_s", 0.02, "realtime: a tick waits for the answer (a "
-              "delivered-current message) to the last sample at most this long, so the loop "
-              "keeps its one sample of delay when the machine is busy", unit="s", low=0.0,
-              low_open=True, when=STARTUP),
-    Parameter("amplifier_off_s", 0.1, "realtime: with no delivered-current message for this "
-              "long the amplifiers are off (their driver is gone): the coils carry 0 A",
-              unit="s", low=0.0, low_open=True, when=STARTUP),
-    Parameter("lockstep_wait_subscribers", 0, "lockstep: the first step waits until "
-              "pose/truth has this many subscribers (a recorder or test probe that must see "
-              "every step; 0: only the loop)", low=0, when=STARTUP),
-    Parameter("lockstep_horizon", False, "lockstep: sense and publish no sample later than the "
-              "newest scenario/horizon time (maglev scenario run's flow control; false: run "
-              "free)", when=STARTUP),
-    *[Parameter(f"fault.hall.{name}", "none", f"injected fault of Hall sensor {name}: "
-                "none, stuck (frozen), dead (at the + rail), noisy (10x the noise), jump "
-                f"(+{hall_faults.JUMP_V:g} V); from the next sample on", choices=hall_faults.MODES)
-      for name in DEFAULT.sensor_names],
-    Parameter("fault.clock", "none", "lockstep: injected loss of /clock: none, lost (the "
-              "samples go on without their /clock messages; cleared, the unanswered sample is "
-              "published again with its clock)", choices=CLOCK_FAULTS),
-    Parameter("disturbance.force", [0.0, 0.0, 0.0], "external force on the body at its "
-              "centre of mass, base frame (x, y, z); a payload of mass m placed on it: "
-              "[0, 0, -m g]; from the next step on", unit="N"),
-    Parameter("disturbance.torque", [0.0, 0.0, 0.0], "external torque on the body about its "
-              "centre of mass, base frame (x, y, z); from the next step on", unit="N m"),
-    Parameter("sensor_names", list(DEFAULT.sensor_names), "Hall sensors, in the order of "
-              "hall_voltages", when=READ_ONLY),
-    Parameter("coil_names", list(COIL_NAMES), "coils, in the order of coil_currents",
-              when=READ_ONLY),
-    node_main.realtime_priority_row("plant"),
-])
-
-
-class AnswerTiming:
-    """Publish-to-answer latency of the samples (module docstring, "Loop timing")."""
-
-    def __init__(self, period_s: float, keep: bool = False) -> None:
-        self.period_ns = int(round(period_s * 1e9))
-        self.pending_ns = None  # publish time of the unanswered sample
-        self.keep = keep
-        self.t_pub = array("q")
-        self.latency = array("q")
-        self.window: list = []
-        self.window_unanswered = 0
-
-    def published(self, t_ns: int) -> None:
-        if self.pending_ns is not None:  # the last sample got no answer
-            self.window_unanswered += 1
-            if self.keep:
-                self.latency.append(-1)
-        self.pending_ns = t_ns
-        if self.keep:
-            self.t_pub.append(t_ns)
-
-    def answered(self, received_ns: int) -> None:
-        t = self.pending_ns
-        if t is None or received_ns < t:
-            return  # not an answer to the pending sample
-        self.pending_ns = None
-        lat = received_ns - t
-        self.window.append(lat)
-        if self.keep:
-            self.latency.append(lat)
-
-    def values(self):
-        """Figures of the samples answered since the last call; starts a new window."""
-        w = sorted(self.window)
-        n = len(w) + self.window_unanswered
-        out = {"answered_samples": len(w), "unanswered_samples": self.window_unanswered}
-        if w:
-            on_time = sum(1 for v in w if v < self.period_ns)
-            p99 = w[min(len(w) - 1, (99 * len(w)) // 100)]
-            out.update({"answer_latency_p50_us": f"{w[len(w) // 2] * 1e-3:.1f}",
-                        "answer_latency_p99_us": f"{p99 * 1e-3:.1f}",
-                        "answer_latency_max_us": f"{w[-1] * 1e-3:.1f}",
-                        "on_time_pct": f"{100.0 * on_time / n:.2f}"})
-        self.window = []
-        self.window_unanswered = 0
-        return out
-
-    def save(self, path: str) -> None:
-        n = len(self.t_pub)
-        lat = list(self.latency) + [-1] * (n - len(self.latency))
-        np.save(path, np.column_stack([np.frombuffer(self.t_pub, dtype=np.int64),
-                                       np.array(lat[:n], dtype=np.int64)])
-                if n else np.zeros((0, 2), dtype=np.int64))
-
-
-def make_plant(model: str, field_model: str, drive: str, noise: bool, seed: int):
-    """The simulated machine for the node's parameters."""
-    if model == "nonlinear":
-        return Plant(DEFAULT, PlantConfig(field_model=field_model, drive=drive, noise=noise,
-                                          seed=seed))
-    if model in ("linear", "paper"):
-        return LinearPlant(DEFAULT, "default" if model == "linear" else "paper", noise=noise,
-                           seed=seed)
-    raise ValueError(f"model = {model!r} is invalid: allowed {MODELS}")
-
-
-class _Sample(NamedTuple):
-    """A lockstep sample ready to publish: its time [ns], /clock, Hall and truth CDR bytes,
-    and the truth pose (x, y, z, roll, pitch, yaw)."""
-
-    ns: int
-    clock: bytes
-    hall: bytes
-    truth: bytes
-    pose: np.ndarray
-
 
 class PlantNode(Node):
     def __init__(self, **kwargs):
@@ -261,12 +90,7 @@ class PlantNode(Node):
             n_hall = len(DEFAULT.sensors)
             self.cycle = plant_cycle.PlantCycle(
                 self.plant, self.dt, self._hall_msg.encode([0.0] * n_hall)[:-8 * n_hall],
-                self._truth.encode(np.zeros(6), 0, 0)[:-56])
-            self._currents_head = np.frombuffer(
-                self._currents_layout.encode([0.0] * self.n_coils)[:-8 * self.n_coils],
-                dtype=np.uint8).copy()
-            self._currents_read = np.zeros(self.n_coils)
-            self._read_values = Bound(cdr_compiled.read_values)
+                self._truth.encode(np.zeros(6), 0, 0)[:-56], self._currents_layout.head)
             self.cycle.sense()
 
         quiet = PublisherEventCallbacks(use_default_callbacks=False)  # no QoS-event waitables
@@ -315,22 +139,11 @@ class PlantNode(Node):
     def _on_set_parameters(self, params):
         """The injected faults (``fault.*``) and the disturbance (``disturbance.*``) change at
         any time, from the next sample (step) on; the rest is read at start-up."""
-        fixed = [p.name for p in params
-                 if not p.name.startswith(("fault.", "disturbance."))]
-        if fixed:
-            return SetParametersResult(successful=False, reason=f"{', '.join(fixed)}: the plant "
-                                       "reads its parameters at start-up; restart the node to "
-                                       "change them")
         try:
-            for p in params:
-                SPEC.value(p.name, p.value)
+            check_runtime({p.name: p.value for p in params}, self.mode)
         except (KeyError, ValueError) as err:
             return SetParametersResult(successful=False, reason=str(err))
         clock = [p.value for p in params if p.name == "fault.clock"]
-        if clock and clock[-1] != "none" and self.mode != "lockstep":
-            return SetParametersResult(successful=False, reason=(
-                f"fault.clock = {clock[-1]!r}: only in lockstep (on the system clock the plant "
-                "publishes no /clock)"))
         dist = {p.name: p.value for p in params if p.name.startswith("disturbance.")}
         if dist:
             force = dist.get("disturbance.force", self.plant.disturbance[:3].tolist())
@@ -474,10 +287,9 @@ class PlantNode(Node):
         """The delivered currents [A] of the message's bytes (the driver's layout, read in
         compiled code; any other bytes through cdr.read_raw_array, which says what is wrong):
         14 finite values within current_reject_a, else ValueError."""
-        if self.cycle is not None and self._read_values(
-                np.frombuffer(raw, dtype=np.uint8), self._currents_head, self.reject_a,
-                self._currents_read):
-            return self._currents_read.copy()
+        currents = None if self.cycle is None else self.cycle.read_currents(raw, self.reject_a)
+        if currents is not None:
+            return currents
         return np.array(cdr.read_raw_array(raw, self.n_coils, "coil_currents",
                                            max_abs=self.reject_a, layout=self._currents_layout))
 
@@ -510,10 +322,10 @@ class PlantNode(Node):
         self.stats.tick(time.monotonic(), time.perf_counter() - t0)
         return True
 
-    def _sense(self) -> _Sample:
+    def _sense(self) -> lockstep.Sample:
         """Lockstep: the sample of the present state, as the bytes to publish."""
         hall, truth, pose = self._sample_bytes(self.sim_ns)
-        return _Sample(self.sim_ns, cdr.encode_clock(self.sim_ns), hall, truth, pose)
+        return lockstep.Sample(self.sim_ns, cdr.encode_clock(self.sim_ns), hall, truth, pose)
 
     def _prepare(self) -> bool:
         """Lockstep: sense the sample of the present time, its events applied first, unless
