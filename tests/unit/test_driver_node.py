@@ -307,7 +307,7 @@ def test_inactive_driver_delivers_zeros_and_active_follows_the_command(rig):
     assert rig.change_state(Transition.TRANSITION_DEACTIVATE)
     np.testing.assert_array_equal(currents(rig.cycle(command(G=0.5))), np.zeros(N))
     assert rig.change_state(Transition.TRANSITION_CLEANUP)
-    assert rig.state().id == State.PRIMARY_STATE_UNCONFIGURED and rig.driver.bank is None
+    assert rig.state().id == State.PRIMARY_STATE_UNCONFIGURED and rig.driver.core.bank is None
 
 
 def test_a_command_is_reached_within_a_few_cycles_and_clamped_at_the_limit(rig):
@@ -321,7 +321,7 @@ def test_a_command_is_reached_within_a_few_cycles_and_clamped_at_the_limit(rig):
     assert rig.driver.commands_rejected == 0
     # commands in the controller's layout are answered by the compiled cycle (driver_cycle)
     d = rig.driver
-    assert d.compiled_cycles == d.published_count - d.timer_publishes > 4
+    assert d.core.compiled_cycles == d.published_count - d.timer_publishes > 4
 
 
 # --- garbage commands ---------------------------------------------------------------------------
@@ -345,10 +345,10 @@ def test_garbage_commands_are_dropped_counted_and_the_last_good_one_stays(rig):
                               "the rejected count")
     assert values(st)["last_rejected"]
     # The watchdog is fed by good commands only: garbage for a timeout trips it.
-    assert rig.driver.watchdog.state == "armed"
+    assert rig.driver.core.watchdog.state == "armed"
     for _ in range(25):
         rig.cycle(command(G=math.nan))
-    assert rig.driver.watchdog.tripped
+    assert rig.driver.core.watchdog.tripped
 
 
 # --- the watchdog -------------------------------------------------------------------------------
@@ -380,7 +380,7 @@ def test_watchdog_ramps_to_zero_when_commands_stop_and_stays_latched(rig):
     # the trip is seen within a millisecond of 20 ms (timer order on simulated time), so the
     # outputs are exactly zero from 122 ms on: 100 ms after the trip
     assert g[120] <= 0.011 and all(g[k] == 0.0 for k in range(122, 141))
-    assert rig.driver.watchdog.tripped and rig.driver.bank.state == "open"
+    assert rig.driver.core.watchdog.tripped and rig.driver.core.bank.state == "open"
     st = rig.wait_diagnostics(lambda v: v["watchdog_state"] == "tripped", "the trip")
     assert level(st) == 2 and "no valid command" in values(st)["watchdog_reason"]
     assert "no valid command" in st.message
@@ -391,7 +391,7 @@ def test_watchdog_ramps_to_zero_when_commands_stop_and_stays_latched(rig):
     # activating it again clears the trip.
     assert rig.state().label == "inactive"
     assert rig.change_state(Transition.TRANSITION_ACTIVATE)
-    assert rig.driver.watchdog.state == "idle"
+    assert rig.driver.core.watchdog.state == "idle"
     assert settle(rig, good)[G] == pytest.approx(0.5, abs=1e-6)
     st = rig.wait_diagnostics(lambda v: v["watchdog_state"] == "armed", "a re-armed watchdog")
     assert level(st) == 0
@@ -405,13 +405,13 @@ def test_a_gap_in_zero_commands_is_no_trip_and_the_driver_stays_active(rig):
         msg = rig.step_clock()
         if msg is not None:
             np.testing.assert_array_equal(currents(msg), np.zeros(N))
-    assert not rig.driver.watchdog.tripped and rig.driver.watchdog.zero_gaps == 1
+    assert not rig.driver.core.watchdog.tripped and rig.driver.core.watchdog.zero_gaps == 1
     st = rig.wait_diagnostics(lambda v: v["zero_command_gaps"] == "1", "the gap counted")
     assert level(st) == 0 and "0 A" in values(st)["last_zero_command_gap"]
     assert rig.state().label == "active"
     good = command(G=0.5)  # the next commands pass at once: supervised again
     assert settle(rig, good)[G] == pytest.approx(0.5, abs=1e-6)
-    assert rig.driver.watchdog.state == "armed"
+    assert rig.driver.core.watchdog.state == "armed"
 
 
 def test_active_without_any_command_publishes_zeros_from_the_timer(rig):
@@ -420,7 +420,7 @@ def test_active_without_any_command_publishes_zeros_from_the_timer(rig):
         msg = rig.step_clock()
         assert msg is not None
         np.testing.assert_array_equal(currents(msg), np.zeros(N))
-    assert rig.driver.watchdog.state == "idle"  # nothing to supervise before the first command
+    assert rig.driver.core.watchdog.state == "idle"  # nothing to supervise before the first command
 
 
 def test_a_clock_jumping_back_does_not_break_the_cycle(rig):
@@ -430,7 +430,7 @@ def test_a_clock_jumping_back_does_not_break_the_cycle(rig):
     rig.set_clock(T0 - 500 * MS)  # e.g. a restarted simulation
     for _ in range(30):
         assert currents(rig.cycle(good))[G] == pytest.approx(0.5, abs=1e-6)
-    assert rig.driver.watchdog.state == "armed" and rig.driver.last_error == ""
+    assert rig.driver.core.watchdog.state == "armed" and rig.driver.last_error == ""
 
 
 def test_a_command_that_overtook_its_clock_message_is_applied_at_the_clock_time(
@@ -445,7 +445,7 @@ def test_a_command_that_overtook_its_clock_message_is_applied_at_the_clock_time(
     rig.activate()
     rig.cycle(command())  # the first command after activate starts the amplifiers' time
     clock_first = [currents(rig.cycle(command(G=0.5)))[G] for _ in range(4)]
-    waiting = rig.driver.clock_catch_up
+    waiting = rig.driver.loop.clock
     command_first = []
     for _ in range(4):
         before, t_next = waiting.waits, rig.t_ns + MS
@@ -484,14 +484,14 @@ def test_a_registered_backend_is_used_and_its_fault_latches_until_reactivation(c
     r = Rig(context, overrides=[Parameter("backend", value="test_hot")])
     try:
         r.activate()
-        assert isinstance(r.driver.bank, SimulatedAmplifierBank)
-        assert r.driver.bank.config.max_temperature_c == 30.0
+        assert isinstance(r.driver.core.bank, SimulatedAmplifierBank)
+        assert r.driver.core.bank.config.max_temperature_c == 30.0
         for _ in range(5):
             out = currents(r.cycle(command(G=5.0)))
         np.testing.assert_array_equal(out, np.zeros(N))  # over-temperature: outputs off
         st = r.wait_diagnostics(lambda v: v["amplifier_fault"] != "", "the amplifier fault")
         assert level(st) == 2 and "over-temperature" in st.message
-        assert r.driver.watchdog.tripped and "amplifier fault" in r.driver.watchdog.reason
+        assert r.driver.core.watchdog.tripped and "amplifier fault" in r.driver.core.watchdog.reason
         # Re-activation is refused while the coil is hot, with the reason ...
         assert r.change_state(Transition.TRANSITION_DEACTIVATE)
         assert not r.change_state(Transition.TRANSITION_ACTIVATE)
@@ -565,20 +565,20 @@ def test_a_stall_of_the_driver_itself_is_no_trip_but_silence_while_it_runs_is(co
         for _ in range(5):
             out = currents(r.send(good))
         assert out[G] > 0.1  # energised: a gap is no zero gap
-        assert not r.driver.watchdog.tripped, r.driver.watchdog.reason  # before the stall
+        assert not r.driver.core.watchdog.tripped, r.driver.core.watchdog.reason  # before the stall
         time.sleep(2 * timeout_s)  # the driver does not run ...
         r.cmd_pub.publish(array_msg(good, "coil"))  # ... while a command waits for it
         time.sleep(0.2)  # delivered into the driver's queue (loopback)
         before = r.driver.commands_received
         r.spin_until(lambda: r.driver.commands_received > before, "the queued command")
         assert r.driver.own_stalls_skipped >= 1, "the timers came first and judged nothing"
-        assert not r.driver.watchdog.tripped, r.driver.watchdog.reason
-        assert r.driver.watchdog.state == "armed"
+        assert not r.driver.core.watchdog.tripped, r.driver.core.watchdog.reason
+        assert r.driver.core.watchdog.state == "armed"
         # silence while the driver runs: tripped within the timeout (+ a watch period)
         # (each spin_once returns after one callback, and the 1 kHz timer runs: 0.5 s is some
         # 500 of them)
-        r.spin_until(lambda: r.driver.watchdog.tripped, "the trip", max_iterations=40_000)
-        assert "no valid command" in r.driver.watchdog.reason
+        r.spin_until(lambda: r.driver.core.watchdog.tripped, "the trip", max_iterations=40_000)
+        assert "no valid command" in r.driver.core.watchdog.reason
         assert r.driver.own_stalls_skipped == 1
     finally:
         r.close()

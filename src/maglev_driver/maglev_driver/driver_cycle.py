@@ -52,10 +52,19 @@ def drive_and_answer(bank, driving, commands, dt, channels, limit, delivered, an
         return OVER_TEMPERATURE
     if channel_check.check_record(bank.command, bank.current, channels):
         return CHANNEL_FAULT
+    clip_and_write(bank.current, limit, delivered, answer, info)
+    return ANSWERED
+
+
+@njit(cache=True)
+def clip_and_write(current, limit, delivered, answer, info):
+    """The answer to the controller, once for every path: ``current`` [A] with a non-finite
+    value as 0 A, clipped to +-limit [A], into ``delivered`` and the answer's bytes ``answer``;
+    ``info`` NONFINITE and DELIVERED_MAX as named above."""
     nonfinite = 0.0
     peak = 0.0
     for k in range(delivered.shape[0]):
-        v = bank.current[k]
+        v = current[k]
         if not math.isfinite(v):
             v = 0.0
             nonfinite = 1.0
@@ -65,7 +74,6 @@ def drive_and_answer(bank, driving, commands, dt, channels, limit, delivered, an
     info[NONFINITE] = nonfinite
     info[DELIVERED_MAX] = peak
     cdr_compiled.write_values(delivered, answer)
-    return ANSWERED
 
 
 class CommandToAnswer:
@@ -80,6 +88,7 @@ class CommandToAnswer:
         self.info = np.zeros(3)
         self._read = Bound(cdr_compiled.read_values)
         self._drive = Bound(drive_and_answer)
+        self._clip = Bound(clip_and_write)
 
     def read(self, raw: bytes, reject_a: float):
         """The command's values (a fresh array) when ``raw`` is the layout and every value lies
@@ -99,6 +108,13 @@ class CommandToAnswer:
         """The answer's CDR bytes the last ANSWERED call wrote."""
         return self.answer.tobytes()
 
+    def answer_of(self, currents: np.ndarray, limit_a: float) -> bytes:
+        """The answer's CDR bytes for the delivered ``currents`` [A] (``clip_and_write``; a path
+        other than ``drive``'s: a trip's ramp, a latched channel, a backend without a record)."""
+        self._clip(np.asarray(currents, dtype=np.float64), limit_a, self.delivered, self.answer,
+                   self.info)
+        return self.answer.tobytes()
+
 
 def warm() -> None:
     """Compile (or load from numba's cache) what the driver node calls, before it joins the
@@ -113,3 +129,4 @@ def warm() -> None:
     cycle = CommandToAnswer(head, np.zeros(4 + 8 * n, dtype=np.uint8), n)
     cmd = cycle.read(head.tobytes() + np.zeros(n).tobytes(), 5.0)
     cycle.drive(bank, channel_check.ChannelCheck(bank.coil_names), cmd, 1e-3, 2.0)
+    cycle.answer_of(np.zeros(n), 2.0)
