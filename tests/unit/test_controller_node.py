@@ -433,7 +433,7 @@ def test_a_sample_that_overtook_its_clock_waits_for_it_is_stamped_with_it_and_an
     t1 = 1_000_000_000
     rig.publish_clock(t1)
     rig.cycle()
-    waiting = rig.node.clock_catch_up
+    waiting = rig.node.loop.clock
 
     def publish_the_clock_once_the_controller_waits():
         for _ in range(30_000):
