@@ -401,7 +401,7 @@ def test_one_cycle_per_hall_sample(rig):
     assert pose[2] == pytest.approx(-1.52e-3, abs=2e-5)  # on the stops
     assert rig.node.counts["cycles"] == 5
     # samples in the plant's layout run the node's cycle in compiled code (node_cycle)
-    assert rig.node.compiled_cycles == 5
+    assert rig.node.core.compiled_cycles == 5
 
 
 def test_a_sample_published_again_at_the_same_time_is_not_answered_twice(make_rig):
@@ -481,7 +481,7 @@ def test_wrong_length_and_nan_hall_messages_do_not_crash_and_are_counted(rig):
     held = rig.unusable(REST[:-1] + [18.0])  # y2 at its rail: answered, no pose
     assert list(held.data) == [0.0] * 14  # idle: the efforts held are none
     assert rig.node.counts["invalid_estimates"] == 1
-    assert "y2" in rig.node._last_invalid_reason and "rail" in rig.node._last_invalid_reason
+    assert "y2" in rig.node.core.last_invalid_reason and "rail" in rig.node.core.last_invalid_reason
     rig.cycle()
     # a reference for each answered sample, a pose for the usable one only
     rig.spin_until(lambda: len(rig.refs) == 2, "a reference for each answered sample")

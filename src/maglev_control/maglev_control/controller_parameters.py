@@ -215,3 +215,21 @@ def plan(c: Controller, params) -> Plan:
         except ControllerStateError as err:
             raise ValueError(str(err)) from None
     return Plan(setpoint, gains, timing, stale, law, lqg)
+
+
+def apply(p: Plan, c: Controller, stale) -> None:
+    """Carry out a checked request ``p`` on the controller ``c`` and its stale-stream check
+    ``stale`` (``supervision.StaleStream``): the model-based law's configuration first, then
+    the law, the set-points, the gains and the timing."""
+    if p.lqg is not None:
+        c.set_lqg(p.lqg)
+    if p.law is not None:
+        c.set_law(p.law)
+    if p.setpoint:
+        c.set_setpoint(p.setpoint)
+    for axis, g in p.gains.items():
+        c.set_gains(axis, g)
+    if p.timing:
+        c.set_timing(**p.timing)
+    if p.stale_timeout_s is not None:
+        stale.timeout_s = p.stale_timeout_s

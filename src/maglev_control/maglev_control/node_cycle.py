@@ -80,6 +80,12 @@ class CycleOutputs:
         self._write(cs.pose, cs.estimate, cs.reference, cs.applied, self._scratch, self.pose,
                     self.estimate, self.reference, self.efforts)
 
+    def stamped(self, buffer: np.ndarray, t_ns: int) -> bytes:
+        """The bytes of one of the poses written (``pose``, ``estimate``, ``reference``),
+        stamped ``t_ns`` [ns]."""
+        sec, nsec = divmod(t_ns, 1_000_000_000)
+        return cdr_compiled.stamped(buffer, sec, nsec)
+
 
 class SampleToCommand:
     """``sample_to_command`` for a controller, its sensor check, the sample's layout (``head``,
@@ -95,6 +101,7 @@ class SampleToCommand:
         self.volts = np.zeros(len(check.names))
         self.command = command
         self._read = Bound(cdr_compiled.read_values)
+        self._write = Bound(cdr_compiled.write_values)
         self._call = Bound(sample_to_command)
 
     def applies(self) -> bool:
@@ -122,6 +129,12 @@ class SampleToCommand:
         """The command's CDR bytes the last cycle wrote."""
         return self.command.tobytes()
 
+    def command_of(self, currents: np.ndarray) -> bytes:
+        """The command's CDR bytes for ``currents`` [A] (a cycle the compiled call did not
+        run: another layout, a failed sensor, the release fade without samples)."""
+        self._write(np.ascontiguousarray(currents, dtype=np.float64), self.command)
+        return self.command.tobytes()
+
 
 def warm() -> None:
     """Compile (or load from numba's cache) what the controller node calls, before it joins
@@ -138,6 +151,7 @@ def warm() -> None:
                           np.zeros(4 + 8 * len(c.state.currents), dtype=np.uint8))
     stc.read(raw)
     stc(c.config.period_s)
+    stc.command_of(c.state.currents)
     out = CycleOutputs(bytes(16), np.zeros(4 + 8 * len(c.state.applied), dtype=np.uint8))
     out.write(c.state)
     cdr_compiled.stamped(out.pose, 0, 0)
