@@ -209,3 +209,16 @@ def test_the_checks_find_a_cycle_through_a_function_level_import_and_a_wrong_arr
     internal = {n: {d for d in ds if d in mods} for n, ds in edges.items()}
     assert cycles(internal) == [["maglev_tools.matrix", "maglev_tools.rows"]]
     assert wrong_arrows(arrows(edges, mods)) == {"maglev_sim": ["maglev_control"]}
+
+
+#: The longest a node module may be: a node is its core's adapter (its table, its services,
+#: its timers), its cycle the loop skeleton's and its core's (maglev_ros.sample_loop).
+NODE_LINES = 450
+
+
+def test_every_node_module_is_an_adapter_of_at_most_450_lines(product):
+    _, mods = product
+    nodes = {n: p for n, p in mods.items() if p.name.endswith("_node.py")}
+    assert len(nodes) == 3
+    long = {n: len(p.read_text().splitlines()) for n, p in nodes.items()}
+    assert {n: k for n, k in long.items() if k > NODE_LINES} == {}

@@ -426,18 +426,10 @@ class ControllerNode(Node):
         return level, message, values
 
 
-#: The controller as a component of a process (maglev_ros.container, ``main``).
+#: The controller as a component of a process (maglev_ros.container), and alone in one
+#: (``main``; ``run``, the console script).
 COMPONENT = node_main.Component(ControllerNode, node_cycle.warm)
-
-
-def main(args=None) -> int:
-    return node_main.run_node(COMPONENT.factory, args, warm=COMPONENT.warm)
-
-
-def run() -> None:
-    """The console script (`ros2 run`, the launch file): ``main``, then the end of the process
-    without the C exit handlers (maglev_ros.node_main.exit_process)."""
-    node_main.exit_process(main())
+main, run = COMPONENT.main, COMPONENT.run
 
 
 if __name__ == "__main__":

@@ -52,6 +52,15 @@ class Component(NamedTuple):
     factory: Callable[..., object]
     warm: Optional[Callable[[], None]] = None
 
+    def main(self, args=None) -> int:
+        """The node alone in its process (``ros2 run``): ``run_node``."""
+        return run_node(self.factory, args, warm=self.warm)
+
+    def run(self) -> None:
+        """The console script (``ros2 run``, the launch file): ``main``, then the end of the
+        process without the C exit handlers (``exit_process``)."""
+        exit_process(self.main())
+
 
 def run_node(factory, args=None, warm=None) -> int:
     """Run the node ``factory()`` builds until Ctrl-C, SIGTERM or the end of its starter: the

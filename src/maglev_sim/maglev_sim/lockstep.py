@@ -25,6 +25,9 @@ START = "start"    # publish the first sample
 CLOCK = "clock"    # not started: publish the clock of time 0 again
 RESEND = "resend"  # publish the unanswered sample again (the same bytes)
 STALL = "stall"    # report the stall at ERROR
+#: How long the loop may take to connect before the plant says what it waits for [s] of wall
+#: time (a start-up takes about a second; a reader whose QoS cannot match holds the start).
+LINKS_QUIET_S = 3.0
 
 
 class Sample(NamedTuple):

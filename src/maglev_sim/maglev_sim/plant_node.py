@@ -1,14 +1,10 @@
-"""The ``plant`` node: integrates the simulated machine and publishes what its sensors see.
-
-Publishes ``hall_voltages`` (Float64MultiArray, label "hall", order = ``sensor_names``),
-``pose/truth`` and, in lockstep, ``/clock``; takes ``coil_currents`` (the 14 delivered
-currents). ``mode`` realtime: a wall-clock tick publishes the present sample, then advances one
-period with the latest currents held; a tick whose last sample is unanswered waits for the
-answer (an event of the executor, at most ``answer_timeout_s``). ``mode`` lockstep: the plant
-owns the time and steps once per answer, so runs with one seed repeat exactly. The answer
-timing (``answer_timing``) goes to /diagnostics and, with ``MAGLEV_PLANT_TIMING_FILE``, to a
-file for ``maglev bench``. Parameters (``plant_parameters``) are read at start-up. The whole
-contract: docs/interface.md, "Plant".
+"""The ``plant`` node: integrates the simulated machine and publishes what its sensors see:
+``hall_voltages`` (label "hall", order ``sensor_names``), ``pose/truth`` and, in lockstep,
+``/clock``; it takes ``coil_currents``. Real time: a wall-clock tick publishes the present
+sample, then steps with the latest currents held, and waits (as an executor event) for a late
+answer. Lockstep: the plant owns the time and steps once per answer, so runs with one seed
+repeat exactly. Parameters: ``plant_parameters``; the answer timing: ``answer_timing``. The
+whole contract: docs/interface.md, "Plant".
 """
 
 from __future__ import annotations
@@ -27,20 +23,17 @@ from geometry_msgs.msg import PoseStamped
 
 from maglev_sim import hall_faults, lockstep, plant_cycle
 from maglev_sim import plant as plant_core
-from maglev_ros import cdr, cdr_compiled, contract, diagnostics, event_link, node_main
-from maglev_ros import rclpy_adapter
-from maglev_description.compiled import Bound
+from maglev_ros import cdr, contract, diagnostics, event_link, node_main, rclpy_adapter
 from maglev_description.machine import DEFAULT, COIL_NAMES
 from maglev_sim.answer_timing import AnswerTiming
 from maglev_sim.plant import DivergenceError, Plant
 from maglev_sim.plant_parameters import SPEC, check_runtime, make_plant
 
-#: Lockstep start: how long the loop may take to connect before the plant says what it waits
-#: for [s] of wall time (a start-up takes about a second; a reader whose QoS cannot match
-#: holds the start for good).
-LINKS_QUIET_S = 3.0
+
 
 class PlantNode(Node):
+    """See the module docstring. ``kwargs`` go to ``rclpy.node.Node``."""
+
     def __init__(self, **kwargs):
         super().__init__("plant", namespace=contract.NAMESPACE, **kwargs)
         SPEC.declare(self)
@@ -386,7 +379,7 @@ class PlantNode(Node):
             if self._links_since is None:
                 self._links_since = now
             if (not connected and missing != self._links_missing
-                    and now - self._links_since > LINKS_QUIET_S):
+                    and now - self._links_since > lockstep.LINKS_QUIET_S):
                 self._links_missing = missing  # said once per change, after a quiet while
                 self.get_logger().warning(f"lockstep: waiting for the loop to connect: "
                                           f"{missing}")
@@ -437,18 +430,10 @@ class PlantNode(Node):
         self.report.publish(level, msg, values)
 
 
-#: The plant as a component of a process (maglev_ros.container, ``main``).
+#: The plant as a component of a process (maglev_ros.container), and alone in one
+#: (``main``; ``run``, the console script).
 COMPONENT = node_main.Component(PlantNode, plant_cycle.warm)
-
-
-def main(args=None) -> int:
-    return node_main.run_node(COMPONENT.factory, args, warm=COMPONENT.warm)
-
-
-def run() -> None:
-    """The console script (`ros2 run`, the launch file): ``main``, then the end of the process
-    without the C exit handlers (maglev_ros.node_main.exit_process)."""
-    node_main.exit_process(main())
+main, run = COMPONENT.main, COMPONENT.run
 
 
 if __name__ == "__main__":
