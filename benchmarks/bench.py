@@ -67,6 +67,7 @@ GOALS = {
     "realtime_1khz.on_time_pct": (">=", 99.9),
     "realtime_1khz.latency_p99_us": ("<=", 1000.0),
     "realtime_1khz.nodes_cpu_ms_per_cycle": ("<=", 0.5),
+    "realtime_1khz.own_cpu_ms_per_cycle": ("<=", 0.1),
     "realtime_2khz.on_time_pct": (">=", 99.0),
     "lockstep.ratio_to_raw": (">=", 0.6),
     "offline.realtime_factor": (">=", 100.0),
@@ -579,6 +580,10 @@ def run_stack(rate_hz: float = 1000.0, seconds: float = 10.0, lockstep: bool = F
         out["baseline_cpu_ms_per_cycle"] = (round(1e3 * (ring_cpu1 - ring_cpu0) / ticks, 3)
                                             if ticks and ring_cpu0 is not None
                                             and ring_cpu1 is not None else None)
+        if out["baseline_cpu_ms_per_cycle"] is not None and out["nodes_cpu_ms_per_cycle"]:
+            # what the stack's own code costs beyond the middleware's floor in the same run
+            out["own_cpu_ms_per_cycle"] = round(out["nodes_cpu_ms_per_cycle"]
+                                                - out["baseline_cpu_ms_per_cycle"], 3)
         out["baseline_per_second_on_time_pct"] = [v for w in bw
                                                   for v in w["per_second_on_time_pct"]]
         out["per_second_on_time_pct"] = [v for w in ws for v in w["per_second_on_time_pct"]]

@@ -21,6 +21,8 @@ setup(
     license='Apache-2.0',
     python_requires='>=3.10',
     entry_points={
-        'console_scripts': [],
+        'console_scripts': [
+            'container = maglev_ros.container:run',
+        ],
     },
 )

@@ -213,14 +213,15 @@ def realtime_stack(tmp_path_factory):
 
 @pytest.fixture
 def one_process(tmp_path_factory):
-    """start(name, namespace, lockstep=False, params=None) -> (stack, probe): the three nodes in
-    one process (maglev_ros.container) and a probe; ``one_process.codes``: the exit codes of
-    the last ``stop()`` (each stack is stopped by the fixture, if not by the test)."""
+    """start(name, namespace, lockstep=False, params=None, **stack) -> (stack, probe): the three
+    nodes in one process (maglev_ros.container) and a probe (``stack``: more fields of the
+    Stack); ``one_process.codes``: the exit codes of the last ``stop()`` (each stack is stopped
+    by the fixture, if not by the test)."""
     started = []
 
-    def start(name, namespace, lockstep=False, params=None):
+    def start(name, namespace, lockstep=False, params=None, **fields):
         stack = start_stack(tmp_path_factory, name, lockstep=lockstep, namespace=namespace,
-                            params=params or {}, one_process=True)
+                            params=params or {}, one_process=True, **fields)
         stack.start()
         probe = Probe(namespace)
         started.append((stack, probe))

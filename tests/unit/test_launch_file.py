@@ -119,7 +119,19 @@ def test_the_driver_is_a_lifecycle_node_that_is_configured_and_activated(tree):
 def test_it_declares_the_namespace_and_lockstep_arguments(tree):
     args = {ast.literal_eval(c.args[0]): _kwarg(c, "default_value")
             for c in _calls(tree, "DeclareLaunchArgument")}
-    assert args == {"namespace": "maglev", "lockstep": "false"}
+    assert args == {"namespace": "maglev", "lockstep": "false", "one_process": "false"}
+
+
+def test_its_container_and_components_are_those_of_maglev_up_one_process(tree):
+    from maglev_ros import container
+
+    package, executable = _constant(tree, "CONTAINER")
+    ep = process.entry_point(package, executable)  # the console script ros2 run finds
+    assert (ep.module, ep.attr) == ("maglev_ros.container", "run")
+    components = _constant(tree, "COMPONENTS")
+    assert {name: process.entry_point(pkg, name).module for pkg, name in process.NODES} == \
+        components
+    assert set(components.values()) == set(container.KNOWN)
 
 
 # --- the actions it creates, against stand-ins for launch / launch_ros -----------------------
@@ -227,6 +239,20 @@ def test_the_driver_is_configured_then_activated_after_configuring(launch_module
                                "transition_id": Transition.TRANSITION_ACTIVATE}
 
 
+@pytest.mark.parametrize("lockstep", [False, True])
+def test_one_process_runs_the_container_of_maglev_up_one_process(launch_module, lockstep):
+    actions = _node_actions(launch_module, lockstep=str(lockstep).lower(), one_process="true")
+    node, = actions  # one process, no lifecycle events: the container activates the driver
+    assert type(node).__name__ == "Node"
+    assert (node.kwargs["package"], node.kwargs["executable"]) == ("maglev_ros", "container")
+    assert "name" not in node.kwargs and "namespace" not in node.kwargs  # each node's own
+    stack = process.Stack(lockstep=lockstep, namespace="maglev", one_process=True)
+    command = process.container_command([(pkg, name, stack.args_for(name))
+                                         for pkg, name in process.NODES])
+    assert command[1] == "-c"  # python -c CODE, then the container's arguments
+    assert node.kwargs["arguments"] == ["--activate", *command[3:]]
+
+
 def test_a_lockstep_value_that_is_not_a_bool_is_refused(launch_module):
     with pytest.raises(ValueError, match="lockstep"):
         _node_actions(launch_module, lockstep="maybe")
@@ -250,3 +276,8 @@ def test_localhost_discovery_gets_the_loopback_udp_profile_as_with_maglev_up(
             assert expected["FASTRTPS_DEFAULT_PROFILES_FILE"].endswith("fastdds_localhost.xml")
         else:
             assert node.kwargs["additional_env"] == lifeline
+
+
+def test_a_one_process_value_that_is_not_a_bool_is_refused(launch_module):
+    with pytest.raises(ValueError, match="one_process must be true or false"):
+        _node_actions(launch_module, one_process="maybe")

@@ -1,6 +1,7 @@
 """The maglev stack on a ROS install: what ``maglev up`` starts, for ``ros2 launch``.
 
     ros2 launch maglev_bringup maglev.launch.py [namespace:=maglev] [lockstep:=true]
+                                                [one_process:=true]
 
 The plant (maglev_sim), the controller (maglev_control) and the lifecycle driver (maglev_driver)
 in one namespace (default /maglev), each with the installed
@@ -9,7 +10,10 @@ share/maglev_bringup/config/maglev.yaml as its parameter file. ``lockstep:=true`
 The driver is configured once it has started and activated once configuring has brought it to
 ``inactive`` (as the ros2/demos lifecycle launch files do). Only that transition activates it: a
 driver that deactivates itself after a watchdog trip stays inactive until someone activates it
-again, as with ``maglev up``.
+again, as with ``maglev up``. ``one_process:=true`` runs the three nodes in one process and one
+executor thread instead (maglev_ros's ``container``, as ``maglev up --one-process``), each with
+its own arguments; the container configures and activates the driver itself (``--activate``):
+launch_ros's lifecycle events reach only a process that holds one lifecycle node.
 
 Each node exits when the launch process ends, however it ends (``MAGLEV_PARENT_PID``, see
 maglev_ros.lifeline). Unlike ``maglev up`` this does not choose a ROS_DOMAIN_ID or limit discovery to localhost: the
@@ -38,6 +42,10 @@ from lifecycle_msgs.msg import Transition
 # (package, executable) of each node, in start order; the node name is the executable's.
 NODES = (('maglev_sim', 'plant'), ('maglev_control', 'controller'), ('maglev_driver', 'driver'))
 LIFECYCLE_NODES = ('driver',)
+# one_process:=true: the container (package, executable) and the module of each node it loads
+CONTAINER = ('maglev_ros', 'container')
+COMPONENTS = {'plant': 'maglev_sim.plant_node', 'controller': 'maglev_control.controller_node',
+              'driver': 'maglev_driver.driver_node'}
 # the parameter file, relative to share/maglev_bringup
 PARAMS_FILE = ('config', 'maglev.yaml')
 # parameters set on top of the file when lockstep:=true
@@ -48,13 +56,31 @@ LOCKSTEP_PARAMETERS = {
 }
 
 
-def _is_true(text):
+def _is_true(text, name='lockstep'):
     value = text.strip().lower()
     if value in ('true', '1', 'yes', 'on'):
         return True
     if value in ('false', '0', 'no', 'off', ''):
         return False
-    raise ValueError(f"lockstep must be true or false, not {text!r}")
+    raise ValueError(f"{name} must be true or false, not {text!r}")
+
+
+def _param_text(value):
+    return ('true' if value else 'false') if isinstance(value, bool) else str(value)
+
+
+def _container(namespace, lockstep, params_file, env):
+    """The three nodes in one process (maglev_ros's container), each with its own ROS
+    arguments, the driver configured and activated by the container."""
+    arguments = ['--activate']
+    for _, executable in NODES:
+        arguments += ['--node', COMPONENTS[executable], '--ros-args', '--params-file',
+                      params_file, '-r', f'__ns:={namespace}']
+        for key, value in (LOCKSTEP_PARAMETERS[executable] if lockstep else {}).items():
+            arguments += ['-p', f'{key}:={_param_text(value)}']
+    package, executable = CONTAINER
+    return Node(package=package, executable=executable, arguments=arguments, output='screen',
+                emulate_tty=True, additional_env=env)
 
 
 def _configure_and_activate(node, name):
@@ -88,6 +114,8 @@ def _nodes(context):
     params_file = os.path.join(get_package_share_directory('maglev_bringup'), *PARAMS_FILE)
     # the nodes end with the launch process, however it ends (maglev_ros.lifeline)
     node_env = {**_transport_env(), 'MAGLEV_PARENT_PID': str(os.getpid())}
+    if _is_true(LaunchConfiguration('one_process').perform(context), 'one_process'):
+        return [_container(namespace, lockstep, params_file, node_env)]
     actions = []
     for package, executable in NODES:
         parameters = [params_file]  # launch_ros passes it as --params-file
@@ -111,5 +139,8 @@ def generate_launch_description():
         DeclareLaunchArgument('lockstep', default_value='false',
                               description='true: plant mode:=lockstep, use_sim_time:=true '
                                           'on the controller and the driver'),
+        DeclareLaunchArgument('one_process', default_value='false',
+                              description='true: the three nodes in one process and one '
+                                          'executor thread (maglev_ros container)'),
         OpaqueFunction(function=_nodes),
     ])

@@ -1,14 +1,17 @@
 """The component container: several maglev nodes in one process and one executor thread, as an
 rclcpp component container composes nodes (``maglev up --one-process``).
 
-    python -m maglev_ros.container --node maglev_sim.plant_node [ROS ARGS...] \
+    python -m maglev_ros.container [--activate] --node maglev_sim.plant_node [ROS ARGS...] \
         --node maglev_control.controller_node [ROS ARGS...] ...
+    container ...  (the console script, for ``ros2 run`` and the launch file's one_process)
 
 Each ``--node`` names a node module that gives a ``COMPONENT`` (maglev_ros.node_main.Component),
 loaded by name as a container loads its components (so this package depends on none of them);
 the ROS arguments after it (``--params-file``, ``-p``, ``-r``) are that node's alone. The same
 nodes, topics, services and parameters as in three processes; Fast DDS then delivers between
-them inside the process, without its transports.
+them inside the process, without its transports. ``--activate`` (first): every lifecycle node
+is configured and activated once built, before the executor spins (as the launch file does for
+the driver of three processes; ``maglev up`` activates it from its client instead).
 """
 
 from __future__ import annotations
@@ -48,15 +51,23 @@ def parse(argv: Sequence[str]) -> List[Tuple[str, List[str]]]:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    activate = argv[:1] == ["--activate"]
     try:
-        groups = parse(sys.argv[1:] if argv is None else argv)
+        groups = parse(argv[1:] if activate else argv)
     except ValueError as err:
         print(f"maglev container: {err}", file=sys.stderr)
         return 2
     components = [(importlib.import_module(module).COMPONENT, args) for module, args in groups]
     # the process's own arguments are the groups, each node's alone: none is global
-    return node_main.run_nodes(components, args=sys.argv[:1])
+    return node_main.run_nodes(components, args=sys.argv[:1], activate=activate)
+
+
+def run() -> None:
+    """The console script: ``main``, then the end of the process without the C exit handlers
+    (maglev_ros.node_main.exit_process)."""
+    node_main.exit_process(main())
 
 
 if __name__ == "__main__":
-    node_main.exit_process(main())
+    run()

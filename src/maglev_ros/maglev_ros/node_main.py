@@ -68,7 +68,8 @@ def run_node(factory, args=None, warm=None) -> int:
     return run_nodes([(Component(factory, warm), None)], args)
 
 
-def run_nodes(components: Sequence[Tuple[Component, Optional[List[str]]]], args=None) -> int:
+def run_nodes(components: Sequence[Tuple[Component, Optional[List[str]]]], args=None,
+              activate: bool = False) -> int:
     """Run nodes in this process on one executor thread until Ctrl-C, SIGTERM or the end of
     the starter: ``components`` [(component, its node-local ``--ros-args`` or None)].
 
@@ -78,7 +79,8 @@ def run_nodes(components: Sequence[Tuple[Component, Optional[List[str]]]], args=
     has ``share_thread()`` is told first that it shares the thread (no callback of it may
     wait for another's). The process takes the highest of the nodes' ``realtime_priority``:
     one thread runs every stage. The nodes are destroyed in reverse order (the driver, listed
-    last, first: its outputs end with it). Returns 0, or 1 when a node refuses its start-up
+    last, first: its outputs end with it). ``activate``: every lifecycle node is configured and
+    activated before the executor spins. Returns 0, or 1 when a node refuses its start-up
     parameters (ValueError, printed with the reason)."""
     import gc
     import sys
@@ -86,6 +88,7 @@ def run_nodes(components: Sequence[Tuple[Component, Optional[List[str]]]], args=
     import rclpy
     from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
+    from rclpy.lifecycle import TransitionCallbackReturn
 
     from maglev_ros import lifeline, rclpy_adapter
 
@@ -125,6 +128,12 @@ def run_nodes(components: Sequence[Tuple[Component, Optional[List[str]]]], args=
                 executor.poll_only(sub)
         if kind != "lean executor":
             nodes[0].get_logger().warning(f"executor: {kind}")
+        if activate:
+            for node in nodes:
+                # a lifecycle node; one whose configure fails stays unconfigured, and says why
+                if (hasattr(node, "trigger_configure")
+                        and node.trigger_configure() == TransitionCallbackReturn.SUCCESS):
+                    node.trigger_activate()
         # Everything built so far (modules, nodes, tables) lives as long as the process: out
         # of the collector's sight, so that a full collection during the loop does not walk it
         gc.collect()

@@ -151,10 +151,11 @@ def node_command(package: str, executable: str, ros_args: Sequence[str] = ()) ->
     return [sys.executable, "-c", code, *(["--ros-args", *ros_args] if ros_args else [])]
 
 
-def container_command(nodes: Sequence[tuple]) -> List[str]:
+def container_command(nodes: Sequence[tuple], activate: bool = False) -> List[str]:
     """The command that runs ``nodes`` [(package, executable, ros_args)] in one process and
-    one executor thread (maglev_ros.container), each with its own ROS arguments."""
-    argv: List[str] = []
+    one executor thread (maglev_ros.container), each with its own ROS arguments;
+    ``activate``: the container configures and activates the driver itself."""
+    argv: List[str] = ["--activate"] if activate else []
     for package, executable, ros_args in nodes:
         argv += ["--node", entry_point(package, executable).module, "--ros-args", *ros_args]
     code = ("try:\n    from maglev_ros import lifeline\n    lifeline.watch()\n"
@@ -187,6 +188,8 @@ class Stack:
     log_dir: Optional[pathlib.Path] = None
     processes: Dict[str, subprocess.Popen] = field(default_factory=dict)
     one_process: bool = False
+    #: one_process: the container activates the driver itself (the launch file's way)
+    activate_in_process: bool = False
 
     def __post_init__(self) -> None:
         if self.namespace:
@@ -211,7 +214,7 @@ class Stack:
         if self.one_process:
             nodes = [(package, name, self.args_for(name)) for package, name in NODES
                      if name in which]
-            self._spawn(ONE_PROCESS, container_command(nodes), env)
+            self._spawn(ONE_PROCESS, container_command(nodes, self.activate_in_process), env)
             return
         for package, name in NODES:
             if name in which:
