@@ -102,6 +102,21 @@ def test_a_poll_only_subscription_is_left_to_its_node(node_and_executor):
     assert not served and list(taken[0][0].data) == [3.0]
 
 
+def test_a_cold_subscription_is_served_at_the_service_poll(node_and_executor):
+    """A cold input (maglev_ros.node_main: a node's ``cold`` list) is not in the wait of every
+    wake-up, but its messages are dispatched at the next poll of the services, in order."""
+    node, executor = node_and_executor
+    served = []
+    sub = node.create_subscription(Float64MultiArray, "lean_cold", served.append, 10)
+    executor.cold(sub)
+    pub = node.create_publisher(Float64MultiArray, "lean_cold", 10)
+    assert _spin(executor, lambda: pub.get_subscription_count() > 0)
+    for v in (1.0, 2.0):
+        pub.publish(Float64MultiArray(data=[v]))
+    assert _spin(executor, lambda: len(served) == 2, timeout_ns=int(SERVICE_POLL_S * 1e9))
+    assert [list(m.data) for m in served] == [[1.0], [2.0]]
+
+
 def test_qos_event_waitables_are_served_on_the_service_poll(node_and_executor):
     node, executor = node_and_executor
     events = []

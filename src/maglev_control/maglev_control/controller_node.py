@@ -111,12 +111,12 @@ class ControllerNode(Node):
         no_events = SubscriptionEventCallbacks(use_default_callbacks=False)
         sub = functools.partial(self.create_subscription, qos_profile=contract.QOS,
                                 event_callbacks=no_events)
-        sub(PoseStamped, contract.SETPOINT, self._on_setpoint)
+        setpoint = sub(PoseStamped, contract.SETPOINT, self._on_setpoint)
         # the driver's last report (why it is not active), kept as bytes: parsed only for a
         # refusal, so the 1 Hz reports of every node cost the loop a byte search each
         self._driver_reports = collections.deque(maxlen=4)
         self._driver_name_cdr = cdr.cdr_string(self._driver_fqn())
-        sub(DiagnosticArray, contract.DIAGNOSTICS, self._on_diagnostics, raw=True)
+        reports = sub(DiagnosticArray, contract.DIAGNOSTICS, self._on_diagnostics, raw=True)
         # failed amplifier channels, as the driver finds them (maglev_driver.channel_check):
         # acknowledged once the efforts go to the coils left
         self.create_subscription(String, contract.COIL_FAULTS, self._on_coil_faults,
@@ -139,6 +139,9 @@ class ControllerNode(Node):
         self._driver_watch = lifecycle_watch.LifecycleWatch(
             self, self.driver, DRIVER_GET_STATE, DRIVER_TRANSITION_EVENT,
             self._driver_state_known, self._callback_failed)
+        # rare inputs, waited for at the executor's services' poll only (maglev_ros.node_main)
+        self.cold = [setpoint, reports, self.events.subscription,
+                     self._driver_watch.subscription]
         # one steady housekeeping timer: driver poll every tick, diagnostics every 4th
         self._ticks = 0
         self.create_timer(DRIVER_POLL_PERIOD_S, self._housekeeping,

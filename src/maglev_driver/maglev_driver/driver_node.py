@@ -79,6 +79,7 @@ class DriverNode(LifecycleNode):
         self.report = diagnostics.Reporter(self, self.get_fully_qualified_name(), "simulated")
         # scenario events (maglev_ros.events): parameters at a node time
         self.events = event_link.EventLink(self, "driver")
+        self.cold = [self.events.subscription]  # waited for at the executor's poll only
         # the loop skeleton: take, time, due events, statistics (maglev_ros.sample_loop)
         self.loop = sample_loop.SampleLoop(
             self, Float64MultiArray, COIL_COMMAND, self, report=self.report, events=self.events,

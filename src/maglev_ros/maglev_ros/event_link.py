@@ -27,8 +27,8 @@ class EventLink:
         self.last_problem = ""
         self._status = node.create_publisher(String, contract.SCENARIO_STATUS,
                                              contract.STATUS_QOS)
-        self._sub = node.create_subscription(String, contract.SCENARIO_EVENTS, self._on_event,
-                                             contract.EVENTS_QOS)
+        self.subscription = node.create_subscription(String, contract.SCENARIO_EVENTS,
+                                                     self._on_event, contract.EVENTS_QOS)
 
     def _say(self, run, event_id, status: str, t_ns=None, reason: str = "") -> None:
         msg = String()

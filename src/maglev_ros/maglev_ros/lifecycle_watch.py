@@ -47,9 +47,9 @@ class LifecycleWatch:
         self.state, self.on_change, self.failed = state, on_change, failed
         self._client = node.create_client(GetState, get_state)
         self._future = None
-        node.create_subscription(TransitionEvent, transition_event, self._on_event, contract.QOS,
-                                 event_callbacks=SubscriptionEventCallbacks(
-                                     use_default_callbacks=False))
+        self.subscription = node.create_subscription(
+            TransitionEvent, transition_event, self._on_event, contract.QOS,
+            event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
 
     def poll(self) -> None:
         """Ask for the state if the record says so (a request given up is dropped)."""

@@ -74,8 +74,9 @@ def run_nodes(components: Sequence[Tuple[Component, Optional[List[str]]]], args=
     the starter: ``components`` [(component, its node-local ``--ros-args`` or None)].
 
     Each ``warm()`` runs first, before the nodes join the graph, so that no cycle waits for
-    the compiler. A node may list ``periodic`` [(callback, period_s)] (wall-clock loops) and
-    ``polled`` [subscription] (messages it takes itself); with more than one node, each that
+    the compiler. A node may list ``periodic`` [(callback, period_s)] (wall-clock loops),
+    ``polled`` [subscription] (messages it takes itself) and ``cold`` [subscription] (rare
+    inputs the executor waits for only at its services' poll); with more than one node, each that
     has ``share_thread()`` is told first that it shares the thread (no callback of it may
     wait for another's). The process takes the highest of the nodes' ``realtime_priority``:
     one thread runs every stage. The nodes are destroyed in reverse order (the driver, listed
@@ -126,6 +127,8 @@ def run_nodes(components: Sequence[Tuple[Component, Optional[List[str]]]], args=
                 executor.add_periodic(node, callback, period_s)
             for sub in getattr(node, "polled", ()):
                 executor.poll_only(sub)
+            for sub in getattr(node, "cold", ()):
+                executor.cold(sub)
         if kind != "lean executor":
             nodes[0].get_logger().warning(f"executor: {kind}")
         if activate:

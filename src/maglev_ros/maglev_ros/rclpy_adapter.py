@@ -163,15 +163,21 @@ class _Snapshot:
     """The entities of the executor's nodes with their handles, and two wait sets: everything,
     and all but the services and waitables."""
 
-    def __init__(self, nodes, own_guard, context, excluded) -> None:
-        self.subs = [(s, p, _wants_info(s.callback)) for n in nodes
-                     for s, p in _live(n.subscriptions) if id(s) not in excluded]
+    def __init__(self, nodes, own_guard, context, excluded, cold=frozenset()) -> None:
+        subs = [(s, p, _wants_info(s.callback)) for n in nodes
+                for s, p in _live(n.subscriptions) if id(s) not in excluded]
+        self.subs = [e for e in subs if id(e[0]) not in cold]  # in every wait
+        self.cold = [e for e in subs if id(e[0]) in cold]  # at the services' poll only
         self.timers = [e for n in nodes for e in _live(n.timers)]
         self.clients = [e for n in nodes for e in _live(n.clients)]
         self.services = [e for n in nodes for e in _live(n.services)]
         self.guards = [e for n in nodes for e in _live(n.guards)]
         self.guards += _live((own_guard,))
         self.waitables = [w for n in nodes for w in n.waitables]
+        # the handles, looked up once (a property each in rclpy)
+        self.handles = ([e[0].handle for e in self.subs], [c.handle for c, _ in self.clients],
+                        [t.handle for t, _ in self.timers], [g.handle for g, _ in self.guards])
+        self.cold_handles = [e[0].handle for e in self.cold]
         counts = [len(self.subs), len(self.guards), len(self.timers), len(self.clients)]
         extra = [0, 0, 0, 0, 0, 0]
         for w in self.waitables:
@@ -180,6 +186,7 @@ class _Snapshot:
                                    e.num_clients, e.num_services, e.num_events)):
                 extra[k] += v
         # rmw wait sets are costly to create: two, made once per set of entities
+        extra[0] += len(self.cold)
         self.wait_set_all = _rclpy.WaitSet(*(c + x for c, x in zip(counts, extra)),
                                            len(self.services) + extra[4], extra[5],
                                            context.handle)
@@ -199,6 +206,7 @@ class LeanExecutor:
         self._shutdown = False
         self._snapshot: Optional[_Snapshot] = None  # None: rebuild before the next wait
         self._excluded: set = set()
+        self._cold: set = set()
         self._periodic: List[list] = []  # [next deadline (monotonic s), period s, callback]
         self._next_poll = 0.0
         self._pending: List = []  # coroutines of callbacks that awaited
@@ -250,6 +258,13 @@ class LeanExecutor:
             raise ValueError(f"period_s = {period_s!r} is invalid: allowed (0, inf)")
         self._periodic.append([time.monotonic() + period_s, float(period_s), callback])
 
+    def cold(self, sub) -> None:
+        """Wait for subscription ``sub`` only at the services' poll (every ``SERVICE_POLL_S``),
+        not at every wake-up: a rare input whose few ms of latency matter to no loop (each
+        entity in the wait set costs every wake-up)."""
+        self._cold.add(id(sub))
+        self.wake()
+
     def poll_only(self, sub) -> None:
         """Leave subscription ``sub`` out of the wait: its node takes its messages itself
         (``take_all``), where it needs them, instead of a wake-up per message."""
@@ -288,7 +303,7 @@ class LeanExecutor:
         snap = self._snapshot
         if snap is None:
             snap = self._snapshot = _Snapshot(self._nodes, self._guard, self._context,
-                                              self._excluded)
+                                              self._excluded, self._cold)
         now = time.monotonic()
         poll = now >= self._next_poll
         if poll:
@@ -300,15 +315,20 @@ class LeanExecutor:
             timeout_ns = cap if timeout_ns < 0 else min(timeout_ns, cap)
         try:
             ws.clear_entities()
-            for s, _, _ in snap.subs:
-                ws.add_subscription(s.handle)
-            for c, _ in snap.clients:
-                ws.add_client(c.handle)
-            for t, _ in snap.timers:
-                ws.add_timer(t.handle)
-            for g, _ in snap.guards:
-                ws.add_guard_condition(g.handle)
+            subs, clients, timers, guards = snap.handles
+            add = ws.add_subscription
+            for h in subs:
+                add(h)
+            for h in clients:
+                ws.add_client(h)
+            add = ws.add_timer
+            for h in timers:
+                add(h)
+            for h in guards:
+                ws.add_guard_condition(h)
             if poll:
+                for h in snap.cold_handles:
+                    ws.add_subscription(h)
                 for s, _ in snap.services:
                     ws.add_service(s.handle)
                 for w in snap.waitables:
@@ -337,9 +357,10 @@ class LeanExecutor:
                     except InvalidHandle:  # destroyed by an earlier callback of this wake-up
                         continue
                     self._call(t.callback)
-        if snap.subs:
+        subs = snap.subs + snap.cold if poll and snap.cold else snap.subs
+        if subs:
             ready = ws.get_ready_entities("subscription")
-            for s, ptr, info in snap.subs:
+            for s, ptr, info in subs:
                 if ptr not in ready:
                     continue
                 try:
@@ -415,12 +436,15 @@ class LeanExecutor:
 # --- choosing the executor --------------------------------------------------------------------
 
 class StockExecutor(SingleThreadedExecutor):
-    """rclpy's SingleThreadedExecutor with the stack's two additions done on its public API:
-    periodic callbacks as steady-clock timers, polled subscriptions served as usual."""
+    """rclpy's SingleThreadedExecutor with the stack's additions done on its public API:
+    periodic callbacks as steady-clock timers, polled and cold subscriptions served as usual."""
 
     def add_periodic(self, node, callback: Callable[[], None], period_s: float) -> None:
         from rclpy.clock import Clock, ClockType
         node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def cold(self, sub) -> None:
+        """The stock executor waits for every subscription at every wake-up."""
 
     def poll_only(self, sub) -> None:
         """The stock executor takes every message itself; the callback does the work."""

@@ -124,6 +124,7 @@ class PlantNode(Node):
             self._shown = None  # the last sample published
             self.create_timer(0.02, self.on_lockstep_watch)
         self.events = event_link.EventLink(self, "plant")
+        self.cold = [self.events.subscription]  # waited for at the executor's poll only
         self.get_logger().info(
             f"plant: {p['model']} model, {self.mode} at {p['rate_hz']:g} Hz, "
             f"noise {'on' if p['noise.enabled'] else 'off'} (seed {p['noise.seed']})")
