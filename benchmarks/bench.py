@@ -816,11 +816,40 @@ def goals(results: dict) -> Dict[str, Dict[str, object]]:
     return out
 
 
+#: The highest loop rate ``max_rate`` tries [kHz], and the share on time it asks for [%].
+MAX_RATE_TOP_KHZ = 10
+MAX_RATE_HELD_PCT = 99.9
+
+
+def max_rate(results: dict, one_process: bool, seconds: float, top_khz: int,
+             levitate: bool = True, settle_s: float = 1.0) -> Dict[str, object]:
+    """The highest loop rate, in steps of 1 kHz, at which the stack (in one process, or in
+    three) holds ``MAX_RATE_HELD_PCT`` % of its answers on time over a window of ``seconds``:
+    the 1 and 2 kHz parts already measured are read (their worst window), each higher rate is
+    measured in one window, up to the first that fails or ``top_khz``."""
+    suffix = "_one_process" if one_process else ""
+    steps, held = [], 0
+    for khz in range(1, top_khz + 1):
+        g = results.get(f"realtime_{khz}khz{suffix}")
+        if g is None:
+            _log(f"max rate ({'one process' if one_process else 'three processes'}): "
+                 f"{khz} kHz, one window of {seconds:g} s")
+            g = run_stack(khz * 1000.0, seconds, levitate=levitate, settle_s=settle_s,
+                          one_process=one_process)
+        pct = g.get("on_time_pct")
+        steps.append({"rate_hz": khz * 1000, "on_time_pct": pct})
+        if pct is None or pct < MAX_RATE_HELD_PCT:
+            break
+        held = khz * 1000
+    return {"max_rate_hz": held, "held_pct": MAX_RATE_HELD_PCT, "window_s": seconds,
+            "steps": steps}
+
+
 def run_all(quick: bool = False, seconds: Optional[float] = None, parts=None,
             windows: Optional[int] = None, baseline: bool = True) -> Dict[str, object]:
     parts = set(parts or ("ring", "realtime_1khz", "realtime_2khz", "lockstep", "offline",
                           "micro", "realtime_1khz_one_process", "realtime_2khz_one_process",
-                          "lockstep_one_process"))
+                          "lockstep_one_process", "max_rate"))
     rt_s = seconds if seconds is not None else (1.0 if quick else 60.0)
     n_win = windows if windows is not None else (1 if quick else 3)
     results: Dict[str, object] = {"quick": quick, "machine": machine()}
@@ -883,6 +912,12 @@ def run_all(quick: bool = False, seconds: Optional[float] = None, parts=None,
         results["lockstep_one_process"] = run_stack(
             1000.0, min(rt_s, 20.0), lockstep=True, levitate=not quick,
             settle_s=0.5 if quick else 1.0, one_process=True)
+    if "max_rate" in parts:
+        top = 3 if quick else MAX_RATE_TOP_KHZ
+        for label, one in (("one_process", True), ("three_processes", False)):
+            results[f"max_rate_{label}"] = search = max_rate(
+                results, one, rt_s, top, levitate=not quick, settle_s=0.2 if quick else 1.0)
+            results[f"max_rate_hz_{label}"] = search["max_rate_hz"]
     if "offline" in parts:
         _log("offline: ClosedLoop against solve_ivp")
         results["offline"] = run_offline(0.2 if quick else 1.0, quick=quick)
@@ -1055,6 +1090,15 @@ def figures_markdown(r: dict) -> str:
             a, b = r["lockstep_one_process"]["cycles_per_s"], r["lockstep"]["cycles_per_s"]
             lines += ["", f"Lockstep in one process: {_f(a)} cycles/s, "
                       f"{_f(a / b if a and b else None, '{:.2f}')} times three processes'."]
+    rates = [(k, r[f"max_rate_{k}"]) for k in ("one_process", "three_processes")
+             if f"max_rate_{k}" in r]
+    if rates:
+        lines += ["", "Highest loop rate holding " + _f(rates[0][1]["held_pct"], "{:g}")
+                  + " % on time over a window, in steps of 1 kHz (`max_rate_hz_*`): "
+                  + "; ".join(f"{k.replace('_', ' ')} {_f(g['max_rate_hz'], '{:.0f}')} Hz ("
+                              + ", ".join(f"{st['rate_hz'] // 1000} kHz "
+                                          f"{_f(st['on_time_pct'], '{:.2f}')} %"
+                                          for st in g["steps"]) + ")" for k, g in rates) + "."]
     if "offline" in r:
         o = r["offline"]
         d = o["max_deviation_from_reference"]
@@ -1140,7 +1184,7 @@ def main(argv=None) -> int:
     parser.add_argument("--only", action="append",
                         choices=("ring", "realtime_1khz", "realtime_2khz", "lockstep", "offline",
                                  "realtime_1khz_one_process", "realtime_2khz_one_process",
-                                 "lockstep_one_process",
+                                 "lockstep_one_process", "max_rate",
                                  "micro"), help="run only these parts (repeatable)")
     parser.add_argument("--output", type=pathlib.Path, default=None,
                         help="the Markdown file to write (default BENCHMARKS.md at the repository "

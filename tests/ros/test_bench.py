@@ -59,6 +59,19 @@ def test_quick_bench_prints_every_key_and_writes_the_markdown(tmp_path):
         assert res[run]["exit_codes"] == {"stack": 0}, (run, res[run].get("log_tails"))
         assert res[run]["nodes_cpu_ms_per_cycle"] is not None, run
     assert res["lockstep_one_process"]["cycles_per_s"] > 0
+    # the stack's own CPU: the nodes' less the paced ring's beside it, in the same windows
+    g = res["realtime_1khz"]
+    assert g["own_cpu_ms_per_cycle"] == round(g["nodes_cpu_ms_per_cycle"]
+                                              - g["baseline_cpu_ms_per_cycle"], 3)
+    # the highest rate held: 1 kHz steps up to the first that misses 99.9 % (or the top)
+    for label in ("one_process", "three_processes"):
+        search = res[f"max_rate_{label}"]
+        held = [st["rate_hz"] for st in search["steps"]
+                if st["on_time_pct"] is not None and st["on_time_pct"] >= 99.9]
+        rates = [st["rate_hz"] for st in search["steps"]]
+        assert rates == list(range(1000, 1000 * len(rates) + 1, 1000)), label
+        assert held == rates[:len(held)], label  # the search stops at the first miss
+        assert res[f"max_rate_hz_{label}"] == (held[-1] if held else 0), label
     assert set(res["lockstep"]["scheduling"].values()) == {"SCHED_OTHER"}  # simulated time
     assert "ratio_to_raw" in res["lockstep"] and res["lockstep"]["bound_ratio_to_raw"] > 0
     for key in ("realtime_factor", "speedup_vs_solve_ivp", "solve_ivp_rtol",
@@ -70,6 +83,7 @@ def test_quick_bench_prints_every_key_and_writes_the_markdown(tmp_path):
     assert "realtime_1khz.nodes_cpu_ms_per_cycle" in text and "ring on time %" in text
     assert "host steal ms/s" in text
     assert "`realtime_2khz_one_process`" in text and "times three processes'" in text
+    assert "Highest loop rate holding 99.9 % on time" in text
     # the host's steal, one figure per second of the window (the machine has /proc/stat)
     w = res["realtime_1khz"]["windows"][0]
     assert len(w["per_second_steal_ms"]) == int(w["seconds"] + 1e-6)
