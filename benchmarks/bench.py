@@ -898,6 +898,8 @@ def run_all(quick: bool = False, seconds: Optional[float] = None, parts=None,
         # the same ratio for the ring that carries the lockstep stack's topics and clock:
         # the bound of ratio_to_raw with free numerics and free Python
         r["bound_ratio_to_raw"] = round(shaped / ring_rate, 3) if shaped and ring_rate else None
+        # the stack against that ring: what its own work leaves of the middleware's rate
+        r["ratio_to_lockstep_ring"] = round(r["cycles_per_s"] / shaped, 3) if shaped else None
         results["lockstep"] = r
     for name, rate in (("realtime_1khz_one_process", 1000.0),
                        ("realtime_2khz_one_process", 2000.0)):
@@ -1064,7 +1066,8 @@ def figures_markdown(r: dict) -> str:
             lines += ["", f"Lockstep: {_f(r['lockstep']['cycles_per_s'])} cycles/s, "
                       f"ratio to the raw ring {_f(r['lockstep'].get('ratio_to_raw'), '{:.3f}')} "
                       f"(the ring with the lockstep stack's topics and clock: "
-                      f"{_f(r['lockstep'].get('bound_ratio_to_raw'), '{:.3f}')})."]
+                      f"{_f(r['lockstep'].get('bound_ratio_to_raw'), '{:.3f}')}; the stack to "
+                      f"that ring: {_f(r['lockstep'].get('ratio_to_lockstep_ring'), '{:.3f}')})."]
     one = [(k, r[k]) for k in ("realtime_1khz_one_process", "realtime_2khz_one_process",
                                "lockstep_one_process") if k in r]
     if one:

@@ -74,6 +74,9 @@ def test_quick_bench_prints_every_key_and_writes_the_markdown(tmp_path):
         assert res[f"max_rate_hz_{label}"] == (held[-1] if held else 0), label
     assert set(res["lockstep"]["scheduling"].values()) == {"SCHED_OTHER"}  # simulated time
     assert "ratio_to_raw" in res["lockstep"] and res["lockstep"]["bound_ratio_to_raw"] > 0
+    shaped = res["ring_lockstep_topics"]["round_trips_per_s"]
+    assert res["lockstep"]["ratio_to_lockstep_ring"] == round(
+        res["lockstep"]["cycles_per_s"] / shaped, 3)
     for key in ("realtime_factor", "speedup_vs_solve_ivp", "solve_ivp_rtol",
                 "max_deviation_closed_loop_vs_solve_ivp"):
         assert key in res["offline"], key
@@ -83,7 +86,7 @@ def test_quick_bench_prints_every_key_and_writes_the_markdown(tmp_path):
     assert "realtime_1khz.nodes_cpu_ms_per_cycle" in text and "ring on time %" in text
     assert "host steal ms/s" in text
     assert "`realtime_2khz_one_process`" in text and "times three processes'" in text
-    assert "Highest loop rate holding 99.9 % on time" in text
+    assert "Highest loop rate holding 99.9 % on time" in text and "the stack to that ring" in text
     # the host's steal, one figure per second of the window (the machine has /proc/stat)
     w = res["realtime_1khz"]["windows"][0]
     assert len(w["per_second_steal_ms"]) == int(w["seconds"] + 1e-6)
