@@ -70,10 +70,19 @@ def test_the_compiled_and_the_python_path_answer_alike_within_the_limit():
 
 def test_inactive_the_answer_is_zeros_and_the_bank_still_advances():
     c, _ = core()
+    c.bank.enable()
+    c.activate(0.0)
+    for t in (0.1, 0.2):  # the first advances the bank by nothing
+        assert c.read(LAYOUT.encode([1.0] * len(COIL_NAMES)), 10.0)
+        c.cycle(t)
+    assert c.delivered_max > 0.0
+    c.active = False  # deactivated (as the node's on_deactivate does)
     assert c.read(LAYOUT.encode([1.0] * len(COIL_NAMES)), 10.0)
     data, found = c.cycle(0.5)
     assert found == [] and np.all(decode(data) == 0.0)
+    assert c.delivered_max == 0.0  # what the answer carries, for the diagnostics
     assert c.t_advance == 0.5  # the bank advanced to the command's time (the coils cool)
+    assert np.all(decode(c.tick(0.6)) == 0.0) and c.delivered_max == 0.0
 
 
 def test_the_node_time_never_goes_back():

@@ -357,8 +357,7 @@ class ControllerNode(Node):
 
     def _check_stale(self) -> None:
         try:
-            mode = self.controller.mode
-            if mode is Mode.IDLE:
+            if self.controller.mode is Mode.IDLE:
                 self._stale_timer.cancel()  # restarted by levitate
                 return
             if self._fade_timer is not None:
@@ -367,9 +366,7 @@ class ControllerNode(Node):
                                       own_gap_counts=not self.loop.clock.simulated)
             if reason is None:
                 return
-            if mode is not Mode.RELEASING:
-                self.controller.abort(reason)
-                self.core.last_fault_logged = reason
+            if self.core.release(reason):  # flying (releasing already: the fade goes on)
                 self.counts["stale_aborts"] += 1
                 self.get_logger().error(f"{reason} (stale_timeout_s = "
                                         f"{self.stale.timeout_s:g}): releasing the coils")

@@ -105,7 +105,7 @@ class DriverCore:
         self.t_msg = t  # the node's timer stays silent while good commands flow
         if not self.active:
             self.idle(t)
-            return self.zero_bytes, []
+            return self.answer(None), []
         self.command = self.values
         self.watchdog.feed(t)
         bank, check = self.bank, self.channel_check
@@ -134,7 +134,7 @@ class DriverCore:
         (inactive: it cools); the answer's bytes."""
         if not self.active:
             self.idle(t)
-            return self.zero_bytes
+            return self.answer(None)
         return self.answer(self.drive(t))
 
     def answer(self, out: Optional[np.ndarray]) -> bytes:

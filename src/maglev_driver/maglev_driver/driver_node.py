@@ -152,7 +152,7 @@ class DriverNode(LifecycleNode):
         except Exception:
             pass
         try:
-            self._publish(self.core.zero_bytes)
+            self._publish(self.core.answer(None))
         except Exception:
             pass
 

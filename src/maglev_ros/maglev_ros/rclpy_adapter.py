@@ -168,6 +168,7 @@ class _Snapshot:
                 for s, p in _live(n.subscriptions) if id(s) not in excluded]
         self.subs = [e for e in subs if id(e[0]) not in cold]  # in every wait
         self.cold = [e for e in subs if id(e[0]) in cold]  # at the services' poll only
+        self.all_subs = self.subs + self.cold  # dispatched at a poll
         self.timers = [e for n in nodes for e in _live(n.timers)]
         self.clients = [e for n in nodes for e in _live(n.clients)]
         self.services = [e for n in nodes for e in _live(n.services)]
@@ -357,7 +358,7 @@ class LeanExecutor:
                     except InvalidHandle:  # destroyed by an earlier callback of this wake-up
                         continue
                     self._call(t.callback)
-        subs = snap.subs + snap.cold if poll and snap.cold else snap.subs
+        subs = snap.all_subs if poll else snap.subs
         if subs:
             ready = ws.get_ready_entities("subscription")
             for s, ptr, info in subs:
