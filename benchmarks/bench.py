@@ -68,6 +68,7 @@ GOALS = {
     "realtime_1khz.latency_p99_us": ("<=", 1000.0),
     "realtime_1khz.nodes_cpu_ms_per_cycle": ("<=", 0.5),
     "realtime_1khz.own_cpu_ms_per_cycle": ("<=", 0.1),
+    "realtime_1khz.display.on_time_pct_on_minus_off": (">=", -0.1),
     "realtime_2khz.on_time_pct": (">=", 99.0),
     "lockstep.ratio_to_raw": (">=", 0.6),
     "offline.realtime_factor": (">=", 100.0),
@@ -414,6 +415,21 @@ def _quiet_host_share(windows: List[dict]):
          if k < len(w["per_second_steal_ms"])])
 
 
+def _display_halves(windows: List[dict]) -> dict:
+    """The windows with the display topics on against those with them off: the mean on-time
+    share, the nodes' CPU per cycle and the host's steal of each half, and the differences."""
+    def mean(key, on):
+        vals = [w[key] for w in windows if w.get("display") is on and w.get(key) is not None]
+        return round(sum(vals) / len(vals), 3) if vals else None
+    out = {}
+    for key in ("on_time_pct", "nodes_cpu_ms_per_cycle", "host_steal_ms_per_s"):
+        on, off = mean(key, True), mean(key, False)
+        out[f"{key}_on"], out[f"{key}_off"] = on, off
+        out[f"{key}_on_minus_off"] = (round(on - off, 3) if on is not None and off is not None
+                                      else None)
+    return out
+
+
 def _summary(windows: List[dict], prefix: str = "") -> dict:
     """Figures over the windows: the worst window's on-time share and the worst p99, every
     window's share, and the per-second distribution over all windows."""
@@ -434,14 +450,18 @@ def _summary(windows: List[dict], prefix: str = "") -> dict:
 def run_stack(rate_hz: float = 1000.0, seconds: float = 10.0, lockstep: bool = False,
               levitate: bool = True, settle_s: float = 1.0, windows: int = 1,
               baseline: bool = False, one_process: bool = False,
-              log_dir: Optional[pathlib.Path] = None) -> Dict[str, object]:
+              log_dir: Optional[pathlib.Path] = None,
+              alternate_display: bool = False) -> Dict[str, object]:
     """Start plant, controller and driver (own domain, namespace /bench), activate the driver,
     levitate, let it settle, measure ``windows`` consecutive windows of ``seconds`` of wall
     time, stop; the plant's timing file and /proc give the figures. With ``baseline``, the
     paced ring (``ring.paced``: three processes, one round trip per tick, no numerics, the
     nodes' scheduling) runs in the same windows, beside the stack, in its own domain.
     ``one_process``: the three nodes in one process and one thread (maglev_ros.container);
-    in lockstep the plant then steps from the start and the body is levitated by service."""
+    in lockstep the plant then steps from the start and the body is levitated by service.
+    ``alternate_display``: the display topics (maglev_ros.display) on in the even windows and
+    off in the odd ones (the plant's and the controller's ``display.enabled``, set between
+    windows), and the figures of both halves (``display_on`` / ``display_off``)."""
     from maglev_tools import process
 
     domain = process.fresh_domain_id()
@@ -507,10 +527,18 @@ def run_stack(rate_hz: float = 1000.0, seconds: float = 10.0, lockstep: bool = F
         sys0 = _cpu_times()
         w0 = time.monotonic()
         steal = []  # the host's steal per second of each window [ms] (maglev_tools.host)
-        for _ in range(windows):
+        window_cpu = []  # the nodes' CPU in each window [s]
+        for k in range(windows):
+            if alternate_display:
+                for node in ("plant", "controller"):
+                    ros.client.set_parameters(node, {"display.enabled": k % 2 == 0})
+            c0 = [_proc_cpu_s(pid) for pid in pids.values()]
             t0_ns = time.time_ns()
             steal.append(_window_steal_ms(t0_ns, seconds))
             spans.append((t0_ns, time.time_ns()))
+            c1 = [_proc_cpu_s(pid) for pid in pids.values()]
+            window_cpu.append(sum(b - a for a, b in zip(c0, c1))
+                              if None not in c0 + c1 else None)
         w1 = time.monotonic()
         sys1 = _cpu_times()
         cpu1 = {n: _proc_cpu_s(pid) for n, pid in pids.items()}
@@ -558,6 +586,12 @@ def run_stack(rate_hz: float = 1000.0, seconds: float = 10.0, lockstep: bool = F
         w["per_second_steal_ms"] = ms
         known = [v for v in ms if v is not None]
         w["host_steal_ms_per_s"] = round(sum(known) / len(known), 1) if known else None
+    for w, c in zip(ws, window_cpu):
+        w["nodes_cpu_ms_per_cycle"] = round(1e3 * c / w["samples"], 3) if c and w["samples"] else None
+    if alternate_display:
+        for w, k in zip(ws, range(len(ws))):
+            w["display"] = k % 2 == 0
+        out["display"] = _display_halves(ws)
     out["windows"] = ws
     out["host_steal_ms_per_s_windows"] = [w["host_steal_ms_per_s"] for w in ws]
     out["on_time_pct_quiet_host_seconds"], out["quiet_host_seconds"] = _quiet_host_share(ws)
@@ -886,8 +920,11 @@ def run_all(quick: bool = False, seconds: Optional[float] = None, parts=None,
             beside = baseline and rate == 1000.0
             _log(f"{name}: the stack in real time at {rate:g} Hz, {n_win} window(s) of {rt_s:g} s"
                  + (", beside the paced ring" if beside else ""))
-            results[name] = run_stack(rate, rt_s, levitate=not quick, windows=n_win,
-                                      baseline=beside, settle_s=0.2 if quick else 1.0)
+            # at 1 kHz the display topics alternate on and off by window: what they cost
+            results[name] = run_stack(rate, rt_s, levitate=not quick,
+                                      windows=max(n_win, 2) if beside else n_win,
+                                      baseline=beside, settle_s=0.2 if quick else 1.0,
+                                      alternate_display=rate == 1000.0)
     if "lockstep" in parts:
         _log(f"lockstep: the stack in lockstep for {min(rt_s, 20.0):g} s")
         r = run_stack(1000.0, min(rt_s, 20.0), lockstep=True, levitate=not quick,
@@ -1037,15 +1074,17 @@ def figures_markdown(r: dict) -> str:
             lines += ["", "Windows (the goals read the worst); the paced ring (three processes, "
                       "one round trip per tick, no numerics, the nodes' scheduling) ran beside "
                       "the stack in the same windows:", "",
-                      "| run | window | on time % | p99 µs | ring on time % | ring p99 µs "
-                      "| host steal ms/s |",
-                      "|---|---|---|---|---|---|---|"]
+                      "| run | window | display | on time % | p99 µs | nodes CPU ms/cycle "
+                      "| ring on time % | ring p99 µs | host steal ms/s |",
+                      "|---|---|---|---|---|---|---|---|---|"]
             for k, g in rt:
                 base = g.get("baseline_windows") or [{}] * len(g["windows"])
                 for i, (w, b) in enumerate(zip(g["windows"], base)):
-                    lines.append(f"| `{k}` | {i + 1} ({w['seconds']:.0f} s) | "
+                    shown = {True: "on", False: "off"}.get(w.get("display"), "on")
+                    lines.append(f"| `{k}` | {i + 1} ({w['seconds']:.0f} s) | {shown} | "
                                  f"{_f(w['on_time_pct'], '{:.2f}')} | "
                                  f"{_f(w['latency_p99_us'], '{:.0f}')} | "
+                                 f"{_f(w.get('nodes_cpu_ms_per_cycle'), '{:.3f}')} | "
                                  f"{_f(b.get('on_time_pct'), '{:.2f}')} | "
                                  f"{_f(b.get('latency_p99_us'), '{:.0f}')} | "
                                  f"{_f(w.get('host_steal_ms_per_s'))} |")
@@ -1062,6 +1101,16 @@ def figures_markdown(r: dict) -> str:
                              f"{_f(g.get('baseline_worst_second_latency_p99_us'), '{:.0f}')} | "
                              f"{_f(g.get('nodes_cpu_ms_per_cycle'), '{:.3f}')} / "
                              f"{_f(g.get('baseline_cpu_ms_per_cycle'), '{:.3f}')} |")
+            d = _get(r, "realtime_1khz.display")
+            if d:
+                lines += ["", "Display topics at 1 kHz (markers, display/*; on in the odd "
+                          f"windows, off in the even): on time {_f(d['on_time_pct_on'], '{:.2f}')}"
+                          f" against {_f(d['on_time_pct_off'], '{:.2f}')} % "
+                          f"(on − off {_f(d['on_time_pct_on_minus_off'], '{:+.2f}')} points), "
+                          f"nodes' CPU {_f(d['nodes_cpu_ms_per_cycle_on'], '{:.3f}')} against "
+                          f"{_f(d['nodes_cpu_ms_per_cycle_off'], '{:.3f}')} ms per cycle, host "
+                          f"steal {_f(d['host_steal_ms_per_s_on'])} against "
+                          f"{_f(d['host_steal_ms_per_s_off'])} ms/s."]
         if "lockstep" in r:
             lines += ["", f"Lockstep: {_f(r['lockstep']['cycles_per_s'])} cycles/s, "
                       f"ratio to the raw ring {_f(r['lockstep'].get('ratio_to_raw'), '{:.3f}')} "

@@ -47,7 +47,8 @@ def test_quick_bench_prints_every_key_and_writes_the_markdown(tmp_path):
         assert res[run]["samples"] > 0, run
         # one window with --quick; the worst window's share is the figure
         assert res[run]["on_time_pct"] == min(res[run]["on_time_pct_windows"]), run
-        assert len(res[run]["windows"]) == 1, run
+        # at 1 kHz two windows: the display topics on in the first, off in the second
+        assert len(res[run]["windows"]) == (2 if run == "realtime_1khz" else 1), run
         assert set(res[run]["peak_rss_mib"]) == {"plant", "controller", "driver"}
         assert set(res[run]["scheduling"]) == {"plant", "controller", "driver"}
     assert res["lockstep"]["cycles_per_s"] > 0
@@ -59,6 +60,11 @@ def test_quick_bench_prints_every_key_and_writes_the_markdown(tmp_path):
         assert res[run]["exit_codes"] == {"stack": 0}, (run, res[run].get("log_tails"))
         assert res[run]["nodes_cpu_ms_per_cycle"] is not None, run
     assert res["lockstep_one_process"]["cycles_per_s"] > 0
+    d = res["realtime_1khz"]["display"]
+    assert [w["display"] for w in res["realtime_1khz"]["windows"]] == [True, False]
+    assert d["on_time_pct_on"] == res["realtime_1khz"]["windows"][0]["on_time_pct"]
+    assert d["on_time_pct_off"] == res["realtime_1khz"]["windows"][1]["on_time_pct"]
+    assert "Display topics at 1 kHz" in out_md.read_text()
     # the stack's own CPU: the nodes' less the paced ring's beside it, in the same windows
     g = res["realtime_1khz"]
     assert g["own_cpu_ms_per_cycle"] == round(g["nodes_cpu_ms_per_cycle"]

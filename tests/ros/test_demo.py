@@ -10,6 +10,7 @@ import pathlib
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 pytestmark = pytest.mark.timeout(600)
@@ -83,3 +84,44 @@ def test_demo_writes_the_png_next_to_the_bag(demo):
     _, bag = demo
     png = bag / f"{bag.name}.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+DISPLAY = ("/maglev/markers", "/maglev/markers/estimate")
+
+
+def test_demo_bag_holds_the_markers_decodable_at_about_30_hz_of_plant_time(demo):
+    """The display topics are in the demo's MCAP with the visualization_msgs/msg/MarkerArray
+    schema (rosbags reads and decodes every message with its own definitions), stamped on plant
+    time at 25-35 Hz over the run; robot_description holds a URDF that yourdfpy parses."""
+    _, bag = demo
+    import io
+
+    import yourdfpy
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([bag]) as reader:
+        conns = {c.topic: c for c in reader.connections}
+        for topic in DISPLAY:
+            assert conns[topic].msgtype == "visualization_msgs/msg/MarkerArray", topic
+        stamps = {t: [] for t in DISPLAY}
+        urdf_texts = []
+        wanted = [conns[t] for t in (*DISPLAY, "/maglev/robot_description")]
+        for conn, _, raw in reader.messages(connections=wanted):
+            msg = reader.deserialize(raw, conn.msgtype)
+            if conn.topic == "/maglev/robot_description":
+                urdf_texts.append(msg.data)
+                continue
+            assert msg.markers, conn.topic
+            head = msg.markers[0].header
+            assert all(m.header.frame_id == "maglev_base" for m in msg.markers)
+            stamps[conn.topic].append(head.stamp.sec + head.stamp.nanosec * 1e-9)
+        truth = [c for c in reader.connections if c.topic == "/maglev/pose/truth"]
+        t_truth = [reader.deserialize(raw, c.msgtype).header.stamp for c, _, raw
+                   in reader.messages(connections=truth)]
+    span = (t_truth[-1].sec + t_truth[-1].nanosec * 1e-9) - (t_truth[0].sec + t_truth[0].nanosec * 1e-9)
+    for topic, ts in stamps.items():
+        assert np.all(np.diff(ts) > 0), topic
+        assert 25.0 <= len(ts) / span <= 35.0, (topic, len(ts), span)
+    (text,) = urdf_texts
+    model = yourdfpy.URDF.load(io.StringIO(text), load_meshes=False)
+    assert len([n for n in model.link_map if n.startswith("coil_")]) == 14

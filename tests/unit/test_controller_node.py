@@ -236,7 +236,8 @@ def test_parameter_defaults_are_the_declared_parameters_with_their_values(make_r
         if name not in read_only:
             integers = ("levitate_after_cycles", "rate_check_cycles", "realtime_priority",
                         "sensor_check.stuck_samples")
-            kind = str if name == "control_law" else int if name in integers else float
+            kind = (str if name == "control_law" else bool if name == "display.enabled"
+                    else int if name in integers else float)
             assert isinstance(default, kind), name
         assert node.describe_parameter(name).description, name
     cfg = ControllerConfig()

@@ -39,7 +39,7 @@ CORES = ("maglev_description", "maglev_sim", "maglev_control", "maglev_driver",
 NODE_CYCLES = {"maglev_control.node_cycle", "maglev_driver.driver_cycle", "maglev_sim.plant_cycle"}
 CYCLE_TAKES = {"maglev_ros.cdr_compiled"}
 #: What of maglev_ros a node's parameter table may take.
-TABLE_TAKES = {"maglev_ros.parameters", "maglev_ros.scheduling"}
+TABLE_TAKES = {"maglev_ros.parameters", "maglev_ros.scheduling", "maglev_ros.display_parameters"}
 
 
 def modules(src: pathlib.Path = SRC):

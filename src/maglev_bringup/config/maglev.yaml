@@ -26,6 +26,9 @@
     fault.clock: 'none'  # lockstep: none, lost (samples without their /clock)
     disturbance.force: [0.0, 0.0, 0.0]  # N, base frame; a payload of m kg: [0.0, 0.0, -9.80665 m]
     disturbance.torque: [0.0, 0.0, 0.0]  # N m, base frame
+    display.enabled: true  # markers and display/* topics at display.rate_hz
+    display.magnification: 100.0  # the body's motion drawn x100
+    display.rate_hz: 30.0  # Hz, on the loop's time
     realtime_priority: 50  # SCHED_FIFO priority of the node's process; 0: normal scheduler
 
 /**/controller:
@@ -123,6 +126,9 @@
     model.K_bl: 0.09363
     model.K_bc: 0.02744
     model.amplifier_bandwidth_hz: 2000.0
+    display.enabled: true  # markers and display/* topics at display.rate_hz
+    display.magnification: 100.0  # the body's motion drawn x100
+    display.rate_hz: 30.0  # Hz, on the loop's time
     realtime_priority: 51  # SCHED_FIFO priority of the node's process; 0: normal scheduler
 
 /**/driver:

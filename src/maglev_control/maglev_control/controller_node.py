@@ -35,7 +35,7 @@ from maglev_control import (controller_parameters, controller_status, node_cycle
 from maglev_control.controller import Controller, ControllerStateError, Mode
 from maglev_control.controller_core import ControllerCore
 from maglev_control.controller_parameters import SPEC
-from maglev_ros import (cdr, coil_fault_channel, contract, diagnostics, event_link,
+from maglev_ros import (cdr, coil_fault_channel, contract, diagnostics, display, event_link,
                         lifecycle_watch, node_main, sample_loop)
 from maglev_description.machine import AXIS_NAMES, COIL_NAMES
 
@@ -139,6 +139,7 @@ class ControllerNode(Node):
         self._driver_watch = lifecycle_watch.LifecycleWatch(
             self, self.driver, DRIVER_GET_STATE, DRIVER_TRANSITION_EVENT,
             self._driver_state_known, self._callback_failed)
+        self.display = display.ControllerDisplay(self, c.config.rate_hz, p)  # markers/estimate
         # rare inputs, waited for at the executor's services' poll only (maglev_ros.node_main)
         self.cold = [setpoint, reports, self.events.subscription,
                      self._driver_watch.subscription]
@@ -167,6 +168,7 @@ class ControllerNode(Node):
             self._callback_failed("set_parameters", exc)
             return SetParametersResult(successful=False, reason=f"internal error: {exc!r}")
         controller_parameters.apply(plan, self.controller, self.stale)
+        self.display.set({q.name: q.value for q in params if q.name.startswith("display.")})
         self.get_logger().info(f"parameters set: {', '.join(q.name for q in params)}")
         return SetParametersResult(successful=True)
 
@@ -213,6 +215,9 @@ class ControllerNode(Node):
             self._estimate_pub.publish(estimate)
         self._ref_pub.publish(reference)
         self._eff_pub.publish(efforts)
+        if self.display.due():  # after the loop's messages (maglev_ros.display)
+            cs = self.controller.state
+            self.display.publish(t_ns, cs.estimate, cs.reference)
 
     def _on_coil_faults(self, msg) -> None:
         """The driver found failed channels (ControllerCore.coils_failed); then the

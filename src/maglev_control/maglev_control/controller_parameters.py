@@ -13,7 +13,7 @@ from maglev_control import lqg_design
 from maglev_control.controller import (DEFAULT_GAINS, GAIN_RANGES, LAWS, AxisGains, Controller,
                                        ControllerConfig, ControllerStateError, Mode)
 from maglev_description.machine import AXIS_NAMES, COIL_NAMES, DEFAULT
-from maglev_ros import scheduling
+from maglev_ros import display_parameters, scheduling
 from maglev_ros.parameters import READ_ONLY, STARTUP
 from maglev_ros.parameters import Parameter as Param
 from maglev_ros.parameters import ParameterSpec
@@ -118,6 +118,8 @@ SPEC = ParameterSpec([
     Param("coil_names", list(COIL_NAMES), "element order of the coil arrays", when=READ_ONLY),
     Param("sensor_names", list(DEFAULT.sensor_names), "element order of the sensor arrays",
           when=READ_ONLY),
+    *display_parameters.rows("markers/estimate: the body at the estimate, the reference; "
+                             "display/controller"),
     scheduling.priority_row("controller"),
 ])
 #: Start-up-only parameters (a run-time change is refused).

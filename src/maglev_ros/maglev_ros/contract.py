@@ -70,3 +70,20 @@ HORIZON_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 #: and the controller's acknowledgement (the same id), with EVENTS_QOS.
 COIL_FAULTS = "driver/coil_faults"
 COIL_FAULTS_ACK = "driver/coil_faults/ack"
+#: Display topics (maglev_ros.display): the machine drawn at about 30 Hz, beside the loop.
+#: visualization_msgs/MarkerArray of the plant (the body at its true pose, the coils coloured
+#: by their currents, the sensors) and of the controller (the body at its estimate, the
+#: reference); std_msgs/Float64MultiArray of the same numbers for a live view ("display_plant":
+#: t, true pose, 14 currents; "display_controller": t, estimate, reference). Best effort.
+MARKERS = "markers"
+MARKERS_ESTIMATE = "markers/estimate"
+DISPLAY_PLANT = "display/plant"
+DISPLAY_CONTROLLER = "display/controller"
+DISPLAY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                         reliability=ReliabilityPolicy.BEST_EFFORT,
+                         durability=DurabilityPolicy.VOLATILE)
+#: The machine's URDF (std_msgs/String), from the plant, latched for late joiners.
+ROBOT_DESCRIPTION = "robot_description"
+DESCRIPTION_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)

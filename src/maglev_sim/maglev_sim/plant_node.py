@@ -23,7 +23,7 @@ from geometry_msgs.msg import PoseStamped
 
 from maglev_sim import hall_faults, lockstep, plant_cycle
 from maglev_sim import plant as plant_core
-from maglev_ros import cdr, contract, diagnostics, event_link, node_main, rclpy_adapter
+from maglev_ros import cdr, contract, diagnostics, display, event_link, node_main, rclpy_adapter
 from maglev_description.machine import DEFAULT, COIL_NAMES
 from maglev_sim.answer_timing import AnswerTiming
 from maglev_sim.plant import DivergenceError, Plant
@@ -124,7 +124,9 @@ class PlantNode(Node):
             self._shown = None  # the last sample published
             self.create_timer(0.02, self.on_lockstep_watch)
         self.events = event_link.EventLink(self, "plant")
-        self.cold = [self.events.subscription]  # waited for at the executor's poll only
+        self.display = display.PlantDisplay(self, p["rate_hz"], p)  # markers, display/plant
+        # waited for at the executor's poll only
+        self.cold = [self.events.subscription, *self.display.subscriptions]
         self.get_logger().info(
             f"plant: {p['model']} model, {self.mode} at {p['rate_hz']:g} Hz, "
             f"noise {'on' if p['noise.enabled'] else 'off'} (seed {p['noise.seed']})")
@@ -148,6 +150,7 @@ class PlantNode(Node):
                 return SetParametersResult(successful=False, reason=str(err))
             self.get_logger().info(f"disturbance: force {list(force)} N, torque "
                                    f"{list(torque)} N m")
+        self.display.set({p.name: p.value for p in params if p.name.startswith("display.")})
         hall = [p for p in params if p.name.startswith("fault.hall.")]
         for p in hall:
             self.faults.set(p.name[len("fault.hall."):], p.value)
@@ -209,6 +212,11 @@ class PlantNode(Node):
                 self.cycle.sense()
         self.steps += 1
         self.sim_ns += int(round(self.dt * 1e9))
+        if self.display.due():  # the state just made, on plant time in lockstep
+            self.display.publish(self.sim_ns if self.mode == "lockstep" else
+                                 self.get_clock().now().nanoseconds,
+                                 self.plant.pose() if self.cycle is None else self.cycle.pose,
+                                 self.held)
 
     def _take_currents(self) -> None:
         """Apply the delivered-current messages that arrived since the last tick."""

@@ -4,7 +4,7 @@ and the simulated machine they choose (``make_plant``)."""
 from __future__ import annotations
 
 from maglev_description.machine import COIL_NAMES, DEFAULT
-from maglev_ros import scheduling
+from maglev_ros import display_parameters, scheduling
 from maglev_ros.parameters import READ_ONLY, STARTUP, Parameter, ParameterSpec
 from maglev_sim import hall_faults
 from maglev_sim.linear_plant import LinearPlant
@@ -63,6 +63,8 @@ SPEC = ParameterSpec([
               "hall_voltages", when=READ_ONLY),
     Parameter("coil_names", list(COIL_NAMES), "coils, in the order of coil_currents",
               when=READ_ONLY),
+    *display_parameters.rows("markers: the body at its true pose, the coils' currents; "
+                             "display/plant"),
     scheduling.priority_row("plant"),
 ])
 
@@ -81,9 +83,11 @@ def make_plant(model: str, field_model: str, drive: str, noise: bool, seed: int)
 
 def check_runtime(changes: dict, mode: str) -> None:
     """Check a run-time change of the plant's parameters, ``{name: value}`` (KeyError or
-    ValueError with the reason): only the injected faults (``fault.*``) and the disturbance
-    (``disturbance.*``) change at run time; ``fault.clock`` only in lockstep."""
-    fixed = [n for n in changes if not n.startswith(("fault.", "disturbance."))]
+    ValueError with the reason): only the injected faults (``fault.*``), the disturbance
+    (``disturbance.*``) and the display (``display.enabled``, ``display.magnification``)
+    change at run time; ``fault.clock`` only in lockstep."""
+    fixed = [n for n in changes if not n.startswith(("fault.", "disturbance."))
+             and n not in display_parameters.RUNTIME]
     if fixed:
         raise ValueError(f"{', '.join(fixed)}: the plant reads its parameters at start-up; "
                          "restart the node to change them")
