@@ -1,6 +1,7 @@
 """``maglev reproduce``: the figures of Table 3, Eq. 53-58 and Fig. 13 within the issue's bands."""
 
 import json
+import math
 import subprocess
 import sys
 
@@ -52,10 +53,24 @@ def test_free_oscillation_of_the_nonlinear_plant_matches_fig13_bands(doc):
         assert 0.008 <= fo[axis]["damping_ratio"] <= 0.02
 
 
-def test_reproduce_json_command_prints_the_interface_schema():
-    out = subprocess.run([sys.executable, "-m", "maglev_tools.cli", "reproduce", "--json"],
-                         capture_output=True, text=True, check=True, timeout=120).stdout
+def test_reproduce_json_command_prints_the_interface_schema(tmp_path):
+    """--json: the schema of docs/interface.md, with design_study; --figures DIR: one PNG per
+    figure of the paper (and two more) in DIR."""
+    out = subprocess.run([sys.executable, "-m", "maglev_tools.cli", "reproduce", "--json",
+                          "--figures", str(tmp_path)],
+                         capture_output=True, text=True, check=True, timeout=240).stdout
     doc = json.loads(out)
+    ds = doc["design_study"]
+    assert {"fig8", "fig9a", "fig10a", "table1", "table2", "fig11"} <= set(ds)
+    assert ds["table1"]["paper_ohm"] == 4.7 and ds["table2"]["paper_ohm"] == 7.5
+    assert len(ds["fig9a"]["l_m_mm"]) == len(ds["fig9a"]["peak_force_n"]) == 5
+    f11 = ds["fig11"]
+    assert f11["z0_mm"] == -15 and len(f11["radial_force_n"]) == len(f11["current_a"])
+    assert all(len(row) == len(f11["offset_mm"]) for row in f11["radial_force_n"])
+    pngs = sorted(p.name for p in tmp_path.glob("*.png"))
+    for fig in ("fig08", "fig09a", "fig09b", "fig10a", "fig10b", "fig11", "fig13", "fig15"):
+        assert f"{fig}.png" in pngs
+    assert len(pngs) >= 9 and all((tmp_path / p).stat().st_size > 10_000 for p in pngs)
     assert set(doc["actuator"]) == {"K_iat", "K_at", "K_rl", "K_iac", "trim_current_a"}
     assert set(doc["linear_model"]) == {"default", "paper"}
     for preset in doc["linear_model"].values():
@@ -81,3 +96,8 @@ def test_reproduce_table_shows_the_papers_values_beside_ours(doc):
     yaw = next(ln for ln in lines if ln.startswith("  yaw ") and "|" in ln)
     assert f"{doc['linear_model']['default']['yaw']['a0']:.4f}" in yaw and "-457.6720" in yaw
     assert "5.20 Hz" in out
+    # Table 1's coil: copper at 20 C (1.7241e-8 ohm m), 442 turns of 0.33 mm wire on a mean
+    # diameter of (18 + 8) / 2 mm, beside the printed 4.7 ohm
+    r = 1.7241e-8 * 442 * math.pi * 0.013 / (math.pi * (0.33e-3 / 2) ** 2)
+    table1 = next(ln for ln in lines if ln.strip().startswith("Table 1 "))
+    assert f"{r:.2f}" in table1.split() and "4.7" in table1.split(), table1

@@ -186,8 +186,8 @@ def test_radial_stiffness_is_minus_half_the_axial_earnshaw():
     """Off-axis field of the loops (independent of the near-axis expansion): the radial force
     on the layered dipole per unit offset is -1/2 of the axial stiffness (Eq. 3, Earnshaw)."""
     sol, mag, s0, r = LEV_SOL, LEV_MAG, -0.015, 2e-4
-    rc, wr = mg._gauss(8, sol.inner_diameter_m / 2, sol.outer_diameter_m / 2)
-    zc, wz = mg._gauss(8, -sol.length_m / 2, sol.length_m / 2, 8)
+    rc, wr = mg.gauss_legendre(8, sol.inner_diameter_m / 2, sol.outer_diameter_m / 2)
+    zc, wz = mg.gauss_legendre(8, -sol.length_m / 2, sol.length_m / 2, 8)
     j = sol.turns / ((sol.outer_diameter_m - sol.inner_diameter_m) / 2 * sol.length_m)
     layers = 50
     zl = -mag.length_m / 2 + (np.arange(layers) + 0.5) * mag.length_m / layers

@@ -68,11 +68,11 @@ def identify_second_order(samples, dt_s: float) -> Dict[str, float]:
     return {"freq_hz": wn / (2 * math.pi), "damping_ratio": -s.real / wn}
 
 
-def free_oscillation(axis: str, machine: Machine = DEFAULT, field_model: str = "coaxial",
-                     amplitude: float = None, duration_s: float = 0.5,
-                     dt_s: float = 2.5e-4) -> Dict[str, float]:
-    """Fig. 13: free response of ``axis`` (z, roll or pitch) of the nonlinear plant under voltage
-    drive with the trim currents held, from a small displacement (10 um or 0.1 mrad).
+def free_response(axis: str, machine: Machine = DEFAULT, field_model: str = "coaxial",
+                  amplitude: float = None, duration_s: float = 0.5, dt_s: float = 2.5e-4):
+    """Fig. 13's record: ``axis`` (z [m], roll or pitch [rad]) of the nonlinear plant under
+    voltage drive with the trim currents held, from a small displacement (``amplitude``, default
+    10 um or 0.1 mrad), every ``dt_s`` for ``duration_s``: (samples, initial displacement).
 
     The unstable axes (x, y, yaw) are not held: weak second-order couplings (the back-EMF of the
     stabilizing coils grows with z dz/dt) seed yaw at ~1e-12 rad, and it e-folds in ~50 ms, so
@@ -90,6 +90,14 @@ def free_oscillation(axis: str, machine: Machine = DEFAULT, field_model: str = "
     for j in range(n):
         plant.step(trim, dt_s)
         y[j] = plant.pose()[k]
+    return y, float(pose[k])
+
+
+def free_oscillation(axis: str, machine: Machine = DEFAULT, field_model: str = "coaxial",
+                     amplitude: float = None, duration_s: float = 0.5,
+                     dt_s: float = 2.5e-4) -> Dict[str, float]:
+    """Fig. 13: the free response (``free_response``) identified as a second-order system."""
+    y, _ = free_response(axis, machine, field_model, amplitude, duration_s, dt_s)
     return identify_second_order(y, dt_s)
 
 

@@ -107,7 +107,10 @@ def loop_loop_axial_force(a_m, b_m, dz_m):
         (2.0 - m) * ellipe(m) / (1.0 - m) - 2.0 * ellipk(m))
 
 
-def _gauss(n: int, lo: float, hi: float, panels: int = 1) -> Tuple[np.ndarray, np.ndarray]:
+def gauss_legendre(n: int, lo: float, hi: float, panels: int = 1
+                   ) -> Tuple[np.ndarray, np.ndarray]:
+    """Nodes and weights of ``n``-point Gauss-Legendre on each of ``panels`` equal parts of
+    [lo, hi]."""
     x, w = np.polynomial.legendre.leggauss(n)
     edges = np.linspace(lo, hi, panels + 1)
     half = np.diff(edges) / 2
@@ -133,9 +136,11 @@ def coaxial_force_per_amp(offset_m, sol: Solenoid, mag: Magnet,
     centre along the axis), magnet = surface current Br/mu0 on its side, coil = N turns spread
     uniformly over its winding cross-section."""
     s = np.atleast_1d(np.asarray(offset_m, dtype=float))
-    rc, wr = _gauss(quad.coil_radial, sol.inner_diameter_m / 2, sol.outer_diameter_m / 2)
-    zc, wz = _gauss(quad.coil_axial, -sol.length_m / 2, sol.length_m / 2, quad.coil_axial_panels)
-    zm, wm = _gauss(quad.magnet_axial, -mag.length_m / 2, mag.length_m / 2)
+    rc, wr = gauss_legendre(quad.coil_radial, sol.inner_diameter_m / 2,
+                            sol.outer_diameter_m / 2)
+    zc, wz = gauss_legendre(quad.coil_axial, -sol.length_m / 2, sol.length_m / 2,
+                            quad.coil_axial_panels)
+    zm, wm = gauss_legendre(quad.magnet_axial, -mag.length_m / 2, mag.length_m / 2)
     j = sol.turns / ((sol.outer_diameter_m - sol.inner_diameter_m) / 2 * sol.length_m)  # A/m^2
     ksurf = mag.remanence_t / MU0  # A/m
     weight = (j * wr[:, None, None] * wz[None, :, None]) * (ksurf * wm[None, None, :])

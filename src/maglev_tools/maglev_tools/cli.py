@@ -21,9 +21,22 @@ class CliError(Exception):
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from maglev_experiments import paper
+    from maglev_experiments import beyond_paper, design_study, paper
 
-    return paper.main(json_output=args.json)
+    doc = paper.collect()
+    doc["design_study"] = design_study.design_study_json()
+    if args.figures is not None:
+        from maglev_tools import figures
+        written = figures.write_figures(args.figures, doc["design_study"])
+        print(f"figures: {len(written)} PNGs in {args.figures}", file=sys.stderr)
+    if args.json:
+        json.dump(doc, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        print(paper.format_table(doc))
+        print(beyond_paper.format_table(doc["beyond_paper"]))
+        print(design_study.format_table(doc["design_study"]))
+    return 0
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -514,8 +527,11 @@ def build_parser() -> argparse.ArgumentParser:
     import pathlib
 
     rep = sub.add_parser("reproduce", help="the paper's numbers recomputed (Table 3, Eq. 53-58, "
-                                           "Fig. 13, Fig. 15)")
+                                           "Fig. 8-11, 13, 15, Tables 1-2)")
     rep.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    rep.add_argument("--figures", type=pathlib.Path, metavar="DIR", default=None,
+                     help="also write the paper's figures, computed, as PNGs into DIR (Fig. 8, "
+                          "9a, 9b, 10a, 10b, 11, 13, 15, force per magnet mass, Tables 1-2)")
     rep.set_defaults(func=_cmd_reproduce)
 
     run = sub.add_parser("run", help="start one node, like `ros2 run PKG EXE [--ros-args ...]`")
