@@ -55,9 +55,11 @@ def test_free_oscillation_of_the_nonlinear_plant_matches_fig13_bands(doc):
 
 def test_reproduce_json_command_prints_the_interface_schema(tmp_path):
     """--json: the schema of docs/interface.md, with design_study; --figures DIR: one PNG per
-    figure of the paper (and two more) in DIR."""
+    figure of the paper (and two more) in DIR; --report DIR: one page that shows each of them,
+    the tables beside the paper's values and the twelve misprints."""
+    page_dir = tmp_path / "report"
     out = subprocess.run([sys.executable, "-m", "maglev_tools.cli", "reproduce", "--json",
-                          "--figures", str(tmp_path)],
+                          "--figures", str(tmp_path), "--report", str(page_dir)],
                          capture_output=True, text=True, check=True, timeout=240).stdout
     doc = json.loads(out)
     ds = doc["design_study"]
@@ -71,6 +73,12 @@ def test_reproduce_json_command_prints_the_interface_schema(tmp_path):
     for fig in ("fig08", "fig09a", "fig09b", "fig10a", "fig10b", "fig11", "fig13", "fig15"):
         assert f"{fig}.png" in pngs
     assert len(pngs) >= 9 and all((tmp_path / p).stat().st_size > 10_000 for p in pngs)
+    page = (page_dir / "report.md").read_text()
+    for png in pngs:
+        assert f"]({png})" in page and (page_dir / png).is_file(), png
+    assert "0.705" in page and "5.20 Hz" in page and "4.7" in page  # the paper's own values
+    for number in range(1, 13):
+        assert f"\n| {number} | " in page, number
     assert set(doc["actuator"]) == {"K_iat", "K_at", "K_rl", "K_iac", "trim_current_a"}
     assert set(doc["linear_model"]) == {"default", "paper"}
     for preset in doc["linear_model"].values():

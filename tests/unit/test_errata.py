@@ -299,3 +299,16 @@ def test_erratum11_magnet_moment_is_br_v_over_mu0_in_a_m2():
     # centering magnet; as a magnetisation in A/m, 3e-8 of NdFeB's
     volume_mm3 = 0.0309 / magnetisation * 1e9
     assert 0.1 < volume_mm3 / (DEFAULT.centering_magnet.volume_m3 * 1e9) < 10
+
+
+def test_the_misprint_table_of_physics_md_is_the_one_the_report_prints():
+    """docs/physics.md section 7's table is maglev_experiments.misprints' (one source; the
+    report of ``maglev reproduce --report`` prints it), between its markers."""
+    import pathlib
+    import re
+
+    from maglev_experiments import misprints
+    text = (pathlib.Path(__file__).resolve().parents[2] / "docs" / "physics.md").read_text()
+    block = re.search(r"<!-- misprints:begin[^>]*-->\n(.*?)\n<!-- misprints:end -->", text, re.S)
+    assert block is not None and block.group(1) == misprints.markdown_table()
+    assert [m.number for m in misprints.MISPRINTS] == list(range(1, 13))

@@ -29,6 +29,9 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         from maglev_tools import figures
         written = figures.write_figures(args.figures, doc["design_study"])
         print(f"figures: {len(written)} PNGs in {args.figures}", file=sys.stderr)
+    if args.report is not None:
+        from maglev_tools import report
+        print(f"report: {report.write_report(args.report, doc)}", file=sys.stderr)
     if args.json:
         json.dump(doc, sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -532,6 +535,9 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--figures", type=pathlib.Path, metavar="DIR", default=None,
                      help="also write the paper's figures, computed, as PNGs into DIR (Fig. 8, "
                           "9a, 9b, 10a, 10b, 11, 13, 15, force per magnet mass, Tables 1-2)")
+    rep.add_argument("--report", type=pathlib.Path, metavar="DIR", default=None,
+                     help="also write one page, DIR/report.md, with every table and figure "
+                          "beside the paper's numbers and the paper's misprints")
     rep.set_defaults(func=_cmd_reproduce)
 
     run = sub.add_parser("run", help="start one node, like `ros2 run PKG EXE [--ros-args ...]`")
