@@ -5,7 +5,7 @@ serialiser of message objects for the MarkerArray template, and the stack's faul
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.serialization import deserialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.typesys import Stores, get_typestore
 from scipy.spatial.transform import Rotation
 from std_msgs.msg import Float64MultiArray, String
@@ -121,7 +121,7 @@ class _Node:
                 node.sent.setdefault(topic, []).append(msg)
         return Pub()
 
-    def create_subscription(self, _type, topic, callback, _qos):
+    def create_subscription(self, _type, topic, callback, _qos, raw=False):
         return (topic, callback)
 
 
@@ -145,10 +145,12 @@ def test_the_plant_display_draws_the_truth_the_currents_and_what_the_stack_named
     currents = np.linspace(-2.0, 2.0, len(COIL_NAMES))
     assert [d.due() for _ in range(66)].count(True) == 2
     report = String(data='{"id": 1, "t_ns": null, "coils": ["G"], "text": "G open"}')
-    subs["driver/coil_faults"](report)
-    subs["/diagnostics"](_status({"faulty_sensors": "z2", "lost_coils": ""}))
+    subs["driver/coil_faults"](serialize_message(report))
+    subs["driver/coil_faults"](b"\x00\x01\x00\x00junk")  # dropped, as malformed bytes
+    subs["/diagnostics"](serialize_message(_status({"faulty_sensors": "z2", "lost_coils": ""})))
+    subs["/diagnostics"](b"\x00\x01\x00\x00\xff\xff\xff\x7f/maglev/controller: control loop")
     d.publish(2_000_000_000, POSE, currents)
-    subs["/diagnostics"](_status({"faulty_sensors": "", "lost_coils": ""}))
+    subs["/diagnostics"](serialize_message(_status({"faulty_sensors": "", "lost_coils": ""})))
     d.faults.coil_report([], 1e12)  # long after the driver's report
     d.publish(3_000_000_000, POSE, currents)
     (urdf_msg,) = node.sent["robot_description"]

@@ -72,11 +72,25 @@ def test_a_fast_landing_is_judged_a_drop_and_a_slow_one_controlled():
     for speed, landing in ((0.010, "controlled"), (0.15, "dropped")):
         data = synthetic(1.5, speed)
         data.diag = diag
+        data.drawn_failed = [(0.9, frozenset()), (1.033, frozenset({"z1"}))]
         row = fault_matrix.judge_fault(case, data, 1.0, 1.9, None, -1.5e-3, 2.0, drop)
         assert row.landing == landing and row.detected and row.detection_ms == 0.0
+        assert row.drawn_failed_ms == pytest.approx(33.0)
         # on the stops at 1.5 s, the fault at 1.0 s: 500 ms less the 20 um band's crossing
         assert row.touchdown_ms == pytest.approx(500.0 - 20e-6 / speed * 1e3, abs=1.5)
         assert row.passed == (landing == "controlled"), row.failures
+
+
+def test_a_fault_the_markers_never_draw_failed_fails():
+    """Named and landed, but the plant's markers show another sensor failed, or this one only
+    before the fault: the row fails and says so."""
+    case = fault_matrix.Case("sensor", "z1", "dead")
+    data = synthetic(1.5, 0.010)
+    data.diag = [(1.0, "/maglev/controller: control loop", 2, "Hall sensor z1 at a rail", {})]
+    data.drawn_failed = [(0.5, frozenset({"z1"})), (1.2, frozenset({"z2"}))]
+    row = fault_matrix.judge_fault(case, data, 1.0, 1.9, None, -1.5e-3, 2.0, 0.17)
+    assert row.detected and row.drawn_failed_ms is None and not row.passed
+    assert any("never drawn failed" in f for f in row.failures)
 
 
 def test_a_fault_never_named_or_beyond_the_current_limit_fails():

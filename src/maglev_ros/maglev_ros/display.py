@@ -17,7 +17,7 @@ from typing import Dict, List, Sequence
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.typesys import Stores, get_typestore
 from std_msgs.msg import Float64MultiArray, String
 from visualization_msgs.msg import Marker, MarkerArray
@@ -137,6 +137,14 @@ class FaultsSeen:
         self.coils = self._status_coils | frozenset(self._reported)
 
 
+def _message(raw: bytes, msg_type):
+    """The message of ``raw``, or None for bytes that are not one."""
+    try:
+        return deserialize_message(raw, msg_type)
+    except Exception:  # noqa: BLE001 -- the rmw's errors for bytes that are not the type
+        return None
+
+
 class _Body:
     """The rows of the body's parts for a pose: scene.place over the parts' fixed frames."""
 
@@ -219,11 +227,13 @@ class PlantDisplay(_Display):
         self._text_quat = np.tile([1.0, 0.0, 0.0, 0.0], (n_text, 1))
         self._text_rgba = np.array([LABEL_RGBA] * (n_text - 1) + [LEGEND_RGBA], np.float32)
         self._sensor_rgba = np.array([q.rgba for q in self.sensors], dtype=np.float32)
+        # taken as bytes: a malformed message on either (a flood) is dropped here, not in rclpy
+        self._status_cdr = cdr.cdr_string(self._controller_status)
         self.subscriptions = [
             node.create_subscription(String, contract.COIL_FAULTS, self._on_coil_faults,
-                                     contract.EVENTS_QOS),
+                                     contract.EVENTS_QOS, raw=True),
             node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS,
-                                     self._on_diagnostics, 10)]
+                                     self._on_diagnostics, 10, raw=True)]
 
     def _label_positions(self) -> np.ndarray:
         """Each coil's and sensor's label, outward of its centre and a little above."""
@@ -262,15 +272,20 @@ class PlantDisplay(_Display):
         self._publish(stamp_ns, rows, [stamp_ns * 1e-9, *np.asarray(pose6, float).tolist(),
                                        *np.asarray(currents, float).tolist()])
 
-    def _on_coil_faults(self, msg: String) -> None:
+    def _on_coil_faults(self, raw: bytes) -> None:
+        msg = _message(raw, String)
         try:
-            report = coil_fault_channel.decode_report(msg.data, COIL_NAMES)
+            report = coil_fault_channel.decode_report(msg.data, COIL_NAMES) if msg else None
         except ValueError:
-            return  # the controller says what is wrong with a report; the display draws none
-        self.faults.coil_report(report.coils, time.monotonic())
+            report = None  # the controller says what is wrong with a report
+        if report is not None:
+            self.faults.coil_report(report.coils, time.monotonic())
 
-    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
-        for s in msg.status:
+    def _on_diagnostics(self, raw: bytes) -> None:
+        if self._status_cdr not in raw:  # not the controller's status: a byte search only
+            return
+        msg = _message(raw, DiagnosticArray)
+        for s in (msg.status if msg is not None else ()):
             if s.name == self._controller_status:
                 self.faults.controller_status({kv.key: kv.value for kv in s.values},
                                               time.monotonic())

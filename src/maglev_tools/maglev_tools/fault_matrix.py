@@ -17,7 +17,8 @@ carries current) and back, on the coils left, and lands; then the fault is clear
 row lifts off (its lift-off is the previous row's recovery; the last row gets one of its own).
 
 Criteria (the faults issue, docs/faults.md): detected; named at ERROR in /diagnostics within
-20 ms of the detection; no command beyond the current limit; a sensor or coil fault ends in a
+20 ms of the detection; a sensor or coil fault drawn failed on the plant's ``markers`` (from
+what the stack reported); no command beyond the current limit; a sensor or coil fault ends in a
 controlled landing or stays levitated, touchdown at ≤ 20 mm/s and ≤ 1/5 of the free-fall drop
 from the levitation height; recovered; no node crashed.
 """
@@ -330,6 +331,14 @@ def judge_fault(case: Case, data: Data, t_fault: float, t_end: float, t_land: Op
             row.failures.append("never named at ERROR in /diagnostics")
     else:
         row.failures.append("not detected")
+    # the display shows what the stack named: the plant's markers draw the target failed
+    drawn = [t for t, names in data.drawn_failed if t_fault - 1e-9 <= t <= t_end
+             and case.target in names]
+    if drawn:
+        row.drawn_failed_ms = round((drawn[0] - t_fault) * 1e3, 3)
+    elif row.detected:
+        row.failures.append(f"never drawn failed on the markers ({len(data.drawn_failed)} "
+                            "markers messages in the bag)")
     window = (data.command_t >= t_fault) & (data.command_t < t_end)
     if window.any():
         row.max_current_a = round(float(max(data.command_max[window].max(),

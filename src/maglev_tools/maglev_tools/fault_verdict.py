@@ -55,6 +55,7 @@ class Row:
     recovered: bool = False
     crashes: int = 0
     named_ms: Optional[float] = None
+    drawn_failed_ms: Optional[float] = None  # the plant's markers first draw it failed
     failures: List[str] = field(default_factory=list)
 
     @property
@@ -70,8 +71,9 @@ class Row:
 @dataclass
 class Data:
     """The bag's arrays: truth (t, x, y, z), reference (t, z), the largest |command| and
-    |delivered current| per sample, and every /diagnostics status (t, name, level, message,
-    values)."""
+    |delivered current| per sample, every /diagnostics status (t, name, level, message,
+    values), the driver's coil reports, and per ``markers`` message (t, the names of the coils
+    and sensors drawn failed)."""
 
     truth: np.ndarray
     ref: np.ndarray
@@ -81,6 +83,7 @@ class Data:
     diag: List[Tuple[float, str, int, str, Dict[str, str]]]
     coil_reports: List[Tuple[float, dict]]
     lockstep: bool = True
+    drawn_failed: List[Tuple[float, frozenset]] = field(default_factory=list)
 
 
 def load(path, lockstep: bool, dt: float = 1e-3, t0_s: float = 0.0) -> Data:
@@ -88,7 +91,7 @@ def load(path, lockstep: bool, dt: float = 1e-3, t0_s: float = 0.0) -> Data:
     wall time less ``t0_s`` (the scenario's 0)."""
     from maglev_description.machine import COIL_NAMES
 
-    truth, ref, cmd, cur, diag, reports = [], [], [], [], [], []
+    truth, ref, cmd, cur, diag, reports, drawn = [], [], [], [], [], [], []
     log_truth, log_cmd = [], []
     coil = cdr.ArrayMessage("coil", len(COIL_NAMES))
     wanted = [t["name"] for t in bag.info(path)["topics"] if t["name"] == contract.DIAGNOSTICS
@@ -127,6 +130,8 @@ def load(path, lockstep: bool, dt: float = 1e-3, t0_s: float = 0.0) -> Data:
                 level = st.level[0] if isinstance(st.level, (bytes, bytearray)) else int(st.level)
                 diag.append((t, st.name, level, st.message,
                              {kv.key: kv.value for kv in st.values}))
+        elif topic.endswith("/" + contract.MARKERS):
+            drawn.append(_drawn_failed(msg))
         elif topic.endswith("/" + contract.COIL_FAULTS):
             try:
                 d = json.loads(msg.data)
@@ -147,13 +152,33 @@ def load(path, lockstep: bool, dt: float = 1e-3, t0_s: float = 0.0) -> Data:
         command_t = command_t - t0_s
         diag = [(d[0] - t0_s,) + tuple(d[1:]) for d in diag]
         reports = [(t - t0_s, d) for t, d in reports]
+        drawn = [(t - t0_s, names) for t, names in drawn]
     return Data(truth, ref, command_t, np.array(cmd[:n]), np.array(cur[:n]), diag, reports,
-                lockstep)
+                lockstep, drawn)
 
 
 #: The topics ``load`` reads besides /diagnostics (by their ends: any namespace).
 _LOADED = tuple("/" + t for t in (contract.POSE_TRUTH, contract.REFERENCE, contract.COIL_COMMAND,
-                                  contract.COIL_CURRENTS, contract.COIL_FAULTS))
+                                  contract.COIL_CURRENTS, contract.COIL_FAULTS,
+                                  contract.MARKERS))
+
+
+def _drawn_failed(msg) -> Tuple[float, frozenset]:
+    """(stamp [s], the coils and sensors drawn in scene.FAILED_RGBA) of a ``markers``
+    message (maglev_ros.display: namespaces ``coils`` and ``sensors``, ids in their orders)."""
+    from maglev_description import scene
+    from maglev_description.machine import COIL_NAMES, DEFAULT
+
+    names = {"coils": COIL_NAMES, "sensors": DEFAULT.sensor_names}
+    failed = np.array(scene.FAILED_RGBA, dtype=np.float32)
+    out = set()
+    for m in msg.markers:
+        order = names.get(m.ns)
+        if order is not None and 0 <= m.id < len(order) and np.allclose(
+                np.float32((m.color.r, m.color.g, m.color.b, m.color.a)), failed):
+            out.add(order[m.id])
+    head = msg.markers[0].header.stamp if msg.markers else None
+    return (head.sec + head.nanosec * 1e-9 if head else 0.0), frozenset(out)
 
 
 def _deserialized(raw: bytes, type_name: str):
