@@ -30,3 +30,13 @@ def test_axis_kinds():
     assert units.kind_of("z") == "length" and units.kind_of("yaw") == "angle"
     with pytest.raises(ValueError, match="axis"):
         units.kind_of("w")
+
+
+def test_a_negative_quantity_after_an_option_is_its_value():
+    """`--offset -15mm` reaches the option as its value (argparse alone reads "-15mm" as an
+    unknown option); a flag followed by an option, and plain tokens, stay as they are."""
+    from maglev_tools import cli
+    assert cli.join_negative_values(["design", "--offset", "-15mm", "--json"]) == [
+        "design", "--offset=-15mm", "--json"]
+    assert cli.join_negative_values(["--x", "-.5", "-p", "a:=-1"]) == ["--x=-.5", "-p", "a:=-1"]
+    assert cli.join_negative_values(["--json", "--offset=-1mm"]) == ["--json", "--offset=-1mm"]

@@ -77,27 +77,6 @@ FIG10_LENGTHS_MM = (4.0, 6.0, 8.0, 10.0, 12.0)
 CENTERING_GAP_M = 2e-3
 
 
-def _plain(obj, digits: Optional[int] = None, significant: Optional[int] = None):
-    """JSON-ready: dicts, lists and floats (numpy arrays as lists; NaN as None), rounded to
-    ``digits`` decimals or ``significant`` significant digits if given."""
-    if isinstance(obj, dict):
-        return {k: _plain(v, digits, significant) for k, v in obj.items()}
-    if isinstance(obj, np.ndarray):
-        return _plain(obj.tolist(), digits, significant)
-    if isinstance(obj, (list, tuple)):
-        return [_plain(v, digits, significant) for v in obj]
-    if isinstance(obj, (str, bool, np.bool_)) or obj is None:
-        return bool(obj) if isinstance(obj, np.bool_) else obj
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    v = float(obj)
-    if not math.isfinite(v):
-        return None
-    if digits is not None:
-        return round(v, digits)
-    if significant is not None and v != 0.0:
-        return float(f"{v:.{significant - 1}e}")
-    return v
 
 
 def _magnet(diameter_m: float, length_m: float, remanence_t: float = 1.15) -> Magnet:
@@ -539,10 +518,10 @@ def design_study_json(machine: Machine = DEFAULT, experiments: bool = True) -> D
     """``maglev reproduce --json``'s ``design_study``: ``design_study`` as plain JSON numbers,
     8 significant digits (the Fig. 13 and 15 series: um / urad and s / ms to 1e-6 / 1e-4)."""
     doc = design_study(machine, experiments)
-    out = _plain({k: v for k, v in doc.items() if k not in ("fig13", "fig15")}, significant=8)
+    out = paper.plain({k: v for k, v in doc.items() if k not in ("fig13", "fig15")}, significant=8)
     for k in ("fig13", "fig15"):
         if k in doc:
-            out[k] = _plain(doc[k], digits=6 if k == "fig13" else 4)
+            out[k] = paper.plain(doc[k], digits=6 if k == "fig13" else 4)
     return out
 
 

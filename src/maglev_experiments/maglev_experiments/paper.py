@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import math
 import sys
-from typing import Any, Dict
+from typing import Any, Dict, Optional
 
 import numpy as np
 
@@ -118,7 +118,7 @@ def collect(beyond: bool = True) -> Dict[str, Any]:
     }
     if beyond:
         doc["beyond_paper"] = beyond_paper.collect()
-    return _plain(doc)
+    return plain(doc)
 
 
 def _step(axis: str) -> Dict[str, float]:
@@ -127,16 +127,27 @@ def _step(axis: str) -> Dict[str, float]:
                               "precision_true", "peak_current_a")}
 
 
-def _plain(obj):
+def plain(obj, digits: Optional[int] = None, significant: Optional[int] = None):
+    """JSON-ready: dicts, lists and floats (numpy arrays as lists; NaN as None), rounded to
+    ``digits`` decimals or ``significant`` significant digits if given."""
     if isinstance(obj, dict):
-        return {k: _plain(v) for k, v in obj.items()}
+        return {k: plain(v, digits, significant) for k, v in obj.items()}
+    if isinstance(obj, np.ndarray):
+        return plain(obj.tolist(), digits, significant)
     if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
-    if isinstance(obj, (str, bool)) or obj is None:
-        return obj
+        return [plain(v, digits, significant) for v in obj]
+    if isinstance(obj, (str, bool, np.bool_)) or obj is None:
+        return bool(obj) if isinstance(obj, np.bool_) else obj
     if isinstance(obj, (int, np.integer)):
         return int(obj)
-    return float(obj)
+    v = float(obj)
+    if not math.isfinite(v):
+        return None
+    if digits is not None:
+        return round(v, digits)
+    if significant is not None and v != 0.0:
+        return float(f"{v:.{significant - 1}e}")
+    return v
 
 
 def format_table(doc: Dict[str, Any]) -> str:

@@ -20,6 +20,8 @@ reciprocity the back-EMF per unit velocity is the same vector (Eq. 13, A13-A19).
 
 from __future__ import annotations
 
+import functools
+
 from dataclasses import dataclass
 from typing import Dict, Tuple
 
@@ -107,11 +109,21 @@ def loop_loop_axial_force(a_m, b_m, dz_m):
         (2.0 - m) * ellipe(m) / (1.0 - m) - 2.0 * ellipk(m))
 
 
+@functools.lru_cache(maxsize=None)
+def _leggauss(n: int) -> Tuple[np.ndarray, np.ndarray]:
+    """numpy's n-point Gauss-Legendre rule on [-1, 1], computed once per n (its eigenvalue
+    solve is most of a force evaluation's cost)."""
+    x, w = np.polynomial.legendre.leggauss(n)
+    x.flags.writeable = False
+    w.flags.writeable = False
+    return x, w
+
+
 def gauss_legendre(n: int, lo: float, hi: float, panels: int = 1
                    ) -> Tuple[np.ndarray, np.ndarray]:
     """Nodes and weights of ``n``-point Gauss-Legendre on each of ``panels`` equal parts of
     [lo, hi]."""
-    x, w = np.polynomial.legendre.leggauss(n)
+    x, w = _leggauss(n)
     edges = np.linspace(lo, hi, panels + 1)
     half = np.diff(edges) / 2
     mid = (edges[:-1] + edges[1:]) / 2

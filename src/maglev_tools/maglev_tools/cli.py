@@ -540,6 +540,11 @@ def build_parser() -> argparse.ArgumentParser:
                           "beside the paper's numbers and the paper's misprints")
     rep.set_defaults(func=_cmd_reproduce)
 
+    from maglev_tools import design_verb
+    dp = sub.add_parser("design", help=design_verb.HELP)
+    design_verb.add_arguments(dp)
+    dp.set_defaults(func=design_verb.run)
+
     run = sub.add_parser("run", help="start one node, like `ros2 run PKG EXE [--ros-args ...]`")
     run.add_argument("package")
     run.add_argument("executable")
@@ -726,12 +731,25 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def join_negative_values(argv):
+    """``--opt -15mm`` as ``--opt=-15mm``: argparse reads a token that starts with "-" as an
+    option unless it is a plain number, so a negative quantity with a unit would be refused."""
+    out = []
+    for tok in argv:
+        if (out and out[-1].startswith("--") and "=" not in out[-1]
+                and len(tok) > 1 and tok[0] == "-" and (tok[1].isdigit() or tok[1] == ".")):
+            out[-1] = f"{out[-1]}={tok}"
+        else:
+            out.append(tok)
+    return out
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["bench"]:  # its own parser: argparse's REMAINDER drops a leading --option
         return _bench(argv[1:])
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(join_negative_values(argv))
     try:
         from maglev_tools import process
         process.check_domain_id()

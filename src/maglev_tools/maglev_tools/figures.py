@@ -297,3 +297,36 @@ def write_figures(dirpath, data: Dict[str, Any], dpi: int = 90) -> List[pathlib.
 
 #: The drawers, for a caller that wants one figure's matplotlib Figure.
 DRAWERS: Dict[str, Callable] = {name: draw for name, _, draw in _figures()}
+
+
+def design_tradeoff(path, result: Dict[str, Any], dpi: int = 90) -> None:
+    """The trade-off of ``maglev design`` as a PNG: F/A and F/m against the hover power (log
+    axes), the non-dominated candidates numbered as in the table, the paper's design a star."""
+    plt = _pyplot()
+
+    pareto, paper = result["pareto"], result["paper"]
+    fig, ax = plt.subplots(1, 2, figsize=(12, 4.8))
+    for a, key, label in ((ax[0], "force_per_amp_n_per_a", "force per ampere F/A [N/A]"),
+                          (ax[1], "force_per_magnet_mass_n_per_kg_a",
+                           "force per magnet mass F/m [N/(kg A)]")):
+        p = [c["hover_power_w"] for c in pareto]
+        a.scatter(p, [c[key] for c in pareto], c=[c["magnet_length_mm"] for c in pareto],
+                  cmap="viridis", zorder=3, label="non-dominated (colour: l_m)")
+        for i, c in enumerate(pareto):
+            a.annotate(str(i), (c["hover_power_w"], c[key]), fontsize=7,
+                       xytext=(3, 3), textcoords="offset points")
+        a.plot([paper["hover_power_w"]], [paper[key]], "r*", ms=14, zorder=4,
+               label="the paper's design (Table 2)")
+        a.set_xscale("log")
+        a.set_yscale("log")
+        a.set_xlabel("hover power P of the four coils [W]")
+        a.set_ylabel(label)
+        a.grid(True, which="both", lw=0.3)
+        a.legend(fontsize=8)
+    req = result["request"]
+    fig.suptitle(f"maglev design: {req['mass_kg']:.4g} kg + magnets, z0 = {req['offset_mm']:g} "
+                 f"mm, clearance {req['clearance_mm']:g} mm, {req['current_limit_a']:g} A"
+                 + (f", {req['voltage_limit_v']:g} V" if req.get("voltage_limit_v") else ""))
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
