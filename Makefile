@@ -27,12 +27,13 @@ PKG_FILES := $(foreach p,$(PKGS),src/$(p)/setup.py src/$(p)/setup.cfg src/$(p)/p
 BOOTSTRAP := pip==26.3 setuptools==79.0.1
 PIP_OPTS  := --progress-bar off
 
-.PHONY: help venv test demo bench clean constraints
+.PHONY: help venv browser test demo bench clean constraints
 
 help:
 	@echo 'maglev targets:'
 	@echo '  make venv         create/update .venv (requirements + constraints, editable packages)'
 	@echo '  make test         run the test suite (.venv/bin/python -m pytest, two workers)'
+	@echo '  make browser      install chromium + chromium-driver for the browser test (as root)'
 	@echo '  make demo         run .venv/bin/maglev demo (stack, steps, bag under bags/, plot)'
 	@echo '  make bench        run the benchmarks (python benchmarks/bench.py)'
 	@echo '  make clean        remove .venv and caches'
@@ -69,7 +70,25 @@ venv: $(STAMP) $(NUMBA_STAMP)
 # everything in one process.
 PYTEST_WORKERS ?= 2
 
-test: venv
+# The browser test (tests/ros/test_view.py) drives Debian's chromium through chromedriver. Where
+# either is missing: as root, apt-get installs them (after an apt-get update if the first try
+# fails); otherwise this says what to install and goes on (the browser test then fails, naming
+# it).
+BROWSER_BINS := /usr/bin/chromium /usr/bin/chromedriver
+BROWSER_APT  := DEBIAN_FRONTEND=noninteractive apt-get install -y chromium chromium-driver
+
+browser:
+	@missing=; for b in $(BROWSER_BINS); do [ -x $$b ] || missing="$$missing $$b"; done; \
+	if [ -z "$$missing" ]; then exit 0; fi; \
+	if [ "$$(id -u)" = 0 ]; then \
+	    echo "make browser:$$missing missing: apt-get install chromium chromium-driver"; \
+	    $(BROWSER_APT) || { apt-get update && $(BROWSER_APT); } || \
+	        echo "make browser: could not install chromium chromium-driver (the browser test will fail)" >&2; \
+	else \
+	    echo "make browser:$$missing missing: run 'sudo apt-get install -y chromium chromium-driver' (or 'sudo make browser'); the browser test fails without them" >&2; \
+	fi
+
+test: venv browser
 	$(VPY) -m pytest $(if $(filter 0,$(PYTEST_WORKERS)),,-n $(PYTEST_WORKERS) --dist loadgroup) $(PYTEST_ARGS)
 
 demo: venv

@@ -73,7 +73,7 @@ def test_reproduce_json_command_prints_the_interface_schema(tmp_path):
     for fig in ("fig08", "fig09a", "fig09b", "fig10a", "fig10b", "fig11", "fig13", "fig15"):
         assert f"{fig}.png" in pngs
     assert len(pngs) >= 9 and all((tmp_path / p).stat().st_size > 10_000 for p in pngs)
-    page = (page_dir / "report.md").read_text()
+    page = (page_dir / "README.md").read_text()
     for png in pngs:
         assert f"]({png})" in page and (page_dir / png).is_file(), png
     assert "0.705" in page and "5.20 Hz" in page and "4.7" in page  # the paper's own values

@@ -536,9 +536,14 @@ def build_parser() -> argparse.ArgumentParser:
                      help="also write the paper's figures, computed, as PNGs into DIR (Fig. 8, "
                           "9a, 9b, 10a, 10b, 11, 13, 15, force per magnet mass, Tables 1-2)")
     rep.add_argument("--report", type=pathlib.Path, metavar="DIR", default=None,
-                     help="also write one page, DIR/report.md, with every table and figure "
+                     help="also write one page, README.md in DIR, with every table and figure "
                           "beside the paper's numbers and the paper's misprints")
     rep.set_defaults(func=_cmd_reproduce)
+
+    from maglev_tools import view
+    vp = sub.add_parser("view", help=view.HELP, description=view.DESCRIPTION)
+    view.add_arguments(vp)
+    vp.set_defaults(func=view.run)
 
     from maglev_tools import design_verb
     dp = sub.add_parser("design", help=design_verb.HELP)

@@ -1,4 +1,4 @@
-"""``maglev reproduce --report DIR``: one Markdown page (``DIR/report.md``) holding every table
+"""``maglev reproduce --report DIR``: one Markdown page (``README.md`` in DIR) holding every table
 and figure of ``maglev reproduce`` beside the paper's numbers, and the paper's misprints, with
 the figures' PNGs beside it (maglev_tools.figures)."""
 
@@ -26,7 +26,7 @@ CAPTIONS = {
 
 
 def write_report(directory, doc: Dict[str, Any]) -> pathlib.Path:
-    """Write ``report.md`` and the figures' PNGs into ``directory`` from ``doc`` (the JSON of
+    """Write the page (``README.md``) and the figures' PNGs into ``directory`` from ``doc`` (the JSON of
     ``maglev reproduce``, with ``beyond_paper`` and ``design_study``); the page's path."""
     out = pathlib.Path(directory)
     pngs = figures.write_figures(out, doc["design_study"])
@@ -45,6 +45,6 @@ def write_report(directory, doc: Dict[str, Any]) -> pathlib.Path:
     text += ["## The paper's misprints", "",
              "Each with its derivation in the project's docs/physics.md, section 7, and a test "
              "that shows the correction.", "", misprints.markdown_table(), ""]
-    page = out / "report.md"
+    page = out / "README.md"
     page.write_text("\n".join(text), encoding="utf-8")
     return page
