@@ -540,6 +540,10 @@ def build_parser() -> argparse.ArgumentParser:
                           "beside the paper's numbers and the paper's misprints")
     rep.set_defaults(func=_cmd_reproduce)
 
+    from maglev_tools import lifecycle_verbs
+    lifecycle_verbs.add_lifecycle_parser(sub)
+    lifecycle_verbs.add_node_parser(sub)
+
     from maglev_tools import view
     vp = sub.add_parser("view", help=view.HELP, description=view.DESCRIPTION)
     view.add_arguments(vp)

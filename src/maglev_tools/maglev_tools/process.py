@@ -278,10 +278,11 @@ def _param_text(value) -> str:
 # --- a client node for service calls ---------------------------------------------------------
 
 class Client:
-    """A small rclpy node in this process for lifecycle, parameter and Trigger calls.
-    rclpy must be initialised (``apply_ros_environment`` first)."""
+    """A small rclpy node in this process for lifecycle, parameter and Trigger calls, hidden
+    by default (a name starting with "_", as ros2cli's own nodes). rclpy must be initialised
+    (``apply_ros_environment`` first)."""
 
-    def __init__(self, name: str = "maglev_cli", namespace: str = "/maglev", context=None):
+    def __init__(self, name: str = "_maglev_cli", namespace: str = "/maglev", context=None):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
 
