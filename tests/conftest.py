@@ -131,17 +131,10 @@ def may_use_fifo():
 
 def pytest_collection_modifyitems(config, items):
     """The integration tests (real node processes, real time among them) form one
-    pytest-xdist group: they run on one worker, one after another, never beside each other,
-    and are handed out first."""
+    pytest-xdist group: they run on one worker, one after another, never beside each other."""
     if not config.pluginmanager.hasplugin("xdist"):
         return
     ros = config.rootpath / "tests" / "ros"
-    grouped = []
     for item in items:
         if ros in item.path.parents:
             item.add_marker(pytest.mark.xdist_group("ros"))
-            grouped.append(item)
-    # the group first: it is the longest, so it starts at once on its worker, and the other
-    # worker takes the rest beside it
-    others = [item for item in items if ros not in item.path.parents]
-    items[:] = grouped + others
