@@ -3,6 +3,8 @@ re-computed independently (the coaxial force with the default quadrature, the re
 rho L / A, the 3-D stiffness), the paper's design at its known hover current, the exits 1 and 2,
 determinism."""
 
+import contextlib
+import io
 import itertools
 import json
 import math
@@ -10,7 +12,7 @@ import math
 import pytest
 
 from maglev_description.machine import DEFAULT, G0, Magnet, Solenoid
-from maglev_experiments import design_search as ds
+from maglev_experiments import design_search as ds, paper
 from maglev_sim import magnetics, off_axis
 from maglev_tools import cli, design_verb
 
@@ -34,12 +36,6 @@ def better_or_equal_everywhere_and_better_once(a, b):
     return all(x >= y for x, y in zip(ka, kb)) and any(x > y for x, y in zip(ka, kb))
 
 
-@pytest.fixture(scope="module")
-def full():
-    """The paper's request with the default budget, in this process (about 6 s of CPU)."""
-    return ds.search(ds.DesignRequest(mass_kg=PAPER_MASS, workers=1))
-
-
 class parser:
     """`maglev design ARGS` parsed as the command parses it (maglev_tools.cli: a negative
     quantity with a unit after an option, "--offset -15mm", is that option's value)."""
@@ -47,6 +43,38 @@ class parser:
     @staticmethod
     def parse_args(argv):
         return cli.build_parser().parse_args(cli.join_negative_values(["design", *argv]))
+
+
+@pytest.fixture(scope="module")
+def verb(tmp_path_factory):
+    """The issue's example, `maglev design --mass M --offset -15mm --clearance 3mm
+    --current-limit 2` with --json and --plot, run once (the default budget, one process):
+    (exit code, its JSON, the plot's path)."""
+    png = tmp_path_factory.mktemp("design") / "tradeoff.png"
+    args = parser().parse_args(["--mass", f"{PAPER_MASS!r}kg", "--offset", "-15mm",
+                                "--clearance", "3mm", "--current-limit", "2", "--workers", "1",
+                                "--json", "--plot", str(png)])
+    out, found = io.StringIO(), []
+    search = ds.search
+
+    def kept(request):  # the verb's own search, its result kept unrounded for the checks
+        found.append(search(request))
+        return found[-1]
+
+    patch = pytest.MonkeyPatch()
+    patch.setattr(ds, "search", kept)
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
+            code = design_verb.run(args)
+    finally:
+        patch.undo()
+    return code, json.loads(out.getvalue()), png, found[0]
+
+
+@pytest.fixture(scope="module")
+def full(verb):
+    """The search's result for the paper's request (the one the verb printed), unrounded."""
+    return verb[3]
 
 
 def test_the_paper_request_is_the_paper_body_less_its_magnets():
@@ -141,17 +169,15 @@ def test_the_search_is_deterministic_in_and_across_processes():
     json.dumps(a, allow_nan=False)
 
 
-def test_the_verb_prints_the_issues_example_and_its_json(full, capsys, tmp_path):
+def test_the_verb_prints_the_issues_example_and_its_json(verb):
     """`maglev design --mass M --offset -15mm --clearance 3mm --current-limit 2`: exit 0, the
-    same Pareto set as ``search``; --json and --plot."""
-    png = tmp_path / "tradeoff.png"
-    args = parser().parse_args(["--mass", f"{PAPER_MASS!r}kg", "--offset", "-15mm",
-                                "--clearance", "3mm", "--current-limit", "2", "--workers", "1",
-                                "--json", "--plot", str(png)])
-    assert design_verb.run(args) == 0
-    doc = json.loads(capsys.readouterr().out)
-    assert [c["turns"] for c in doc["pareto"]] == [c["turns"] for c in full["pareto"]]
-    assert doc["paper"]["dominated_by"] == full["paper"]["dominated_by"]
+    request as given (the offset's sign and units read), its JSON the search's result, the
+    plot written."""
+    code, doc, png, found = verb
+    assert code == 0 and doc == paper.plain(found, significant=8)
+    req = doc["request"]
+    assert req["mass_kg"] == pytest.approx(PAPER_MASS, rel=1e-7)
+    assert (req["offset_mm"], req["clearance_mm"], req["current_limit_a"]) == (-15, 3, 2)
     assert png.stat().st_size > 10000
     assert "non-dominated" in ds.format_table(doc)
 

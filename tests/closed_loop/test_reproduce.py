@@ -7,7 +7,6 @@ import sys
 
 import pytest
 
-from maglev_experiments import paper
 
 DESIGN_DEFAULT = {  # docs/physics.md section 3
     "x": (0.0992, -532.727, 0.5636), "y": (0.1488, -532.727, 0.5636),
@@ -20,8 +19,19 @@ PRINTED = {  # Eq. 53-58 as printed
 
 
 @pytest.fixture(scope="module")
-def doc():
-    return paper.collect()
+def reproduced(tmp_path_factory):
+    """`maglev reproduce --json --figures DIR --report DIR2`, run once: (its JSON, DIR, DIR2)."""
+    figures = tmp_path_factory.mktemp("figures")
+    page_dir = figures / "report"
+    out = subprocess.run([sys.executable, "-m", "maglev_tools.cli", "reproduce", "--json",
+                          "--figures", str(figures), "--report", str(page_dir)],
+                         capture_output=True, text=True, check=True, timeout=240).stdout
+    return json.loads(out), figures, page_dir
+
+
+@pytest.fixture(scope="module")
+def doc(reproduced):
+    return reproduced[0]
 
 
 def test_actuator_constants_within_table3_bands(doc):
@@ -53,15 +63,11 @@ def test_free_oscillation_of_the_nonlinear_plant_matches_fig13_bands(doc):
         assert 0.008 <= fo[axis]["damping_ratio"] <= 0.02
 
 
-def test_reproduce_json_command_prints_the_interface_schema(tmp_path):
+def test_reproduce_json_command_prints_the_interface_schema(reproduced):
     """--json: the schema of docs/interface.md, with design_study; --figures DIR: one PNG per
     figure of the paper (and two more) in DIR; --report DIR: one page that shows each of them,
     the tables beside the paper's values and the twelve misprints."""
-    page_dir = tmp_path / "report"
-    out = subprocess.run([sys.executable, "-m", "maglev_tools.cli", "reproduce", "--json",
-                          "--figures", str(tmp_path), "--report", str(page_dir)],
-                         capture_output=True, text=True, check=True, timeout=240).stdout
-    doc = json.loads(out)
+    doc, tmp_path, page_dir = reproduced
     ds = doc["design_study"]
     assert {"fig8", "fig9a", "fig10a", "table1", "table2", "fig11"} <= set(ds)
     assert ds["table1"]["paper_ohm"] == 4.7 and ds["table2"]["paper_ohm"] == 7.5
