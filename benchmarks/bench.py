@@ -922,7 +922,7 @@ def run_all(quick: bool = False, seconds: Optional[float] = None, parts=None,
                  + (", beside the paced ring" if beside else ""))
             # at 1 kHz the display topics alternate on and off by window: what they cost
             results[name] = run_stack(rate, rt_s, levitate=not quick,
-                                      windows=max(n_win, 2) if beside else n_win,
+                                      windows=max(n_win, 2) if rate == 1000.0 else n_win,
                                       baseline=beside, settle_s=0.2 if quick else 1.0,
                                       alternate_display=rate == 1000.0)
     if "lockstep" in parts:

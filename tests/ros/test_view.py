@@ -365,8 +365,14 @@ def test_the_page_follows_the_recorded_stack_and_says_when_there_is_none(viewed,
                  env={**os.environ, "ROS_DOMAIN_ID": str(other)})
     try:
         assert stack.find(r"driver active"), stack.output()
-        page.wait_text("stack", r"^/maglev · ROS_DOMAIN_ID %d · maglev up pid %d · plant time"
-                       % (other, stack.p.pid))
+        try:
+            page.wait_text("stack", r"^/maglev · ROS_DOMAIN_ID %d · maglev up pid %d · plant "
+                           "time" % (other, stack.p.pid))
+        except AssertionError as err:  # what the view and the new stack said, to find why
+            logs = {p.name: p.read_text(errors="replace")[-1500:]
+                    for p in sorted(tmp_path.glob("*.log"))}
+            raise AssertionError(f"{err}\nview: {view.output()[-2000:]}\nstack: "
+                                 f"{stack.output()[-1500:]}\nlogs: {logs}") from None
         # the new stack's body, on its stops
         assert _within(lambda: (z := page.z_um()) is not None
                        and abs(z - ON_STOPS_M * 1e6) < 100), page.text("body z")

@@ -354,6 +354,10 @@ def test_start_up_parameters_are_refused_at_run_time_with_a_reason(rig):
     assert not res.successful and "start-up" in res.reason and "restart" in res.reason
     (res,) = rig.set_parameters(current_limit_a=2.0)  # unchanged: accepted, a no-op
     assert res.successful
+    # read by the node alone (not in the configuration): refused with the reason, not failed
+    (res,) = rig.node.set_parameters([Parameter("display.rate_hz", value=10.0)])
+    assert not res.successful and "start-up" in res.reason and "internal" not in res.reason
+    assert rig.node.report.counts["callback_errors"] == 0
     (res,) = rig.set_parameters(stale_timeout_s=1e-4)
     assert not res.successful and "stale_timeout_s" in res.reason and "allowed" in res.reason
     res = rig.set_atomically(stale_timeout_s=0.1, land_duration_s=0.8)

@@ -40,3 +40,6 @@ def test_a_negative_quantity_after_an_option_is_its_value():
         "design", "--offset=-15mm", "--json"]
     assert cli.join_negative_values(["--x", "-.5", "-p", "a:=-1"]) == ["--x=-.5", "-p", "a:=-1"]
     assert cli.join_negative_values(["--json", "--offset=-1mm"]) == ["--json", "--offset=-1mm"]
+    assert cli.join_negative_values(["run", "maglev_sim", "plant", "--ros-args", "-5"]) == [
+        "run", "maglev_sim", "plant", "--ros-args", "-5"]
+    assert cli.join_negative_values(["x", "--", "-1mm"]) == ["x", "--", "-1mm"]

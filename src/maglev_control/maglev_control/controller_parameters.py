@@ -185,7 +185,11 @@ def plan(c: Controller, params) -> Plan:
             lqg_changes[name] = v
         elif name in FIXED_PARAMETERS:
             now = (lqg_design.flat(c.config.lqg)[name] if name.startswith("model.")
-                   else getattr(c.config, name))
+                   else getattr(c.config, name, None))
+            if now is None:  # read by the node at start-up (display.rate_hz, the priority)
+                raise ValueError(f"{name} = {v!r} refused: {name} is fixed at start-up; set it "
+                                 f"in the parameter file or with --ros-args -p {name}:=VALUE "
+                                 "and restart the controller")
             if v != now:
                 raise ValueError(
                     f"{name} = {v!r} refused: {name} is fixed at start-up (now {now:g}); "

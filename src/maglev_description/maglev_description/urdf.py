@@ -29,6 +29,7 @@ import math
 import xml.etree.ElementTree as ET
 from typing import Optional, Sequence
 
+from maglev_description import scene
 from maglev_description.machine import DEFAULT, Machine
 
 #: Materials [r, g, b, a] by name; the coils' by group.
@@ -112,16 +113,14 @@ def urdf(machine: Machine = DEFAULT) -> str:
         _joint(robot, f"maglev_base_to_{link}", "fixed", "maglev_base", link, coil.centre_m,
                coil.axis)
 
-    hall = machine.hall
-    for sensor in machine.sensors:
+    # the sensing points as the display draws them (scene.sensors: the nominal gap from the
+    # magnet's face)
+    for sensor, part in zip(machine.sensors, scene.sensors(machine)):
         link = f"hall_{_safe(sensor.name)}"
-        reach = hall.magnet_length_m / 2 + hall.nominal_gap_m  # the gap from the face
-        at = tuple(p + reach * s
-                   for p, s in zip(sensor.magnet_body_m, sensor.direction))
         # the package lies behind its sensing point, away from the magnet
         _shape(_link(robot, link), "visual", _box(HALL_BOX_M), "hall",
                (0.0, 0.0, HALL_BOX_M[2] / 2))
-        _joint(robot, f"maglev_base_to_{link}", "fixed", "maglev_base", link, at,
+        _joint(robot, f"maglev_base_to_{link}", "fixed", "maglev_base", link, part.position,
                sensor.direction)
 
     travel = 2 * machine.stops.translation_m
@@ -144,6 +143,7 @@ def urdf(machine: Machine = DEFAULT) -> str:
         mag, link = machine.magnet(coil), f"magnet_{_safe(coil.name)}"
         _shape(_link(robot, link), "visual", _cylinder(mag.diameter_m, mag.length_m), "magnet")
         _joint(robot, f"body_to_{link}", "fixed", "body", link, coil.magnet_body_m, coil.axis)
+    hall = machine.hall
     for sensor in machine.sensors:
         link = f"hall_magnet_{_safe(sensor.name)}"
         _shape(_link(robot, link), "visual",

@@ -88,8 +88,8 @@ class DriverNode(LifecycleNode):
         # simulated time the answer to the command that showed the failure waits for the
         # controller's acknowledgement, so its new distribution acts from the next sample on
         self._faults_pub = self.create_publisher(String, contract.COIL_FAULTS, contract.EVENTS_QOS)
-        self.create_subscription(String, contract.COIL_FAULTS_ACK, self._on_fault_ack,
-                                 contract.EVENTS_QOS)
+        self._faults_ack = self.create_subscription(String, contract.COIL_FAULTS_ACK,
+                                                    self._on_fault_ack, contract.EVENTS_QOS)
         self._held_answer: Optional[Tuple[int, bytes]] = None
         self._fault_reports = 0
         self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD_S, self.loop.after_cycle.timer,
@@ -132,7 +132,9 @@ class DriverNode(LifecycleNode):
         channels it showed until the controller acknowledges them (simulated time)."""
         data, found = self.core.cycle(self.core.now(t_ns))
         simulated = self.loop.clock.simulated
-        if found and simulated and self._faults_pub.get_subscription_count() > 0:
+        # held only while someone can acknowledge (the controller publishes the acks; a display
+        # that reads the reports cannot release the answer)
+        if found and simulated and self._faults_ack.get_publisher_count() > 0:
             self._announce(found, t_ns, held=data)
         else:
             self._publish(data)

@@ -3,14 +3,15 @@
 
 A node with a loop calls ``due()`` once per cycle and, when it is true, ``publish(...)`` after
 the cycle's own messages: one cycle in ``every`` (on the loop's time, so a lockstep run repeats
-exactly). A MarkerArray built from message objects costs about a millisecond in Python, so its
-CDR bytes are made once from a template (``MarkerTemplate``) and each message only writes the
-markers' stamps, poses and colours into a copy. Shapes, colours and the magnification come from
+exactly). A MarkerArray built from message objects each time would cost far more than the
+loop's own messages, so its CDR bytes are made once from a template (``MarkerTemplate``) and
+each message only writes the markers' stamps, poses and colours into a copy. Shapes, colours and the magnification come from
 ``maglev_description.scene``.
 """
 
 from __future__ import annotations
 
+import functools
 import struct
 import time
 from typing import Dict, List, Sequence
@@ -32,6 +33,12 @@ REPORT_HOLD_S = 2.5
 LABEL_RGBA = (0.9, 0.9, 0.9, 1.0)
 _MARKER_ARRAY = "visualization_msgs/msg/MarkerArray"
 LEGEND_RGBA = (1.0, 1.0, 1.0, 1.0)
+
+
+@functools.lru_cache(maxsize=1)
+def _typestore():
+    """rosbags' Jazzy typestore, made once per process (its codecs are generated)."""
+    return get_typestore(Stores.ROS2_JAZZY)
 
 
 def part_marker(part: scene.Part, ns: str, ident: int) -> Marker:
@@ -74,7 +81,7 @@ class MarkerTemplate:
             m.color.r, m.color.g, m.color.b, m.color.a = (f4 + 4 * i + k for k in range(4))
         # rclpy leaves the CDR padding bytes unset: rosbags' encoder writes them as zeros, so
         # that the messages' bytes depend on their values only
-        store = get_typestore(Stores.ROS2_JAZZY)
+        store = _typestore()
         raw = bytes(store.serialize_cdr(store.deserialize_cdr(
             serialize_message(MarkerArray(markers=list(markers))), _MARKER_ARRAY), _MARKER_ARRAY))
 
@@ -132,12 +139,16 @@ class FaultsSeen:
         self.sensors = frozenset(values.get("faulty_sensors", "").split())
         self._refresh(now_s)
 
+    def refresh(self, now_s: float) -> None:
+        """Forget the driver's reports older than REPORT_HOLD_S (also with no status coming)."""
+        self._refresh(now_s)
+
     def _refresh(self, now_s: float) -> None:
         self._reported = {c: t for c, t in self._reported.items() if now_s - t < REPORT_HOLD_S}
         self.coils = self._status_coils | frozenset(self._reported)
 
 
-def _message(raw: bytes, msg_type):
+def message(raw: bytes, msg_type):
     """The message of ``raw``, or None for bytes that are not one."""
     try:
         return deserialize_message(raw, msg_type)
@@ -256,6 +267,7 @@ class PlantDisplay(_Display):
 
     def publish(self, stamp_ns: int, pose6, currents) -> None:
         """The display of the body at ``pose6`` with the coils' ``currents`` [A]."""
+        self.faults.refresh(time.monotonic())
         body_pos, body_quat = self.body.place(pose6, self.factor)
         coil_rgba = scene.current_rgba(currents, self.machine.current_limit_a)
         failed = np.float32(scene.FAILED_RGBA)
@@ -273,7 +285,7 @@ class PlantDisplay(_Display):
                                        *np.asarray(currents, float).tolist()])
 
     def _on_coil_faults(self, raw: bytes) -> None:
-        msg = _message(raw, String)
+        msg = message(raw, String)
         try:
             report = coil_fault_channel.decode_report(msg.data, COIL_NAMES) if msg else None
         except ValueError:
@@ -284,7 +296,7 @@ class PlantDisplay(_Display):
     def _on_diagnostics(self, raw: bytes) -> None:
         if self._status_cdr not in raw:  # not the controller's status: a byte search only
             return
-        msg = _message(raw, DiagnosticArray)
+        msg = message(raw, DiagnosticArray)
         for s in (msg.status if msg is not None else ()):
             if s.name == self._controller_status:
                 self.faults.controller_status({kv.key: kv.value for kv in s.values},

@@ -742,10 +742,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 def join_negative_values(argv):
     """``--opt -15mm`` as ``--opt=-15mm``: argparse reads a token that starts with "-" as an
-    option unless it is a plain number, so a negative quantity with a unit would be refused."""
+    option unless it is a plain number, so a negative quantity with a unit would be refused.
+    Nothing after ``--`` or in ``run``'s pass-through arguments changes."""
+    if argv[:1] == ["run"]:
+        return list(argv)
     out = []
-    for tok in argv:
-        if (out and out[-1].startswith("--") and "=" not in out[-1]
+    for k, tok in enumerate(argv):
+        if tok == "--":
+            return out + list(argv[k:])
+        if (out and out[-1].startswith("--") and out[-1] != "--" and "=" not in out[-1]
                 and len(tok) > 1 and tok[0] == "-" and (tok[1].isdigit() or tok[1] == ".")):
             out[-1] = f"{out[-1]}={tok}"
         else:

@@ -21,6 +21,7 @@ shutdown [7]"); an unknown node names the nodes that exist.
 from __future__ import annotations
 
 import argparse
+import math
 import contextlib
 import sys
 import time
@@ -330,7 +331,7 @@ def _session(namespace: Optional[str]):
         _check_recorded_stack()
     process.apply_ros_environment()
     info = process.running_stack()
-    ns = namespace or (info["namespace"] if info else "/maglev")
+    ns = "/" + (namespace or (info["namespace"] if info else "/maglev")).strip("/")
     import rclpy
     rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     client = process.Client(name=CLIENT_NAME, namespace=ns)
@@ -425,10 +426,22 @@ NODE_HELP = "like `ros2 node list | info NODE`; NODE relative to the namespace (
 TRANSITIONS = ("configure", "activate", "deactivate", "cleanup", "shutdown")
 
 
+def _seconds(text: str) -> float:
+    """A wait [s]: a finite number > 0 (argparse's type; its error names the value)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} is invalid: allowed a finite number > 0 "
+                                         "(seconds)")
+    return value
+
+
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--namespace", default=None,
                    help="namespace of the stack (default: the running `maglev up`'s, /maglev)")
-    p.add_argument("--timeout", type=float, default=DISCOVERY_WAIT_S,
+    p.add_argument("--timeout", type=_seconds, default=DISCOVERY_WAIT_S,
                    help=f"seconds to wait for the node to be discovered ({DISCOVERY_WAIT_S:g})")
 
 

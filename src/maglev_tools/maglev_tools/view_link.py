@@ -30,7 +30,7 @@ from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
 from maglev_description.machine import COIL_NAMES
-from maglev_ros import coil_fault_channel, contract
+from maglev_ros import coil_fault_channel, contract, display
 from maglev_ros.display import FaultsSeen
 from maglev_tools import process
 from maglev_tools.view_model import CONTROLLER_STATUS, Inbox, Request, Status
@@ -102,12 +102,15 @@ class Connection:
                                       enable_rosout=False)
         qos = contract.DISPLAY_QOS  # best effort, keep last 10
         n = self.node
+        # taken as bytes and decoded here: a malformed message (a flood) is dropped, the link
+        # stays up
         n.create_subscription(Float64MultiArray, contract.DISPLAY_PLANT,
-                              lambda m: inbox.put_plant(_label(m), np.asarray(m.data)), qos)
+                              lambda raw: self._numbers(raw, inbox.put_plant), qos, raw=True)
         n.create_subscription(Float64MultiArray, contract.DISPLAY_CONTROLLER,
-                              lambda m: inbox.put_controller(_label(m), np.asarray(m.data)), qos)
-        n.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self._on_diagnostics, qos)
-        n.create_subscription(String, contract.COIL_FAULTS, self._on_coil_faults, qos)
+                              lambda raw: self._numbers(raw, inbox.put_controller), qos, raw=True)
+        n.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self._on_diagnostics, qos,
+                              raw=True)
+        n.create_subscription(String, contract.COIL_FAULTS, self._on_coil_faults, qos, raw=True)
         self.faults = FaultsSeen()
         self._controller = f"{target.namespace.rstrip('/')}/{CONTROLLER_STATUS}"
         self._clients = {}
@@ -119,7 +122,16 @@ class Connection:
         self.executor.add_node(n)
         self.pending: List[_Pending] = []
 
-    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+    @staticmethod
+    def _numbers(raw: bytes, put) -> None:
+        msg = display.message(raw, Float64MultiArray)
+        if msg is not None:
+            put(_label(msg), np.asarray(msg.data))
+
+    def _on_diagnostics(self, raw: bytes) -> None:
+        msg = display.message(raw, DiagnosticArray)
+        if msg is None:
+            return
         statuses = [Status(s.name, _level(s.level), s.message,
                            {kv.key: kv.value for kv in s.values}) for s in msg.status]
         for s in statuses:
@@ -128,10 +140,13 @@ class Connection:
                 self.inbox.put_faults(self.faults.coils, self.faults.sensors)
         self.inbox.put_statuses(statuses)
 
-    def _on_coil_faults(self, msg: String) -> None:
+    def _on_coil_faults(self, raw: bytes) -> None:
+        msg = display.message(raw, String)
         try:
-            report = coil_fault_channel.decode_report(msg.data, COIL_NAMES)
+            report = coil_fault_channel.decode_report(msg.data, COIL_NAMES) if msg else None
         except ValueError:
+            report = None
+        if report is None:
             return  # the controller says what is wrong with a report
         self.faults.coil_report(report.coils, time.monotonic())
         self.inbox.put_faults(self.faults.coils, self.faults.sensors)
