@@ -43,3 +43,17 @@ def test_a_negative_quantity_after_an_option_is_its_value():
     assert cli.join_negative_values(["run", "maglev_sim", "plant", "--ros-args", "-5"]) == [
         "run", "maglev_sim", "plant", "--ros-args", "-5"]
     assert cli.join_negative_values(["x", "--", "-1mm"]) == ["x", "--", "-1mm"]
+
+
+def test_a_negative_positional_value_reaches_its_argument():
+    """`maglev step z -50um` and `step --namespace /a yaw -1mrad`: the value parses as the
+    positional ``value`` (argparse alone refuses it as an unknown option)."""
+    from maglev_tools import cli
+    for argv, value in ((["step", "z", "-50um"], "-50um"),
+                        (["step", "--namespace", "/a", "yaw", "-1mrad"], "-1mrad"),
+                        (["step", "x", "-.5mm"], "-.5mm")):
+        args = cli.build_parser().parse_args(cli.join_negative_values(argv))
+        assert args.value == value and args.command == "step", argv
+    # an option after the value: left to argparse, which names what it cannot read
+    assert cli.join_negative_values(["step", "z", "-5um", "--namespace", "/a"]) == [
+        "step", "z", "-5um", "--namespace", "/a"]

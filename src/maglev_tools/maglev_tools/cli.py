@@ -741,21 +741,28 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def join_negative_values(argv):
-    """``--opt -15mm`` as ``--opt=-15mm``: argparse reads a token that starts with "-" as an
-    option unless it is a plain number, so a negative quantity with a unit would be refused.
-    Nothing after ``--`` or in ``run``'s pass-through arguments changes."""
+    """``--opt -15mm`` as ``--opt=-15mm``, and a negative quantity among the last positional
+    arguments after a ``--`` (``step z -- -50um``): argparse reads a token that starts with "-"
+    as an option unless it is a plain number, so a negative quantity with a unit would be
+    refused. Nothing after ``--`` or in ``run``'s pass-through arguments changes."""
     if argv[:1] == ["run"]:
         return list(argv)
     out = []
     for k, tok in enumerate(argv):
         if tok == "--":
             return out + list(argv[k:])
-        if (out and out[-1].startswith("--") and out[-1] != "--" and "=" not in out[-1]
-                and len(tok) > 1 and tok[0] == "-" and (tok[1].isdigit() or tok[1] == ".")):
-            out[-1] = f"{out[-1]}={tok}"
-        else:
-            out.append(tok)
+        if len(tok) > 1 and tok[0] == "-" and (tok[1].isdigit() or tok[1] == "."):
+            if out and out[-1].startswith("--") and "=" not in out[-1]:
+                out[-1] = f"{out[-1]}={tok}"  # an option's value
+                continue
+            if not any(t.startswith("-") and not _negative(t) for t in argv[k + 1:]):
+                return out + ["--"] + list(argv[k:])  # positionals only from here on
+        out.append(tok)
     return out
+
+
+def _negative(tok: str) -> bool:
+    return len(tok) > 1 and tok[0] == "-" and (tok[1].isdigit() or tok[1] == ".")
 
 
 def main(argv=None) -> int:
