@@ -14,9 +14,7 @@ the model-based law beside the paper's I-PD (``maglev_experiments.beyond_paper``
 
 from __future__ import annotations
 
-import json
 import math
-import sys
 from typing import Any, Dict, Optional
 
 import numpy as np
@@ -185,16 +183,3 @@ def format_table(doc: Dict[str, Any]) -> str:
                      f"{m['precision']:8.2f}{unit:>4s}{m['precision_true']:7.2f}"
                      f"{m['peak_current_a']:6.2f}A")
     return "\n".join(lines)
-
-
-def main(json_output: bool = False) -> int:
-    doc = collect()
-    if json_output:
-        json.dump(doc, sys.stdout, indent=2)
-        sys.stdout.write("\n")
-    else:
-        print(format_table(doc))
-        print(beyond_paper.format_table(doc["beyond_paper"]))
-    return 0
-
-

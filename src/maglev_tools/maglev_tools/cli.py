@@ -137,13 +137,9 @@ def _check_recorded_stack() -> None:
     so the next verb looks for a stack afresh."""
     from maglev_tools import process
 
-    info = process.recorded_stack()
-    if info is not None and not info["alive"]:
-        process.forget_stack()
-        raise CliError(f"the stack `maglev up` started (pid {info['pid']}, namespace "
-                       f"{info.get('namespace')}, ROS_DOMAIN_ID {info.get('domain_id')}) is no "
-                       "longer running: start it again with `maglev up`, or name a stack with "
-                       "--namespace")
+    gone = process.gone_stack()
+    if gone:
+        raise CliError(gone)
 
 
 @contextlib.contextmanager

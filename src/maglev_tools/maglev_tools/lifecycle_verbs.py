@@ -312,13 +312,9 @@ def _check_recorded_stack() -> None:
     """VerbError if the stack ``maglev up`` recorded is gone (as the other verbs say it)."""
     from maglev_tools import process
 
-    info = process.recorded_stack()
-    if info is not None and not info["alive"]:
-        process.forget_stack()
-        raise VerbError(f"the stack `maglev up` started (pid {info['pid']}, namespace "
-                        f"{info.get('namespace')}, ROS_DOMAIN_ID {info.get('domain_id')}) is "
-                        "no longer running: start it again with `maglev up`, or name a stack "
-                        "with --namespace")
+    gone = process.gone_stack()
+    if gone:
+        raise VerbError(gone)
 
 
 @contextlib.contextmanager

@@ -34,6 +34,18 @@ def state_file() -> pathlib.Path:
     return pathlib.Path(base) / "maglev-up.json"
 
 
+def gone_stack() -> str:
+    """If the stack ``maglev up`` recorded is gone (its ``maglev up`` was killed): forget the
+    record, so the next verb looks afresh, and say so; else ''."""
+    info = recorded_stack()
+    if info is None or info["alive"]:
+        return ""
+    forget_stack()
+    return (f"the stack `maglev up` started (pid {info['pid']}, namespace "
+            f"{info.get('namespace')}, ROS_DOMAIN_ID {info.get('domain_id')}) is no longer "
+            "running: start it again with `maglev up`, or name a stack with --namespace")
+
+
 def recorded_stack() -> Optional[dict]:
     """What ``maglev up`` recorded (pid, domain_id, namespace) with ``alive``: whether that
     ``maglev up`` still runs (its nodes end with it). None if nothing is recorded."""
