@@ -72,3 +72,64 @@ def test_outside_the_main_thread_the_warm_up_just_runs():
     t.start()
     t.join(timeout=30)
     assert ran == [True] and got == [False]
+
+
+RUNNING = """
+import os, signal, sys
+from rclpy.node import Node
+from maglev_ros import node_main
+
+class Stopped(Node):
+    def __init__(self):
+        super().__init__("signals_{sig}")
+        self.realtime_priority = 0
+        self.scheduling = "normal scheduler"
+        self.create_timer(0.05, self.tick)
+
+    def tick(self):
+        {tick}
+
+code = node_main.run_node(Stopped)
+print("run_node returned", code, flush=True)
+"""
+
+#: the timer's callback as rclpy's message conversion behaves when a Ctrl-C lands inside it:
+#: pybind11 replaces the KeyboardInterrupt with a RuntimeError (the C callback returned NULL)
+CONVERSION_CUT_SHORT = """try:
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(100000):
+                pass
+        except KeyboardInterrupt:
+            raise RuntimeError("Unable to convert call argument '0' to Python object")"""
+
+
+def running(sig: str, tick: str):
+    env = {**__import__("os").environ, "ROS_DOMAIN_ID": "0", "ROS_AUTOMATIC_DISCOVERY_RANGE":
+           "OFF"}
+    return subprocess.run([sys.executable, "-c", RUNNING.format(sig=sig, tick=tick)],
+                          capture_output=True, text=True, timeout=60, env=env)
+
+
+def test_an_error_a_ctrl_c_caused_inside_a_callback_is_the_stop_not_a_fault():
+    """A Ctrl-C that lands inside rclpy's conversion of a taken message comes out as a
+    RuntimeError while rclpy.ok() may still be true (rclpy shuts the context down in a thread of
+    its own): the node ends with 0, as for any Ctrl-C (a one-process lockstep stack ended 1)."""
+    r = running("cut", CONVERSION_CUT_SHORT)
+    assert r.returncode == 0, r.stderr
+    assert "run_node returned 0" in r.stdout
+
+
+def test_the_same_error_without_a_signal_is_a_fault():
+    """The check is not always true: a RuntimeError in a callback with no signal ends the
+    process with the traceback."""
+    r = running("error", 'raise RuntimeError("a real error")')
+    assert r.returncode != 0 and "a real error" in r.stderr
+    assert "run_node returned" not in r.stdout
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_a_signal_ends_a_running_node_with_0(sig):
+    """Noting the signals keeps rclpy's own reaction: the context shuts down, the spin ends."""
+    r = running(sig.lower(), f"os.kill(os.getpid(), signal.{sig})")
+    assert r.returncode == 0, r.stderr
+    assert "run_node returned 0" in r.stdout

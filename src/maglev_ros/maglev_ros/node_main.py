@@ -101,6 +101,7 @@ def run_nodes(components: Sequence[Tuple[Component, Optional[List[str]]]], args=
     for component, _ in components:
         if component.warm is not None and warm_until_signal(component.warm):
             return 0
+    signals = note_signals()  # before rclpy's handlers, which then call these after theirs
     rclpy.init(args=args)  # from here on rclpy's handlers shut the context down on a signal
     nodes: List = []
     executor = None
@@ -145,8 +146,8 @@ def run_nodes(components: Sequence[Tuple[Component, Optional[List[str]]]], args=
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
-        if rclpy.ok():
-            raise  # a real error; after shutdown began it is only the race
+        if rclpy.ok() and not signals:
+            raise  # a real error; after a signal or once shutdown began it is only the race
     finally:
         try:
             for node in reversed(nodes):
@@ -192,6 +193,33 @@ def warm_until_signal(warm) -> bool:
         for s, h in previous.items():
             signal.signal(s, h)
     return bool(came)
+
+
+def note_signals() -> List[int]:
+    """Note each SIGINT and SIGTERM this process receives from now on in the list returned
+    (SIGINT then raises KeyboardInterrupt, as Python's own handler does); in the main thread
+    only, where signal handlers can be set, and before ``rclpy.init``, whose handlers keep
+    these and call them after their own.
+
+    rclpy shuts the context down on a signal in a thread of its own, so ``rclpy.ok()`` may
+    still be true when the KeyboardInterrupt lands, and it may land inside rclpy's conversion
+    of a taken message (its class's ``__init__`` runs Python code), where pybind11 turns it
+    into a RuntimeError ("Unable to convert call argument '0' to Python object"). The list
+    tells ``run_nodes`` that such an error is the stop, not a fault."""
+    import signal
+    import threading
+
+    came: List[int] = []
+    if threading.current_thread() is not threading.main_thread():
+        return came
+
+    def on_sigint(signum, frame):
+        came.append(signum)
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, on_sigint)
+    signal.signal(signal.SIGTERM, lambda signum, frame: came.append(signum))
+    return came
 
 
 def exit_process(code) -> None:
