@@ -327,9 +327,10 @@ class _Rclpy:
 
     def __init__(self, domain_id: int, namespace: str):
         import rclpy
+        from maglev_bringup import environment
         from maglev_tools import process
         os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        process.localhost_transport(os.environ)  # as the stack's processes (process.ros_environment)
+        environment.transport(os.environ)  # as the stack's processes (process.ros_environment)
         self.rclpy = rclpy
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)

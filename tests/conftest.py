@@ -131,10 +131,12 @@ def may_use_fifo():
 
 def pytest_collection_modifyitems(config, items):
     """The integration tests (real node processes, real time among them) form one
-    pytest-xdist group: they run on one worker, one after another, never beside each other."""
+    pytest-xdist group: they run on one worker, one after another, never beside each other. A
+    module that names a group of its own keeps it (tests/ros/test_multihost.py: its nodes run
+    in network namespaces of their own, with their own TMPDIR, and meet no other test's)."""
     if not config.pluginmanager.hasplugin("xdist"):
         return
     ros = config.rootpath / "tests" / "ros"
     for item in items:
-        if ros in item.path.parents:
+        if ros in item.path.parents and item.get_closest_marker("xdist_group") is None:
             item.add_marker(pytest.mark.xdist_group("ros"))

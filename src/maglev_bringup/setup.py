@@ -11,6 +11,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', ['config/maglev.yaml',
                                                'config/fastdds_localhost.xml',
+                                               'config/fastdds_subnet.xml',
                                                'config/foxglove_layout.json']),
         ('share/' + package_name + '/launch', ['launch/maglev.launch.py']),
         ('share/' + package_name + '/scenarios', ['scenarios/demo.yaml']),

@@ -43,11 +43,24 @@ def test_a_short_soak_reports_every_figure_and_leaves_a_bag_that_opens(tmp_path)
     with Reader(report["bag"]) as reader:
         topics = {c.topic for c in reader.connections}
         assert "/maglev/pose/truth" in topics and reader.message_count > 10_000
-        truth = [c for c in reader.connections if c.topic == "/maglev/pose/truth"]
-        z = np.array([STORE.deserialize_cdr(raw, c.msgtype).pose.position.z
-                      for c, _, raw in reader.messages(connections=truth)])
-    # levitated to the end: the last 10,000 samples (10 s of the 30 s levitated; the bag
-    # begins before the lift) are within its 0 to 50 um steps, far from the stops 1.5 mm below
+        def stamped_z(topic):
+            conns = [c for c in reader.connections if c.topic == topic]
+            msgs = [STORE.deserialize_cdr(raw, c.msgtype) for c, _, raw in
+                    reader.messages(connections=conns)]
+            return (np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in msgs]),
+                    np.array([m.pose.position.z for m in msgs]))
+        t, z = stamped_z("/maglev/pose/truth")
+        t_ref, z_ref = stamped_z("/maglev/reference")
+    # the soak ends with a land: the reference leaves the steps' band for the last time (it is
+    # below it also before the lift); how much of the landing the bag holds depends on how soon
+    # the recorder stops after it
+    up = np.flatnonzero(z_ref > -20e-6)
+    assert len(up), "the reference never lifted"
+    if up[-1] + 1 < len(t_ref):
+        z = z[t < t_ref[up[-1] + 1]]
+    # levitated until the land: the last 10,000 samples before it (10 s of the 30 s
+    # levitated; the bag begins before the lift) are within its 0 to 50 um steps, far from the
+    # stops 1.5 mm below
     assert len(z) > 10_000
     assert -20e-6 < z[-10_000:].min() and z[-10_000:].max() < 70e-6, (z[-10_000:].min(),
                                                                      z[-10_000:].max())

@@ -119,7 +119,8 @@ def test_the_driver_is_a_lifecycle_node_that_is_configured_and_activated(tree):
 def test_it_declares_the_namespace_and_lockstep_arguments(tree):
     args = {ast.literal_eval(c.args[0]): _kwarg(c, "default_value")
             for c in _calls(tree, "DeclareLaunchArgument")}
-    assert args == {"namespace": "maglev", "lockstep": "false", "one_process": "false"}
+    assert args == {"namespace": "maglev", "lockstep": "false", "one_process": "false",
+                    "nodes": "plant,controller,driver", "discovery": ""}
 
 
 def test_its_container_and_components_are_those_of_maglev_up_one_process(tree):
@@ -259,8 +260,10 @@ def test_a_lockstep_value_that_is_not_a_bool_is_refused(launch_module):
 
 
 @pytest.mark.parametrize("discovery", ["LOCALHOST", "SUBNET"])
-def test_localhost_discovery_gets_the_loopback_udp_profile_as_with_maglev_up(
-        launch_module, monkeypatch, discovery):
+def test_each_discovery_range_gets_the_profile_of_maglev_up(launch_module, monkeypatch,
+                                                             discovery):
+    """The shell's range (LOCALHOST or SUBNET) is carried as ``maglev up`` carries it: the same
+    variables as process.ros_environment gives the nodes it starts."""
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", discovery)
     for key in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE",
                 "ROS_STATIC_PEERS", "ROS_LOCALHOST_ONLY", "RMW_IMPLEMENTATION"):
@@ -270,12 +273,47 @@ def test_localhost_discovery_gets_the_loopback_udp_profile_as_with_maglev_up(
     expected = {k: v for k, v in process.ros_environment(0).items()
                 if k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE")}
     lifeline = {"MAGLEV_PARENT_PID": str(os.getpid())}  # the nodes end with the launch
+    profile = {"LOCALHOST": "fastdds_localhost.xml", "SUBNET": "fastdds_subnet.xml"}[discovery]
+    assert expected["FASTRTPS_DEFAULT_PROFILES_FILE"].endswith(profile)
+    assert expected["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"  # rmw applies it
     for node in nodes:
-        if discovery == "LOCALHOST":
-            assert node.kwargs["additional_env"] == {**expected, **lifeline}
-            assert expected["FASTRTPS_DEFAULT_PROFILES_FILE"].endswith("fastdds_localhost.xml")
-        else:
-            assert node.kwargs["additional_env"] == lifeline
+        assert node.kwargs["additional_env"] == {**expected, **lifeline}
+
+
+def test_discovery_subnet_overrides_the_shells_localhost(launch_module, monkeypatch):
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    for key in ("FASTRTPS_DEFAULT_PROFILES_FILE", "ROS_STATIC_PEERS"):
+        monkeypatch.delenv(key, raising=False)
+    for node in _node_actions(launch_module, discovery="subnet"):
+        if type(node).__name__ in ("Node", "LifecycleNode"):
+            assert node.kwargs["additional_env"]["FASTRTPS_DEFAULT_PROFILES_FILE"].endswith(
+                "fastdds_subnet.xml")
+
+
+def test_nodes_starts_a_subset_and_the_driver_events_only_with_the_driver(launch_module):
+    """nodes:=controller is the controller alone (no lifecycle events: there is no driver);
+    nodes:=plant,driver the rig, the driver configured and activated as in the full stack."""
+    only = _node_actions(launch_module, nodes="controller")
+    assert [(type(a).__name__, a.kwargs["executable"]) for a in only] == [("Node", "controller")]
+    rig = _node_actions(launch_module, nodes="driver, plant")
+    nodes = [a for a in rig if type(a).__name__ in ("Node", "LifecycleNode")]
+    assert [n.kwargs["executable"] for n in nodes] == ["plant", "driver"]  # start order
+    assert [type(a).__name__ for a in rig].count("EmitEvent") == 1  # configure (+ handler)
+    node, = _node_actions(launch_module, nodes="plant,driver", one_process="true")
+    assert node.kwargs["arguments"].count("--node") == 2
+
+
+@pytest.mark.parametrize("arguments, match", [
+    ({"nodes": "plant,brain"}, "nodes must be one or more of plant, controller, driver"),
+    ({"nodes": ""}, "nodes must be"),
+    ({"discovery": "internet"}, "discovery must be localhost or subnet"),
+    ({"lockstep": "true", "nodes": "controller"}, "lockstep runs on one host"),
+    ({"lockstep": "true", "discovery": "subnet"}, "lockstep runs on one host"),
+])
+def test_bad_nodes_discovery_and_lockstep_across_hosts_are_refused(launch_module, arguments,
+                                                                   match):
+    with pytest.raises(ValueError, match=match):
+        _node_actions(launch_module, **arguments)
 
 
 def test_a_one_process_value_that_is_not_a_bool_is_refused(launch_module):

@@ -11,6 +11,8 @@ import signal
 import sys
 import time
 
+from maglev_tools import reach
+
 
 class CliError(Exception):
     """An error shown to the user as one line, with exit code ``code`` (default 1)."""
@@ -57,14 +59,43 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0  # not reached
 
 
+def _node_set(text: str):
+    """argparse type of ``up --nodes``: names of the stack's nodes, comma-separated, in start
+    order (the error names the unknown one and those allowed)."""
+    from maglev_tools import process
+
+    known = [n for _, n in process.NODES]
+    words = [w.strip() for w in text.split(",") if w.strip()]
+    bad = [w for w in words if w not in known]
+    if bad or not words:
+        raise argparse.ArgumentTypeError(f"{text!r} is invalid: allowed one or more of "
+                                         f"{', '.join(known)}, separated by commas")
+    return tuple(n for n in known if n in words)
+
+
+#: The topic each node publishes once it is built (``up`` waits for it)
+_BUILT = {"plant": "HALL_VOLTAGES", "controller": "COIL_COMMAND", "driver": "COIL_CURRENTS"}
+
+
 def _cmd_up(args: argparse.Namespace) -> int:
     import json
 
     from maglev_tools import process
     from maglev_ros import contract
 
+    nodes = args.nodes or tuple(n for _, n in process.NODES)
+    split = len(nodes) < len(process.NODES)
+    subnet = reach.over_network()  # asked for (the profile's range is SYSTEM_DEFAULT)
+    try:
+        reach.check_stack_domain(split)
+    except reach.ReachError as err:
+        raise CliError(str(err), 2) from None
+    if args.lockstep and (split or subnet):
+        raise CliError("lockstep runs on one host: the plant's clock paces the whole stack, "
+                       "node by node; a split or subnet stack runs in real time (leave out "
+                       "--lockstep)", 2)
     domain = process.fresh_domain_id()
-    process.apply_ros_environment(domain)
+    env = process.apply_ros_environment(domain)
     stack = process.Stack(domain_id=domain, lockstep=args.lockstep, namespace=args.namespace,
                           log_dir=args.log_dir, one_process=args.one_process)
     ns = stack.namespace or "/maglev"
@@ -74,23 +105,28 @@ def _cmd_up(args: argparse.Namespace) -> int:
     import rclpy
     client = None
     try:
-        stack.start()
+        stack.start(nodes)
         rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         client = process.Client(namespace=ns)
-        print(f"maglev up: plant, controller, driver in {ns} "
+        print(f"maglev up: {', '.join(nodes)} in {ns} "
               f"({'lockstep' if args.lockstep else 'real time'}"
               f"{', one process' if args.one_process else ''}), ROS_DOMAIN_ID={domain}, "
-              "localhost only", flush=True)
-        client.activate_driver()
-        if not client.wait_for_nodes(("plant", "controller", "driver"), timeout_s=60.0):
+              f"{_discovery_text(subnet, env)}", flush=True)
+        activate = args.activate and "driver" in nodes
+        if activate:
+            client.activate_driver()
+        if not client.wait_for_nodes(nodes, timeout_s=60.0):
             raise CliError("the nodes did not all join the graph within 60 s (see --log-dir)")
-        if not client.wait_for_publishers((contract.HALL_VOLTAGES, contract.COIL_COMMAND, contract.COIL_CURRENTS),
+        if not client.wait_for_publishers([getattr(contract, _BUILT[n]) for n in nodes],
                                           timeout_s=60.0):  # built, not just named
             raise CliError("the nodes did not all start publishing within 60 s (see --log-dir)")
         state.parent.mkdir(parents=True, exist_ok=True)
-        state.write_text(json.dumps({"pid": os.getpid(), "domain_id": domain, "namespace": ns}))
-        print(f"driver active. In another shell: maglev service call {ns}/controller/levitate "
-              "std_srvs/srv/Trigger '{}'   (Ctrl-C stops the stack)", flush=True)
+        state.write_text(json.dumps({"pid": os.getpid(), "domain_id": domain, "namespace": ns,
+                                     "nodes": list(nodes)}))
+        print(f"{'driver active' if activate else 'up'}. In another shell: "
+              f"{_next_step(nodes, activate, ns, domain, split, subnet)}   (Ctrl-C stops the "
+              "stack)",
+              flush=True)
         while True:  # until Ctrl-C, SIGTERM or SIGHUP (KeyboardInterrupt)
             dead = [n for n, ok in stack.alive().items() if not ok]
             if dead:
@@ -114,6 +150,27 @@ def _cmd_up(args: argparse.Namespace) -> int:
         print("maglev up: stopped (" + ", ".join(f"{n} {c}" for n, c in codes.items()) + ")",
               flush=True)
     return 0
+
+
+def _discovery_text(subnet: bool, env) -> str:
+    """How the stack's processes discover each other, said in ``up``'s first line."""
+    if not subnet:
+        return "localhost only"
+    peers = os.environ.get("ROS_STATIC_PEERS", "").strip()
+    profile = env.get("FASTRTPS_DEFAULT_PROFILES_FILE")
+    return (f"subnet discovery ({'static peers ' + peers.replace(';', ', ') if peers else 'multicast'}"
+            f"{', profile ' + profile if profile else ''})")
+
+
+def _next_step(nodes, activated: bool, ns: str, domain: int, split: bool, subnet: bool) -> str:
+    """What to do next, said once the stack is up."""
+    where = f" --domain-id {domain}" + (" --discovery subnet" if subnet else "")
+    if "driver" in nodes and not activated:
+        return f"maglev lifecycle set driver activate{where}"
+    if "controller" in nodes:
+        return (f"maglev service call {ns}/controller/levitate std_srvs/srv/Trigger '{{}}'"
+                f"{where if split else ''}")
+    return f"start the controller (maglev up --nodes controller{where})"
 
 
 def _stop_on_signals() -> None:
@@ -543,6 +600,7 @@ def build_parser() -> argparse.ArgumentParser:
     from maglev_tools import view
     vp = sub.add_parser("view", help=view.HELP, description=view.DESCRIPTION)
     view.add_arguments(vp)
+    reach.add_arguments(vp)
     vp.set_defaults(func=view.run)
 
     from maglev_tools import design_verb
@@ -564,9 +622,17 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--log-dir", default=None, type=lambda s: __import__("pathlib").Path(s),
                     help="write each node's output to DIR/<node>.log (one process: "
                          "DIR/stack.log)")
+    up.add_argument("--nodes", type=_node_set, default=None,
+                    metavar="NODE[,NODE]",
+                    help="start only these of plant, controller, driver (default all three; "
+                         "a split stack needs --domain-id, see README: Deployment)")
+    up.add_argument("--activate", action=argparse.BooleanOptionalAction, default=True,
+                    help="activate the driver once it is up, if it is started here (default "
+                         "on; --no-activate: `maglev lifecycle set driver activate` later)")
     up.add_argument("--one-process", action="store_true",
                     help="the three nodes in one process and one executor thread, as a "
                          "component container runs them (default: a process each)")
+    reach.add_arguments(up)
     up.set_defaults(func=_cmd_up)
 
     step = sub.add_parser("step", help="set the set-point of one axis (a step): "
@@ -575,6 +641,7 @@ def build_parser() -> argparse.ArgumentParser:
     step.add_argument("value", help="with a unit: m mm um nm | rad mrad urad deg (bare: SI)")
     step.add_argument("--namespace", default=None,
                       help="namespace of the stack (default: the running `maglev up`'s)")
+    reach.add_arguments(step)
     step.set_defaults(func=_cmd_step)
 
     param = sub.add_parser("param", help="like `ros2 param list [NODE] | get NODE NAME | set NODE "
@@ -585,6 +652,7 @@ def build_parser() -> argparse.ArgumentParser:
     param.add_argument("name", nargs="?")
     param.add_argument("value", nargs="?", help="YAML value for set (e.g. 0.0001, true)")
     param.add_argument("--namespace", default=None)
+    reach.add_arguments(param)
     param.set_defaults(func=_cmd_param)
 
     topic = sub.add_parser("topic", help="like `ros2 topic list | echo TOPIC | hz TOPIC` "
@@ -601,6 +669,7 @@ def build_parser() -> argparse.ArgumentParser:
     topic.add_argument("--window", type=int, default=10000, help="hz: messages in the window")
     topic.add_argument("--duration", type=float, default=None, help="hz: stop after S seconds")
     topic.add_argument("--namespace", default=None)
+    reach.add_arguments(topic)
     topic.set_defaults(func=_cmd_topic)
 
     service = sub.add_parser("service", help="like `ros2 service list | call NAME TYPE YAML`")
@@ -613,6 +682,7 @@ def build_parser() -> argparse.ArgumentParser:
                          help="list: seconds to discover at least (then until the graph is quiet)")
     service.add_argument("--timeout", type=float, default=10.0, help="call: seconds to wait")
     service.add_argument("--namespace", default=None)
+    reach.add_arguments(service)
     service.set_defaults(func=_cmd_service)
 
     bagp = sub.add_parser("bag", help="`bag record [-o DIR] [TOPIC... | -a]`, `bag info PATH`, "
@@ -628,6 +698,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="the new bag directory (default bags/rosbag2_<time>)")
     rec.add_argument("--duration", type=float, default=None, help="stop after S seconds")
     rec.add_argument("--namespace", default=None)
+    reach.add_arguments(rec)
     rec.set_defaults(func=_cmd_bag)
     inf = bagsub.add_parser("info", help="what a bag holds (like `ros2 bag info`)")
     inf.add_argument("paths", nargs="+", metavar="PATH")
@@ -692,6 +763,7 @@ def build_parser() -> argparse.ArgumentParser:
                                           "expectation failed, 2 refused or not completed)")
     srun.add_argument("file", help="a scenario file, or the name of a shipped one (demo)")
     _run_options(srun, "<scenario>_<time>")
+    reach.add_arguments(srun)
     srun.set_defaults(func=_cmd_scenario)
     schk = scensub.add_parser("check", help="check a scenario file without running it")
     schk.add_argument("file")
@@ -761,6 +833,23 @@ def _negative(tok: str) -> bool:
     return len(tok) > 1 and tok[0] == "-" and (tok[1].isdigit() or tok[1] == ".")
 
 
+def _check_reach(args: argparse.Namespace) -> None:
+    """ReachError where the verb cannot reach its stack as asked: a verb on subnet discovery
+    with no domain to look in; a scenario's new stack on subnet discovery (``up`` checks its
+    own) with no explicit domain or in lockstep."""
+    from maglev_tools import process
+
+    if not hasattr(args, "discovery") or args.func is _cmd_up:
+        return
+    if args.func is _cmd_scenario:
+        reach.check_stack_domain(False)
+        if args.lockstep and reach.over_network():
+            raise reach.ReachError("lockstep runs on one host: a scenario on subnet discovery "
+                                   "runs in real time (leave out --lockstep)")
+        return
+    reach.check_verb_domain(process.running_stack() is not None)
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["bench"]:  # its own parser: argparse's REMAINDER drops a leading --option
@@ -769,11 +858,16 @@ def main(argv=None) -> int:
     args = parser.parse_args(join_negative_values(argv))
     try:
         from maglev_tools import process
+        reach.apply(args)  # --domain-id, --discovery, --peers: the ROS variables they name
         process.check_domain_id()
+        _check_reach(args)
         return args.func(args)
     except (CliError, process.RosEnvironmentError) as err:
         print(f"maglev {args.command}: {err}", file=sys.stderr)
         return getattr(err, "code", 1)
+    except reach.ReachError as err:
+        print(f"maglev {args.command}: {err}", file=sys.stderr)
+        return 2
     except BrokenPipeError:  # `maglev ... | head`
         sys.stderr.close()
         return 0

@@ -435,6 +435,9 @@ def _seconds(text: str) -> float:
 
 
 def _common(p: argparse.ArgumentParser) -> None:
+    from maglev_tools import reach
+
+    reach.add_arguments(p)
     p.add_argument("--namespace", default=None,
                    help="namespace of the stack (default: the running `maglev up`'s, /maglev)")
     p.add_argument("--timeout", type=_seconds, default=DISCOVERY_WAIT_S,

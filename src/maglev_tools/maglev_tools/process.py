@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from importlib import metadata
 from typing import Dict, List, Mapping, Optional, Sequence
 
-from maglev_bringup.environment import config_path, localhost_transport
+from maglev_bringup.environment import config_path, runtime_dir, transport
 from maglev_ros import lifeline
 
 NODES = (("maglev_sim", "plant"), ("maglev_control", "controller"), ("maglev_driver", "driver"))
@@ -29,9 +29,7 @@ NODES = (("maglev_sim", "plant"), ("maglev_control", "controller"), ("maglev_dri
 # --- environment -----------------------------------------------------------------------------
 
 def state_file() -> pathlib.Path:
-    base = os.environ.get("XDG_RUNTIME_DIR") or os.path.join(
-        os.environ.get("TMPDIR", "/tmp"), f"maglev-{os.getuid()}")
-    return pathlib.Path(base) / "maglev-up.json"
+    return runtime_dir() / "maglev-up.json"
 
 
 def gone_stack() -> str:
@@ -86,7 +84,8 @@ ISOLATION_VARIABLES = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
 def ros_environment(domain_id: Optional[int] = None) -> Dict[str, str]:
     """os.environ with the isolation settings: the given domain, else the user's, else the one
     of a running ``maglev up``, else a per-user default (1 + uid % 100); discovery on this host
-    only (``localhost_transport``)."""
+    only unless the user's range says otherwise, each range on maglev's transport for it
+    (``maglev_bringup.environment.transport``: LOCALHOST, or SUBNET with ROS_STATIC_PEERS)."""
     env = dict(os.environ)
     if domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(domain_id)
@@ -94,7 +93,10 @@ def ros_environment(domain_id: Optional[int] = None) -> Dict[str, str]:
         info = running_stack()
         env["ROS_DOMAIN_ID"] = str(info["domain_id"] if info else 1 + os.getuid() % 100)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    localhost_transport(env)
+    try:
+        transport(env)
+    except ValueError as err:  # a static peer that is no address
+        raise RosEnvironmentError(f"ROS_STATIC_PEERS: {err}") from None
     env.setdefault("PYTHONUNBUFFERED", "1")
     return env
 

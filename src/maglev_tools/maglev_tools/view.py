@@ -30,7 +30,7 @@ from typing import List, Optional
 
 from maglev_description import scene
 from maglev_ros import lifeline
-from maglev_tools import process
+from maglev_tools import process, reach
 
 #: The verb's one-line help and its description.
 HELP = ("a live web page of the stack: the machine in 3-D, plots, controls (levitate, land, "
@@ -126,6 +126,11 @@ def run(args: argparse.Namespace) -> int:
     from maglev_tools import view_link, view_model, view_page
 
     process.check_domain_id()
+    # a stack named by its domain (--domain-id, or on subnet discovery ROS_DOMAIN_ID) is
+    # followed there: on another host no record of this one knows it
+    domain = getattr(args, "domain_id", None)
+    if domain is None and reach.over_network():
+        domain = reach.explicit_domain()
     if not args.up and (args.lockstep or args.log_dir is not None):
         print("maglev view: --lockstep and --log-dir are options of the stack --up starts; "
               "without --up the view shows the running stack", file=sys.stderr)
@@ -147,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"maglev view: cannot serve on {args.host}:{args.port}: {err}", file=sys.stderr)
             return 1
         inbox, model = view_model.Inbox(), view_model.Model()
-        link = view_link.Link(inbox, args.namespace)
+        link = view_link.Link(inbox, args.namespace, domain_id=domain)
         page = view_page.Page(server, link.submit, inbox.reply, magnification=args.magnification)
         link.start()
         print(f"maglev view: http://{server.get_host()}:{server.get_port()}/ "

@@ -58,14 +58,20 @@ class Target(NamedTuple):
         return f"{self.namespace} · ROS_DOMAIN_ID {self.domain_id}{up}"
 
 
-def find_target(namespace: Optional[str] = None) -> Tuple[Optional[Target], str]:
+def find_target(namespace: Optional[str] = None,
+                domain_id: Optional[int] = None) -> Tuple[Optional[Target], str]:
     """(the stack to follow, or None and why there is none): the live ``maglev up`` recorded
-    (if ``namespace`` is None or its own), else the stack ``namespace`` names in the domain the
-    other verbs would use (the user's ``ROS_DOMAIN_ID``, else 1 + uid mod 100)."""
+    (if ``namespace`` is None or its own, and ``domain_id`` is None or its own), else the stack
+    ``namespace`` names (default /maglev when ``domain_id`` is given: a stack on another host,
+    which no record of this host knows) in ``domain_id``, else in the domain the other verbs
+    would use (the user's ``ROS_DOMAIN_ID``, else 1 + uid mod 100)."""
     info = process.recorded_stack()
     ns = None if namespace is None else "/" + namespace.strip("/")
-    if info is not None and info["alive"] and ns in (None, info.get("namespace")):
+    if (info is not None and info["alive"] and ns in (None, info.get("namespace"))
+            and domain_id in (None, int(info["domain_id"]))):
         return Target(int(info["domain_id"]), str(info["namespace"]), int(info["pid"])), ""
+    if domain_id is not None:
+        return Target(domain_id, ns or contract.NAMESPACE, None), ""
     if ns is not None:
         return Target(int(process.ros_environment()["ROS_DOMAIN_ID"]), ns, None), ""
     if info is None:
@@ -227,8 +233,10 @@ def _answer(what: str, response) -> str:
 class Link:
     """The thread: ``start()``, ``submit(request)`` from any thread, ``stop()``."""
 
-    def __init__(self, inbox: Inbox, namespace: Optional[str] = None, find=find_target) -> None:
+    def __init__(self, inbox: Inbox, namespace: Optional[str] = None, find=find_target,
+                 domain_id: Optional[int] = None) -> None:
         self.inbox, self.namespace, self._find = inbox, namespace, find
+        self.domain_id = domain_id
         self._requests: "queue.SimpleQueue[Request]" = queue.SimpleQueue()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="maglev-view-link", daemon=True)
@@ -272,7 +280,7 @@ class Link:
 
     def _follow(self, conn: Optional[Connection]) -> Optional[Connection]:
         """The connection to the stack to follow now (``conn`` if it is still that one)."""
-        target, why = self._find(self.namespace)
+        target, why = self._find(self.namespace, self.domain_id)
         if conn is not None and conn.target == target:
             return conn
         conn = _close(conn)
