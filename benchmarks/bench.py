@@ -53,10 +53,11 @@ import pathlib
 import platform
 import re
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
-from typing import Callable, Dict, List, Optional
+from typing import Callable, Dict, List, Optional, Sequence
 
 import numpy as np
 
@@ -70,6 +71,8 @@ GOALS = {
     "realtime_1khz.own_cpu_ms_per_cycle": ("<=", 0.1),
     "realtime_1khz.display.on_time_pct_on_minus_off": (">=", -0.1),
     "realtime_2khz.on_time_pct": (">=", 99.0),
+    "multihost.on_time_pct": (">=", 99.9),
+    "multihost.on_time_pct_minus_localhost": (">=", -0.1),
     "lockstep.ratio_to_raw": (">=", 0.6),
     "offline.realtime_factor": (">=", 100.0),
     "offline.speedup_vs_solve_ivp": (">=", 10.0),
@@ -77,6 +80,8 @@ GOALS = {
     "realtime_2khz_one_process.on_time_pct": (">=", 99.9),
     "lockstep_one_process.cycles_per_s": (">=", 6000.0),
 }
+#: this directory (the ``bench`` and ``ring`` modules, for a child process that imports them)
+HERE = pathlib.Path(__file__).resolve().parent
 MARK_BEGIN = "<!-- bench:begin (written by `maglev bench`; edit outside the markers) -->"
 MARK_END = "<!-- bench:end -->"
 
@@ -452,7 +457,8 @@ def run_stack(rate_hz: float = 1000.0, seconds: float = 10.0, lockstep: bool = F
               levitate: bool = True, settle_s: float = 1.0, windows: int = 1,
               baseline: bool = False, one_process: bool = False,
               log_dir: Optional[pathlib.Path] = None,
-              alternate_display: bool = False) -> Dict[str, object]:
+              alternate_display: bool = False,
+              controller_elsewhere: Sequence[str] = ()) -> Dict[str, object]:
     """Start plant, controller and driver (own domain, namespace /bench), activate the driver,
     levitate, let it settle, measure ``windows`` consecutive windows of ``seconds`` of wall
     time, stop; the plant's timing file and /proc give the figures. With ``baseline``, the
@@ -462,7 +468,9 @@ def run_stack(rate_hz: float = 1000.0, seconds: float = 10.0, lockstep: bool = F
     in lockstep the plant then steps from the start and the body is levitated by service.
     ``alternate_display``: the display topics (maglev_ros.display) on in the even windows and
     off in the odd ones (the plant's and the controller's ``display.enabled``, set between
-    windows), and the figures of both halves (``display_on`` / ``display_off``)."""
+    windows), and the figures of both halves (``display_on`` / ``display_off``).
+    ``controller_elsewhere``: the command prefix that runs the controller on another host
+    (``run_multihost``)."""
     from maglev_tools import process
 
     domain = process.fresh_domain_id()
@@ -477,7 +485,9 @@ def run_stack(rate_hz: float = 1000.0, seconds: float = 10.0, lockstep: bool = F
     if staged and levitate:
         params["controller"]["levitate_after_cycles"] = 50
     stack = process.Stack(domain_id=domain, lockstep=lockstep, namespace="/bench", params=params,
-                          log_dir=log_dir or tmp, one_process=one_process)
+                          log_dir=log_dir or tmp, one_process=one_process,
+                          elsewhere={"controller": list(controller_elsewhere)}
+                          if controller_elsewhere else {})
     saved = os.environ.get("MAGLEV_PLANT_TIMING_FILE")
     os.environ["MAGLEV_PLANT_TIMING_FILE"] = str(timing_file)
     ros = ring_run = None
@@ -880,11 +890,50 @@ def max_rate(results: dict, one_process: bool, seconds: float, top_khz: int,
             "steps": steps}
 
 
+def run_multihost(rate_hz: float, seconds: float, windows: int, baseline: bool,
+                  settle_s: float, levitate: bool) -> Dict[str, object]:
+    """``run_stack`` with the rig (plant and driver, the bench's client and the paced ring) on
+    one host and the controller on another: two network namespaces on a bridge
+    (maglev_tools.netns), subnet discovery on maglev's UDP profile. This process cannot reach
+    into a namespace, so ``run_stack`` runs in a child process on the rig's host and prints
+    its figures; beside them the controller's link: bytes per cycle each way. Without the
+    namespaces (not root, no ``ip``) the reason, as ``error``."""
+    from maglev_tools import netns
+
+    reason = netns.problem()
+    if reason:
+        return {"error": reason}
+    kwargs = dict(rate_hz=rate_hz, seconds=seconds, windows=windows, baseline=baseline,
+                  settle_s=settle_s, levitate=levitate)
+    code = ("import json, sys\nsys.path.insert(0, sys.argv[1])\nimport bench\n"
+            "r = bench.run_stack(**json.loads(sys.argv[2]), controller_elsewhere=sys.argv[3:])\n"
+            "print(json.dumps(r))")
+    with netns.Lan(("rig", "ctl")) as lan:
+        env = {**lan.env("rig"), "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}
+        env.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
+        c0 = lan.counters("ctl")
+        r = subprocess.run(lan.command("rig", [sys.executable, "-c", code, str(HERE),
+                                               json.dumps(kwargs), *lan.command("ctl", [])]),
+                           env=env, stdout=subprocess.PIPE, text=True,
+                           timeout=windows * seconds + 600)
+        c1 = lan.counters("ctl")
+    if r.returncode != 0 or not r.stdout.strip():
+        raise RuntimeError(f"multihost: the rig's run ended {r.returncode}: {r.stdout[-2000:]}")
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    out["hosts"] = "rig: plant, driver, client, paced ring; ctl: controller (namespaces, bridge)"
+    cycles = out.get("samples") or 0
+    # the whole run's traffic (start-up and settling too) over the measured cycles: an upper
+    # figure of the loop's own bytes per cycle
+    out["link_rx_bytes_per_cycle"] = round((c1[0] - c0[0]) / cycles) if cycles else None
+    out["link_tx_bytes_per_cycle"] = round((c1[1] - c0[1]) / cycles) if cycles else None
+    return out
+
+
 def run_all(quick: bool = False, seconds: Optional[float] = None, parts=None,
             windows: Optional[int] = None, baseline: bool = True) -> Dict[str, object]:
     parts = set(parts or ("ring", "realtime_1khz", "realtime_2khz", "lockstep", "offline",
                           "micro", "realtime_1khz_one_process", "realtime_2khz_one_process",
-                          "lockstep_one_process", "max_rate"))
+                          "lockstep_one_process", "max_rate", "multihost"))
     rt_s = seconds if seconds is not None else (1.0 if quick else 60.0)
     n_win = windows if windows is not None else (1 if quick else 3)
     results: Dict[str, object] = {"quick": quick, "machine": machine()}
@@ -926,6 +975,15 @@ def run_all(quick: bool = False, seconds: Optional[float] = None, parts=None,
                                       windows=max(n_win, 2) if rate == 1000.0 else n_win,
                                       baseline=beside, settle_s=0.2 if quick else 1.0,
                                       alternate_display=rate == 1000.0)
+    if "multihost" in parts:
+        _log(f"multihost: the stack at 1 kHz with the controller on another host (network "
+             f"namespaces), {n_win} window(s) of {rt_s:g} s" + (", beside the paced ring"
+                                                                 if baseline else ""))
+        m = run_multihost(1000.0, rt_s, n_win, baseline, 0.2 if quick else 1.0, not quick)
+        local = _get(results, "realtime_1khz.on_time_pct")
+        if m.get("on_time_pct") is not None and local is not None:
+            m["on_time_pct_minus_localhost"] = round(m["on_time_pct"] - local, 3)
+        results["multihost"] = m
     if "lockstep" in parts:
         _log(f"lockstep: the stack in lockstep for {min(rt_s, 20.0):g} s")
         r = run_stack(1000.0, min(rt_s, 20.0), lockstep=True, levitate=not quick,
@@ -1049,7 +1107,8 @@ def figures_markdown(r: dict) -> str:
                              f"{_f(g['latency_p50_us'], '{:.0f}')} | "
                              f"{_f(g['latency_p99_us'], '{:.0f}')} | "
                              f"{_f(g['cpu_ms_per_cycle'], '{:.3f}')} |")
-    stacks = [(k, r[k]) for k in ("realtime_1khz", "realtime_2khz", "lockstep") if k in r]
+    stacks = [(k, r[k]) for k in ("realtime_1khz", "realtime_2khz", "multihost", "lockstep")
+              if k in r and "error" not in r[k]]
     if stacks:
         lines += ["", "The three-node stack (plant → controller → driver → plant; figures from the "
                   "plant's per-sample timing):", "",
@@ -1237,7 +1296,7 @@ def main(argv=None) -> int:
     parser.add_argument("--only", action="append",
                         choices=("ring", "realtime_1khz", "realtime_2khz", "lockstep", "offline",
                                  "realtime_1khz_one_process", "realtime_2khz_one_process",
-                                 "lockstep_one_process", "max_rate",
+                                 "lockstep_one_process", "max_rate", "multihost",
                                  "micro"), help="run only these parts (repeatable)")
     parser.add_argument("--output", type=pathlib.Path, default=None,
                         help="the Markdown file to write (default BENCHMARKS.md at the repository "

@@ -25,7 +25,7 @@ BASELINE_KEYS = ("baseline_on_time_pct", "baseline_latency_p99_us", "baseline_on
 def test_quick_bench_prints_every_key_and_writes_the_markdown(tmp_path):
     out_md = tmp_path / "BENCHMARKS.md"
     r = subprocess.run([sys.executable, "-m", "maglev_tools.cli", "bench", "--quick", "--json",
-                        "--output", str(out_md)], capture_output=True, text=True, timeout=240)
+                        "--output", str(out_md)], capture_output=True, text=True, timeout=400)
     assert r.returncode == 0, r.stderr[-3000:]
     res = json.loads(r.stdout)
     for key in ("machine", "ring", "realtime_1khz", "realtime_2khz", "lockstep", "offline",
@@ -60,6 +60,17 @@ def test_quick_bench_prints_every_key_and_writes_the_markdown(tmp_path):
         assert res[run]["exit_codes"] == {"stack": 0}, (run, res[run].get("log_tails"))
         assert res[run]["nodes_cpu_ms_per_cycle"] is not None, run
     assert res["lockstep_one_process"]["cycles_per_s"] > 0
+    # the controller on another host (a network namespace; CI runs as root): the same figures,
+    # and the controller's link carried the loop (a Hall sample in, a command out per cycle)
+    m = res["multihost"]
+    assert "error" not in m, m.get("error")
+    for key in STACK_KEYS + BASELINE_KEYS:
+        assert key in m, ("multihost", key)
+    assert m["samples"] > 0 and m["exit_codes"] == {"plant": 0, "controller": 0, "driver": 0}
+    assert m["link_rx_bytes_per_cycle"] > 0 and m["link_tx_bytes_per_cycle"] > 0
+    assert m["on_time_pct_minus_localhost"] == round(
+        m["on_time_pct"] - res["realtime_1khz"]["on_time_pct"], 3)
+    assert "`multihost`" in out_md.read_text()
     d = res["realtime_1khz"]["display"]
     assert [w["display"] for w in res["realtime_1khz"]["windows"]] == [True, False]
     assert d["on_time_pct_on"] == res["realtime_1khz"]["windows"][0]["on_time_pct"]

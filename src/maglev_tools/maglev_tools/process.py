@@ -204,6 +204,9 @@ class Stack:
     one_process: bool = False
     #: one_process: the container activates the driver itself (the launch file's way)
     activate_in_process: bool = False
+    #: nodes run on another host: the node's name and the command prefix that runs there
+    #: (``ip netns exec NS``, maglev_tools.netns; three processes only)
+    elsewhere: Dict[str, List[str]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.namespace:
@@ -232,7 +235,8 @@ class Stack:
             return
         for package, name in NODES:
             if name in which:
-                self._spawn(name, node_command(package, name, self.args_for(name)), env)
+                self._spawn(name, [*self.elsewhere.get(name, ()),
+                                   *node_command(package, name, self.args_for(name))], env)
 
     def _spawn(self, name: str, command: List[str], env: Mapping[str, str]) -> None:
         out = subprocess.DEVNULL
