@@ -15,6 +15,7 @@ reason where the system refuses."""
 import subprocess
 import sys
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -29,7 +30,8 @@ pytestmark = [pytest.mark.timeout(300), pytest.mark.xdist_group("multihost")]
 MAGLEV = [sys.executable, "-m", "maglev_tools.cli"]
 NS = contract.NAMESPACE
 STEP_M = 100e-6
-RECORD_S = 4.0
+RECORD_S = 60.0  # the recorder's own end if the test's Ctrl-C never comes
+AFTER_STEP_S = 1.5  # recorded after the step's call returned
 
 
 class Hosts:
@@ -188,7 +190,11 @@ def test_levitate_step_and_record_across_the_hosts(hosts, tmp_path):
         lines.append(line)
         if " msgs " in line and int(line.split(" msgs ")[0].split()[-1]) > 300:
             break
+    # the step from the third host (its discovery by static peers takes a while under load),
+    # then the recorder stopped by Ctrl-C once the step's response is in the bag
     step = hosts.verb("step", "z", "100um")
+    time.sleep(AFTER_STEP_S)
+    rec.send_signal(2)
     lines += rec.stdout.readlines()
     assert rec.wait(timeout=60) == 0, "".join(lines)
     assert step.returncode == 0, step.stderr
