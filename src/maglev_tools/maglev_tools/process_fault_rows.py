@@ -115,11 +115,23 @@ class Harness:
         rclpy.try_shutdown()
         return self.stack.stop()
 
+    def _recent(self) -> List[float]:
+        """The true z of the truth poses taken in the last SETTLE_S [m]."""
+        now = time.monotonic()
+        return [z for t, z in self.truth[-2000:] if t >= now - SETTLE_S]
+
     def settled(self) -> bool:
         """The last SETTLE_S of truth poses within SETTLE_BAND of z = 0."""
-        now = time.monotonic()
-        recent = [z for t, z in self.truth[-2000:] if t >= now - SETTLE_S]
+        recent = self._recent()
         return len(recent) > 0.5 * SETTLE_S * 1000 and max(abs(z) for z in recent) <= SETTLE_BAND
+
+    def unsettled(self) -> str:
+        """Why ``settled`` is false now, in figures (a failed row's reason)."""
+        recent = self._recent()
+        worst = f", |z| up to {max(abs(z) for z in recent) * 1e6:.1f} um" if recent else ""
+        return (f"levitated but did not settle: {len(recent)} truth poses in the last "
+                f"{SETTLE_S:g} s (more than {0.5 * SETTLE_S * 1000:.0f} wanted){worst}, band "
+                f"{SETTLE_BAND * 1e6:g} um")
 
     def levitate(self) -> str:
         """Levitate and wait until settled; '' or why not."""
@@ -138,7 +150,7 @@ class Harness:
             if res.success:
                 if self.client.spin_until(self.settled, READY_S):
                     return ""
-                why = "levitated but did not settle"
+                why = self.unsettled()
             else:
                 why = res.message
             self.client.spin_until(lambda: False, 0.5)
