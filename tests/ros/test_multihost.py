@@ -12,6 +12,8 @@ interface counters, which grew by at least the loop's payload: the loop's data c
 link, not a shared-memory segment. Needs root (CAP_NET_ADMIN), as CI runs; it fails with the
 reason where the system refuses."""
 
+import json
+import pathlib
 import subprocess
 import sys
 import threading
@@ -209,3 +211,28 @@ def test_levitate_step_and_record_across_the_hosts(hosts, tmp_path):
     assert np.all(np.abs(after - STEP_M) < 3e-6), np.abs(after - STEP_M).max()
     assert tx1 - tx0 >= 2 * cmd_bytes, (tx1 - tx0, cmd_bytes)
     assert rx1 - rx0 >= n_cmd * hall_bytes, (rx1 - rx0, n_cmd, hall_bytes)
+
+
+BACK_TO_ZERO = """\
+scenario: from_the_third_host
+events:
+  - at: 0.2s
+    step: {axis: z, value: 0um}
+  - after: 0.6s
+    end: {}
+"""
+
+
+def test_a_scenario_attached_from_the_third_host_plays_on_the_split_stack(hosts, tmp_path):
+    """`scenario run --attach` on the engineer's host, which runs no node: the events reach the
+    controller on its host, the bag is recorded on the engineer's, and the stack runs on."""
+    f = tmp_path / "back.yaml"
+    f.write_text(BACK_TO_ZERO)
+    r = hosts.verb("scenario", "run", str(f), "--attach", "-o", str(tmp_path), "--json",
+                   timeout_s=120.0)
+    assert r.returncode == 0, r.stdout + r.stderr
+    report = json.loads(r.stdout)
+    assert all(e["applied_s"] is not None for e in report["events"]), report["events"]
+    _, _, _, (t, z) = _command_and_hall_bytes(pathlib.Path(report["bag"]))
+    assert len(z) > 300 and np.all(np.abs(z[t > t[-1] - 0.2]) < 3e-6), np.abs(z[-200:]).max()
+    assert all(p.poll() is None for p in hosts.ups.values()), "the stack runs on"

@@ -7,6 +7,7 @@ apply ends the run with exit 2 and the node's reason. In real time the report gi
 event's lateness."""
 
 import json
+import os
 import subprocess
 import sys
 
@@ -245,3 +246,66 @@ def test_the_model_based_law_on_the_stack_switched_in_flight_steps_and_takes_a_p
     z = np.array([m.pose.position.z for m in truth])
     assert z[-250:].min() < -5e-6
     assert abs(z[-1]) < 2e-6
+
+
+ATTACHED = """\
+scenario: attached
+parameters:
+  controller: {land_duration_s: 0.4}
+events:
+  - at: 0.3s
+    levitate: {}
+  - after: 0.8s
+    step: {axis: z, value: 50um}
+  - after: 0.5s
+    land: {}
+  - after: 0.6s
+    end: {}
+"""
+
+
+def test_a_scenario_attached_to_a_running_stack_plays_on_it_and_leaves_it_running(tmp_path):
+    """`scenario run --attach` starts nothing: on the stack a `maglev up` runs (found by its
+    record, namespace included) it sets the scenario's parameters, plays the events in real
+    time and records them, then puts the parameters back and leaves the stack running. A
+    parameter the running nodes cannot take (the plant's rate is fixed at start-up) ends the
+    run with exit 2, the node's reason, and nothing changed."""
+    ns = f"/att{os.getpid()}"
+    up = subprocess.Popen([sys.executable, "-m", "maglev_tools.cli", "up", "--namespace", ns],
+                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines = []
+    try:
+        for line in up.stdout:
+            lines.append(line)
+            if "In another shell" in line:
+                break
+        assert up.poll() is None, "".join(lines)
+        f = tmp_path / "attached.yaml"
+        f.write_text(ATTACHED)
+        r = maglev("scenario", "run", str(f), "--attach", "-o", str(tmp_path), "--json")
+        assert r.returncode == 0, r.stdout + r.stderr
+        report = json.loads(r.stdout)
+        assert not report["lockstep"] and all(e["applied_s"] is not None
+                                              for e in report["events"])
+        assert "the running stack left running" in r.stderr, r.stderr
+        truth = read(report["bag"], [f"{ns}/pose/truth"])[f"{ns}/pose/truth"]
+        z = np.array([m.pose.position.z for m in truth])
+        assert len(z) > 1000 and 45e-6 < z.max() < 55e-6, z.max()  # the 50 um step flew
+        assert up.poll() is None, "the stack was left running"
+        got = maglev("param", "get", "controller", "land_duration_s", "--namespace", ns)
+        assert got.returncode == 0 and float(got.stdout) == 0.5, got.stdout + got.stderr
+        # refused as a whole before any event: the plant's rate is fixed at start-up
+        f.write_text(ATTACHED.replace("  controller: {land_duration_s: 0.4}",
+                                      "  controller: {land_duration_s: 0.4}\n"
+                                      "  plant: {rate_hz: 500.0}"))
+        r = maglev("scenario", "run", str(f), "--attach", "-o", str(tmp_path), "--name", "no")
+        assert r.returncode == 2 and "refused" in r.stderr and "rate_hz" in r.stderr, r.stderr
+        assert up.poll() is None
+        got = maglev("param", "get", "controller", "land_duration_s", "--namespace", ns)
+        assert float(got.stdout) == 0.5, "the controller's parameter put back"
+        got = maglev("param", "get", "plant", "rate_hz", "--namespace", ns)
+        assert float(got.stdout) == 1000.0
+    finally:
+        up.send_signal(2)
+        out, _ = up.communicate(timeout=60)
+    assert up.returncode == 0, "".join(lines) + out

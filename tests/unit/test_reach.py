@@ -92,6 +92,9 @@ def _maglev(tmp_path, *argv):
     (("topic", "list", "--discovery", "subnet"), "a verb on subnet discovery"),
     (("scenario", "run", "demo", "--lockstep", "--discovery", "subnet", "--domain-id", "5"),
      "lockstep runs on one host"),
+    (("scenario", "run", "demo", "--attach", "--lockstep"), "--attach takes no --lockstep"),
+    (("scenario", "run", "demo", "--attach", "--discovery", "subnet"),
+     "a verb on subnet discovery"),
 ])
 def test_the_cli_refuses_before_it_starts_anything(argv, match, tmp_path):
     """Exit 2 with the reason; nothing started (it returns at once, no node is spawned)."""

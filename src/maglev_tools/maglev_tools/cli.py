@@ -477,6 +477,7 @@ def _scenario_file(text: str):
 
 
 def _cmd_scenario(args: argparse.Namespace) -> int:
+    from maglev_ros import contract
     from maglev_tools import scenario, scenario_run
 
     try:
@@ -490,10 +491,18 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
         print(f"{s.path}: scenario {s.name!r}, {n} events, {len(s.bounds())} bounds: well formed",
               flush=True)
         return 0
+    namespace = contract.NAMESPACE
+    if args.attach:
+        from maglev_tools import process
+
+        _check_recorded_stack()
+        info = process.running_stack()
+        namespace = info["namespace"] if info else namespace
     _stop_on_signals()
     try:
         report = scenario_run.run(s, args.output, lockstep=args.lockstep, name=args.name,
-                                  log_dir=args.log_dir, write=_progress(args.json))
+                                  log_dir=args.log_dir, write=_progress(args.json),
+                                  namespace=namespace, attach=args.attach)
     except (scenario_run.RunError, TimeoutError, RuntimeError, ValueError, OSError) as err:
         raise CliError(str(err), scenario_run.NOT_RUN) from None
     return _finish_scenario(report, args.json)
@@ -758,11 +767,17 @@ def build_parser() -> argparse.ArgumentParser:
                                            "experiment on plant time (docs/scenarios.md); "
                                            "`scenario check FILE`: refuse or accept the file")
     scensub = scen.add_subparsers(dest="action", required=True)
-    srun = scensub.add_parser("run", help="play a scenario on a new stack, record it, print the "
-                                          "metrics and the verdict (exit 0 pass, 1 an "
-                                          "expectation failed, 2 refused or not completed)")
+    srun = scensub.add_parser("run", help="play a scenario on a new stack (or, --attach, the "
+                                          "running one), record it, print the metrics and "
+                                          "the verdict (exit 0 pass, 1 an expectation "
+                                          "failed, 2 refused or not completed)")
     srun.add_argument("file", help="a scenario file, or the name of a shipped one (demo)")
     _run_options(srun, "<scenario>_<time>")
+    srun.add_argument("--attach", action="store_true",
+                      help="play it on the stack that runs already (`maglev up` here, or the "
+                           "domain the options below name, on another host too), in real "
+                           "time: its parameters set on the running nodes and put back "
+                           "afterwards, the stack left running")
     reach.add_arguments(srun)
     srun.set_defaults(func=_cmd_scenario)
     schk = scensub.add_parser("check", help="check a scenario file without running it")
@@ -836,12 +851,19 @@ def _negative(tok: str) -> bool:
 def _check_reach(args: argparse.Namespace) -> None:
     """ReachError where the verb cannot reach its stack as asked: a verb on subnet discovery
     with no domain to look in; a scenario's new stack on subnet discovery (``up`` checks its
-    own) with no explicit domain or in lockstep."""
+    own) with no explicit domain or in lockstep; a scenario attached to a running stack in
+    lockstep, or on subnet discovery with no domain to look in."""
     from maglev_tools import process
 
     if not hasattr(args, "discovery") or args.func is _cmd_up:
         return
     if args.func is _cmd_scenario:
+        if getattr(args, "attach", False):
+            if args.lockstep:
+                raise reach.ReachError("a running stack is played in real time: --attach "
+                                       "takes no --lockstep (a lockstep run starts its own)")
+            reach.check_verb_domain(process.running_stack() is not None)
+            return
         reach.check_stack_domain(False)
         if args.lockstep and reach.over_network():
             raise reach.ReachError("lockstep runs on one host: a scenario on subnet discovery "

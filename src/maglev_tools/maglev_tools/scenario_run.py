@@ -2,6 +2,10 @@
 
 The runner starts the three nodes, records the bag in this process, and sends each node its
 events ahead of time, each with the node-clock time it takes effect at (maglev_ros.events).
+Attached (``--attach``), it starts nothing: it plays in real time on the stack that runs
+already (a ``maglev up`` of this host, or the domain it is told, on another host too), sets the
+scenario's ``parameters`` on the running nodes and puts them back afterwards, and leaves the
+stack running.
 
 Lockstep (simulated time): event times are plant times. The plant runs with
 ``lockstep_horizon``: it senses and publishes no sample later than the newest time the runner
@@ -285,8 +289,12 @@ def peak_currents(path, rows: List[Dict[str, object]], lockstep: bool,
 class _Run:
     def __init__(self, scenario: sc.Scenario, out: pathlib.Path, lockstep: bool,
                  namespace: str, log_dir: pathlib.Path, write: Callable[[str], None],
-                 actions: Sequence[Action] = ()):
+                 actions: Sequence[Action] = (), attach: bool = False):
+        if attach and lockstep:
+            raise RunError("a running stack is played in real time: --attach takes no "
+                           "--lockstep (a lockstep run starts its own stack)")
         self.s = scenario
+        self.attach = attach
         self.actions = deque(sorted(actions, key=lambda a: a.t_s))
         self._progress_wall = time.monotonic()
         self.out = out
@@ -301,13 +309,21 @@ class _Run:
         if lockstep:
             params.setdefault("plant", {}).update(lockstep_horizon=True,
                                                   lockstep_wait_subscribers=1)
-        else:
+        elif not attach:  # a running stack keeps the watchdog its user gave it
             params.setdefault("driver", {}).setdefault("command_timeout_s",
                                                        REALTIME_COMMAND_TIMEOUT_S)
-        domain = process.fresh_domain_id()
-        process.apply_ros_environment(domain)
-        self.stack = process.Stack(domain_id=domain, lockstep=lockstep, namespace=self.ns,
-                                   log_dir=log_dir, params=params)
+        #: attached: the scenario's parameters, set on the running nodes at the start, and the
+        #: values they had, put back at the stop
+        self.params = {node: values for node, values in params.items() if values}
+        self.restore: Dict[str, Dict[str, object]] = {}
+        self.stack: Optional[process.Stack] = None
+        if attach:  # the user's domain, or the running `maglev up`'s
+            self.domain_id = int(process.apply_ros_environment()["ROS_DOMAIN_ID"])
+        else:
+            self.domain_id = process.fresh_domain_id()
+            process.apply_ros_environment(self.domain_id)
+            self.stack = process.Stack(domain_id=self.domain_id, lockstep=lockstep,
+                                       namespace=self.ns, log_dir=log_dir, params=params)
         self.log_dir = log_dir
         self.client = self.recorder = self.thread = None
         self.record_error: Optional[BaseException] = None
@@ -338,14 +354,20 @@ class _Run:
         # the compiled pose conversions load before the nodes start, not in the first wait
         # (seconds of CPU with the interpreter held, while the recorder must keep up)
         cdr.read_raw_pose(cdr.PoseEncoder().encode((0.0,) * 6, 0, 0))
-        mode = ("lockstep" if self.lockstep else
-                f"real time, driver watchdog {REALTIME_COMMAND_TIMEOUT_S * 1e3:.0f} ms")
-        self.say(f"scenario {self.s.name}: plant, controller, driver in {self.ns} ({mode}), "
-                 f"ROS_DOMAIN_ID={self.stack.domain_id}")
-        self.stack.start(("controller", "driver") if self.lockstep
-                         else ("plant", "controller", "driver"))
+        if self.attach:
+            self.say(f"scenario {self.s.name}: the running stack in {self.ns} (real time), "
+                     f"ROS_DOMAIN_ID={self.domain_id}")
+        else:
+            mode = ("lockstep" if self.lockstep else
+                    f"real time, driver watchdog {REALTIME_COMMAND_TIMEOUT_S * 1e3:.0f} ms")
+            self.say(f"scenario {self.s.name}: plant, controller, driver in {self.ns} ({mode}), "
+                     f"ROS_DOMAIN_ID={self.domain_id}")
+            self.stack.start(("controller", "driver") if self.lockstep
+                             else ("plant", "controller", "driver"))
         rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         self.client = process.Client("maglev_scenario", namespace=self.ns)
+        if self.attach:
+            self._attach()
         node = self.client.node
         self._events_pub = node.create_publisher(String, f"{self.ns}/{contract.SCENARIO_EVENTS}",
                                                  contract.EVENTS_QOS)
@@ -369,7 +391,7 @@ class _Run:
         self.thread = threading.Thread(target=self._record, name="recorder", daemon=True)
         self.thread.start()
         self.client.activate_driver(timeout_s=60.0)
-        if self.lockstep:
+        if self.stack is not None and self.lockstep:
             self.stack.start(("plant",))
         if not self.client.wait_for_nodes(("plant", "controller", "driver"), timeout_s=60.0):
             raise RunError("the nodes did not all join the graph within 60 s")
@@ -479,7 +501,7 @@ class _Run:
         or an event a node refused or could not apply."""
         if self.record_error is not None:
             raise RunError(f"the recorder failed: {self.record_error!r}")
-        for name, alive in self.stack.alive().items():
+        for name, alive in (self.stack.alive() if self.stack is not None else {}).items():
             if not alive:
                 raise RunError(f"the {name} node exited (see its log in {self.log_dir})")
         for node, event_id, status, d in self._refusals[:1]:
@@ -574,12 +596,52 @@ class _Run:
                 self.thread.join(timeout=60.0)
             if self.thread is None or not self.thread.is_alive():
                 result = self.recorder.close()
+        if self.client is not None and self.restore:
+            self._put_back()
         if self.client is not None:
             self.client.close()
         rclpy.try_shutdown()
+        if self.stack is None:
+            self.say("the running stack left running")
+            return result
         codes = self.stack.stop()
         self.say("stack stopped (" + ", ".join(f"{n} {c}" for n, c in codes.items()) + ")")
         return result
+
+    def _attach(self) -> None:
+        """Attached: the running stack's nodes in the graph; the law the verdict judges (the
+        scenario's, else the controller's own); the scenario's parameters set on the nodes,
+        each node's at once (a value a running node refuses, a read-only one among them, ends
+        the run with its reason), their old values kept for ``_put_back``."""
+        if not self.client.wait_for_nodes(("plant", "controller", "driver"), timeout_s=30.0):
+            raise RunError(f"no running stack in {self.ns} on ROS_DOMAIN_ID={self.domain_id} "
+                           "answered within 30 s (`maglev up`; across hosts --domain-id and "
+                           "--discovery as it was started)")
+        if "control_law" not in self.params.get("controller", {}):
+            law = self.client.get_parameters("controller", ["control_law"])["control_law"]
+            if law != self.s.law:
+                self.s = self.s.with_law(str(law))
+        for node, values in self.params.items():
+            old = self.client.get_parameters(node, sorted(values))
+            ((ok, reason),) = self.client.set_parameters(node, values, atomic=True)
+            if not ok:
+                raise RunError(f"the running {node} refused the scenario's parameters "
+                               f"{', '.join(sorted(values))}: {reason}")
+            self.restore[node] = old
+            self.say(f"{node}: " + ", ".join(f"{k} = {v!r}" for k, v in sorted(values.items()))
+                     + " (put back after the run)")
+
+    def _put_back(self) -> None:
+        """Attached: the parameters ``_attach`` set, back at their old values (said if a node
+        refuses or does not answer: the run's bag and report stand either way)."""
+        for node, old in self.restore.items():
+            try:
+                ((ok, reason),) = self.client.set_parameters(node, old, atomic=True)
+            except TimeoutError as err:
+                ok, reason = False, str(err)
+            if not ok:
+                self.say(f"{node}: the parameters were not put back ({reason}): "
+                         + ", ".join(f"{k} = {v!r}" for k, v in sorted(old.items())))
 
     # -- the timeline --
     def play(self) -> Tuple[List[Dict[str, object]], List[Dict[str, object]], int]:
@@ -767,11 +829,14 @@ class _Run:
 def run(scenario: sc.Scenario, out_dir="bags", lockstep: bool = False,
         namespace: str = contract.NAMESPACE, name: Optional[str] = None, log_dir=None,
         write: Callable[[str], None] = lambda s: print(s, flush=True),
-        png: bool = True, actions: Sequence[Action] = (), steps: bool = True) -> Report:
+        png: bool = True, actions: Sequence[Action] = (), steps: bool = True,
+        attach: bool = False) -> Report:
     """Play ``scenario`` on a new stack and evaluate it; the bag is ``out_dir/name`` (default
     ``<scenario>_<time>``); ``actions`` are done by the caller during the run; ``steps``: the
-    step table (and ``expect``) from the bag. RunError when the
-    run could not complete (the stack is stopped and the bag closed in every case)."""
+    step table (and ``expect``) from the bag. ``attach``: on the stack running in
+    ``namespace`` (the ROS environment's domain) instead, in real time, the stack left
+    running. RunError when the run could not complete (a stack of the run's own is stopped
+    and the bag closed in every case)."""
     import datetime
 
     out = pathlib.Path(out_dir) / (name or datetime.datetime.now().strftime(
@@ -780,7 +845,7 @@ def run(scenario: sc.Scenario, out_dir="bags", lockstep: bool = False,
         raise FileExistsError(f"{out} exists already (a bag is never overwritten)")
     logs = tempfile.TemporaryDirectory(prefix="maglev-scenario-") if log_dir is None else None
     r = _Run(scenario, out, lockstep, namespace, pathlib.Path(log_dir or logs.name), write,
-             actions)
+             actions, attach=attach)
     played = waits = None
     end_ns = 0
     steal = [None, None]
@@ -801,6 +866,7 @@ def run(scenario: sc.Scenario, out_dir="bags", lockstep: bool = False,
                 signal.signal(sig, handler)
             if logs is not None:
                 logs.cleanup()
+    scenario = r.s  # attached: judged by the law the running controller flies
     if r.record_error is not None:
         raise RunError(f"the recorder failed: {r.record_error!r}; the bag may be incomplete")
     if result is None:
