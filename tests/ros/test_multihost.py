@@ -32,6 +32,9 @@ pytestmark = [pytest.mark.timeout(300), pytest.mark.xdist_group("multihost")]
 MAGLEV = [sys.executable, "-m", "maglev_tools.cli"]
 NS = contract.NAMESPACE
 STEP_M = 100e-6
+#: the machine's br_netfilter switch before any namespace is made (the switch must leave it)
+_BRIDGE_NF = pathlib.Path("/proc/sys/net/bridge/bridge-nf-call-iptables")
+MACHINE_BRIDGE_NF = _BRIDGE_NF.read_text().strip() if _BRIDGE_NF.exists() else ""
 RECORD_S = 60.0  # the recorder's own end if the test's Ctrl-C never comes
 AFTER_STEP_S = 1.5  # recorded after the step's call returned
 
@@ -117,6 +120,18 @@ def test_the_namespaces_are_separate_hosts(hosts):
                                                     str(hosts.domain)]),
                        env=lan.env("ops"), capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and r.stdout.strip() == "", (r.stdout, r.stderr)
+
+
+def test_the_switch_forwards_as_a_switch_and_the_machine_keeps_its_settings(hosts):
+    """Where br_netfilter is loaded, the switch's namespace skips its iptables hooks for
+    bridged frames (as a LAN switch would), and the machine's own setting is what it was."""
+    path = pathlib.Path("/proc/sys/net/bridge/bridge-nf-call-iptables")
+    if not path.exists():
+        return  # no br_netfilter: bridged frames never see iptables
+    r = subprocess.run(["ip", "netns", "exec", hosts.lan.switch, "cat", str(path)],
+                       capture_output=True, text=True, timeout=30)
+    assert r.stdout.strip() == "0", (r.stdout, r.stderr, hosts.lan.notes)
+    assert path.read_text().strip() == MACHINE_BRIDGE_NF, "the machine's own setting changed"
 
 
 def test_the_driver_is_activated_from_the_third_host(hosts):

@@ -34,6 +34,11 @@ GATEWAY = 254
 SOCKET_BUFFER_BYTES = 4 * 1024 * 1024
 
 
+#: br_netfilter's switches (``/proc/sys/net/bridge``) that the switch turns off in its namespace
+BRIDGE_NETFILTER = ("bridge-nf-call-iptables", "bridge-nf-call-ip6tables",
+                    "bridge-nf-call-arptables")
+
+
 class NetnsError(RuntimeError):
     """The namespaces cannot be made here, with the reason the system gave."""
 
@@ -117,6 +122,7 @@ class Lan:
                 _ip("-n", self.switch, "link", "set", br, "up")
             if self.routed:
                 _exec(self.switch, "sysctl", "-q", "-w", "net.ipv4.ip_forward=1")
+            self._plain_bridges()
             for k, host in enumerate(self.hosts):
                 ns = self.namespace(host)
                 self._add(ns)
@@ -141,6 +147,18 @@ class Lan:
     def _add(self, ns: str) -> None:
         _ip("netns", "add", ns)
         self._made.append(ns)
+
+    def _plain_bridges(self) -> None:
+        """The switch's bridges forward as a switch does: where br_netfilter is loaded, bridged
+        frames in the switch's namespace skip its (empty) iptables hooks, per namespace (the
+        machine's own setting stays); noted where the kernel refuses."""
+        for key in BRIDGE_NETFILTER:
+            path = f"/proc/sys/net/bridge/{key}"
+            w = subprocess.run(["ip", "netns", "exec", self.switch, "sh", "-c",
+                                f"[ ! -e {path} ] || echo 0 > {path}"],
+                               capture_output=True, text=True, timeout=30)
+            if w.returncode != 0:
+                self.notes.append(f"{key} stays on in {self.switch}: {w.stderr.strip()}")
 
     def _socket_buffers(self, ns: str) -> None:
         """Raise net.core.rmem_max / wmem_max inside ``ns`` to SOCKET_BUFFER_BYTES where they
