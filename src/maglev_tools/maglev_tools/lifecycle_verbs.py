@@ -21,11 +21,12 @@ shutdown [7]"); an unknown node names the nodes that exist.
 from __future__ import annotations
 
 import argparse
-import math
 import contextlib
 import sys
 import time
 from typing import Callable, Dict, Iterable, List, NamedTuple, Optional, Sequence, Tuple
+
+from maglev_tools import arg_types
 
 #: ros2cli's prefix of hidden names (rclpy.node.HIDDEN_NODE_PREFIX)
 HIDDEN_PREFIX = "_"
@@ -422,16 +423,8 @@ NODE_HELP = "like `ros2 node list | info NODE`; NODE relative to the namespace (
 TRANSITIONS = ("configure", "activate", "deactivate", "cleanup", "shutdown")
 
 
-def _seconds(text: str) -> float:
-    """A wait [s]: a finite number > 0 (argparse's type; its error names the value)."""
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"{text!r} is invalid: allowed a finite number > 0 "
-                                         "(seconds)")
-    return value
+#: A wait [s]: a finite number > 0
+_seconds = arg_types.positive_number("seconds")
 
 
 def _common(p: argparse.ArgumentParser) -> None:

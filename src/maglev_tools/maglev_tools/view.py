@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
-import math
 import os
 import pathlib
 import signal
@@ -30,7 +29,7 @@ from typing import List, Optional
 
 from maglev_description import scene
 from maglev_ros import lifeline
-from maglev_tools import process, reach
+from maglev_tools import arg_types, process, reach
 
 #: The verb's one-line help and its description.
 HELP = ("a live web page of the stack: the machine in 3-D, plots, controls (levitate, land, "
@@ -49,14 +48,7 @@ REFRESH_S = 1.0 / 30.0
 UP_STOP_S = 20.0
 
 
-def _magnification(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"{text!r} is invalid: allowed a finite number > 0")
-    return value
+_magnification = arg_types.positive_number()
 
 
 def _port(text: str) -> int:
