@@ -11,11 +11,13 @@ import sys
 import pytest
 
 CHILD = """
-import ctypes, os, signal, sys
+import ctypes, os, signal, sys, threading
 from maglev_ros import node_main
 
 def inside():  # the signal arrives while Python code runs inside a C callback
-    os.kill(os.getpid(), signal.{sig})
+    # to this thread: a signal to the process may be taken by another thread (numpy's BLAS
+    # threads), whose handler then runs only when the host schedules it, after the callback
+    signal.pthread_kill(threading.get_ident(), signal.{sig})
     for _ in range(100000):
         pass
 callback = ctypes.CFUNCTYPE(None)(inside)

@@ -5,9 +5,16 @@ puts its pid in the environment variable ``MAGLEV_PARENT_PID`` of the node's pro
 ``watch()`` opens a pidfd on that process (Linux >= 5.3; robust against pid reuse, and unlike
 ``PR_SET_PDEATHSIG`` it follows the process, not the thread that forked) and a daemon thread
 blocks on it: when the parent is gone it sends this process SIGINT, the Ctrl-C path (the node
-shuts down, the driver switches its outputs off), and after ``GRACE_S`` more it exits hard. A
+shuts down, the driver switches its outputs off), and after ``GRACE_S`` more it ends hard. A
 parent that is already gone when the node starts (the pid is no longer our parent) ends the
 node at once. Without the variable nothing is watched: a node started by hand lives on its own.
+
+The hard end is the kernel's: an interval timer whose SIGALRM, left at its default action, ends
+the process. A Python timer thread would need the GIL, and a shutdown can be stuck in C code
+that holds it: Fast DDS's participant destruction (``DomainParticipant::set_listener``, called
+by rmw's ``destroy_participant`` under ``rcl_node_fini``) spins until a discovery callback in
+flight finishes, and that callback waits for a mutex the spinning thread keeps taking back; at
+the node's real-time priority it held a core for as long as it lived.
 """
 
 from __future__ import annotations
@@ -30,9 +37,15 @@ def environment(pid: Optional[int] = None) -> dict:
     return {VARIABLE: str(os.getpid() if pid is None else pid)}
 
 
+def end_hard_after(seconds: float) -> None:
+    """End this process ``seconds`` [s] from now, whatever its threads are doing (module
+    docstring): SIGALRM from ``ITIMER_REAL``, its action the default one."""
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+
+
 def _parent_gone() -> None:
+    end_hard_after(GRACE_S)
     os.kill(os.getpid(), signal.SIGINT)
-    threading.Timer(GRACE_S, os._exit, args=(1,)).start()
 
 
 def _watch(fd: int) -> None:
@@ -61,6 +74,8 @@ def watch(environ=os.environ) -> Optional[int]:
         raise ValueError(f"{VARIABLE} = {text!r} is invalid: allowed the pid (an integer > 0) "
                          "of the process whose end ends this one") from None
     _watched = pid
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGALRM, signal.SIG_DFL)  # the hard end's action (end_hard_after)
     if os.getppid() != pid:  # it died before we got here (we were re-parented), or is not ours
         _parent_gone()
         return pid

@@ -1,0 +1,43 @@
+"""A node whose starter is gone ends even when its shutdown is stuck in C code that holds the
+GIL (maglev_ros.lifeline): the hard end is the kernel's timer, not a Python thread. Each case
+runs in a child process whose MAGLEV_PARENT_PID names a process that is not its parent, which
+``watch()`` takes as a starter already gone."""
+
+import os
+import signal
+import subprocess
+import sys
+
+STUCK_S = 60  # far beyond the grace: an end before it is the hard end, not the sleep's
+
+CHILD = f"""
+import ctypes, signal
+signal.signal(signal.SIGINT, signal.SIG_IGN)  # the Ctrl-C path does not end it
+from maglev_ros import lifeline
+lifeline.watch()
+print("watching", flush=True)
+# libc's sleep through PyDLL keeps the GIL, as rcl_node_fini does under rclpy's binding:
+# no Python thread can run until it returns
+ctypes.PyDLL(None).sleep({STUCK_S})
+print("the sleep returned", flush=True)
+"""
+
+
+def _run(code: str, parent: int, timeout_s: float = STUCK_S + 30):
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=timeout_s, env={**os.environ, "MAGLEV_PARENT_PID": str(parent)})
+
+
+def test_a_process_stuck_holding_the_gil_ends_hard_when_its_starter_is_gone():
+    r = _run(CHILD, 1)  # pid 1 is not the test's child's parent: the starter is gone
+    assert "watching" in r.stdout, r.stderr
+    assert "the sleep returned" not in r.stdout
+    assert r.returncode == -signal.SIGALRM, (r.returncode, r.stderr)
+
+
+def test_a_starter_that_lives_leaves_the_process_alone():
+    """The control: with its real parent named, the same child sleeps to the end (a short
+    sleep here) and exits 0."""
+    r = _run(CHILD.replace(f"sleep({STUCK_S})", "sleep(1)"), os.getpid(), 60)
+    assert r.returncode == 0, r.stderr
+    assert "the sleep returned" in r.stdout
