@@ -218,3 +218,35 @@ def test_a_node_refuses_a_priority_out_of_range_at_start_up(context):
     with pytest.raises(Exception, match="realtime_priority out of range. Min: 0, Max: 99"):
         PlantNode(context=context, parameter_overrides=[Parameter("realtime_priority",
                                                                   value=120)])
+
+
+_BACK = textwrap.dedent("""
+    import os, threading
+    from maglev_ros import scheduling
+
+    stop = threading.Event()
+    threads = [threading.Thread(target=stop.wait) for _ in range(2)]
+    for t in threads:
+        t.start()
+    tids = [int(t) for t in os.listdir("/proc/self/task")]
+    ok, _ = scheduling.apply_priority(10)
+    fifo = sum(os.sched_getscheduler(t) == os.SCHED_FIFO for t in tids)
+    moved = scheduling.normal_scheduler()
+    other = sum(os.sched_getscheduler(t) == os.SCHED_OTHER for t in tids)
+    stop.set()
+    print(ok, len(tids), fifo, moved, other)
+""")
+
+
+def test_a_stop_puts_every_thread_back_on_the_normal_scheduler(may_use_fifo):
+    """A node's stop (node_main.run_nodes) runs on SCHED_OTHER: in a child with helper threads
+    put on SCHED_FIFO, normal_scheduler moves each back, as the kernel then reports."""
+    if not may_use_fifo(10):
+        pytest.fail("SCHED_FIFO is refused here (needs CAP_SYS_NICE or an rtprio limit): "
+                    "the case cannot run")
+    run = subprocess.run([sys.executable, "-c", _BACK], capture_output=True, text=True,
+                         timeout=60)
+    assert run.returncode == 0, run.stderr
+    ok, n, fifo, moved, other = run.stdout.split()
+    assert ok == "True" and int(n) == 3 and int(fifo) == 3, run.stdout
+    assert int(moved) == 3 and int(other) == 3, run.stdout

@@ -149,6 +149,7 @@ def run_nodes(components: Sequence[Tuple[Component, Optional[List[str]]]], args=
         if rclpy.ok() and not signals:
             raise  # a real error; after a signal or once shutdown began it is only the race
     finally:
+        scheduling.normal_scheduler()  # the stop runs on the normal scheduler (its docstring)
         try:
             for node in reversed(nodes):
                 node.destroy_node()  # its participant goes with it: its peers see it leave

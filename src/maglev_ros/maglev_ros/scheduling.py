@@ -123,6 +123,25 @@ def apply_priority(priority: int, below: Optional[int] = None) -> Tuple[bool, st
                   f"middleware threads)")
 
 
+def normal_scheduler() -> int:
+    """Every thread of this process back on the normal scheduler (SCHED_OTHER), as a node's
+    stop begins: Fast DDS's participant destruction can spin on a lock until a discovery
+    callback in flight has ended (``lifeline``'s docstring); at SCHED_FIFO that spin is never
+    preempted on its core and may keep the lock from the callback's thread for good, on the
+    normal scheduler it is preempted and the callback ends. The number of threads moved."""
+    if not hasattr(os, "sched_setscheduler"):
+        return 0
+    moved = 0
+    for tid in _threads():
+        try:
+            if os.sched_getscheduler(tid) in (os.SCHED_FIFO, os.SCHED_RR):
+                os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+                moved += 1
+        except OSError:
+            continue  # the thread ended meanwhile (lowering a priority is never refused)
+    return moved
+
+
 def describe(pid: int = 0) -> str:
     """The scheduling policy and priority of process ``pid`` (0: this one), e.g. 'SCHED_FIFO 50'."""
     names = {getattr(os, n): n for n in ("SCHED_OTHER", "SCHED_FIFO", "SCHED_RR", "SCHED_BATCH",
