@@ -12,7 +12,7 @@ STUCK_S = 60  # far beyond the grace: an end before it is the hard end, not the 
 
 CHILD = f"""
 import ctypes, signal
-signal.signal(signal.SIGINT, signal.SIG_IGN)  # the Ctrl-C path does not end it
+signal.signal(signal.SIGINT, lambda signum, frame: None)  # the Ctrl-C path does not end it
 from maglev_ros import lifeline
 lifeline.watch()
 print("watching", flush=True)
@@ -41,3 +41,18 @@ def test_a_starter_that_lives_leaves_the_process_alone():
     r = _run(CHILD.replace(f"sleep({STUCK_S})", "sleep(1)"), os.getpid(), 60)
     assert r.returncode == 0, r.stderr
     assert "the sleep returned" in r.stdout
+
+
+def test_a_sigint_inherited_as_ignored_is_ctrl_c_again_for_a_watched_node():
+    """A starter in the background of a non-interactive shell passes SIGINT on as ignored; the
+    starter's stop and the lifeline are SIGINT, so a watched node takes it as Ctrl-C."""
+    code = ("import signal\n"
+            "from maglev_ros import lifeline\n"
+            "print(signal.getsignal(signal.SIGINT) == signal.SIG_IGN)\n"
+            "lifeline.watch()\n"
+            "print(signal.getsignal(signal.SIGINT) is signal.default_int_handler)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
+                       env={**os.environ, "MAGLEV_PARENT_PID": str(os.getpid())},
+                       preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["True", "True"], r.stdout

@@ -11,13 +11,14 @@ import sys
 import pytest
 
 CHILD = """
-import ctypes, os, signal, sys, threading
+import ctypes, os, signal, sys
+# Python's own Ctrl-C, as in a process started from a terminal (one started in the background
+# of a non-interactive shell inherits SIGINT ignored, and Python then leaves it so)
+signal.signal(signal.SIGINT, signal.default_int_handler)
 from maglev_ros import node_main
 
 def inside():  # the signal arrives while Python code runs inside a C callback
-    # to this thread: a signal to the process may be taken by another thread (numpy's BLAS
-    # threads), whose handler then runs only when the host schedules it, after the callback
-    signal.pthread_kill(threading.get_ident(), signal.{sig})
+    os.kill(os.getpid(), signal.{sig})
     for _ in range(100000):
         pass
 callback = ctypes.CFUNCTYPE(None)(inside)

@@ -76,6 +76,10 @@ def watch(environ=os.environ) -> Optional[int]:
     _watched = pid
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGALRM, signal.SIG_DFL)  # the hard end's action (end_hard_after)
+        if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+            # the starter and the lifeline stop the node by SIGINT: one inherited as ignored
+            # (a starter run in the background of a non-interactive shell) is Ctrl-C again
+            signal.signal(signal.SIGINT, signal.default_int_handler)
     if os.getppid() != pid:  # it died before we got here (we were re-parented), or is not ours
         _parent_gone()
         return pid
