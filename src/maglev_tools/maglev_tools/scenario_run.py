@@ -77,6 +77,8 @@ LOOP_TOPICS = (contract.HALL_VOLTAGES, contract.COIL_COMMAND, contract.COIL_CURR
 PER_SAMPLE = (contract.HALL_VOLTAGES, contract.COIL_COMMAND, contract.COIL_CURRENTS,
               contract.POSE_TRUTH, contract.REFERENCE, contract.AXIS_EFFORTS)
 STAMPED = (contract.POSE, contract.POSE_TRUTH, contract.REFERENCE)
+#: The nodes a run plays on; each takes the events and answers on the status topic.
+NODES = tuple(name for _, name in process.NODES)
 #: Exit codes of ``maglev scenario run``.
 OK, EXPECT_FAILED, NOT_RUN = 0, 1, 2
 
@@ -374,8 +376,9 @@ class _Run:
         self._horizon_pub = (node.create_publisher(Clock, f"{self.ns}/{contract.HORIZON}",
                                                    contract.HORIZON_QOS)
                              if self.lockstep else None)
-        node.create_subscription(String, f"{self.ns}/{contract.SCENARIO_STATUS}",
-                                 self._on_status, contract.STATUS_QOS)
+        self._status_sub = node.create_subscription(
+            String, f"{self.ns}/{contract.SCENARIO_STATUS}", self._on_status,
+            contract.STATUS_QOS)
         node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self._on_diagnostics,
                                  10)
         record = self.s.record
@@ -393,7 +396,7 @@ class _Run:
         self.client.activate_driver(timeout_s=60.0)
         if self.stack is not None and self.lockstep:
             self.stack.start(("plant",))
-        if not self.client.wait_for_nodes(("plant", "controller", "driver"), timeout_s=60.0):
+        if not self.client.wait_for_nodes(NODES, timeout_s=60.0):
             raise RunError("the nodes did not all join the graph within 60 s")
         # every loop topic subscribed and matched before the first sample: a volatile topic's
         # messages reach only the readers its writer has matched
@@ -404,6 +407,14 @@ class _Run:
                           60.0):
             missing = sorted(want - {t for t, n in self.recorder.matched().items() if n})
             raise RunError(f"the recorder did not match {', '.join(missing)} within 60 s")
+        # the events' link both ways: every node's reader matched with the events' writer, and
+        # the status reader with every node's writer (a volatile status said before it was
+        # matched is lost: across hosts one side's discovery can come seconds after the other's)
+        if not self._spin(self._events_linked, 60.0):
+            raise RunError("the scenario's events did not reach every node within 60 s: the "
+                           f"events matched {self._events_pub.get_subscription_count()} of "
+                           f"{len(NODES)} nodes, the status "
+                           f"{self._status_sub.get_publisher_count()}")
         self.client.spin_until(lambda: False, 0.3)  # the writers' side of the matches
         if not self._spin(lambda: self._value("controller", "driver_state") == "active", 30.0):
             raise RunError("the controller did not see the driver active within 30 s (its "
@@ -417,6 +428,10 @@ class _Run:
                            f"{LOOP_RATE_SLACK * self.dt_ns * 1e-6:.1f} ms (its last report: "
                            f"{self.report_of('plant')})")
         self.say(f"recording into {self.out}")
+
+    def _events_linked(self) -> bool:
+        return (self._events_pub.get_subscription_count() >= len(NODES)
+                and self._status_sub.get_publisher_count() >= len(NODES))
 
     def _loop_at_rate(self) -> bool:
         """Real time: whether the recorder took the truth poses (one per plant sample) of the
@@ -613,7 +628,7 @@ class _Run:
         scenario's, else the controller's own); the scenario's parameters set on the nodes,
         each node's at once (a value a running node refuses, a read-only one among them, ends
         the run with its reason), their old values kept for ``_put_back``."""
-        if not self.client.wait_for_nodes(("plant", "controller", "driver"), timeout_s=30.0):
+        if not self.client.wait_for_nodes(NODES, timeout_s=30.0):
             raise RunError(f"no running stack in {self.ns} on ROS_DOMAIN_ID={self.domain_id} "
                            "answered within 30 s (`maglev up`; across hosts --domain-id and "
                            "--discovery as it was started)")
