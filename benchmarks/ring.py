@@ -180,6 +180,14 @@ def _priority(priority: int) -> None:
             print(f"ring: {what}", file=sys.stderr)
 
 
+def _normal(priority: int) -> None:
+    """Back on the normal scheduler for the stop, as a node's (``scheduling.normal_scheduler``:
+    Fast DDS's participant destruction may spin, never preempted at SCHED_FIFO)."""
+    if priority:
+        from maglev_ros import scheduling
+        scheduling.normal_scheduler()
+
+
 class _Sender:
     """The origin's publish of one round trip: by the shape, the clock before the message and
     the plant's other topic after it."""
@@ -243,6 +251,7 @@ def relay(index: int, executor: str = "raw", priority: int = 0, shape: str = "ri
     except KeyboardInterrupt:
         pass
     finally:
+        _normal(priority)
         rclpy.try_shutdown(context=context)
     return 0
 
@@ -253,7 +262,7 @@ def origin(seconds: float, warmup_s: float = 1.0, executor: str = "raw",
     the measured part. A round trip that does not come back within ``timeout_s`` (a message
     lost while the ring connects) is counted and the message is sent again."""
     import rclpy
-    from maglev_ros import cdr, contract, rclpy_adapter
+    from maglev_ros import cdr
     context = rclpy.Context()
     rclpy.init(context=context)
     node = _node("ring_origin", context)
@@ -340,6 +349,7 @@ def paced(seconds: float, rate_hz: float, timing_file: str, priority: int = 0,
             if t1 > tick:  # late: the next tick is now, as the plant's (no catching up)
                 tick = t1
     finally:
+        _normal(priority)
         rclpy.try_shutdown(context=context)
     np.save(timing_file, np.array(rec, dtype=np.int64).reshape(-1, 2))
     lat = [r[1] for r in rec]
