@@ -1,7 +1,8 @@
 """A node whose starter is gone ends even when its shutdown is stuck in C code that holds the
 GIL (maglev_ros.lifeline): the hard end is the kernel's timer, not a Python thread. Each case
-runs in a child process whose MAGLEV_PARENT_PID names a process that is not its parent, which
-``watch()`` takes as a starter already gone."""
+runs in a child process; where the starter is to be gone, its MAGLEV_PARENT_PID names a process
+that is not its parent (one already reaped), which ``watch()`` takes as a starter already
+gone; the other cases name the real parent."""
 
 import os
 import signal
@@ -28,8 +29,15 @@ def _run(code: str, parent: int, timeout_s: float = STUCK_S + 30):
                           timeout=timeout_s, env={**os.environ, "MAGLEV_PARENT_PID": str(parent)})
 
 
+def _gone_pid() -> int:
+    """The pid of a process that has ended and been reaped: nobody's parent."""
+    p = subprocess.Popen(["true"])
+    p.wait()
+    return p.pid
+
+
 def test_a_process_stuck_holding_the_gil_ends_hard_when_its_starter_is_gone():
-    r = _run(CHILD, 1)  # pid 1 is not the test's child's parent: the starter is gone
+    r = _run(CHILD, _gone_pid())
     assert "watching" in r.stdout, r.stderr
     assert "the sleep returned" not in r.stdout
     assert r.returncode == -signal.SIGALRM, (r.returncode, r.stderr)
@@ -51,8 +59,9 @@ def test_a_sigint_inherited_as_ignored_is_ctrl_c_again_for_a_watched_node():
             "print(signal.getsignal(signal.SIGINT) == signal.SIG_IGN)\n"
             "lifeline.watch()\n"
             "print(signal.getsignal(signal.SIGINT) is signal.default_int_handler)\n")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
-                       env={**os.environ, "MAGLEV_PARENT_PID": str(os.getpid())},
-                       preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    # the shell ignores SIGINT and passes that on to the Python it becomes, as a background job
+    r = subprocess.run(["sh", "-c", 'trap "" INT; exec "$0" -c "$1"', sys.executable, code],
+                       capture_output=True, text=True, timeout=60,
+                       env={**os.environ, "MAGLEV_PARENT_PID": str(os.getpid())})
     assert r.returncode == 0, r.stderr
     assert r.stdout.split() == ["True", "True"], r.stdout

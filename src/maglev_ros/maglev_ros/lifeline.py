@@ -26,7 +26,8 @@ import threading
 from typing import Optional
 
 VARIABLE = "MAGLEV_PARENT_PID"
-#: After the SIGINT, the node gets this long to shut down cleanly before it exits hard [s].
+#: After the SIGINT, the node gets this long to shut down cleanly before it ends hard (by
+#: SIGALRM: its exit status is that signal's) [s].
 GRACE_S = 0.8
 
 _watched: Optional[int] = None  # the pid watched by this process (watch() runs once)
@@ -58,8 +59,9 @@ def _watch(fd: int) -> None:
 
 def watch(environ=os.environ) -> Optional[int]:
     """Watch the process named by ``MAGLEV_PARENT_PID`` (if set); returns its pid, or None.
-    Once per process (a second call returns the pid watched). ValueError for a value that is
-    not a pid."""
+    Once per process (a second call returns the pid watched), from its main thread, where the
+    actions of SIGALRM and SIGINT are set (elsewhere they stay as they are). ValueError for a
+    value that is not a pid."""
     global _watched
     if _watched is not None:
         return _watched

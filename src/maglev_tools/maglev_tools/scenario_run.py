@@ -410,11 +410,9 @@ class _Run:
         # the events' link both ways: every node's reader matched with the events' writer, and
         # the status reader with every node's writer (a volatile status said before it was
         # matched is lost: across hosts one side's discovery can come seconds after the other's)
-        if not self._spin(self._events_linked, 60.0):
-            raise RunError("the scenario's events did not reach every node within 60 s: the "
-                           f"events matched {self._events_pub.get_subscription_count()} of "
-                           f"{len(NODES)} nodes, the status "
-                           f"{self._status_sub.get_publisher_count()}")
+        if not self._spin(lambda: not self._events_unlinked(), 60.0):
+            raise RunError("the scenario's events were not linked with every node within 60 s: "
+                           + "; ".join(self._events_unlinked()))
         self.client.spin_until(lambda: False, 0.3)  # the writers' side of the matches
         if not self._spin(lambda: self._value("controller", "driver_state") == "active", 30.0):
             raise RunError("the controller did not see the driver active within 30 s (its "
@@ -429,9 +427,25 @@ class _Run:
                            f"{self.report_of('plant')})")
         self.say(f"recording into {self.out}")
 
-    def _events_linked(self) -> bool:
-        return (self._events_pub.get_subscription_count() >= len(NODES)
-                and self._status_sub.get_publisher_count() >= len(NODES))
+    def _events_unlinked(self) -> List[str]:
+        """What the events' link still lacks (empty: linked): each node's reader of the events
+        and writer of the status in the graph, and the runner's writer and reader matched
+        with at least as many (its own recorder may read the events too)."""
+        node, lacks = self.client.node, []
+        for what, infos, matched in (
+                ("events reader", node.get_subscriptions_info_by_topic(
+                    f"{self.ns}/{contract.SCENARIO_EVENTS}"),
+                 self._events_pub.get_subscription_count()),
+                ("status writer", node.get_publishers_info_by_topic(
+                    f"{self.ns}/{contract.SCENARIO_STATUS}"),
+                 self._status_sub.get_publisher_count())):
+            have = {i.node_name for i in infos if i.node_namespace == self.ns}
+            missing = [n for n in NODES if n not in have]
+            if missing:
+                lacks.append(f"no {what} of {', '.join(missing)}")
+            elif matched < len(NODES):
+                lacks.append(f"the {what}s matched: {matched} of {len(NODES)}")
+        return lacks
 
     def _loop_at_rate(self) -> bool:
         """Real time: whether the recorder took the truth poses (one per plant sample) of the
