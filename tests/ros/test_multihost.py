@@ -125,7 +125,7 @@ def test_the_namespaces_are_separate_hosts(hosts):
 def test_the_switch_forwards_as_a_switch_and_the_machine_keeps_its_settings(hosts):
     """Where br_netfilter is loaded, the switch's namespace skips its iptables hooks for
     bridged frames (as a LAN switch would), and the machine's own setting is what it was."""
-    path = pathlib.Path("/proc/sys/net/bridge/bridge-nf-call-iptables")
+    path = _BRIDGE_NF
     if not path.exists():
         return  # no br_netfilter: bridged frames never see iptables
     r = subprocess.run(["ip", "netns", "exec", hosts.lan.switch, "cat", str(path)],

@@ -851,17 +851,14 @@ def _negative(tok: str) -> bool:
 def _check_reach(args: argparse.Namespace) -> None:
     """ReachError where the verb cannot reach its stack as asked: a verb on subnet discovery
     with no domain to look in; a scenario's new stack on subnet discovery (``up`` checks its
-    own) with no explicit domain or in lockstep; a scenario attached to a running stack in
-    lockstep, or on subnet discovery with no domain to look in."""
+    own) with no explicit domain or in lockstep; a scenario attached to a running stack on
+    subnet discovery with no domain to look in."""
     from maglev_tools import process
 
     if not hasattr(args, "discovery") or args.func is _cmd_up:
         return
     if args.func is _cmd_scenario:
-        if getattr(args, "attach", False):
-            if args.lockstep:
-                raise reach.ReachError("a running stack is played in real time: --attach "
-                                       "takes no --lockstep (a lockstep run starts its own)")
+        if getattr(args, "attach", False):  # (with --lockstep refused by scenario_run)
             reach.check_verb_domain(process.running_stack() is not None)
             return
         reach.check_stack_domain(False)
